@@ -1,0 +1,5 @@
+"""Placeholder, replaced by the pipeline in the next commit."""
+
+
+class SlopeMapper:  # pragma: no cover
+    pass

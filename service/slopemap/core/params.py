@@ -1,0 +1,178 @@
+"""Parameters of the method: frozen dataclasses, validated on construction.
+
+Plain dataclasses keep the core free of pydantic; the service's config model embeds them
+(pydantic validates them field by field and rejects unknown keys through
+``__pydantic_config__``). Every range error is a ``ValueError`` naming the parameter.
+Defaults reproduce the paper (Ramsey et al., GVSETS 2022) unless stated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+_FORBID = {"extra": "forbid"}
+
+
+def _check(name: str, ok: bool, value: object, requirement: str) -> None:
+    if not ok:
+        raise ValueError(f"{name} must be {requirement}, got {value!r}")
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, (int, float)) and math.isfinite(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class GridParams:
+    """The rolling window.
+
+    Attributes:
+        resolution_m: cell side, m (paper: 0.3).
+        size_m: window side, m; the window is N x N cells, N = round(size_m / resolution_m).
+        tile_size: cells per side of a world-anchored output tile.
+    """
+
+    __pydantic_config__ = _FORBID
+
+    resolution_m: float = 0.3
+    size_m: float = 50.0
+    tile_size: int = 64
+
+    def __post_init__(self) -> None:
+        _check("resolution_m", _finite(self.resolution_m) and 0.01 <= self.resolution_m <= 10.0,
+               self.resolution_m, "in [0.01, 10] m")
+        _check("size_m", _finite(self.size_m) and self.size_m > 0, self.size_m, "> 0 m")
+        cells = round(self.size_m / self.resolution_m)
+        _check("size_m", 5 <= cells <= 8192, self.size_m,
+               f"between 5 and 8192 cells of resolution_m ({cells} cells)")
+        _check("tile_size", isinstance(self.tile_size, int) and 8 <= self.tile_size <= 1024,
+               self.tile_size, "an integer in [8, 1024]")
+
+    @property
+    def cells(self) -> int:
+        """N, the window's side in cells."""
+        return round(self.size_m / self.resolution_m)
+
+
+@dataclasses.dataclass(frozen=True)
+class InstantParams:
+    """Per-cloud processing: binning, hole filling, smoothing.
+
+    Attributes:
+        hole_fill_max_m: how far, m, to look left/right and up/down for a filled cell.
+            The paper leaves it to the user; 2 m bridges the ring gaps of a 64-ring LiDAR
+            out to about 15 m.
+        hole_fill_passes: passes of the line fill (paper: 2); pass k sees pass k-1's fills.
+        min_points_per_cell: a cell with fewer points stays empty.
+    """
+
+    __pydantic_config__ = _FORBID
+
+    hole_fill_max_m: float = 2.0
+    hole_fill_passes: int = 2
+    min_points_per_cell: int = 1
+
+    def __post_init__(self) -> None:
+        _check("hole_fill_max_m", _finite(self.hole_fill_max_m) and self.hole_fill_max_m >= 0,
+               self.hole_fill_max_m, ">= 0 m")
+        _check("hole_fill_passes", isinstance(self.hole_fill_passes, int)
+               and 0 <= self.hole_fill_passes <= 8, self.hole_fill_passes, "an integer in [0, 8]")
+        _check("min_points_per_cell", isinstance(self.min_points_per_cell, int)
+               and self.min_points_per_cell >= 1, self.min_points_per_cell, "an integer >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class FusionParams:
+    """The distance-weighted 1-D Kalman update (eqs. 4-10).
+
+    v_new(d) = base + per_m * d + far_gain * max(0, d - far_start_m).
+
+    Attributes:
+        variance_base: constant term of v_new (paper: 1).
+        variance_per_m: linear term, 1/m (paper: 0.1).
+        variance_far_gain: extra slope past far_start_m, 1/m (paper: 5).
+        variance_far_start_m: distance where the far term starts, m (paper: 20).
+        max_range_m: cells farther than this from the vehicle are not fused (inf: all).
+        process_noise: added to every known cell's variances per update, so the map keeps
+            adapting (extension; paper: 0, i.e. the gain decays as 1/n).
+        variance_floor: lower bound on the fused variances (extension; paper: 0).
+        direction_min_slope_deg: measurements flatter than this leave the direction
+            untouched, since the azimuth of a flat patch is noise (extension; paper: 0).
+    """
+
+    __pydantic_config__ = _FORBID
+
+    variance_base: float = 1.0
+    variance_per_m: float = 0.1
+    variance_far_gain: float = 5.0
+    variance_far_start_m: float = 20.0
+    max_range_m: float = math.inf
+    process_noise: float = 0.0
+    variance_floor: float = 0.0
+    direction_min_slope_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check("variance_base", _finite(self.variance_base) and self.variance_base > 0,
+               self.variance_base, "> 0")
+        for name in ("variance_per_m", "variance_far_gain", "variance_far_start_m",
+                     "process_noise", "variance_floor"):
+            value = getattr(self, name)
+            _check(name, _finite(value) and value >= 0, value, ">= 0")
+        _check("max_range_m", isinstance(self.max_range_m, (int, float)) and self.max_range_m > 0,
+               self.max_range_m, "> 0 m (inf for no limit)")
+        _check("direction_min_slope_deg", _finite(self.direction_min_slope_deg)
+               and 0 <= self.direction_min_slope_deg < 90, self.direction_min_slope_deg,
+               "in [0, 90) deg")
+
+
+@dataclasses.dataclass(frozen=True)
+class LethalParams:
+    """Lethal-slope cost map and vegetation filter.
+
+    Attributes:
+        lethal_slope_deg: slopes steeper than this are lethal candidates (paper: 16.7 = atan 0.3).
+        roughness_grad_min_per_m: a candidate whose |grad roughness| exceeds this, 1/m, and
+            whose roughness gradient aligns with the slope is vegetation.
+        alignment_max_deg: largest angle, deg, between grad roughness and the ascent direction
+            that still counts as aligned.
+        vegetation_filter: switch for the vegetation heuristic.
+        vehicle_size_m: side, m, of the square opening/closing kernel (about the vehicle).
+        graded_cost: grade non-lethal known cells 1..99 by slope / lethal_slope_deg instead of 0.
+    """
+
+    __pydantic_config__ = _FORBID
+
+    lethal_slope_deg: float = 16.7
+    roughness_grad_min_per_m: float = 0.1
+    alignment_max_deg: float = 45.0
+    vegetation_filter: bool = True
+    vehicle_size_m: float = 1.5
+    graded_cost: bool = False
+
+    def __post_init__(self) -> None:
+        _check("lethal_slope_deg", _finite(self.lethal_slope_deg)
+               and 0 < self.lethal_slope_deg < 90, self.lethal_slope_deg, "in (0, 90) deg")
+        _check("roughness_grad_min_per_m", _finite(self.roughness_grad_min_per_m)
+               and self.roughness_grad_min_per_m >= 0, self.roughness_grad_min_per_m, ">= 0 1/m")
+        _check("alignment_max_deg", _finite(self.alignment_max_deg)
+               and 0 <= self.alignment_max_deg <= 180, self.alignment_max_deg, "in [0, 180] deg")
+        _check("vehicle_size_m", _finite(self.vehicle_size_m) and self.vehicle_size_m >= 0,
+               self.vehicle_size_m, ">= 0 m")
+
+    def kernel_cells(self, resolution_m: float) -> int:
+        """Side of the morphology kernel in cells, odd, >= 1."""
+        cells = max(1, round(self.vehicle_size_m / resolution_m))
+        return cells if cells % 2 == 1 else cells + 1
+
+
+@dataclasses.dataclass(frozen=True)
+class CoreParams:
+    """Everything the method needs; the ``core`` section of the service's config."""
+
+    __pydantic_config__ = _FORBID
+
+    grid: GridParams = dataclasses.field(default_factory=GridParams)
+    instant: InstantParams = dataclasses.field(default_factory=InstantParams)
+    fusion: FusionParams = dataclasses.field(default_factory=FusionParams)
+    lethal: LethalParams = dataclasses.field(default_factory=LethalParams)

@@ -1,0 +1,172 @@
+"""Vehicle poses: interpolation at a stamp and rigid transforms of point arrays.
+
+Quaternions are ``(x, y, z, w)`` like geometry_msgs/Quaternion. Positions are metres in the
+map frame (ENU). Stamps are integer nanoseconds.
+"""
+
+from __future__ import annotations
+
+import bisect
+import dataclasses
+import math
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Pose:
+    """A stamped rigid pose of the vehicle (or a sensor) in the map frame.
+
+    Attributes:
+        stamp_ns: time, ns.
+        position: ``(x, y, z)``, m.
+        orientation: unit quaternion ``(x, y, z, w)``.
+    """
+
+    stamp_ns: int
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+
+    def rotation_matrix(self) -> np.ndarray:
+        """The (3, 3) float64 rotation matrix of ``orientation``."""
+        return quaternion_to_matrix(self.orientation)
+
+    @property
+    def yaw_rad(self) -> float:
+        x, y, z, w = self.orientation
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quaternion_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:
+    """Rotation matrix (3, 3) float64 of a quaternion ``(x, y, z, w)`` (normalised here)."""
+    x, y, z, w = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quaternion_multiply(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hamilton product ``a * b`` of quaternions ``(x, y, z, w)``."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    )
+
+
+def yaw_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
+    """Quaternion ``(x, y, z, w)`` of a rotation by ``yaw_rad`` about +z."""
+    return (0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0))
+
+
+def slerp(q0: tuple[float, ...], q1: tuple[float, ...], t: float) -> tuple[float, float, float, float]:
+    """Spherical linear interpolation between unit quaternions, shortest arc, ``t`` in [0, 1]."""
+    a = np.asarray(q0, dtype=np.float64)
+    b = np.asarray(q1, dtype=np.float64)
+    dot = float(a @ b)
+    if dot < 0.0:  # q and -q are the same rotation: take the short way round
+        b, dot = -b, -dot
+    if dot > 0.9995:  # nearly parallel: lerp is exact enough and avoids 0/0
+        out = a + t * (b - a)
+    else:
+        theta = math.acos(dot)
+        out = (math.sin((1 - t) * theta) * a + math.sin(t * theta) * b) / math.sin(theta)
+    out /= np.linalg.norm(out)
+    return tuple(float(v) for v in out)  # type: ignore[return-value]
+
+
+def interpolate(p0: Pose, p1: Pose, stamp_ns: int) -> Pose:
+    """Pose at ``stamp_ns`` between ``p0`` and ``p1``: linear position, slerp orientation."""
+    span = p1.stamp_ns - p0.stamp_ns
+    t = 0.0 if span == 0 else (stamp_ns - p0.stamp_ns) / span
+    position = tuple(a + t * (b - a) for a, b in zip(p0.position, p1.position))
+    return Pose(stamp_ns, position, slerp(p0.orientation, p1.orientation, t))  # type: ignore[arg-type]
+
+
+def compose(parent: Pose, child: Pose) -> Pose:
+    """``parent * child``: ``child`` expressed in ``parent``'s frame, brought to the parent's parent."""
+    r = parent.rotation_matrix()
+    position = tuple(float(v) for v in np.asarray(parent.position) + r @ np.asarray(child.position))
+    return Pose(parent.stamp_ns, position, quaternion_multiply(parent.orientation, child.orientation))  # type: ignore[arg-type]
+
+
+def transform_points(points: np.ndarray, pose: Pose) -> np.ndarray:
+    """Points ``(N, 3)`` in ``pose``'s frame to the parent frame; returns float64 ``(N, 3)``."""
+    r = pose.rotation_matrix()
+    return np.asarray(points, dtype=np.float64) @ r.T + np.asarray(pose.position)
+
+
+class PoseBuffer:
+    """Time-ordered poses with interpolation at a stamp. Not thread-safe; the shell locks.
+
+    Args:
+        capacity: how many poses to keep (oldest dropped).
+        tolerance_ns: how far outside the buffered span, or how wide a gap, a lookup may
+            bridge; beyond it :meth:`lookup` returns None (reject the cloud, do not guess).
+    """
+
+    def __init__(self, capacity: int = 400, tolerance_ns: int = 100_000_000) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be >= 1, got {capacity}")
+        if tolerance_ns < 0:
+            raise ValueError(f"tolerance_ns must be >= 0, got {tolerance_ns}")
+        self.capacity = capacity
+        self.tolerance_ns = tolerance_ns
+        self._stamps: list[int] = []
+        self._poses: list[Pose] = []
+
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    def clear(self) -> None:
+        self._stamps.clear()
+        self._poses.clear()
+
+    @property
+    def latest(self) -> Pose | None:
+        return self._poses[-1] if self._poses else None
+
+    def add(self, pose: Pose) -> None:
+        """Insert in stamp order (out-of-order arrivals are placed, a repeated stamp replaces)."""
+        i = bisect.bisect_left(self._stamps, pose.stamp_ns)
+        if i < len(self._stamps) and self._stamps[i] == pose.stamp_ns:
+            self._poses[i] = pose
+        else:
+            self._stamps.insert(i, pose.stamp_ns)
+            self._poses.insert(i, pose)
+        if len(self._poses) > self.capacity:
+            del self._stamps[0], self._poses[0]
+
+    def lookup(self, stamp_ns: int) -> Pose | None:
+        """The pose at ``stamp_ns``, or None when no pose is within the tolerance."""
+        if not self._poses:
+            return None
+        i = bisect.bisect_left(self._stamps, stamp_ns)
+        if i < len(self._stamps) and self._stamps[i] == stamp_ns:
+            return self._poses[i]
+        if i == 0:
+            first = self._poses[0]
+            return _restamp(first, stamp_ns) if first.stamp_ns - stamp_ns <= self.tolerance_ns else None
+        if i == len(self._poses):
+            last = self._poses[-1]
+            return _restamp(last, stamp_ns) if stamp_ns - last.stamp_ns <= self.tolerance_ns else None
+        p0, p1 = self._poses[i - 1], self._poses[i]
+        if p1.stamp_ns - p0.stamp_ns > 2 * self.tolerance_ns:
+            # A long gap: interpolate only if one end is close enough on its own.
+            if stamp_ns - p0.stamp_ns <= self.tolerance_ns:
+                return _restamp(p0, stamp_ns)
+            if p1.stamp_ns - stamp_ns <= self.tolerance_ns:
+                return _restamp(p1, stamp_ns)
+            return None
+        return interpolate(p0, p1, stamp_ns)
+
+
+def _restamp(pose: Pose, stamp_ns: int) -> Pose:
+    return dataclasses.replace(pose, stamp_ns=stamp_ns)
