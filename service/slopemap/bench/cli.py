@@ -1,0 +1,59 @@
+"""`slopemap bench`: run the benchmark suites and print a table (or JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import sys
+
+#: suite name -> module exposing ``run(*, quick: bool) -> list[Result]``
+SUITES = {
+    "core": "slopemap.bench.core",
+    "wire": "slopemap.bench.wire",
+    "service": "slopemap.bench.service",
+}
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("suites", nargs="*", metavar="SUITE",
+                        help=f"suites to run (default: all of {', '.join(SUITES)})")
+    parser.add_argument("--json", metavar="PATH", help="also write the results as JSON ('-' for stdout only)")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller loads (smoke run)")
+
+
+def _fmt(value: float | None, spec: str = ".3f") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def run(args: argparse.Namespace) -> int:
+    unknown = [s for s in args.suites if s not in SUITES]
+    if unknown:
+        print(f"slopemap bench: unknown suite {unknown[0]!r}; choose from {', '.join(SUITES)}", file=sys.stderr)
+        return 2
+    results = []
+    for suite in args.suites or list(SUITES):
+        try:
+            module = importlib.import_module(SUITES[suite])
+        except ModuleNotFoundError as exc:
+            if exc.name != SUITES[suite]:
+                raise
+            print(f"[bench] suite {suite!r} not available in this build", file=sys.stderr)
+            continue
+        print(f"[bench] running {suite} ...", file=sys.stderr, flush=True)
+        results.extend(module.run(quick=args.quick))
+    if args.json != "-":
+        print(f"{'benchmark':<52} {'median ms':>10} {'p95 ms':>9} {'ratio':>7}  baseline / target / extra")
+        for r in results:
+            tail = " ".join(filter(None, [f"x {r.baseline}" if r.baseline else "", r.target,
+                                          " ".join(f"{k}={v}" for k, v in r.extra.items())]))
+            print(f"{r.name:<52} {_fmt(r.median_ms):>10} {_fmt(r.p95_ms):>9} {_fmt(r.ratio, '.2f'):>7}  {tail}")
+    if args.json:
+        text = json.dumps([dataclasses.asdict(r) for r in results], indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            with open(args.json, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+    return 0

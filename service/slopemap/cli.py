@@ -1,0 +1,55 @@
+"""`slopemap` command line: one subcommand per module.
+
+Each subcommand lives in its own module exposing ``configure(parser)`` and ``run(args) -> int``,
+so commands stay independent and a heavy import (Zenoh) happens only for the command that needs it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from slopemap import __version__
+
+#: subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "serve": ("slopemap.service.app", "run the Zenoh service"),
+    "config": ("slopemap.configcli", "print the effective configuration and where each value came from"),
+    "demo": ("slopemap.demo", "drive simulated scenes through the service and report metrics"),
+    "snapshot": ("slopemap.snapshot", "fetch the latest map from a running service and render it"),
+    "health": ("slopemap.health", "exit 0 when a running service is seen alive"),
+    "replay": ("slopemap.replay", "replay a rosbag2 drive into the map"),
+    "record": ("slopemap.record", "record the live input keys to a rosbag2 file"),
+    "bench": ("slopemap.bench.cli", "benchmarks that print numbers"),
+    "schemas": ("slopemap.wire.schemas", "write or check the JSON Schemas of the messages"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="slopemap", description="Ground-slope mapping service on Zenoh.")
+    parser.add_argument("--version", action="version", version=f"slopemap {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, (module_name, help_text) in COMMANDS.items():
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:  # a real missing dependency, not an absent command
+                raise
+            continue
+        cmd = sub.add_parser(name, help=help_text, description=help_text)
+        module.configure(cmd)
+        cmd.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
