@@ -17,7 +17,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "serve": ("slopemap.service.app", "run the Zenoh service"),
     "config": ("slopemap.configcli", "print the effective configuration and where each value came from"),
     "demo": ("slopemap.demo", "drive simulated scenes through the service and report metrics"),
-    "snapshot": ("slopemap.snapshot", "fetch the latest map from a running service and render it"),
+    "snapshot": ("slopemap.snapshotcli", "fetch the latest map from a running service and render it"),
     "health": ("slopemap.health", "exit 0 when a running service is seen alive"),
     "replay": ("slopemap.replay", "replay a rosbag2 drive into the map"),
     "record": ("slopemap.record", "record the live input keys to a rosbag2 file"),
