@@ -1,5 +1,195 @@
-"""Placeholder, replaced by the pipeline in the next commit."""
+"""The entry point: one ground cloud and the vehicle pose in, an immutable snapshot out."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+
+import numpy as np
+
+from slopemap.core import fusion, grid, lethal, stages
+from slopemap.core import layers as L
+from slopemap.core.params import CoreParams
+from slopemap.core.pose import Pose
+from slopemap.core.snapshot import MapSnapshot, UpdateStats
 
 
-class SlopeMapper:  # pragma: no cover
-    pass
+@dataclasses.dataclass(frozen=True)
+class FusedState:
+    """The fused map: ``(H, W)`` arrays, never written in place (snapshots share them).
+
+    ``slope`` / ``slope_dir`` / ``roughness`` are float32 (rad, rad, [0, 1]) with their variances;
+    the ``*_known`` masks say which cells hold a value.
+    """
+
+    origin_ix: int
+    origin_iy: int
+    slope: np.ndarray
+    slope_var: np.ndarray
+    slope_known: np.ndarray
+    slope_dir: np.ndarray
+    slope_dir_var: np.ndarray
+    dir_known: np.ndarray
+    roughness: np.ndarray
+    roughness_var: np.ndarray
+    roughness_known: np.ndarray
+
+    _FLOATS = ("slope", "slope_var", "slope_dir", "slope_dir_var", "roughness", "roughness_var")
+    _MASKS = ("slope_known", "dir_known", "roughness_known")
+
+    @classmethod
+    def empty(cls, origin_ix: int, origin_iy: int, cells: int) -> FusedState:
+        nan = np.full((cells, cells), np.nan, np.float32)
+        no = np.zeros((cells, cells), bool)
+        return cls(origin_ix, origin_iy, **{k: nan for k in cls._FLOATS}, **{k: no for k in cls._MASKS})
+
+    def moved_to(self, origin_ix: int, origin_iy: int) -> FusedState:
+        """The state with the window at a new origin: retained cells exact, entering cells unknown."""
+        dx, dy = origin_ix - self.origin_ix, origin_iy - self.origin_iy
+        if dx == 0 and dy == 0:
+            return self
+        fields = {k: grid.shift_window(getattr(self, k), dx, dy, np.nan) for k in self._FLOATS}
+        fields.update({k: grid.shift_window(getattr(self, k), dx, dy, False) for k in self._MASKS})
+        return FusedState(origin_ix, origin_iy, **fields)
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+class SlopeMapper:
+    """SwRI's ground-slope mapping: a rolling fused slope map and its lethal cost map.
+
+    Not thread-safe: one caller drives it. Each :meth:`update` returns a new :class:`MapSnapshot`
+    whose arrays are read-only and are never changed by later updates.
+
+    Args:
+        params: the method's parameters (defaults reproduce the paper).
+    """
+
+    def __init__(self, params: CoreParams | None = None) -> None:
+        self.params = params or CoreParams()
+        self._state: FusedState | None = None
+        self._seq = 0
+        self._snapshot: MapSnapshot | None = None
+
+    @property
+    def snapshot(self) -> MapSnapshot | None:
+        """The latest snapshot, or None before the first update (and after :meth:`reset`)."""
+        return self._snapshot
+
+    def reset(self) -> None:
+        """Forget the map (after a pose jump or time running backwards)."""
+        self._state = None
+        self._seq = 0
+        self._snapshot = None
+
+    def update(self, xyz_map: np.ndarray, roughness: np.ndarray | None, vehicle: Pose) -> MapSnapshot:
+        """Fuse one ground cloud.
+
+        Args:
+            xyz_map: ``(N, 3)`` float32/float64 points in the map frame, m.
+            roughness: ``(N,)`` per-point roughness in [0, 1], or None when the cloud has none.
+            vehicle: the vehicle pose in the map frame at the cloud's stamp.
+
+        Returns:
+            The snapshot of every layer after this update.
+        """
+        p = self.params
+        r = p.grid.resolution_m
+        n = p.grid.cells
+        vx, vy = float(vehicle.position[0]), float(vehicle.position[1])
+        if not (math.isfinite(vx) and math.isfinite(vy)):
+            raise ValueError(f"vehicle position must be finite, got {vehicle.position}")
+        ix0, iy0 = grid.centred_origin(vx, vy, r, n)
+        if self._state is None:
+            state, moved = FusedState.empty(ix0, iy0, n), (0, 0)
+        else:
+            moved = (ix0 - self._state.origin_ix, iy0 - self._state.origin_iy)
+            state = self._state.moved_to(ix0, iy0)
+        shape = (n, n)
+
+        # The instantaneous map.
+        binned = stages.bin_points(xyz_map, roughness, origin_ix=ix0, origin_iy=iy0, shape=shape,
+                                   resolution_m=r, min_points=p.instant.min_points_per_cell)
+        max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
+        channels = binned.height if binned.roughness is None else np.stack([binned.height, binned.roughness])
+        filled, valid = stages.fill_holes(channels, binned.valid, max_cells=max_cells,
+                                          passes=p.instant.hole_fill_passes)
+        height_filled = filled if binned.roughness is None else filled[0]
+        height = stages.smooth_masked(height_filled, valid)
+        gx, gy, grad_ok = stages.gradient(height, valid, r)
+        slope_new, dir_new = stages.slope_and_direction(gx, gy)
+
+        # Fusion of slope magnitude and direction (eqs. 4-10).
+        fp = p.fusion
+        distance = grid.cell_distances(ix0, iy0, shape, r, vx, vy)
+        v_new = fusion.measurement_variance(distance, fp)
+        observed = grad_ok if math.isinf(fp.max_range_m) else grad_ok & (distance <= fp.max_range_m)
+        slope, slope_var, slope_known = fusion.update_scalar(
+            state.slope, fusion.predict(state.slope_var, state.slope_known, fp), state.slope_known,
+            slope_new, v_new, observed, fp)
+        dir_observed = observed
+        if fp.direction_min_slope_deg > 0.0:
+            dir_observed = observed & (slope_new >= math.radians(fp.direction_min_slope_deg))
+        slope_dir, dir_var, dir_known = fusion.update_angle(
+            state.slope_dir, fusion.predict(state.slope_dir_var, state.dir_known, fp), state.dir_known,
+            dir_new, v_new, dir_observed, fp)
+
+        # Roughness: fused directly, then its gradient.
+        rough, rough_var, rough_known = state.roughness, state.roughness_var, state.roughness_known
+        if binned.roughness is not None:
+            rough_smooth = stages.smooth_masked(filled[1], valid)
+            rough_observed = valid if math.isinf(fp.max_range_m) else valid & (distance <= fp.max_range_m)
+            rough, rough_var, rough_known = fusion.update_scalar(
+                rough, fusion.predict(rough_var, rough_known, fp), rough_known,
+                rough_smooth, v_new, rough_observed, fp)
+        rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
+        rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.nan).astype(np.float32)
+        rough_grad_dir = np.where(rgrad_ok, np.arctan2(rgy, rgx), np.nan).astype(np.float32)
+
+        # Lethal map.
+        lp = p.lethal
+        with np.errstate(invalid="ignore"):
+            candidate = slope_known & (slope > math.radians(lp.lethal_slope_deg))
+        vegetation = lethal.vegetation_mask(candidate, slope_dir, dir_known, rough_grad, rough_grad_dir,
+                                            rgrad_ok, lp)
+        lethal_mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(r)) & slope_known
+        cost = lethal.cost_layer(slope, slope_known, lethal_mask, lp)
+
+        self._state = FusedState(ix0, iy0, slope, slope_var, slope_known, slope_dir, dir_var, dir_known,
+                                 rough, rough_var, rough_known)
+        self._seq += 1
+        nan = np.float32(np.nan)
+        layer_arrays = {
+            L.SLOPE: np.where(slope_known, slope, nan),
+            L.SLOPE_DIR: np.where(dir_known, slope_dir, nan),
+            L.SLOPE_VAR: np.where(slope_known, slope_var, nan),
+            L.SLOPE_DIR_VAR: np.where(dir_known, dir_var, nan),
+            L.ROUGHNESS: np.where(rough_known, rough, nan),
+            L.ROUGHNESS_VAR: np.where(rough_known, rough_var, nan),
+            L.ROUGHNESS_GRAD: rough_grad,
+            L.ROUGHNESS_GRAD_DIR: rough_grad_dir,
+            L.HEIGHT: np.where(valid, height, nan),
+            L.LETHAL: lethal.mask_layer(lethal_mask, slope_known),
+            L.VEGETATION: lethal.mask_layer(vegetation, slope_known),
+            L.COST: cost,
+        }
+        stats = UpdateStats(
+            points_in=int(np.shape(xyz_map)[0]),
+            points_nonfinite=binned.points_nonfinite,
+            points_outside=binned.points_outside,
+            cells_observed=int(np.count_nonzero(binned.valid)),
+            cells_filled=int(np.count_nonzero(valid)) - int(np.count_nonzero(binned.valid)),
+            cells_fused=int(np.count_nonzero(observed)),
+            moved_cells=moved,
+        )
+        self._snapshot = MapSnapshot(
+            seq=self._seq, stamp_ns=vehicle.stamp_ns, resolution_m=r, origin_ix=ix0, origin_iy=iy0,
+            vehicle=vehicle,
+            layers=types.MappingProxyType({k: _frozen(v.astype(L.DTYPE[k], copy=False)) for k, v in layer_arrays.items()}),
+            stats=stats,
+        )
+        return self._snapshot

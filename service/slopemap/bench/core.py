@@ -1,0 +1,111 @@
+"""Benchmarks of the numeric core: every stage, the whole update, and a binning floor.
+
+The floor is the least any implementation must do with the points: cell indices and a
+``np.bincount`` of heights. Ratios to it are stable across machines and load; the absolute
+milliseconds are not.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from slopemap.bench.common import Result, timed
+from slopemap.core import fusion, grid, lethal, stages
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.params import CoreParams, GridParams
+from slopemap.core.pose import Pose
+
+
+def ring_cloud(n_points: int, size_m: float, *, seed: int = 0, slope_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """``n_points`` ground points on concentric rings over a tilted plane, with roughness.
+
+    Ring spacing grows with range like a spinning LiDAR's, so the hole fill has real work.
+    Returns ``(xyz (N, 3) float32, roughness (N,) float32)``.
+    """
+    rng = np.random.default_rng(seed)
+    rings = 64
+    elev = np.radians(np.linspace(-25.0, -1.0, rings))
+    ranges = np.minimum(2.0 / np.tan(-elev), size_m * 0.7)
+    per_ring = n_points // rings
+    az = rng.uniform(-math.pi, math.pi, (rings, per_ring))
+    rad = ranges[:, None] + rng.normal(0.0, 0.02, (rings, per_ring))
+    x, y = (rad * np.cos(az)).ravel(), (rad * np.sin(az)).ravel()
+    z = math.tan(math.radians(slope_deg)) * x + rng.normal(0.0, 0.02, x.size)
+    xyz = np.column_stack([x, y, z]).astype(np.float32)
+    rough = rng.uniform(0.0, 0.1, x.size).astype(np.float32)
+    return xyz, rough
+
+
+def floor_binning(xyz: np.ndarray, resolution_m: float, cells: int) -> np.ndarray:
+    """The floor: indices of the points in a centred window and a bincount of their heights."""
+    half = cells // 2
+    ix = np.floor(xyz[:, 0] / resolution_m).astype(np.int64) + half
+    iy = np.floor(xyz[:, 1] / resolution_m).astype(np.int64) + half
+    keep = (ix >= 0) & (ix < cells) & (iy >= 0) & (iy < cells)
+    flat = (iy * cells + ix)[keep]
+    count = np.bincount(flat, minlength=cells * cells)
+    return np.bincount(flat, weights=xyz[keep, 2], minlength=cells * cells) / np.maximum(count, 1)
+
+
+def _case(n_points: int, resolution_m: float, size_m: float, repeats: int, target_ratio: float | None,
+          target_ms: float | None) -> list[Result]:
+    params = CoreParams(grid=GridParams(resolution_m=resolution_m, size_m=size_m))
+    cells = params.grid.cells
+    tag = f"{n_points // 1000}k pts, {cells}x{cells}"
+    xyz, rough = ring_cloud(n_points, size_m)
+    pose = Pose(0, (0.0, 0.0, 2.0))
+    mapper = SlopeMapper(params)
+    for _ in range(5):  # a map with history, as in steady state
+        mapper.update(xyz, rough, pose)
+    ix0, iy0 = grid.centred_origin(0.0, 0.0, resolution_m, cells)
+    shape = (cells, cells)
+
+    floor = timed(f"core.floor_bincount[{tag}]", lambda: floor_binning(xyz, resolution_m, cells), repeats=repeats)
+    out = [floor]
+
+    def bin_():
+        return stages.bin_points(xyz, rough, origin_ix=ix0, origin_iy=iy0, shape=shape, resolution_m=resolution_m)
+
+    binned = bin_()
+    channels = np.stack([binned.height, binned.roughness])
+    max_cells = int(params.instant.hole_fill_max_m / resolution_m)
+    filled, valid = stages.fill_holes(channels, binned.valid, max_cells=max_cells)
+    height = stages.smooth_masked(filled[0], valid)
+    gx, gy, ok = stages.gradient(height, valid, resolution_m)
+    slope, direction = stages.slope_and_direction(gx, gy)
+    dist = grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0)
+    v_new = fusion.measurement_variance(dist, params.fusion)
+    state = mapper._state
+    cand = slope > math.radians(16.7)
+
+    stage_fns = {
+        "bin": bin_,
+        "fill_holes": lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
+        "smooth": lambda: stages.smooth_masked(filled[0], valid),
+        "sobel": lambda: stages.gradient(height, valid, resolution_m),
+        "fuse_slope": lambda: fusion.update_scalar(state.slope, state.slope_var, state.slope_known, slope,
+                                                   v_new, ok, params.fusion),
+        "fuse_angle": lambda: fusion.update_angle(state.slope_dir, state.slope_dir_var, state.dir_known,
+                                                  direction, v_new, ok, params.fusion),
+        "morphology": lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)),
+        "move_window": lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2),
+    }
+    for name, fn in stage_fns.items():
+        out.append(timed(f"core.{name}[{tag}]", fn, repeats=repeats, baseline=floor))
+    target = " ".join(filter(None, [f"<= {target_ratio} x floor" if target_ratio else "",
+                                    f"<= {target_ms} ms" if target_ms else ""]))
+    state_bytes = sum(getattr(mapper._state, k).nbytes for k in (*mapper._state._FLOATS, *mapper._state._MASKS))
+    snap_bytes = sum(a.nbytes for a in mapper.snapshot.layers.values())
+    out.append(timed(f"core.update[{tag}]", lambda: mapper.update(xyz, rough, pose), repeats=repeats,
+                     baseline=floor, target=target, state_mb=round(state_bytes / 2**20, 1),
+                     snapshot_mb=round(snap_bytes / 2**20, 1)))
+    return out
+
+
+def run(*, quick: bool = False) -> list[Result]:
+    repeats_small, repeats_large = (10, 3) if quick else (60, 15)
+    results = _case(100_000, 0.3, 50.0, repeats_small, 2.5, None)
+    results += _case(1_000_000, 0.1, 100.0, repeats_large, None, 80.0)
+    return results

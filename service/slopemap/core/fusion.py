@@ -1,0 +1,75 @@
+"""The distance-weighted 1-D Kalman update of the paper (eqs. 4-10), vectorised.
+
+State per layer: value ``(H, W)`` float32, variance ``(H, W)`` float32 and known ``(H, W)`` bool.
+Functions return new arrays and never write into their inputs, so snapshots can share them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from slopemap.core.params import FusionParams
+
+TWO_PI = 2.0 * math.pi
+
+
+def measurement_variance(distance_m: np.ndarray, params: FusionParams) -> np.ndarray:
+    """v_new(d) = base + per_m d + far_gain max(0, d - far_start) (eq. 4); float32 like ``distance_m``."""
+    d = distance_m
+    return (params.variance_base + params.variance_per_m * d
+            + params.variance_far_gain * np.maximum(d - params.variance_far_start_m, 0.0)).astype(np.float32)
+
+
+def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:
+    """Angles wrapped to (-pi, pi]."""
+    a = np.asarray(angle_rad)
+    # rint is much cheaper than remainder; exact for |angle| up to a few turns.
+    wrapped = a - np.float32(TWO_PI) * np.rint(a * np.float32(1.0 / TWO_PI))
+    return np.where(wrapped <= -math.pi, wrapped + np.float32(TWO_PI), wrapped).astype(a.dtype, copy=False)
+
+
+def predict(variance: np.ndarray, known: np.ndarray, params: FusionParams) -> np.ndarray:
+    """Variance before the update: process noise added to known cells (extension; 0 in the paper)."""
+    if params.process_noise == 0.0:
+        return variance
+    return np.where(known, variance + np.float32(params.process_noise), variance)
+
+
+def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
+                  v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
+    """One Kalman step for a scalar layer (eqs. 5, 7, 9).
+
+    Cells not ``observed`` keep their state; a cell's first observation takes ``measured`` and
+    ``v_new``. Returns ``(value, variance, known)``, new float32 / bool arrays.
+    """
+    gain = variance / (variance + v_new)
+    first = observed & ~known
+    again = observed & known
+    new_value = np.where(again, value + gain * (measured - value), value)
+    new_value = np.where(first, measured, new_value)
+    new_var = np.where(again, (1.0 - gain) * variance, variance)
+    new_var = np.where(first, v_new, new_var)
+    if params.variance_floor > 0.0:
+        new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
+    return new_value.astype(np.float32), new_var.astype(np.float32), known | observed
+
+
+def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
+                 v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
+    """Kalman step for an angle (eqs. 6, 8, 10) on the wrapped innovation.
+
+    ``a <- wrap(a + k wrap(a_new - a))``, so averaging -179 and 179 deg gives 180 deg.
+    """
+    gain = variance / (variance + v_new)
+    first = observed & ~known
+    again = observed & known
+    innovation = wrap_angle(measured - angle)
+    new_angle = np.where(again, wrap_angle(angle + gain * innovation), angle)
+    new_angle = np.where(first, measured, new_angle)
+    new_var = np.where(again, (1.0 - gain) * variance, variance)
+    new_var = np.where(first, v_new, new_var)
+    if params.variance_floor > 0.0:
+        new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
+    return new_angle.astype(np.float32), new_var.astype(np.float32), known | observed

@@ -1,0 +1,66 @@
+"""Lethal-slope cost map: threshold, vegetation filter, opening then closing, cost values.
+
+Pure image kernels over ``(H, W)`` arrays; the cost values follow nav_msgs/OccupancyGrid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from slopemap.core import layers as L
+from slopemap.core.fusion import wrap_angle
+from slopemap.core.params import LethalParams
+
+
+def vegetation_mask(candidate: np.ndarray, slope_dir: np.ndarray, direction_known: np.ndarray,
+                    roughness_grad: np.ndarray, roughness_grad_dir: np.ndarray,
+                    roughness_grad_valid: np.ndarray, params: LethalParams) -> np.ndarray:
+    """Candidates that are false slopes: |grad r| above the minimum and aligned with the ascent.
+
+    Vegetation of increasing height raises the apparent ground and the roughness in the same
+    direction, so a steep-looking patch whose roughness climbs with it is vegetation.
+    Returns bool ``(H, W)``.
+    """
+    if not params.vegetation_filter:
+        return np.zeros_like(candidate)
+    with np.errstate(invalid="ignore"):
+        misalignment = np.abs(wrap_angle(roughness_grad_dir - slope_dir))
+        strong = roughness_grad > params.roughness_grad_min_per_m
+        aligned = misalignment < math.radians(params.alignment_max_deg)
+    return candidate & direction_known & roughness_grad_valid & strong & aligned
+
+
+def open_close(mask: np.ndarray, kernel_cells: int) -> np.ndarray:
+    """Morphological opening then closing with a square ``kernel_cells`` kernel; bool ``(H, W)``.
+
+    Opening removes specks smaller than the kernel; closing then fills gaps narrower than it.
+    Pixels beyond the array edge do not erode or dilate (OpenCV's default border).
+    """
+    if kernel_cells <= 1:
+        return mask
+    kernel = np.ones((kernel_cells, kernel_cells), np.uint8)
+    m = mask.astype(np.uint8)
+    m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
+    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, kernel)
+    return m.view(bool)
+
+
+def mask_layer(mask: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """A uint8 0/1 layer from ``mask`` with 255 where not ``known``."""
+    return np.where(known, mask.astype(np.uint8), np.uint8(L.UNKNOWN_U8)).astype(np.uint8)
+
+
+def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams) -> np.ndarray:
+    """int8 cost: -1 unknown (never free), 100 lethal, else 0, or 1..99 by slope when graded."""
+    if params.graded_cost:
+        threshold = math.radians(params.lethal_slope_deg)
+        with np.errstate(invalid="ignore"):
+            graded = 1 + np.floor((L.COST_GRADED_MAX - 1) * np.clip(slope_rad / threshold, 0.0, 1.0))
+        free = np.nan_to_num(graded, nan=L.COST_FREE).astype(np.int8)
+    else:
+        free = np.zeros(slope_rad.shape, np.int8)
+    cost = np.where(lethal, np.int8(L.COST_LETHAL), free)
+    return np.where(known, cost, np.int8(L.UNKNOWN_COST)).astype(np.int8)
