@@ -1,0 +1,64 @@
+"""The wire contract: message models, msgpack and ROS 2 CDR codecs, strict decoding.
+
+See ``schemas/README.md`` for the messages, their units and conventions, and DESIGN.md sections 3-4.
+"""
+
+from slopemap.wire.cdr import (
+    decode_grid_map_cdr,
+    encode_cloud_cdr,
+    encode_grid_map_cdr,
+    encode_occupancy_grid_cdr,
+    encode_odometry_cdr,
+    encode_pose_cdr,
+)
+from slopemap.wire.decode import CDR, MSGPACK, Cloud, decode_cloud, decode_pose, detect_format
+from slopemap.wire.errors import DecodeLimits, WireError
+from slopemap.wire.messages import GridMap, GroundCloud, Pose, Status, Tile
+from slopemap.wire.msgpack_codec import (
+    decode_gridmap,
+    decode_status,
+    decode_tile,
+    encode_cloud_msgpack,
+    encode_gridmap,
+    encode_message,
+    encode_pose_msgpack,
+    encode_status,
+    encode_tile,
+    encode_tiles,
+    gridmap_arrays,
+)
+from slopemap.wire.pointcloud import read_points
+
+__all__ = [
+    "CDR",
+    "MSGPACK",
+    "Cloud",
+    "DecodeLimits",
+    "GridMap",
+    "GroundCloud",
+    "Pose",
+    "Status",
+    "Tile",
+    "WireError",
+    "decode_cloud",
+    "decode_grid_map_cdr",
+    "decode_gridmap",
+    "decode_pose",
+    "decode_status",
+    "decode_tile",
+    "detect_format",
+    "encode_cloud_cdr",
+    "encode_cloud_msgpack",
+    "encode_grid_map_cdr",
+    "encode_gridmap",
+    "encode_message",
+    "encode_occupancy_grid_cdr",
+    "encode_odometry_cdr",
+    "encode_pose_cdr",
+    "encode_pose_msgpack",
+    "encode_status",
+    "encode_tile",
+    "encode_tiles",
+    "gridmap_arrays",
+    "read_points",
+]

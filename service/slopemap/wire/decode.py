@@ -1,0 +1,122 @@
+"""Decoding API of the inputs: format detection, :func:`decode_cloud`, :func:`decode_pose`.
+
+Every malformed input raises :class:`WireError` and nothing else; its ``reason`` names a counter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from slopemap.core.pose import Pose as VehiclePose
+from slopemap.wire import cdr
+from slopemap.wire import msgpack_codec as mp
+from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
+from slopemap.wire.pointcloud import read_points
+
+MSGPACK = "msgpack"
+CDR = "cdr"
+
+#: Zenoh encoding -> format. Anything else (e.g. ``zenoh/bytes``, or none, as the ROS 2 bridge
+#: sends) falls back to the first bytes.
+_ENCODINGS = {
+    "application/msgpack": MSGPACK,
+    "application/x-msgpack": MSGPACK,
+    "application/cdr": CDR,
+}
+
+QUATERNION_TOLERANCE = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class Cloud:
+    """A decoded ground cloud.
+
+    Attributes:
+        stamp_ns: stamp of the scan, ns.
+        frame_id: frame of the points.
+        xyz: ``(N, 3)`` float32 or float64 points, m; may be a read-only view on the payload.
+        roughness: ``(N,)`` float roughness, or None when the cloud has no roughness field.
+    """
+
+    stamp_ns: int
+    frame_id: str
+    xyz: np.ndarray
+    roughness: np.ndarray | None
+
+
+def detect_format(payload: bytes | memoryview, encoding: str | None = None) -> str:
+    """``"msgpack"`` or ``"cdr"``, from the Zenoh encoding when it names one, else the first bytes.
+
+    A CDR payload starts with its encapsulation header, ``00 01 00 0p`` (little-endian) or
+    ``00 00 00 0p`` (big-endian), p = 0..3 bytes of end padding; a msgpack message is a map, whose
+    first byte is 0x80..0x8f, 0xde or 0xdf.
+    """
+    if encoding:
+        base = str(encoding).split(";", 1)[0].strip().lower()
+        if base in _ENCODINGS:
+            return _ENCODINGS[base]
+    if len(payload) == 0:
+        raise WireError("empty", "payload is empty")
+    head = bytes(payload[:4])
+    if len(head) >= 4 and head[0] == 0 and head[1] in (0, 1) and head[2] == 0 and head[3] <= 3:
+        return CDR
+    if head[0] == 0 and len(head) < 4:
+        raise WireError("truncated", f"{len(head)} bytes cannot hold a CDR header")
+    if 0x80 <= head[0] <= 0x8F or head[0] in (0xDE, 0xDF):
+        return MSGPACK
+    raise WireError("unknown_format", f"payload starts with {head.hex(' ')}: neither a CDR header nor a msgpack map"
+                    + (f" (encoding {encoding!r})" if encoding else ""))
+
+
+def decode_cloud(payload: bytes | memoryview, encoding: str | None = None, *,
+                 limits: DecodeLimits = DEFAULT_LIMITS, roughness_field: str = "roughness") -> Cloud:
+    """A GroundCloud (msgpack) or sensor_msgs/PointCloud2 (CDR) payload as a :class:`Cloud`."""
+    limits.check_payload(payload)
+    if detect_format(payload, encoding) == CDR:
+        stamp_ns, frame_id, xyz, roughness = cdr.decode_cloud_cdr(payload, limits=limits,
+                                                                  roughness_field=roughness_field)
+        return Cloud(stamp_ns, frame_id, xyz, roughness)
+    msg = mp.decode_ground_cloud(payload, limits=limits)
+    xyz, roughness = read_points(
+        msg.fields, point_step=msg.point_step, row_step=msg.row_step, height=msg.height, width=msg.width,
+        is_bigendian=msg.is_bigendian, data=msg.data, roughness_field=roughness_field, limits=limits)
+    return Cloud(mp.stamp_ns_of(msg.header), msg.header.frame_id, xyz, roughness)
+
+
+def _vehicle_pose(stamp_ns: int, body: Any, what: str) -> VehiclePose:
+    p, q = body.position, body.orientation
+    position = (float(p.x), float(p.y), float(p.z))
+    quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+    for name, v in zip(("position.x", "position.y", "position.z", "orientation.x", "orientation.y",
+                        "orientation.z", "orientation.w"), position + quat):
+        if not math.isfinite(v):
+            raise WireError("non_finite", f"{what}.pose.{name} is {v}", field=f"pose.{name}")
+    norm = math.sqrt(sum(c * c for c in quat))
+    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+        what_q = "zero" if norm == 0.0 else f"not unit (|q| = {norm:.6g})"
+        raise WireError("non_unit_quaternion", f"{what}.pose.orientation is {what_q}", field="pose.orientation")
+    if abs(norm - 1.0) > 1e-9:  # leave rounding-level deviations alone: round trips stay bit-exact
+        quat = tuple(c / norm for c in quat)  # type: ignore[assignment]
+    return VehiclePose(stamp_ns, position, quat)  # type: ignore[arg-type]
+
+
+def decode_pose(payload: bytes | memoryview, encoding: str | None = None, *, ros_type: str = "auto",
+                limits: DecodeLimits = DEFAULT_LIMITS) -> tuple[str, VehiclePose]:
+    """``(frame_id, Pose)`` of a Pose (msgpack), geometry_msgs/PoseStamped or nav_msgs/Odometry (CDR).
+
+    ``ros_type`` (``"auto"``, ``"PoseStamped"``, ``"Odometry"``) applies to CDR payloads only.
+    Non-finite values, quaternions off unit length by more than 1e-3 (zero included) and stamps
+    out of range are rejected; a quaternion within the tolerance is normalised.
+    """
+    if ros_type not in ("auto", "PoseStamped", "Odometry"):
+        raise ValueError(f"ros_type must be 'auto', 'PoseStamped' or 'Odometry', got {ros_type!r}")
+    limits.check_payload(payload)
+    if detect_format(payload, encoding) == CDR:
+        stamp_ns, frame_id, body = cdr.decode_pose_cdr(payload, ros_type)
+        return frame_id, _vehicle_pose(stamp_ns, body, ros_type if ros_type != "auto" else "Pose")
+    msg = mp.decode_pose_message(payload, limits=limits)
+    return msg.header.frame_id, _vehicle_pose(mp.stamp_ns_of(msg.header), msg.pose, "Pose")

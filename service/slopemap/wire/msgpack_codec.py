@@ -1,0 +1,288 @@
+"""msgpack codecs of the messages (``use_bin_type=True`` out, ``raw=False`` in).
+
+Arrays travel as ``bin`` and are read back with ``np.frombuffer`` (no copy past msgpack's own).
+The hot paths (a cloud in, every tile out) do not run pydantic over the big ``data`` bytes:
+decoding validates the message with the strict model (which keeps the same ``bytes`` object), and
+the tile encoder packs the constant part of the map once per update.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import msgpack
+import numpy as np
+
+from slopemap import __version__
+from slopemap.core import layers as L
+from slopemap.core import tiles as T
+from slopemap.core.pose import Pose as VehiclePose
+from slopemap.core.snapshot import MapSnapshot
+from slopemap.wire import messages as M
+from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
+
+
+def pack(obj: Any) -> bytes:
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def unpack(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> Any:
+    """``msgpack.unpackb`` with every failure raised as :class:`WireError`."""
+    limits.check_payload(payload)
+    try:
+        return msgpack.unpackb(payload, raw=False, use_list=True, strict_map_key=True)
+    except msgpack.ExtraData:
+        raise WireError("bad_msgpack", "trailing bytes after the message") from None
+    except ValueError as exc:
+        if "incomplete" in str(exc):
+            raise WireError("truncated", "msgpack payload ends early") from None
+        raise WireError("bad_msgpack", f"not msgpack: {exc}") from None
+    except Exception as exc:  # FormatError, StackError, UnicodeDecodeError, TypeError, ...
+        raise WireError("bad_msgpack", f"not msgpack: {type(exc).__name__}: {exc}") from None
+
+
+def _dump(model: M._Model) -> bytes:
+    return pack(model.model_dump(by_alias=True))
+
+
+def encode_message(model: M._Model) -> bytes:
+    """Any message model as msgpack."""
+    return _dump(model)
+
+
+def _time(stamp_ns: int) -> dict[str, int]:
+    sec, nanosec = divmod(int(stamp_ns), M.NSEC_PER_SEC)
+    return {"sec": sec, "nanosec": nanosec}
+
+
+def header(stamp_ns: int, frame_id: str) -> dict[str, Any]:
+    """A std_msgs/Header map."""
+    return {"stamp": _time(stamp_ns), "frame_id": frame_id}
+
+
+def stamp_ns_of(h: M.Header) -> int:
+    return h.stamp.sec * M.NSEC_PER_SEC + h.stamp.nanosec
+
+
+def _pose_body(position: Sequence[float], orientation: Sequence[float]) -> dict[str, Any]:
+    return {"position": {"x": float(position[0]), "y": float(position[1]), "z": float(position[2])},
+            "orientation": {"x": float(orientation[0]), "y": float(orientation[1]),
+                            "z": float(orientation[2]), "w": float(orientation[3])}}
+
+
+def array_map(array: np.ndarray) -> dict[str, Any]:
+    """An Array map: dtype, shape, little-endian C-order bytes."""
+    a = np.ascontiguousarray(array, dtype=array.dtype.newbyteorder("<"))
+    return {"dtype": a.dtype.name, "shape": [int(a.shape[0]), int(a.shape[1])], "data": a.tobytes()}
+
+
+# ---------------------------------------------------------------------------------------------
+# Inputs
+
+
+def pack_points(xyz: np.ndarray, roughness: np.ndarray | None, *,
+                roughness_field: str = "roughness") -> tuple[list[dict[str, Any]], int, bytes]:
+    """``(fields, point_step, data)`` of packed little-endian points: x, y, z as FLOAT32 (FLOAT64 when
+    ``xyz`` is float64), then ``roughness_field`` FLOAT32 when ``roughness`` is given."""
+    xyz = np.asarray(xyz)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"xyz must be (N, 3), got {xyz.shape}")
+    ftype, code, size = ("<f8", 8, 8) if xyz.dtype == np.float64 else ("<f4", 7, 4)
+    names, formats = ["x", "y", "z"], [ftype] * 3
+    if roughness is not None:
+        roughness = np.asarray(roughness)
+        if roughness.shape != (len(xyz),):
+            raise ValueError(f"roughness must be ({len(xyz)},), got {roughness.shape}")
+        names.append(roughness_field)
+        formats.append("<f4")
+    dtype = np.dtype({"names": names, "formats": formats})
+    points = np.empty(len(xyz), dtype=dtype)
+    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if roughness is not None:
+        points[roughness_field] = roughness
+    fields = [{"name": n, "offset": i * size, "datatype": code if i < 3 else 7, "count": 1}
+              for i, n in enumerate(names)]
+    return fields, dtype.itemsize, points.tobytes()
+
+
+def encode_cloud_msgpack(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: int, frame_id: str,
+                         *, roughness_field: str = "roughness") -> bytes:
+    """A GroundCloud of one unordered row (see :func:`pack_points`)."""
+    fields, point_step, data = pack_points(xyz, roughness, roughness_field=roughness_field)
+    n = len(xyz)
+    return pack({
+        "schema": M.GROUND_CLOUD_SCHEMA, "header": header(stamp_ns, frame_id), "height": 1, "width": n,
+        "fields": fields, "is_bigendian": False, "point_step": point_step, "row_step": point_step * n,
+        "data": data, "is_dense": bool(np.isfinite(np.asarray(xyz)).all()),
+    })
+
+
+def encode_pose_msgpack(pose: VehiclePose, frame_id: str) -> bytes:
+    """A Pose (geometry_msgs/PoseStamped) message."""
+    return pack({"schema": M.POSE_SCHEMA, "header": header(pose.stamp_ns, frame_id),
+                 "pose": _pose_body(pose.position, pose.orientation)})
+
+
+def decode_ground_cloud(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.GroundCloud:
+    """The validated GroundCloud model of a msgpack payload (``data`` not yet interpreted)."""
+    return M.validate(M.GroundCloud, unpack(payload, limits=limits))  # type: ignore[return-value]
+
+
+def decode_pose_message(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.Pose:
+    return M.validate(M.Pose, unpack(payload, limits=limits))  # type: ignore[return-value]
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs
+
+
+def _check_layers(snapshot: MapSnapshot, layers: Iterable[str] | None) -> list[str]:
+    names = list(snapshot.layers) if layers is None else list(layers)
+    for n in names:
+        if n not in snapshot.layers:
+            raise WireError("unknown_layer", f"no layer {n!r}; have {', '.join(snapshot.layers)}", field="layers")
+    return names
+
+
+def tile_message(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size: int, frame_id: str) -> dict[str, Any]:
+    r = float(snapshot.resolution_m)
+    return {
+        "schema": M.TILE_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "layer": layer,
+        "seq": int(snapshot.seq), "resolution": r, "tile_size": int(tile_size), "tx": int(tx), "ty": int(ty),
+        "origin": {"x": tx * tile_size * r, "y": ty * tile_size * r},
+        "array": array_map(T.extract_tile(snapshot, layer, tx, ty, tile_size)),
+    }
+
+
+def encode_tile(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size: int, frame_id: str) -> bytes:
+    """The Tile of ``layer`` at ``(tx, ty)``."""
+    _check_layers(snapshot, [layer])
+    return pack(tile_message(snapshot, layer, tx, ty, tile_size, frame_id))
+
+
+def _bin_header(n: int) -> bytes:
+    if n < 256:
+        return b"\xc4" + n.to_bytes(1, "big")
+    if n < 65536:
+        return b"\xc5" + n.to_bytes(2, "big")
+    return b"\xc6" + n.to_bytes(4, "big")
+
+
+def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size: int,
+                 frame_id: str) -> list[tuple[str, bytes]]:
+    """Every tile overlapping the window, for each of ``layers`` (None: all of the snapshot's).
+
+    Returns ``[(f"{layer}/{tx}/{ty}", payload), ...]``, layer by layer, tiles row-major. The bytes are
+    identical to :func:`encode_tile`'s (which uses :func:`slopemap.core.tiles.extract_tile`); here the
+    constant part of the message is packed once and each layer is padded to whole tiles once.
+    """
+    names = _check_layers(snapshot, layers)
+    if tile_size < 1:
+        raise ValueError(f"tile_size must be >= 1, got {tile_size}")
+    r = float(snapshot.resolution_m)
+    rows, cols = snapshot.shape
+    indices = T.tile_indices(snapshot.origin_ix, snapshot.origin_iy, (rows, cols), tile_size)
+    packer = msgpack.Packer(use_bin_type=True)
+    # Keys in the order tile_message uses, so the bytes match encode_tile exactly.
+    head = (b"\x8a" + packer.pack("schema") + packer.pack(M.TILE_SCHEMA)
+            + packer.pack("header") + packer.pack(header(snapshot.stamp_ns, frame_id)))
+    after_layer = (packer.pack("seq") + packer.pack(int(snapshot.seq)) + packer.pack("resolution") + packer.pack(r)
+                   + packer.pack("tile_size") + packer.pack(int(tile_size)))
+    k_layer, k_tx, k_ty, k_origin = packer.pack("layer"), packer.pack("tx"), packer.pack("ty"), packer.pack("origin")
+    k_array = packer.pack("array")
+    shape_part = packer.pack("shape") + packer.pack([int(tile_size), int(tile_size)])
+    # One padded, tile-aligned copy of each layer (unknown outside the window); every tile is then
+    # a slice of it, so no tile needs its own unknown-fill.
+    tx0, ty0 = indices[0]
+    tx1, ty1 = indices[-1]
+    pad_rows, pad_cols = (ty1 - ty0 + 1) * tile_size, (tx1 - tx0 + 1) * tile_size
+    r_off, c_off = snapshot.origin_iy - ty0 * tile_size, snapshot.origin_ix - tx0 * tile_size
+    per_tile = []
+    for tx, ty in indices:
+        xy = (k_tx + packer.pack(int(tx)) + k_ty + packer.pack(int(ty)) + k_origin
+              + packer.pack({"x": tx * tile_size * r, "y": ty * tile_size * r}))
+        per_tile.append((f"/{tx}/{ty}", (ty - ty0) * tile_size, (tx - tx0) * tile_size, xy))
+    out: list[tuple[str, bytes]] = []
+    join = b"".join
+    for name in names:
+        src = snapshot.layers[name]
+        dtype = src.dtype.newbyteorder("<")
+        padded = np.full((pad_rows, pad_cols), L.unknown_value(name), dtype=dtype)
+        padded[r_off:r_off + rows, c_off:c_off + cols] = src
+        arr_head = k_array + b"\x83" + packer.pack("dtype") + packer.pack(dtype.name) + shape_part + packer.pack("data")
+        prefix = head + k_layer + packer.pack(name) + after_layer
+        suffix_head = arr_head + _bin_header(tile_size * tile_size * dtype.itemsize)
+        for key, r0, c0, xy in per_tile:
+            data = padded[r0:r0 + tile_size, c0:c0 + tile_size].tobytes()
+            out.append((name + key, join((prefix, xy, suffix_head, data))))
+    return out
+
+
+def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id: str) -> bytes:
+    """The GridMap of the whole window for ``layers`` (None: all of the snapshot's)."""
+    names = _check_layers(snapshot, layers)
+    rows, cols = snapshot.shape
+    ox, oy = snapshot.origin_m
+    v = snapshot.vehicle
+    return pack({
+        "schema": M.GRID_MAP_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "seq": int(snapshot.seq),
+        "resolution": float(snapshot.resolution_m), "origin": {"x": float(ox), "y": float(oy)},
+        "shape": [int(rows), int(cols)], "vehicle": _pose_body(v.position, v.orientation),
+        "layers": {n: array_map(snapshot.layers[n]) for n in names},
+    })
+
+
+def decode_gridmap(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.GridMap:
+    """The validated GridMap model; ``.arrays()`` gives the layers as numpy views."""
+    return M.validate(M.GridMap, unpack(payload, limits=limits))  # type: ignore[return-value]
+
+
+def decode_tile(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.Tile:
+    """The validated Tile model; ``.array.to_numpy()`` gives the cells."""
+    return M.validate(M.Tile, unpack(payload, limits=limits))  # type: ignore[return-value]
+
+
+def gridmap_arrays(gridmap: M.GridMap) -> dict[str, np.ndarray]:
+    """Layer name -> read-only ``(rows, cols)`` numpy view of a decoded GridMap."""
+    return gridmap.arrays()
+
+
+def encode_status(
+    *,
+    stamp_ns: int,
+    frame_id: str,
+    uptime_s: float,
+    counters: Mapping[str, int],
+    update_ms: Mapping[str, float | None],
+    map_origin: tuple[float, float] | None = None,
+    map_shape: tuple[int, int] | None = None,
+    map_seq: int | None = None,
+    last_error: str | None = None,
+    version: str = __version__,
+    cloud_age_s: float | None = None,
+    pose_age_s: float | None = None,
+    rss_bytes: int | None = None,
+) -> bytes:
+    """A Status message, validated against the model (1 Hz: cost does not matter).
+
+    ``update_ms`` has keys ``last, p50, p95, max`` (None before the first update). ``map`` is
+    omitted (None) until ``map_origin``, ``map_shape`` and ``map_seq`` are all given.
+    """
+    m = None
+    if map_origin is not None and map_shape is not None and map_seq is not None:
+        m = {"origin": {"x": float(map_origin[0]), "y": float(map_origin[1])},
+             "shape": [int(map_shape[0]), int(map_shape[1])], "seq": int(map_seq)}
+    times = {k: (None if update_ms.get(k) is None else float(update_ms[k]))  # type: ignore[arg-type]
+             for k in ("last", "p50", "p95", "max")}
+    obj = {
+        "schema": M.STATUS_SCHEMA, "header": header(stamp_ns, frame_id), "version": version,
+        "uptime_s": float(uptime_s), "counters": {str(k): int(v) for k, v in counters.items()},
+        "update_ms": times, "map": m, "last_error": last_error, "cloud_age_s": cloud_age_s,
+        "pose_age_s": pose_age_s, "rss_bytes": rss_bytes,
+    }
+    return _dump(M.validate(M.Status, obj))  # type: ignore[arg-type]
+
+
+def decode_status(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.Status:
+    return M.validate(M.Status, unpack(payload, limits=limits))  # type: ignore[return-value]

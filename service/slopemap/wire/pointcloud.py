@@ -1,0 +1,148 @@
+"""The one PointCloud2 field reader, shared by the msgpack and the CDR paths.
+
+The points are read in place through a numpy structured dtype (names, formats, offsets,
+``itemsize = point_step``) laid over the payload buffer: no Python code runs per point. When x, y
+and z are adjacent fields of one native float type in unpadded rows, ``xyz`` is a strided view on
+the payload (no copy at all); otherwise it is one vectorised copy.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
+from slopemap.wire.messages import POINTFIELD_DTYPES
+
+FLOAT32 = 7
+FLOAT64 = 8
+XYZ_DATATYPES = (FLOAT32, FLOAT64)
+_NATIVE_BIG = sys.byteorder == "big"
+
+
+def _field_tuple(f: Any) -> tuple[str, int, int, int]:
+    if isinstance(f, tuple):
+        name, offset, datatype, count = f
+    else:
+        name, offset, datatype, count = f.name, f.offset, f.datatype, f.count
+    return str(name), int(offset), int(datatype), int(count)
+
+
+def read_points(
+    fields: Iterable[Any],
+    *,
+    point_step: int,
+    row_step: int,
+    height: int,
+    width: int,
+    is_bigendian: bool,
+    data: bytes | memoryview | np.ndarray,
+    roughness_field: str | None = "roughness",
+    limits: DecodeLimits = DEFAULT_LIMITS,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Points of a PointCloud2 layout as ``(xyz, roughness)``.
+
+    Args:
+        fields: PointField-like objects (``name, offset, datatype, count`` attributes) or tuples.
+        point_step, row_step, height, width, is_bigendian: as in sensor_msgs/PointCloud2.
+        data: the point bytes, ``height * row_step`` long.
+        roughness_field: name of the optional roughness field; None to ignore roughness.
+        limits: ``max_points`` is checked first, before anything else is looked at.
+
+    Returns:
+        ``xyz`` ``(N, 3)`` float32 (all three fields FLOAT32) or float64, and ``roughness`` ``(N,)``
+        float32 or float64 (float32 for integer fields), or None when the cloud has no such field.
+        Arrays may be read-only views on ``data``.
+
+    Raises:
+        WireError: ``too_many_points``, ``bad_point_step``, ``bad_row_step``, ``bad_data_length``,
+            ``missing_field``, ``bad_field``, ``bad_count``, ``bad_datatype``.
+    """
+    n = limits.check_points(height, width)
+    height, width, point_step, row_step = int(height), int(width), int(point_step), int(row_step)
+    if n and point_step <= 0:
+        raise WireError("bad_point_step", f"point_step is {point_step} for {n} points", field="point_step")
+    if row_step < width * point_step:
+        raise WireError("bad_row_step", f"row_step {row_step} < width*point_step = {width}*{point_step}",
+                        field="row_step")
+    size = len(data) if not isinstance(data, np.ndarray) else data.nbytes
+    if size != row_step * height:
+        raise WireError("bad_data_length", f"data is {size} bytes, height*row_step = {height}*{row_step} = "
+                        f"{height * row_step}", field="data")
+
+    by_name: dict[str, tuple[int, int, int]] = {}
+    wanted = {"x", "y", "z"} | ({roughness_field} if roughness_field else set())
+    for i, f in enumerate(fields):
+        name, offset, datatype, count = _field_tuple(f)
+        if datatype not in POINTFIELD_DTYPES:
+            raise WireError("bad_datatype", f"fields[{i}] ({name!r}) has unknown datatype {datatype}",
+                            field=f"fields.{i}.datatype")
+        if name not in wanted:
+            continue
+        if name in by_name:
+            raise WireError("bad_field", f"field {name!r} appears twice", field=f"fields.{i}.name")
+        if count != 1:
+            raise WireError("bad_count", f"field {name!r} has count {count}, only 1 is supported",
+                            field=f"fields.{i}.count")
+        if name in ("x", "y", "z") and datatype not in XYZ_DATATYPES:
+            raise WireError("bad_datatype", f"field {name!r} has datatype {datatype}; x, y, z must be "
+                            "FLOAT32 (7) or FLOAT64 (8)", field=f"fields.{i}.datatype")
+        itemsize = int(POINTFIELD_DTYPES[datatype][1])
+        if offset + itemsize > point_step:
+            raise WireError("bad_field", f"field {name!r} at offset {offset} ({itemsize} bytes) overruns "
+                            f"point_step {point_step}", field=f"fields.{i}.offset")
+        by_name[name] = (offset, datatype, itemsize)
+    for axis in ("x", "y", "z"):
+        if axis not in by_name:
+            raise WireError("missing_field", f"no field {axis!r} in the cloud", field="fields")
+    has_r = roughness_field is not None and roughness_field in by_name
+
+    xyz_float64 = any(by_name[a][1] == FLOAT64 for a in ("x", "y", "z"))
+    out_dtype = np.dtype(np.float64 if xyz_float64 else np.float32)
+    if n == 0:
+        return np.empty((0, 3), out_dtype), (np.empty(0, np.float32) if has_r else None)
+
+    order = ">" if is_bigendian else "<"
+    names = ["x", "y", "z"] + ([roughness_field] if has_r else [])
+    try:
+        dtype = np.dtype({
+            "names": names,
+            "formats": [order + POINTFIELD_DTYPES[by_name[k][1]] for k in names],
+            "offsets": [by_name[k][0] for k in names],
+            "itemsize": point_step,
+        })
+    except (ValueError, TypeError) as exc:  # e.g. overlapping fields numpy refuses
+        raise WireError("bad_field", f"point layout not representable: {exc}", field="fields") from None
+
+    buffer = data if not isinstance(data, np.ndarray) else data.reshape(-1).view(np.uint8)
+    packed = row_step == width * point_step or height == 1
+    if packed:
+        points = np.ndarray(shape=(n,), dtype=dtype, buffer=buffer, offset=0, strides=(point_step,))
+    else:
+        points = np.ndarray(shape=(height, width), dtype=dtype, buffer=buffer, offset=0,
+                            strides=(row_step, point_step))
+
+    (xo, xt, xs), (yo, yt, _), (zo, zt, _) = by_name["x"], by_name["y"], by_name["z"]
+    native = is_bigendian == _NATIVE_BIG
+    if packed and native and xt == yt == zt and yo == xo + xs and zo == yo + xs:
+        # x, y, z adjacent and native: a strided (N, 3) view, no copy.
+        xyz = np.ndarray(shape=(n, 3), dtype=out_dtype, buffer=buffer, offset=xo, strides=(point_step, xs))
+    else:
+        xyz = np.empty(points.shape + (3,), dtype=out_dtype)
+        xyz[..., 0] = points["x"]
+        xyz[..., 1] = points["y"]
+        xyz[..., 2] = points["z"]
+        xyz = xyz.reshape(n, 3)
+
+    roughness = None
+    if has_r:
+        r = points[roughness_field].reshape(n)
+        rtype = by_name[roughness_field][1]
+        target = np.dtype(np.float64 if rtype == FLOAT64 else np.float32)
+        roughness = r if (rtype in XYZ_DATATYPES and native) else r.astype(target)
+        if roughness.dtype != target:  # a view whose dtype says '<f4' on a little-endian host: normalise
+            roughness = roughness.astype(target)
+    return xyz, roughness
