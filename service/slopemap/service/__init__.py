@@ -1,0 +1,1 @@
+"""The Zenoh shell around the core: `slopemap serve`."""

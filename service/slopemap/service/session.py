@@ -1,0 +1,41 @@
+"""Opening the Zenoh session from the ``zenoh`` config section."""
+
+from __future__ import annotations
+
+import json
+
+import zenoh
+
+from slopemap.config import ZenohSection
+
+
+def build_zenoh_config(section: ZenohSection) -> zenoh.Config:
+    """The user's zenoh JSON5 file (or Zenoh's defaults), with ``mode``, ``connect``,
+    ``listen`` and ``overrides`` applied on top. Raises ``ValueError`` naming the bad item."""
+    if section.config_file:
+        try:
+            conf = zenoh.Config.from_file(section.config_file)
+        except Exception as exc:  # zenoh raises its own error type for unreadable files
+            raise ValueError(f"zenoh.config_file {section.config_file}: {exc}") from None
+    else:
+        conf = zenoh.Config()
+    items: list[tuple[str, object]] = []
+    if section.mode is not None:
+        items.append(("mode", section.mode))
+    if section.connect:
+        items.append(("connect/endpoints", list(section.connect)))
+    if section.listen:
+        items.append(("listen/endpoints", list(section.listen)))
+    items.extend(section.overrides.items())
+    for key, value in items:
+        try:
+            conf.insert_json5(key, json.dumps(value))
+        except Exception as exc:
+            name = "zenoh." + (key if key in ("mode",) else key.split("/")[0] if "/endpoints" in key
+                               else f"overrides.{key}")
+            raise ValueError(f"{name}: zenoh rejected {value!r}: {exc}") from None
+    return conf
+
+
+def open_session(section: ZenohSection) -> zenoh.Session:
+    return zenoh.open(build_zenoh_config(section))

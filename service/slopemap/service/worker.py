@@ -1,0 +1,269 @@
+"""The data path between Zenoh samples and the core, without Zenoh itself.
+
+- :class:`LatestSlot`: the latest-only hand-over from the cloud callback to the worker thread,
+  counting every sample it overwrites (drops for overload).
+- :class:`Pipeline`: pose intake (decode, reset detection, time-ordered buffer) and cloud
+  processing (decode, pose lookup at the stamp, transform to the map frame, core update).
+
+Everything here is driven by plain method calls, so unit tests feed it bytes and read counters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from slopemap import wire
+from slopemap.config import ServiceConfig
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.pose import Pose, PoseBuffer, compose, transform_points
+from slopemap.core.snapshot import MapSnapshot
+from slopemap.service.logutil import RateLimiter
+from slopemap.service.status import Counters, UpdateTimes
+
+
+class LatestSlot:
+    """Holds at most one item; ``put`` replaces an untaken item and counts it as dropped.
+
+    A ring of one, like ``zenoh.handlers.RingChannel(1)``, but one that knows exactly how many
+    samples it overwrote, which the Status counters need. ``put`` never blocks for long (a lock
+    held for a few instructions), so it is safe in a Zenoh callback.
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition(threading.Lock())
+        self._item: Any = None
+        self._has = False
+        self.received = 0
+        self.dropped = 0
+
+    def put(self, item: Any) -> bool:
+        """Store ``item``; True when an earlier, untaken item was dropped for it."""
+        with self._cond:
+            dropped = self._has
+            self._item, self._has = item, True
+            self.received += 1
+            if dropped:
+                self.dropped += 1
+            self._cond.notify()
+        return dropped
+
+    def take(self, timeout: float | None = None) -> Any:
+        """The newest item, waiting up to ``timeout`` s; None if there was none."""
+        with self._cond:
+            if not self._has and not self._cond.wait_for(lambda: self._has, timeout):
+                return None
+            item, self._item, self._has = self._item, None, False
+            return item
+
+    def wake(self) -> None:
+        with self._cond:
+            self._cond.notify_all()
+
+
+@dataclasses.dataclass(frozen=True)
+class RawSample:
+    """What a callback hands over: the payload bytes, the Zenoh encoding and the arrival time."""
+
+    payload: bytes
+    encoding: str | None
+    received_ns: int  # time.perf_counter_ns() at arrival
+
+
+class Rejected(Exception):
+    """A cloud or pose that was refused for a counted reason."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(f"{reason}: {message}")
+        self.reason = reason
+        self.detail = message
+
+
+def _encoding_text(encoding: Any) -> str | None:
+    if encoding is None:
+        return None
+    text = str(encoding)
+    return text or None
+
+
+class Pipeline:
+    """Poses in, clouds in, snapshots out. Thread-safe between one pose caller and one cloud caller.
+
+    Args:
+        cfg: the service configuration.
+        counters, times: where counts and update times go (read by the status publisher).
+        logger: the service logger; bad-input warnings go through a rate limiter.
+        mapper: the core (default: a :class:`SlopeMapper` of ``cfg.core``).
+        wall_ns: wall clock, ns (ages in Status).
+    """
+
+    def __init__(
+        self,
+        cfg: ServiceConfig,
+        counters: Counters,
+        times: UpdateTimes,
+        logger: logging.Logger,
+        *,
+        mapper: SlopeMapper | None = None,
+        wall_ns: Callable[[], int] = time.time_ns,
+    ) -> None:
+        self.cfg = cfg
+        self.counters = counters
+        self.times = times
+        self.log = logger
+        self.limited = RateLimiter(logger, cfg.log.rate_limit_s)
+        self.mapper = mapper if mapper is not None else SlopeMapper(cfg.core)
+        self._wall_ns = wall_ns
+        inp = cfg.input
+        self.limits = wire.DecodeLimits(max_points=inp.max_points, max_payload_bytes=inp.max_payload_bytes)
+        self._poses = PoseBuffer(inp.pose_buffer_len, int(round(inp.pose_tolerance_ms * 1e6)))
+        self._pose_lock = threading.Lock()
+        self._extrinsics = {
+            frame: Pose(0, tuple(e.translation), tuple(e.rotation))  # type: ignore[arg-type]
+            for frame, e in inp.extrinsics.items()
+        }
+        self._backwards_ns = int(round(cfg.reset.time_backwards_s * 1e9))
+        self._reset_pending: str | None = None  # reason, set by the pose path, acted on by the worker
+        self._last_cloud_stamp: int | None = None
+        self.latest: MapSnapshot | None = None  # replaced whole, so readers see one consistent update
+        self.last_error: str | None = None
+        self.last_cloud_wall_ns: int | None = None
+        self.last_pose_wall_ns: int | None = None
+        self.last_cloud_stamp_ns: int | None = None
+        self.last_pose_stamp_ns: int | None = None
+
+    # ---------------------------------------------------------------- poses (callback thread)
+
+    def on_pose(self, payload: bytes, encoding: Any = None) -> bool:
+        """Decode and buffer one pose; True if accepted. Never raises."""
+        self.counters.add("poses_received")
+        try:
+            try:
+                frame_id, pose = wire.decode_pose(payload, _encoding_text(encoding), ros_type=self.cfg.input.pose_type,
+                                                  limits=self.limits)
+            except wire.WireError as exc:
+                raise Rejected(exc.reason, str(exc)) from None
+            if frame_id != self.cfg.input.map_frame:
+                raise Rejected("wrong_frame", f"pose frame_id is {frame_id!r}, expected the map frame "
+                                              f"{self.cfg.input.map_frame!r}")
+            if not all(math.isfinite(v) for v in (*pose.position, *pose.orientation)):
+                raise Rejected("non_finite", "pose has a NaN or infinite value")
+        except Rejected as exc:
+            self.counters.add(f"poses_rejected_{exc.reason}")
+            self._error(f"pose_{exc.reason}", f"pose rejected: {exc}")
+            return False
+        with self._pose_lock:
+            latest = self._poses.latest
+            reason = None
+            if latest is not None:
+                if pose.stamp_ns < latest.stamp_ns - self._backwards_ns:
+                    reason = "time_backwards"
+                    detail = f"pose stamp went back {(latest.stamp_ns - pose.stamp_ns) / 1e9:.3f} s"
+                elif pose.stamp_ns >= latest.stamp_ns:
+                    jump = math.dist(pose.position, latest.position)
+                    if jump > self.cfg.reset.pose_jump_m:
+                        reason = "pose_jump"
+                        detail = f"pose jumped {jump:.2f} m in {(pose.stamp_ns - latest.stamp_ns) / 1e9:.3f} s"
+            if reason is not None:
+                self._poses.clear()
+                self._reset_pending = reason
+            self._poses.add(pose)
+            self.last_pose_stamp_ns = max(pose.stamp_ns, self.last_pose_stamp_ns or pose.stamp_ns) \
+                if reason is None else pose.stamp_ns
+        self.last_pose_wall_ns = self._wall_ns()
+        if reason is not None:
+            self.log.warning("map reset requested (%s): %s", reason, detail)
+        return True
+
+    def lookup_pose(self, stamp_ns: int) -> Pose | None:
+        with self._pose_lock:
+            return self._poses.lookup(stamp_ns)
+
+    # ---------------------------------------------------------------- clouds (worker thread)
+
+    def process_cloud(self, payload: bytes, encoding: Any = None) -> MapSnapshot | None:
+        """Decode, place and fuse one cloud; the new snapshot, or None if rejected. Never raises."""
+        t0 = time.perf_counter()
+        try:
+            snapshot = self._process(payload, encoding)
+        except Rejected as exc:
+            self.counters.add(f"clouds_rejected_{exc.reason}")
+            self._error(f"cloud_{exc.reason}", f"cloud rejected: {exc}")
+            return None
+        except Exception as exc:  # a bug in the core must not end the service
+            self.counters.add("clouds_rejected_internal_error")
+            self.last_error = f"internal_error: {type(exc).__name__}: {exc}"
+            self.log.exception("cloud processing failed")
+            return None
+        self.times.add((time.perf_counter() - t0) * 1e3)
+        self.counters.add("clouds_processed")
+        self.latest = snapshot
+        return snapshot
+
+    def _process(self, payload: bytes, encoding: Any) -> MapSnapshot:
+        inp = self.cfg.input
+        try:
+            cloud = wire.decode_cloud(payload, _encoding_text(encoding), limits=self.limits,
+                                      roughness_field=inp.roughness_field)
+        except wire.WireError as exc:
+            raise Rejected(exc.reason, str(exc)) from None
+        self.last_cloud_wall_ns = self._wall_ns()
+        self._apply_resets(cloud.stamp_ns)
+        frame = cloud.frame_id
+        if frame != inp.map_frame and frame != inp.vehicle_frame and frame not in self._extrinsics:
+            raise Rejected("unknown_frame", f"cloud frame_id {frame!r} is neither the map frame {inp.map_frame!r}, "
+                                            f"the vehicle frame {inp.vehicle_frame!r} nor a frame with an extrinsic")
+        vehicle = self.lookup_pose(cloud.stamp_ns)
+        if vehicle is None:
+            raise Rejected("no_pose", f"no pose within {inp.pose_tolerance_ms:g} ms of the cloud stamp "
+                                      f"{cloud.stamp_ns} ns")
+        xyz = cloud.xyz
+        if frame == inp.vehicle_frame:
+            xyz = transform_points(xyz, vehicle)
+        elif frame != inp.map_frame:
+            xyz = transform_points(xyz, compose(vehicle, self._extrinsics[frame]))
+        self._last_cloud_stamp = cloud.stamp_ns if self._last_cloud_stamp is None \
+            else max(self._last_cloud_stamp, cloud.stamp_ns)
+        self.last_cloud_stamp_ns = cloud.stamp_ns
+        return self.mapper.update(np.asarray(xyz), cloud.roughness, vehicle)
+
+    def _apply_resets(self, stamp_ns: int) -> None:
+        with self._pose_lock:
+            reason, self._reset_pending = self._reset_pending, None
+        if reason is None and self._last_cloud_stamp is not None \
+                and stamp_ns < self._last_cloud_stamp - self._backwards_ns:
+            reason = "time_backwards"
+            self.log.warning("map reset requested (time_backwards): cloud stamp went back %.3f s",
+                             (self._last_cloud_stamp - stamp_ns) / 1e9)
+        if reason is None:
+            return
+        self.reset(reason)
+
+    def reset(self, reason: str) -> None:
+        """Discard the map (worker thread only)."""
+        self.mapper.reset()
+        self._last_cloud_stamp = None
+        self.latest = None
+        self.counters.add("map_resets")
+        self.counters.add(f"map_resets_{reason}")
+        self.log.warning("map reset (%s)", reason)
+
+    # ---------------------------------------------------------------- helpers
+
+    def _error(self, key: str, text: str) -> None:
+        self.last_error = text
+        self.limited.warning(key, "%s", text)
+
+    def ages_s(self) -> tuple[float | None, float | None]:
+        """Seconds since the newest cloud and pose arrived (wall clock), None before the first."""
+        now = self._wall_ns()
+        cloud = None if self.last_cloud_wall_ns is None else max(0.0, (now - self.last_cloud_wall_ns) / 1e9)
+        pose = None if self.last_pose_wall_ns is None else max(0.0, (now - self.last_pose_wall_ns) / 1e9)
+        return cloud, pose

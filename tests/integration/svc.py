@@ -1,0 +1,170 @@
+"""Helpers for the integration tests: free ports, loopback sessions, the service as a process."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from slopemap import wire
+from slopemap.core.pose import Pose
+
+REPO = Path(__file__).resolve().parents[2]
+NO_SCOUTING = '{"scouting/multicast/enabled"=false}'
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def session_config(*, mode: str = "peer", connect: list[str] | None = None,
+                   listen: list[str] | None = None) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps(connect or []))
+    conf.insert_json5("listen/endpoints", json.dumps(listen or []))
+    return conf
+
+
+def open_session(**kwargs) -> zenoh.Session:
+    return zenoh.open(session_config(**kwargs))
+
+
+def service_env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOPEMAP_")}
+    env["PYTHONPATH"] = str(REPO / "service") + os.pathsep + env.get("PYTHONPATH", "")
+    env.setdefault("RUST_LOG", "error")
+    return env
+
+
+class ServiceProcess:
+    """``slopemap serve`` in its own process, stderr captured to a file for post-mortems."""
+
+    def __init__(self, args: list[str], log_path: Path) -> None:
+        self.log_path = log_path
+        self._log = open(log_path, "wb")
+        cmd = [sys.executable, "-m", "slopemap.cli", "serve", "--set", f"zenoh.overrides={NO_SCOUTING}", *args]
+        self.started = time.monotonic()
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=service_env(),
+                                     cwd=str(REPO))
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def log_text(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def terminate(self, timeout: float = 5.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            return self.proc.wait(timeout)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+        self._log.close()
+
+
+def wait_alive(session: zenoh.Session, key: str, timeout: float = 15.0) -> bool:
+    """True once a liveliness token on ``key`` is visible from ``session``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        replies = list(session.liveliness().get(key, timeout=1.0))
+        if any(r.ok is not None for r in replies):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def ramp_cloud(*, slope_deg: float = 10.0, centre: tuple[float, float] = (0.0, 0.0), half_m: float = 15.0,
+               step_m: float = 0.1, azimuth_rad: float = 0.0, z0: float = 0.0) -> np.ndarray:
+    """Points ``(N, 3)`` of the plane rising at ``slope_deg`` towards ``azimuth_rad`` on a dense grid."""
+    xs = np.arange(-half_m, half_m, step_m) + centre[0]
+    ys = np.arange(-half_m, half_m, step_m) + centre[1]
+    x, y = np.meshgrid(xs, ys)
+    along = x * math.cos(azimuth_rad) + y * math.sin(azimuth_rad)
+    z = z0 + math.tan(math.radians(slope_deg)) * along
+    return np.column_stack([x.ravel(), y.ravel(), z.ravel()]).astype(np.float32)
+
+
+def pose_at(stamp_ns: int, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Pose:
+    return Pose(stamp_ns, (x, y, z), (0.0, 0.0, 0.0, 1.0))
+
+
+def put_pose(session: zenoh.Session, key: str, pose: Pose, frame_id: str = "odom") -> None:
+    session.put(key, wire.encode_pose_msgpack(pose, frame_id), encoding="application/msgpack")
+
+
+def put_cloud(session: zenoh.Session, key: str, xyz: np.ndarray, stamp_ns: int, frame_id: str = "odom",
+              roughness: np.ndarray | None = None) -> None:
+    session.put(key, wire.encode_cloud_msgpack(xyz, roughness, stamp_ns, frame_id), encoding="application/msgpack")
+
+
+def get_latest(session: zenoh.Session, key: str, parameters: str = "", timeout: float = 5.0) -> list[zenoh.Reply]:
+    selector = f"{key}?{parameters}" if parameters else key
+    return list(session.get(selector, timeout=timeout))
+
+
+def wait_for(predicate, timeout: float = 10.0, interval: float = 0.05):
+    """The first truthy ``predicate()`` within ``timeout`` s, else the last falsy value."""
+    deadline = time.monotonic() + timeout
+    value = predicate()
+    while not value and time.monotonic() < deadline:
+        time.sleep(interval)
+        value = predicate()
+    return value
+
+
+class Collector:
+    """Subscriber callback that keeps every sample (key, payload, encoding, arrival time)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.samples: list[tuple[str, bytes, str, float]] = []
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        item = (str(sample.key_expr), sample.payload.to_bytes(), str(sample.encoding), time.perf_counter())
+        with self.lock:
+            self.samples.append(item)
+
+    def items(self) -> list[tuple[str, bytes, str, float]]:
+        with self.lock:
+            return list(self.samples)
+
+    def latest_status(self):
+        items = self.items()
+        return wire.decode_status(items[-1][1]) if items else None
+
+
+@contextlib.contextmanager
+def running_service(args: list[str], log_path: Path) -> Iterator[ServiceProcess]:
+    svc = ServiceProcess(args, log_path)
+    try:
+        yield svc
+    finally:
+        svc.close()
