@@ -25,9 +25,12 @@ def measurement_variance(distance_m: np.ndarray, params: FusionParams) -> np.nda
 def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:
     """Angles wrapped to (-pi, pi]."""
     a = np.asarray(angle_rad)
+    kind = a.dtype.type if a.dtype.kind == "f" else np.float64
+    two_pi, pi = kind(TWO_PI), kind(math.pi)
     # rint is much cheaper than remainder; exact for |angle| up to a few turns.
-    wrapped = a - np.float32(TWO_PI) * np.rint(a * np.float32(1.0 / TWO_PI))
-    return np.where(wrapped <= -math.pi, wrapped + np.float32(TWO_PI), wrapped).astype(a.dtype, copy=False)
+    wrapped = a - two_pi * np.rint(a * kind(1.0 / TWO_PI))
+    wrapped = np.where(wrapped <= -pi, wrapped + two_pi, wrapped)
+    return np.minimum(wrapped, pi).astype(kind, copy=False)
 
 
 def predict(variance: np.ndarray, known: np.ndarray, params: FusionParams) -> np.ndarray:
