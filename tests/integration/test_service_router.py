@@ -1,0 +1,57 @@
+"""The service as a Zenoh client behind a router: the router restarts, the service reconnects."""
+
+from __future__ import annotations
+
+import time
+
+import svc
+from slopemap import wire
+
+NS = "fleet1"
+
+
+def _feed_and_get(session, seq_before: int, timeout: float = 15.0) -> int:
+    """Send poses and one ramp cloud until the map's seq passes ``seq_before``; the new seq."""
+    xyz = svc.ramp_cloud(step_m=0.2)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        t = time.time_ns()
+        for dt in (-50_000_000, 50_000_000):
+            svc.put_pose(session, f"{NS}/pose", svc.pose_at(t + dt))
+        time.sleep(0.05)
+        svc.put_cloud(session, f"{NS}/ground_cloud", xyz, t)
+        time.sleep(0.2)
+        replies = svc.get_latest(session, f"{NS}/slope_map/latest", "layers=slope", timeout=2.0)
+        if replies and replies[0].ok is not None:
+            seq = wire.decode_gridmap(replies[0].ok.payload.to_bytes()).seq
+            if seq > seq_before:
+                return seq
+    raise AssertionError(f"map seq never passed {seq_before}")
+
+
+def test_client_mode_survives_a_router_restart(tmp_path):
+    port = svc.free_port()
+    ep = svc.endpoint(port)
+    router = svc.open_session(mode="router", listen=[ep])
+    proc = svc.ServiceProcess(["--mode", "client", "--connect", ep, "--ns", NS], tmp_path / "service.log")
+    client = None
+    try:
+        client = svc.open_session(mode="client", connect=[ep])
+        assert svc.wait_alive(client, f"{NS}/slope_map/alive"), proc.log_text()
+        seq = _feed_and_get(client, 0)
+        client.close()
+        router.close()
+        time.sleep(1.0)
+        assert proc.proc.poll() is None, "the service must not exit when its router goes"
+        router = svc.open_session(mode="router", listen=[ep])
+        client = svc.open_session(mode="client", connect=[ep])
+        assert svc.wait_alive(client, f"{NS}/slope_map/alive", timeout=20), proc.log_text()
+        seq2 = _feed_and_get(client, seq)
+        assert seq2 > seq
+        assert proc.proc.poll() is None
+        assert proc.terminate() == 0
+    finally:
+        if client is not None:
+            client.close()
+        router.close()
+        proc.close()
