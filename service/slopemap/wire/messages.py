@@ -280,10 +280,10 @@ def validation_reason(exc: ValidationError, what: str) -> WireError:
     err = exc.errors(include_url=False)[0]
     loc = ".".join(str(p) for p in err["loc"]) or "<root>"
     etype = err["type"]
-    if loc == "schema":
-        reason = "bad_schema"
-    elif etype in _REASON_BY_TYPE:
+    if etype in _REASON_BY_TYPE:
         reason = _REASON_BY_TYPE[etype]
+    elif loc == "schema":
+        reason = "bad_schema"
     elif loc.startswith("header.stamp"):
         reason = "bad_stamp"
     else:

@@ -35,7 +35,7 @@ def unpack(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS
     except msgpack.ExtraData:
         raise WireError("bad_msgpack", "trailing bytes after the message") from None
     except ValueError as exc:
-        if "incomplete" in str(exc):
+        if "incomplete" in str(exc) or "exceeds max_" in str(exc):  # a length longer than the payload
             raise WireError("truncated", "msgpack payload ends early") from None
         raise WireError("bad_msgpack", f"not msgpack: {exc}") from None
     except Exception as exc:  # FormatError, StackError, UnicodeDecodeError, TypeError, ...

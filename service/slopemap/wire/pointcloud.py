@@ -26,6 +26,8 @@ _NATIVE_BIG = sys.byteorder == "big"
 def _field_tuple(f: Any) -> tuple[str, int, int, int]:
     if isinstance(f, tuple):
         name, offset, datatype, count = f
+    elif isinstance(f, dict):
+        name, offset, datatype, count = f["name"], f["offset"], f["datatype"], f["count"]
     else:
         name, offset, datatype, count = f.name, f.offset, f.datatype, f.count
     return str(name), int(offset), int(datatype), int(count)
@@ -46,7 +48,7 @@ def read_points(
     """Points of a PointCloud2 layout as ``(xyz, roughness)``.
 
     Args:
-        fields: PointField-like objects (``name, offset, datatype, count`` attributes) or tuples.
+        fields: PointField-like objects (``name, offset, datatype, count`` attributes), dicts or tuples.
         point_step, row_step, height, width, is_bigendian: as in sensor_msgs/PointCloud2.
         data: the point bytes, ``height * row_step`` long.
         roughness_field: name of the optional roughness field; None to ignore roughness.
