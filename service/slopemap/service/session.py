@@ -39,3 +39,10 @@ def build_zenoh_config(section: ZenohSection) -> zenoh.Config:
 
 def open_session(section: ZenohSection) -> zenoh.Session:
     return zenoh.open(build_zenoh_config(section))
+
+
+def client_section(section: ZenohSection) -> ZenohSection:
+    """The zenoh section for a short-lived tool (health, snapshot) reading a service's config:
+    never listen on the service's endpoints, never be a router."""
+    mode = "peer" if section.mode == "router" else section.mode
+    return section.model_copy(update={"listen": [], "mode": mode})
