@@ -215,3 +215,11 @@ def test_nan_points_pass_through_for_the_core_to_count():
     xyz[3] = np.nan
     cloud = decode_cloud(as_cdr(layout(xyz, rough)))
     assert np.isnan(cloud.xyz[3]).all() and np.isfinite(cloud.xyz[4]).all()
+
+
+def test_memoryview_payloads_decode(encode):
+    xyz, rough = points()
+    payload = encode(layout(xyz, rough))
+    cloud = decode_cloud(memoryview(payload))
+    np.testing.assert_array_equal(cloud.xyz, xyz)
+    np.testing.assert_array_equal(cloud.roughness, rough)
