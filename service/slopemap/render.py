@@ -1,0 +1,159 @@
+"""Slope maps as images, in the paper's colours.
+
+Traversable slope is grey, light for flat to dark at the lethal threshold; lethal slope is red;
+candidate slopes removed as vegetation are light pink; unknown cells are a dark blue-grey
+checker, so they can never be read as flat. Images are BGR uint8 (OpenCV's order), north up: the
+map's row 0 (smallest y) is the image's bottom row.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import cv2
+import numpy as np
+
+#: BGR colours.
+LETHAL_BGR = (40, 30, 210)
+VEGETATION_BGR = (203, 182, 255)
+UNKNOWN_BGR = (92, 72, 58)
+UNKNOWN_ALT_BGR = (108, 86, 70)
+VEHICLE_BGR = (230, 140, 20)
+FLAT_GREY = 240
+LETHAL_GREY = 70
+CANOPY_BGR = (90, 170, 60)
+
+_UNKNOWN_U8 = 255
+
+
+def _grey(slope: np.ndarray, lethal_slope_deg: float) -> np.ndarray:
+    frac = np.clip(np.nan_to_num(slope, nan=0.0) / math.radians(lethal_slope_deg), 0.0, 1.0)
+    return np.rint(FLAT_GREY - (FLAT_GREY - LETHAL_GREY) * frac).astype(np.uint8)
+
+
+def colour_cells(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16.7,
+                 canopy_tint: bool = False) -> np.ndarray:
+    """One BGR pixel per cell, ``(rows, cols, 3)``, in array orientation (row 0 first).
+
+    Layers used (all optional but one of ``slope`` / ``lethal``): ``slope`` (float rad, NaN
+    unknown), ``lethal`` (uint8 0/1, 255 unknown), ``vegetation`` (uint8, 1 = removed as
+    vegetation, 255 unknown). A cell is unknown when its slope is NaN, or, with no slope layer,
+    when its lethal value is 255. With ``canopy_tint`` the ``vegetation`` layer is read as
+    "canopy present" (the truth's meaning) and shown as a green tint instead of pink.
+    """
+    slope = layers.get("slope")
+    lethal = layers.get("lethal")
+    veg = layers.get("vegetation")
+    ref = slope if slope is not None else lethal
+    if ref is None:
+        raise ValueError("layers must hold 'slope' or 'lethal'")
+    rows, cols = ref.shape[:2]
+    img = np.empty((rows, cols, 3), dtype=np.uint8)
+    if slope is not None:
+        img[...] = _grey(np.asarray(slope, dtype=np.float32), lethal_slope_deg)[..., None]
+        unknown = ~np.isfinite(slope)
+    else:
+        img[...] = FLAT_GREY
+        unknown = np.asarray(lethal) == _UNKNOWN_U8
+    if veg is not None:
+        v = np.asarray(veg) == 1
+        if canopy_tint:
+            img[v] = (0.6 * img[v] + 0.4 * np.array(CANOPY_BGR)).astype(np.uint8)
+        else:
+            img[v & ~unknown] = VEGETATION_BGR
+    if lethal is not None:
+        img[(np.asarray(lethal) == 1) & ~unknown] = LETHAL_BGR
+    yy, xx = np.mgrid[0:rows, 0:cols]
+    checker = ((yy // 2 + xx // 2) % 2).astype(bool)
+    img[unknown & ~checker] = UNKNOWN_BGR
+    img[unknown & checker] = UNKNOWN_ALT_BGR
+    return img
+
+
+def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16.7, scale: int = 4,
+               vehicle_rc: tuple[float, float] | None = None, vehicle_yaw_rad: float | None = None,
+               title: str | None = None, legend: bool = False, canopy_tint: bool = False) -> np.ndarray:
+    """Render a map window as a BGR image ``(rows * scale [+ strips], cols * scale, 3)`` uint8.
+
+    Args:
+        layers: layer name -> array, see :func:`colour_cells`.
+        lethal_slope_deg: slope drawn darkest, deg.
+        scale: pixels per cell side (integer >= 1).
+        vehicle_rc: the vehicle's ``(row, col)`` in the array (fractional allowed); drawn as a
+            ring, with a heading tick when ``vehicle_yaw_rad`` is given (ENU, from +x).
+        title: text in a strip above the map.
+        legend: add a colour key strip below the map.
+        canopy_tint: read ``vegetation`` as canopy presence (for truth layers).
+    """
+    if not (isinstance(scale, (int, np.integer)) and scale >= 1):
+        raise ValueError(f"scale must be an integer >= 1, got {scale!r}")
+    cells = colour_cells(layers, lethal_slope_deg=lethal_slope_deg, canopy_tint=canopy_tint)
+    rows, cols = cells.shape[:2]
+    img = np.ascontiguousarray(np.flipud(cells))  # row 0 (min y) at the bottom: north up
+    if scale > 1:
+        img = cv2.resize(img, (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST)
+    if vehicle_rc is not None:
+        r, c = vehicle_rc
+        px = int(round((c + 0.5) * scale))
+        py = int(round((rows - 1 - r + 0.5) * scale))
+        radius = max(3, 2 * scale)
+        cv2.circle(img, (px, py), radius, VEHICLE_BGR, max(1, scale // 2), cv2.LINE_AA)
+        if vehicle_yaw_rad is not None:
+            tip = (int(round(px + 2.5 * radius * math.cos(vehicle_yaw_rad))),
+                   int(round(py - 2.5 * radius * math.sin(vehicle_yaw_rad))))
+            cv2.line(img, (px, py), tip, VEHICLE_BGR, max(1, scale // 2), cv2.LINE_AA)
+    parts = []
+    if title:
+        parts.append(_text_strip(title, img.shape[1]))
+    parts.append(img)
+    if legend:
+        parts.append(legend_strip(img.shape[1], canopy_tint=canopy_tint))
+    return np.vstack(parts) if len(parts) > 1 else img
+
+
+def _text_strip(text: str, width: int, height: int = 22) -> np.ndarray:
+    strip = np.full((height, width, 3), 255, dtype=np.uint8)
+    cv2.putText(strip, text, (4, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return strip
+
+
+def legend_strip(width: int, *, canopy_tint: bool = False, height: int = 22) -> np.ndarray:
+    """A colour key: flat, steep, lethal, vegetation (or canopy), unknown."""
+    strip = np.full((height, width, 3), 255, dtype=np.uint8)
+    mid = (FLAT_GREY + LETHAL_GREY) // 2
+    items = [("flat", (FLAT_GREY,) * 3), ("steep", (mid,) * 3), ("lethal", LETHAL_BGR),
+             ("canopy" if canopy_tint else "vegetation", CANOPY_BGR if canopy_tint else VEGETATION_BGR),
+             ("unknown", UNKNOWN_BGR)]
+    x = 4
+    for label, colour in items:
+        if x + 14 >= width:
+            break
+        cv2.rectangle(strip, (x, 5), (x + 12, height - 6), tuple(int(v) for v in colour), -1)
+        cv2.rectangle(strip, (x, 5), (x + 12, height - 6), (0, 0, 0), 1)
+        cv2.putText(strip, label, (x + 16, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        x += 16 + 8 * len(label) + 10
+    return strip
+
+
+def side_by_side(map_layers: Mapping[str, np.ndarray], truth_layers: Mapping[str, np.ndarray], *,
+                 lethal_slope_deg: float = 16.7, scale: int = 3,
+                 vehicle_rc: tuple[float, float] | None = None,
+                 titles: tuple[str, str] = ("map", "truth"), gap_px: int = 6) -> np.ndarray:
+    """The map (paper colours) beside the truth on the same lattice (canopy tinted green)."""
+    left = render_map(map_layers, lethal_slope_deg=lethal_slope_deg, scale=scale,
+                      vehicle_rc=vehicle_rc, title=titles[0], legend=True)
+    right = render_map(truth_layers, lethal_slope_deg=lethal_slope_deg, scale=scale,
+                       vehicle_rc=vehicle_rc, title=titles[1], legend=True, canopy_tint=True)
+    h = max(left.shape[0], right.shape[0])
+    pad = lambda im: np.vstack([im, np.full((h - im.shape[0], im.shape[1], 3), 255, np.uint8)])  # noqa: E731
+    return np.hstack([pad(left), np.full((h, gap_px, 3), 255, np.uint8), pad(right)])
+
+
+def write_png(path: str, image: np.ndarray) -> None:
+    """Write a BGR (or grey) uint8 image as PNG; ``OSError`` when it cannot be written."""
+    if image.dtype != np.uint8:
+        raise ValueError(f"image must be uint8, got {image.dtype}")
+    if not cv2.imwrite(str(path), image):
+        raise OSError(f"could not write PNG to {path}")

@@ -1,0 +1,84 @@
+"""Scenes: the truth is the analytic ground, and the registry's scenes are sound test beds."""
+
+import math
+
+import numpy as np
+import pytest
+
+from slopemap.sim.scenes import SCENES, Scene, get_scene, plane, ramp, smoothstep
+
+
+@pytest.mark.parametrize("slope_deg, azimuth_deg", [(10.0, 0.0), (25.0, 135.0), (5.0, -90.0), (30.0, 180.0)])
+def test_plane_truth_is_the_analytic_slope_and_azimuth(slope_deg, azimuth_deg):
+    scene = plane(slope_deg, azimuth_deg)
+    t = scene.truth(-20, 7, (12, 15), 0.3, lethal_slope_deg=16.7)
+    assert t["slope"].dtype == np.float32 and t["slope"].shape == (12, 15)
+    np.testing.assert_allclose(np.degrees(t["slope"]), slope_deg, atol=1e-3)
+    err = (t["slope_dir"] - math.radians(azimuth_deg) + np.pi) % (2 * np.pi) - np.pi
+    np.testing.assert_allclose(err, 0.0, atol=1e-5)
+    assert t["lethal"].dtype == np.uint8
+    assert np.all(t["lethal"] == (1 if slope_deg > 16.7 else 0))
+    assert not t["vegetation"].any()
+
+
+def test_truth_lattice_uses_cell_centres_and_rows_as_y():
+    scene = plane(10.0, 90.0)  # rises towards +y
+    t = scene.truth(3, -4, (5, 6), 0.5)
+    g = math.tan(math.radians(10.0))
+    expected_row0 = g * (-4 + 0.5) * 0.5
+    np.testing.assert_allclose(t["height"][0], expected_row0, atol=1e-6)
+    assert np.all(np.diff(t["height"], axis=0) > 0)  # row 0 is the smallest y
+    np.testing.assert_allclose(np.diff(t["height"], axis=1), 0.0, atol=1e-9)
+
+
+def test_truth_ignores_vegetation():
+    t = get_scene("vegetation").truth(-60, -60, (120, 120), 0.3)
+    assert not t["lethal"].any()
+    assert np.all(t["slope"] == 0.0)
+    assert t["vegetation"].any() and not t["vegetation"].all()
+    assert np.all(t["vegetation"] == (t["canopy"] > 0.02))
+
+
+def test_surface_grid_samples_the_surface():
+    scene = get_scene("berms")
+    g = scene.surface_grid
+    rng = np.random.default_rng(1)
+    idx = rng.integers(0, g.values.shape[0], size=(200, 2))
+    x = g.x0 + idx[:, 1] * g.resolution_m
+    y = g.y0 + idx[:, 0] * g.resolution_m
+    np.testing.assert_allclose(g.lookup(x, y), scene.surface(x, y), atol=1e-4)
+    assert np.all(np.isneginf(g.lookup(np.array([scene.half_extent_m + 1.0]), np.array([0.0]))))
+
+
+@pytest.mark.parametrize("name", [n for n in SCENES if n != "plane"])
+def test_every_scene_has_drivable_path_and_real_lethal_features(name):
+    scene = get_scene(name)
+    assert isinstance(scene, Scene)
+    path = np.asarray(scene.path)
+    s = np.linspace(0.0, 1.0, 400)[:, None]
+    pts = np.concatenate([a + s * (b - a) for a, b in zip(path[:-1], path[1:])])
+    h = 0.15
+    gx = (scene.ground(pts[:, 0] + h, pts[:, 1]) - scene.ground(pts[:, 0] - h, pts[:, 1])) / (2 * h)
+    gy = (scene.ground(pts[:, 0], pts[:, 1] + h) - scene.ground(pts[:, 0], pts[:, 1] - h)) / (2 * h)
+    assert np.degrees(np.arctan(np.hypot(gx, gy))).max() < 16.7, "the path crosses lethal ground"
+    # The sensor (2 m up) stays above the canopy it drives through.
+    assert np.max(scene.canopy(pts[:, 0], pts[:, 1])) < 1.5
+    t = scene.truth(-100, -100, (200, 200), 0.3)
+    if name == "vegetation":
+        assert not t["lethal"].any()
+    else:
+        assert t["lethal"].sum() * 0.09 > 50.0  # tens of square metres at least
+
+
+def test_get_scene_names_the_choices():
+    with pytest.raises(ValueError, match="street"):
+        get_scene("moon")
+
+
+def test_profiles():
+    d = np.linspace(-5, 10, 3001)
+    r = ramp(d, 4.0, 0.3)
+    assert r[0] == pytest.approx(0.0, abs=1e-6) and r[-1] == pytest.approx(1.0, abs=1e-6)
+    assert np.max(np.diff(r) / np.diff(d)) == pytest.approx(0.25, rel=0.02)
+    s = smoothstep(d, 2.0)
+    assert np.all(np.diff(s) >= 0) and np.max(np.diff(s) / np.diff(d)) == pytest.approx(0.75, rel=0.01)
