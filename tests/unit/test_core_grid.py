@@ -44,15 +44,16 @@ def test_shift_beyond_the_window_clears_everything_and_zero_shift_is_identity():
 
 
 def test_fused_state_moves_every_layer_together():
-    s = FusedState.empty(0, 0, 5)
-    slope = np.arange(25, dtype=np.float32).reshape(5, 5)
-    s = FusedState(0, 0, slope, slope, slope > 3, slope, slope, slope > 3, slope, slope, slope > 3)
+    s = FusedState.empty(0, 0, 5, "vector")
+    values = np.arange(25, dtype=np.float32).reshape(5, 5)
+    s = s.replaced(grad_x=values, grad_known=values > 3, roughness=values)
     m = s.moved_to(2, 1)
     assert (m.origin_ix, m.origin_iy) == (2, 1)
     # world cell (ix=3, iy=2) was at [2, 3], now at [1, 1]
-    assert m.slope[1, 1] == slope[2, 3]
-    assert m.slope_known[1, 1] and not m.slope_known[4, 4]
-    assert np.isnan(m.roughness[4, 4])
+    assert m["grad_x"][1, 1] == values[2, 3] and m["roughness"][1, 1] == values[2, 3]
+    assert m["grad_known"][1, 1] and not m["grad_known"][4, 4]
+    assert np.isnan(m["roughness"][4, 4]) and np.isnan(m["grad_y"]).all()
+    assert set(m.arrays) == set(s.arrays)
 
 
 def _flat_cloud(cx, cy, half=6.0, step=0.1):

@@ -77,7 +77,7 @@ def _case(n_points: int, resolution_m: float, size_m: float, repeats: int, targe
     slope, direction = stages.slope_and_direction(gx, gy)
     dist = grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0)
     v_new = fusion.measurement_variance(dist, params.fusion)
-    state = mapper._state
+    state = mapper.state
     cand = slope > math.radians(16.7)
 
     stage_fns = {
@@ -85,10 +85,10 @@ def _case(n_points: int, resolution_m: float, size_m: float, repeats: int, targe
         "fill_holes": lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
         "smooth": lambda: stages.smooth_masked(filled[0], valid),
         "sobel": lambda: stages.gradient(height, valid, resolution_m),
-        "fuse_slope": lambda: fusion.update_scalar(state.slope, state.slope_var, state.slope_known, slope,
-                                                   v_new, ok, params.fusion),
-        "fuse_angle": lambda: fusion.update_angle(state.slope_dir, state.slope_dir_var, state.dir_known,
-                                                  direction, v_new, ok, params.fusion),
+        "fuse_vector": lambda: fusion.update_vector(state["grad_x"], state["grad_y"], state["grad_var"],
+                                                    state["grad_known"], gx, gy, v_new, ok, params.fusion),
+        "fuse_angle(paper)": lambda: fusion.update_angle(state["grad_x"], state["grad_var"], state["grad_known"],
+                                                         direction, v_new, ok, params.fusion),
         "morphology": lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)),
         "move_window": lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2),
     }
@@ -96,7 +96,7 @@ def _case(n_points: int, resolution_m: float, size_m: float, repeats: int, targe
         out.append(timed(f"core.{name}[{tag}]", fn, repeats=repeats, baseline=floor))
     target = " ".join(filter(None, [f"<= {target_ratio} x floor" if target_ratio else "",
                                     f"<= {target_ms} ms" if target_ms else ""]))
-    state_bytes = sum(getattr(mapper._state, k).nbytes for k in (*mapper._state._FLOATS, *mapper._state._MASKS))
+    state_bytes = mapper.state.nbytes
     snap_bytes = sum(a.nbytes for a in mapper.snapshot.layers.values())
     out.append(timed(f"core.update[{tag}]", lambda: mapper.update(xyz, rough, pose), repeats=repeats,
                      baseline=floor, target=target, state_mb=round(state_bytes / 2**20, 1),

@@ -76,3 +76,15 @@ def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, mea
     if params.variance_floor > 0.0:
         new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
     return new_angle.astype(np.float32), new_var.astype(np.float32), known | observed
+
+
+def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
+                  mx: np.ndarray, my: np.ndarray, v_new: np.ndarray, observed: np.ndarray,
+                  params: FusionParams):
+    """Kalman step for a 2-D vector whose components share one variance (eqs. 5, 7, 9 per component).
+
+    Returns ``(vx, vy, variance, known)``, new float32 / bool arrays.
+    """
+    x, var, new_known = update_scalar(vx, variance, known, mx, v_new, observed, params)
+    y, _, _ = update_scalar(vy, variance, known, my, v_new, observed, params)
+    return x, y, var, new_known

@@ -17,41 +17,48 @@ from slopemap.core.snapshot import MapSnapshot, UpdateStats
 
 @dataclasses.dataclass(frozen=True)
 class FusedState:
-    """The fused map: ``(H, W)`` arrays, never written in place (snapshots share them).
+    """The fused map at one window origin: named ``(H, W)`` arrays, never written in place.
 
-    ``slope`` / ``slope_dir`` / ``roughness`` are float32 (rad, rad, [0, 1]) with their variances;
-    the ``*_known`` masks say which cells hold a value.
+    Float arrays (NaN where unknown) and bool ``*_known`` masks. Which arrays exist depends on
+    :attr:`FusionParams.slope_fusion`: ``grad_x, grad_y, grad_var, grad_known`` (vector) or
+    ``slope, slope_var, slope_known, slope_dir, slope_dir_var, dir_known`` (paper); always
+    ``roughness, roughness_var, roughness_known``.
     """
 
     origin_ix: int
     origin_iy: int
-    slope: np.ndarray
-    slope_var: np.ndarray
-    slope_known: np.ndarray
-    slope_dir: np.ndarray
-    slope_dir_var: np.ndarray
-    dir_known: np.ndarray
-    roughness: np.ndarray
-    roughness_var: np.ndarray
-    roughness_known: np.ndarray
+    arrays: types.MappingProxyType
 
-    _FLOATS = ("slope", "slope_var", "slope_dir", "slope_dir_var", "roughness", "roughness_var")
-    _MASKS = ("slope_known", "dir_known", "roughness_known")
+    VECTOR = ("grad_x", "grad_y", "grad_var", "grad_known")
+    PAPER = ("slope", "slope_var", "slope_known", "slope_dir", "slope_dir_var", "dir_known")
+    ROUGHNESS = ("roughness", "roughness_var", "roughness_known")
 
     @classmethod
-    def empty(cls, origin_ix: int, origin_iy: int, cells: int) -> FusedState:
+    def empty(cls, origin_ix: int, origin_iy: int, cells: int, slope_fusion: str) -> FusedState:
+        names = (cls.VECTOR if slope_fusion == "vector" else cls.PAPER) + cls.ROUGHNESS
         nan = np.full((cells, cells), np.nan, np.float32)
         no = np.zeros((cells, cells), bool)
-        return cls(origin_ix, origin_iy, **{k: nan for k in cls._FLOATS}, **{k: no for k in cls._MASKS})
+        return cls(origin_ix, origin_iy,
+                   types.MappingProxyType({k: no if k.endswith("_known") else nan for k in names}))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.arrays[name]
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in self.arrays.values())
+
+    def replaced(self, **arrays: np.ndarray) -> FusedState:
+        return FusedState(self.origin_ix, self.origin_iy, types.MappingProxyType({**self.arrays, **arrays}))
 
     def moved_to(self, origin_ix: int, origin_iy: int) -> FusedState:
         """The state with the window at a new origin: retained cells exact, entering cells unknown."""
         dx, dy = origin_ix - self.origin_ix, origin_iy - self.origin_iy
         if dx == 0 and dy == 0:
             return self
-        fields = {k: grid.shift_window(getattr(self, k), dx, dy, np.nan) for k in self._FLOATS}
-        fields.update({k: grid.shift_window(getattr(self, k), dx, dy, False) for k in self._MASKS})
-        return FusedState(origin_ix, origin_iy, **fields)
+        moved = {k: grid.shift_window(a, dx, dy, False if a.dtype == bool else np.nan)
+                 for k, a in self.arrays.items()}
+        return FusedState(origin_ix, origin_iy, types.MappingProxyType(moved))
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
@@ -80,6 +87,11 @@ class SlopeMapper:
         """The latest snapshot, or None before the first update (and after :meth:`reset`)."""
         return self._snapshot
 
+    @property
+    def state(self) -> FusedState | None:
+        """The fused state behind the latest snapshot (read-only arrays), or None."""
+        return self._state
+
     def reset(self) -> None:
         """Forget the map (after a pose jump or time running backwards)."""
         self._state = None
@@ -104,8 +116,9 @@ class SlopeMapper:
         if not (math.isfinite(vx) and math.isfinite(vy)):
             raise ValueError(f"vehicle position must be finite, got {vehicle.position}")
         ix0, iy0 = grid.centred_origin(vx, vy, r, n)
+        fp = p.fusion
         if self._state is None:
-            state, moved = FusedState.empty(ix0, iy0, n), (0, 0)
+            state, moved = FusedState.empty(ix0, iy0, n, fp.slope_fusion), (0, 0)
         else:
             moved = (ix0 - self._state.origin_ix, iy0 - self._state.origin_iy)
             state = self._state.moved_to(ix0, iy0)
@@ -120,32 +133,46 @@ class SlopeMapper:
                                           passes=p.instant.hole_fill_passes)
         height_filled = filled if binned.roughness is None else filled[0]
         height = stages.smooth_masked(height_filled, valid)
-        gx, gy, grad_ok = stages.gradient(height, valid, r)
-        slope_new, dir_new = stages.slope_and_direction(gx, gy)
+        support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
+        gx, gy, grad_ok = stages.gradient(height, support, r)
 
-        # Fusion of slope magnitude and direction (eqs. 4-10).
-        fp = p.fusion
+        # Fusion over time (eqs. 4-10).
         distance = grid.cell_distances(ix0, iy0, shape, r, vx, vy)
         v_new = fusion.measurement_variance(distance, fp)
         observed = grad_ok if math.isinf(fp.max_range_m) else grad_ok & (distance <= fp.max_range_m)
-        slope, slope_var, slope_known = fusion.update_scalar(
-            state.slope, fusion.predict(state.slope_var, state.slope_known, fp), state.slope_known,
-            slope_new, v_new, observed, fp)
-        dir_observed = observed
-        if fp.direction_min_slope_deg > 0.0:
-            dir_observed = observed & (slope_new >= math.radians(fp.direction_min_slope_deg))
-        slope_dir, dir_var, dir_known = fusion.update_angle(
-            state.slope_dir, fusion.predict(state.slope_dir_var, state.dir_known, fp), state.dir_known,
-            dir_new, v_new, dir_observed, fp)
+        if fp.slope_fusion == "vector":
+            fx, fy, g_var, g_known = fusion.update_vector(
+                state["grad_x"], state["grad_y"], fusion.predict(state["grad_var"], state["grad_known"], fp),
+                state["grad_known"], gx, gy, v_new, observed, fp)
+            state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
+            slope, slope_dir = stages.slope_and_direction(fx, fy)
+            slope_known = dir_known = g_known
+            slope_var = g_var
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dir_var = (g_var / (fx * fx + fy * fy)).astype(np.float32)  # delta method, rad^2
+        else:
+            slope_new, dir_new = stages.slope_and_direction(gx, gy)
+            slope, slope_var, slope_known = fusion.update_scalar(
+                state["slope"], fusion.predict(state["slope_var"], state["slope_known"], fp),
+                state["slope_known"], slope_new, v_new, observed, fp)
+            dir_observed = observed
+            if fp.direction_min_slope_deg > 0.0:
+                dir_observed = observed & (slope_new >= math.radians(fp.direction_min_slope_deg))
+            slope_dir, dir_var, dir_known = fusion.update_angle(
+                state["slope_dir"], fusion.predict(state["slope_dir_var"], state["dir_known"], fp),
+                state["dir_known"], dir_new, v_new, dir_observed, fp)
+            state = state.replaced(slope=slope, slope_var=slope_var, slope_known=slope_known,
+                                   slope_dir=slope_dir, slope_dir_var=dir_var, dir_known=dir_known)
 
         # Roughness: fused directly, then its gradient.
-        rough, rough_var, rough_known = state.roughness, state.roughness_var, state.roughness_known
+        rough, rough_var, rough_known = state["roughness"], state["roughness_var"], state["roughness_known"]
         if binned.roughness is not None:
             rough_smooth = stages.smooth_masked(filled[1], valid)
             rough_observed = valid if math.isinf(fp.max_range_m) else valid & (distance <= fp.max_range_m)
             rough, rough_var, rough_known = fusion.update_scalar(
                 rough, fusion.predict(rough_var, rough_known, fp), rough_known,
                 rough_smooth, v_new, rough_observed, fp)
+            state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
         rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
         rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.nan).astype(np.float32)
         rough_grad_dir = np.where(rgrad_ok, np.arctan2(rgy, rgx), np.nan).astype(np.float32)
@@ -159,8 +186,7 @@ class SlopeMapper:
         lethal_mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(r)) & slope_known
         cost = lethal.cost_layer(slope, slope_known, lethal_mask, lp)
 
-        self._state = FusedState(ix0, iy0, slope, slope_var, slope_known, slope_dir, dir_var, dir_known,
-                                 rough, rough_var, rough_known)
+        self._state = state
         self._seq += 1
         nan = np.float32(np.nan)
         layer_arrays = {

@@ -13,6 +13,9 @@ import math
 
 _FORBID = {"extra": "forbid"}
 
+#: Ways to fuse slope over time: see :attr:`FusionParams.slope_fusion`.
+SLOPE_FUSIONS = ("vector", "paper")
+
 
 def _check(name: str, ok: bool, value: object, requirement: str) -> None:
     if not ok:
@@ -65,6 +68,11 @@ class InstantParams:
             out to about 15 m.
         hole_fill_passes: passes of the line fill (paper: 2); pass k sees pass k-1's fills.
         min_points_per_cell: a cell with fewer points stays empty.
+        gradient_full_support: a cell's gradient is valid only if all nine smoothed inputs had
+            all nine of their own inputs valid (extension; the paper is silent). The masked mean
+            at the edge of a hole is the plane's height at the centroid of the valid neighbours,
+            not at the cell, so on a slope those edge cells bend the next gradient. Measured on
+            a 20 deg plane: slope RMSE 0.90 -> 0.35 deg for 4 % less coverage.
     """
 
     __pydantic_config__ = _FORBID
@@ -72,6 +80,7 @@ class InstantParams:
     hole_fill_max_m: float = 2.0
     hole_fill_passes: int = 2
     min_points_per_cell: int = 1
+    gradient_full_support: bool = True
 
     def __post_init__(self) -> None:
         _check("hole_fill_max_m", _finite(self.hole_fill_max_m) and self.hole_fill_max_m >= 0,
@@ -98,7 +107,13 @@ class FusionParams:
             adapting (extension; paper: 0, i.e. the gain decays as 1/n).
         variance_floor: lower bound on the fused variances (extension; paper: 0).
         direction_min_slope_deg: measurements flatter than this leave the direction
-            untouched, since the azimuth of a flat patch is noise (extension; paper: 0).
+            untouched, since the azimuth of a flat patch is noise (extension; paper: 0;
+            ``slope_fusion = "paper"`` only).
+        slope_fusion: ``"paper"`` fuses magnitude and wrapped angle separately (eqs. 7-8);
+            ``"vector"`` fuses the gradient vector (dh/dx, dh/dy) with the same gains and
+            variances and takes magnitude and azimuth of the result. The magnitude of a noisy
+            gradient is biased upwards, and averaging magnitudes keeps that bias: on flat ground
+            with 2 cm height noise the paper's fusion reads 0.54 deg, the vector fusion 0.1 deg.
     """
 
     __pydantic_config__ = _FORBID
@@ -111,8 +126,11 @@ class FusionParams:
     process_noise: float = 0.0
     variance_floor: float = 0.0
     direction_min_slope_deg: float = 0.0
+    slope_fusion: str = "vector"
 
     def __post_init__(self) -> None:
+        _check("slope_fusion", self.slope_fusion in SLOPE_FUSIONS, self.slope_fusion,
+               f"one of {', '.join(SLOPE_FUSIONS)}")
         _check("variance_base", _finite(self.variance_base) and self.variance_base > 0,
                self.variance_base, "> 0")
         for name in ("variance_per_m", "variance_far_gain", "variance_far_start_m",

@@ -181,6 +181,12 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
         return np.where(valid, total / weight, np.nan).astype(np.float32)
 
 
+def fully_supported(valid: np.ndarray) -> np.ndarray:
+    """Valid cells whose whole 3 x 3 neighbourhood is valid (bool ``(H, W)``; the border never is)."""
+    ok = cv2.erode(valid.view(np.uint8), _KERNEL_3X3, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return ok.view(bool)
+
+
 def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     """Sobel gradient of ``values`` (eqs. 2-3), per metre of ground.
 
@@ -191,8 +197,7 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     scale = 1.0 / (SOBEL_DIVISOR * resolution_m)
     gx = cv2.Sobel(v, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
     gy = cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
-    ok = cv2.erode(valid.view(np.uint8), _KERNEL_3X3, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-    return gx, gy, ok.view(bool)
+    return gx, gy, fully_supported(valid)
 
 
 def slope_and_direction(gx: np.ndarray, gy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
