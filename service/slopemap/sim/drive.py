@@ -145,7 +145,7 @@ class Drive:
         n = self.pose_noise
         if n.is_zero:
             return pose
-        rng = np.random.default_rng([self.seed, int(stamp_ns)]) if rng is None else rng
+        rng = np.random.default_rng([self.seed, int(stamp_ns) & 0xFFFF_FFFF_FFFF_FFFF]) if rng is None else rng
         dx, dy = rng.normal(0.0, n.position_m, 2) if n.position_m else (0.0, 0.0)
         dz = rng.normal(0.0, n.height_m) if n.height_m else 0.0
         dyaw = math.radians(rng.normal(0.0, n.yaw_deg)) if n.yaw_deg else 0.0
