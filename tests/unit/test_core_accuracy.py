@@ -59,3 +59,24 @@ def test_slope_rmse_and_direction_error_after_twenty_scans(slope_deg, azimuth_de
         assert (cost == L.COST_LETHAL).mean() > 0.95
     elif slope_deg < 15.0:
         assert (cost == L.COST_FREE).all()
+
+
+def test_the_papers_fusion_stays_available_and_maps_a_plane():
+    import dataclasses
+
+    from slopemap.core.params import CoreParams
+
+    params = CoreParams()
+    params = dataclasses.replace(params, fusion=dataclasses.replace(params.fusion, slope_fusion="paper"))
+    scene = plane(12.0, 60.0)
+    mapper = SlopeMapper(params)
+    rng = np.random.default_rng(5)
+    for i in range(5):
+        pose = Pose(i, (0.0, 0.0, 0.0))
+        snap = mapper.update(scan(scene, pose, LIDAR, rng).xyz, None, pose)
+    near = _within(snap, 15.0) & np.isfinite(snap.layers[L.SLOPE])
+    assert near.sum() > 1000
+    assert np.degrees(np.abs(snap.layers[L.SLOPE][near] - math.radians(12.0))).mean() < 0.5
+    direction_err = np.angle(np.exp(1j * (snap.layers[L.SLOPE_DIR][near] - math.radians(60.0))))
+    assert np.degrees(np.abs(direction_err)).mean() < 1.0
+    assert "slope" in mapper.state.arrays and "grad_x" not in mapper.state.arrays

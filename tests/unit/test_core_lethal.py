@@ -11,46 +11,46 @@ from slopemap.core.params import LethalParams
 P = LethalParams()
 
 
-def _fields(n=20):
-    slope = np.full((n, n), math.radians(25.0), np.float32)  # all candidates
-    direction = np.zeros((n, n), np.float32)  # ascent towards +x
-    return slope, direction
+def _vec(n, magnitude, azimuth_deg):
+    a = math.radians(azimuth_deg)
+    return (np.full((n, n), magnitude * math.cos(a), np.float32), np.full((n, n), magnitude * math.sin(a), np.float32))
+
+
+N = 20
+SLOPE_GRAD = _vec(N, math.tan(math.radians(25.0)), 0.0)  # ascent towards +x, a lethal candidate everywhere
+CANDIDATE = np.ones((N, N), bool)
+OK = np.ones((N, N), bool)
 
 
 def test_vegetation_filter_removes_an_aligned_roughness_ramp():
-    slope, direction = _fields()
-    candidate = slope > math.radians(P.lethal_slope_deg)
-    rgrad = np.full(slope.shape, 0.5, np.float32)  # 1/m, well above the minimum
-    rdir = np.full(slope.shape, math.radians(10.0), np.float32)  # nearly along the ascent
-    ok = np.ones(slope.shape, bool)
-    veg = lethal.vegetation_mask(candidate, direction, ok, rgrad, rdir, ok, P)
-    assert veg.all()
+    rgx, rgy = _vec(N, 0.5, 10.0)  # 1/m, well above the minimum, nearly along the ascent
+    assert lethal.vegetation_mask(CANDIDATE, *SLOPE_GRAD, rgx, rgy, OK, P).all()
 
 
 def test_vegetation_filter_keeps_a_real_slope():
-    slope, direction = _fields()
-    candidate = slope > math.radians(P.lethal_slope_deg)
-    ok = np.ones(slope.shape, bool)
-    flat_roughness = lethal.vegetation_mask(candidate, direction, ok, np.zeros_like(slope),
-                                            np.zeros_like(slope), ok, P)
-    across = lethal.vegetation_mask(candidate, direction, ok, np.full_like(slope, 0.5),
-                                    np.full_like(slope, math.radians(90.0)), ok, P)
-    against = lethal.vegetation_mask(candidate, direction, ok, np.full_like(slope, 0.5),
-                                     np.full_like(slope, math.radians(180.0)), ok, P)
-    unknown_grad = lethal.vegetation_mask(candidate, direction, ok, np.full_like(slope, 0.5),
-                                          np.zeros_like(slope), np.zeros_like(ok), P)
-    off = lethal.vegetation_mask(candidate, direction, ok, np.full_like(slope, 0.5), np.zeros_like(slope), ok,
-                                 LethalParams(vegetation_filter=False))
-    for mask in (flat_roughness, across, against, unknown_grad, off):
-        assert not mask.any()
+    cases = {
+        "flat roughness": (*_vec(N, 0.0, 0.0), OK, P),
+        "weak roughness gradient": (*_vec(N, 0.8 * P.roughness_grad_min_per_m, 0.0), OK, P),
+        "across the slope": (*_vec(N, 0.5, 90.0), OK, P),
+        "against the slope": (*_vec(N, 0.5, 180.0), OK, P),
+        "just outside the alignment": (*_vec(N, 0.5, P.alignment_max_deg + 1.0), OK, P),
+        "unknown roughness gradient": (*_vec(N, 0.5, 0.0), ~OK, P),
+        "filter off": (*_vec(N, 0.5, 0.0), OK, LethalParams(vegetation_filter=False)),
+    }
+    for name, (rgx, rgy, valid, params) in cases.items():
+        assert not lethal.vegetation_mask(CANDIDATE, *SLOPE_GRAD, rgx, rgy, valid, params).any(), name
+    # Non-candidates are never vegetation.
+    rgx, rgy = _vec(N, 0.5, 0.0)
+    assert not lethal.vegetation_mask(~CANDIDATE, *SLOPE_GRAD, rgx, rgy, OK, P).any()
 
 
 def test_alignment_is_measured_across_plus_minus_pi():
-    slope, _ = _fields(4)
-    direction = np.full(slope.shape, math.radians(179.0), np.float32)
-    rdir = np.full(slope.shape, math.radians(-179.0), np.float32)  # 2 deg apart
-    ok = np.ones(slope.shape, bool)
-    assert lethal.vegetation_mask(ok, direction, ok, np.full_like(slope, 0.5), rdir, ok, P).all()
+    gx, gy = _vec(4, 0.5, 179.0)
+    rgx, rgy = _vec(4, 0.5, -179.0)  # 2 deg apart
+    ok = np.ones((4, 4), bool)
+    assert lethal.vegetation_mask(ok, gx, gy, rgx, rgy, ok, P).all()
+    rgx, rgy = _vec(4, 0.5, P.alignment_max_deg + 179.0 - 1.0)  # just inside the limit
+    assert lethal.vegetation_mask(ok, gx, gy, rgx, rgy, ok, P).all()
 
 
 def test_opening_removes_specks_smaller_than_the_kernel_and_keeps_large_areas():

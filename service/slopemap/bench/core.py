@@ -18,16 +18,17 @@ from slopemap.core.params import CoreParams, GridParams
 from slopemap.core.pose import Pose
 
 
-def ring_cloud(n_points: int, size_m: float, *, seed: int = 0, slope_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-    """``n_points`` ground points on concentric rings over a tilted plane, with roughness.
+def ring_cloud(n_points: int, size_m: float, *, rings: int = 64, seed: int = 0,
+               slope_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """``n_points`` ground points on ``rings`` concentric rings over a tilted plane, with roughness.
 
-    Ring spacing grows with range like a spinning LiDAR's, so the hole fill has real work.
-    Returns ``(xyz (N, 3) float32, roughness (N,) float32)``.
+    Ring spacing grows with range like a spinning LiDAR's on a 2 m mount, so the hole fill has
+    real work; rings reach to just inside the window. Returns ``(xyz (N, 3) float32,
+    roughness (N,) float32)``.
     """
     rng = np.random.default_rng(seed)
-    rings = 64
-    elev = np.radians(np.linspace(-25.0, -1.0, rings))
-    ranges = np.minimum(2.0 / np.tan(-elev), size_m * 0.7)
+    elev = np.radians(np.linspace(-25.0, -1.5, rings))
+    ranges = np.minimum(2.0 / np.tan(-elev), size_m * 0.48)
     per_ring = n_points // rings
     az = rng.uniform(-math.pi, math.pi, (rings, per_ring))
     rad = ranges[:, None] + rng.normal(0.0, 0.02, (rings, per_ring))
@@ -49,12 +50,12 @@ def floor_binning(xyz: np.ndarray, resolution_m: float, cells: int) -> np.ndarra
     return np.bincount(flat, weights=xyz[keep, 2], minlength=cells * cells) / np.maximum(count, 1)
 
 
-def _case(n_points: int, resolution_m: float, size_m: float, repeats: int, target_ratio: float | None,
-          target_ms: float | None) -> list[Result]:
+def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats: int,
+          target_ratio: float | None, target_ms: float | None) -> list[Result]:
     params = CoreParams(grid=GridParams(resolution_m=resolution_m, size_m=size_m))
     cells = params.grid.cells
     tag = f"{n_points // 1000}k pts, {cells}x{cells}"
-    xyz, rough = ring_cloud(n_points, size_m)
+    xyz, rough = ring_cloud(n_points, size_m, rings=rings)
     pose = Pose(0, (0.0, 0.0, 2.0))
     mapper = SlopeMapper(params)
     for _ in range(5):  # a map with history, as in steady state
@@ -106,6 +107,7 @@ def _case(n_points: int, resolution_m: float, size_m: float, repeats: int, targe
 
 def run(*, quick: bool = False) -> list[Result]:
     repeats_small, repeats_large = (10, 3) if quick else (60, 15)
-    results = _case(100_000, 0.3, 50.0, repeats_small, 2.5, None)
-    results += _case(1_000_000, 0.1, 100.0, repeats_large, None, 80.0)
+    # A 64-ring sensor's scan on the paper's map; a 128-ring sensor's on a fine, large one.
+    results = _case(100_000, 64, 0.3, 50.0, repeats_small, 2.5, None)
+    results += _case(1_000_000, 128, 0.1, 100.0, repeats_large, None, 80.0)
     return results

@@ -40,6 +40,15 @@ def predict(variance: np.ndarray, known: np.ndarray, params: FusionParams) -> np
     return np.where(known, variance + np.float32(params.process_noise), variance)
 
 
+def _gain_and_variance(variance, known, v_new, observed, params: FusionParams):
+    """Gain (eqs. 5-6) and the variance after the step (eqs. 9-10); first observations take v_new."""
+    gain = variance / (variance + v_new)  # NaN where unknown: never used there
+    new_var = np.where(observed, np.where(known, (1.0 - gain) * variance, v_new), variance)
+    if params.variance_floor > 0.0:
+        new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
+    return gain, new_var.astype(np.float32, copy=False)
+
+
 def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
                   v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
     """One Kalman step for a scalar layer (eqs. 5, 7, 9).
@@ -47,16 +56,10 @@ def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, me
     Cells not ``observed`` keep their state; a cell's first observation takes ``measured`` and
     ``v_new``. Returns ``(value, variance, known)``, new float32 / bool arrays.
     """
-    gain = variance / (variance + v_new)
-    first = observed & ~known
-    again = observed & known
-    new_value = np.where(again, value + gain * (measured - value), value)
-    new_value = np.where(first, measured, new_value)
-    new_var = np.where(again, (1.0 - gain) * variance, variance)
-    new_var = np.where(first, v_new, new_var)
-    if params.variance_floor > 0.0:
-        new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
-    return new_value.astype(np.float32), new_var.astype(np.float32), known | observed
+    gain, new_var = _gain_and_variance(variance, known, v_new, observed, params)
+    stepped = np.where(known, value + gain * (measured - value), measured)
+    new_value = np.where(observed, stepped, value).astype(np.float32, copy=False)
+    return new_value, new_var, known | observed
 
 
 def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
@@ -65,17 +68,10 @@ def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, mea
 
     ``a <- wrap(a + k wrap(a_new - a))``, so averaging -179 and 179 deg gives 180 deg.
     """
-    gain = variance / (variance + v_new)
-    first = observed & ~known
-    again = observed & known
-    innovation = wrap_angle(measured - angle)
-    new_angle = np.where(again, wrap_angle(angle + gain * innovation), angle)
-    new_angle = np.where(first, measured, new_angle)
-    new_var = np.where(again, (1.0 - gain) * variance, variance)
-    new_var = np.where(first, v_new, new_var)
-    if params.variance_floor > 0.0:
-        new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
-    return new_angle.astype(np.float32), new_var.astype(np.float32), known | observed
+    gain, new_var = _gain_and_variance(variance, known, v_new, observed, params)
+    stepped = np.where(known, wrap_angle(angle + gain * wrap_angle(measured - angle)), measured)
+    new_angle = np.where(observed, stepped, angle).astype(np.float32, copy=False)
+    return new_angle, new_var, known | observed
 
 
 def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
@@ -85,6 +81,9 @@ def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: n
 
     Returns ``(vx, vy, variance, known)``, new float32 / bool arrays.
     """
-    x, var, new_known = update_scalar(vx, variance, known, mx, v_new, observed, params)
-    y, _, _ = update_scalar(vy, variance, known, my, v_new, observed, params)
-    return x, y, var, new_known
+    gain, new_var = _gain_and_variance(variance, known, v_new, observed, params)
+    out = []
+    for value, measured in ((vx, mx), (vy, my)):
+        stepped = np.where(known, value + gain * (measured - value), measured)
+        out.append(np.where(observed, stepped, value).astype(np.float32, copy=False))
+    return out[0], out[1], new_var, known | observed

@@ -13,7 +13,6 @@ SLOPE_DIR_VAR = "slope_dir_var"  # float32, variance of the fused direction (v_a
 ROUGHNESS = "roughness"  # float32 in [0, 1], fused roughness
 ROUGHNESS_VAR = "roughness_var"  # float32, variance of the fused roughness; extension
 ROUGHNESS_GRAD = "roughness_grad"  # float32 1/m, |grad roughness| of the fused roughness
-ROUGHNESS_GRAD_DIR = "roughness_grad_dir"  # float32 rad, azimuth of grad roughness; extension
 HEIGHT = "height"  # float32 m, latest scan's binned, filled, smoothed height (debug)
 LETHAL = "lethal"  # uint8: 0 free, 1 lethal, 255 unknown
 VEGETATION = "vegetation"  # uint8: 1 candidate slope removed as vegetation, 0 not, 255 unknown
@@ -28,7 +27,6 @@ ALL = (
     ROUGHNESS,
     ROUGHNESS_VAR,
     ROUGHNESS_GRAD,
-    ROUGHNESS_GRAD_DIR,
     HEIGHT,
     LETHAL,
     VEGETATION,

@@ -11,26 +11,35 @@ import cv2
 import numpy as np
 
 from slopemap.core import layers as L
-from slopemap.core.fusion import wrap_angle
 from slopemap.core.params import LethalParams
 
 
-def vegetation_mask(candidate: np.ndarray, slope_dir: np.ndarray, direction_known: np.ndarray,
-                    roughness_grad: np.ndarray, roughness_grad_dir: np.ndarray,
+def vegetation_mask(candidate: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarray,
+                    roughness_grad_x: np.ndarray, roughness_grad_y: np.ndarray,
                     roughness_grad_valid: np.ndarray, params: LethalParams) -> np.ndarray:
     """Candidates that are false slopes: |grad r| above the minimum and aligned with the ascent.
 
     Vegetation of increasing height raises the apparent ground and the roughness in the same
-    direction, so a steep-looking patch whose roughness climbs with it is vegetation.
+    direction, so a steep-looking patch whose roughness climbs with it is vegetation. The angle
+    test is on the dot product (cos angle > cos max), so no trigonometry per cell.
+
+    Args:
+        candidate: bool ``(H, W)``, lethal candidates (known slope above the threshold).
+        grad_x, grad_y: float32 ``(H, W)``, the fused height gradient (any positive scale of it).
+        roughness_grad_x, roughness_grad_y: float32 ``(H, W)``, grad roughness, 1/m.
+        roughness_grad_valid: bool ``(H, W)``.
+
     Returns bool ``(H, W)``.
     """
     if not params.vegetation_filter:
         return np.zeros_like(candidate)
     with np.errstate(invalid="ignore"):
-        misalignment = np.abs(wrap_angle(roughness_grad_dir - slope_dir))
-        strong = roughness_grad > params.roughness_grad_min_per_m
-        aligned = misalignment < math.radians(params.alignment_max_deg)
-    return candidate & direction_known & roughness_grad_valid & strong & aligned
+        r_sq = roughness_grad_x * roughness_grad_x + roughness_grad_y * roughness_grad_y
+        strong = r_sq > np.float32(params.roughness_grad_min_per_m) ** 2
+        dot = grad_x * roughness_grad_x + grad_y * roughness_grad_y
+        norm = np.sqrt((grad_x * grad_x + grad_y * grad_y) * r_sq)
+        aligned = dot > np.float32(math.cos(math.radians(params.alignment_max_deg))) * norm
+    return candidate & roughness_grad_valid & strong & aligned
 
 
 def open_close(mask: np.ndarray, kernel_cells: int) -> np.ndarray:

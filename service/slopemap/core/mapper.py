@@ -146,10 +146,11 @@ class SlopeMapper:
                 state["grad_known"], gx, gy, v_new, observed, fp)
             state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
             slope, slope_dir = stages.slope_and_direction(fx, fy)
-            slope_known = dir_known = g_known
+            slope_known = g_known
             slope_var = g_var
             with np.errstate(divide="ignore", invalid="ignore"):
-                dir_var = (g_var / (fx * fx + fy * fy)).astype(np.float32)  # delta method, rad^2
+                # Delta method, rad^2; inf where the fused gradient is exactly zero.
+                dir_var = (g_var / (fx * fx + fy * fy)).astype(np.float32)
         else:
             slope_new, dir_new = stages.slope_and_direction(gx, gy)
             slope, slope_var, slope_known = fusion.update_scalar(
@@ -163,6 +164,9 @@ class SlopeMapper:
                 state["dir_known"], dir_new, v_new, dir_observed, fp)
             state = state.replaced(slope=slope, slope_var=slope_var, slope_known=slope_known,
                                    slope_dir=slope_dir, slope_dir_var=dir_var, dir_known=dir_known)
+            # The vegetation test needs the ascent as a vector; a cell without a direction has none.
+            tan_slope = np.where(dir_known, np.tan(slope), 0.0)
+            fx, fy = tan_slope * np.cos(slope_dir), tan_slope * np.sin(slope_dir)
 
         # Roughness: fused directly, then its gradient.
         rough, rough_var, rough_known = state["roughness"], state["roughness_var"], state["roughness_known"]
@@ -174,31 +178,29 @@ class SlopeMapper:
                 rough_smooth, v_new, rough_observed, fp)
             state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
         rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
-        rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.nan).astype(np.float32)
-        rough_grad_dir = np.where(rgrad_ok, np.arctan2(rgy, rgx), np.nan).astype(np.float32)
+        rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.float32(np.nan))
 
         # Lethal map.
         lp = p.lethal
         with np.errstate(invalid="ignore"):
             candidate = slope_known & (slope > math.radians(lp.lethal_slope_deg))
-        vegetation = lethal.vegetation_mask(candidate, slope_dir, dir_known, rough_grad, rough_grad_dir,
-                                            rgrad_ok, lp)
+        vegetation = lethal.vegetation_mask(candidate, fx, fy, rgx, rgy, rgrad_ok, lp)
         lethal_mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(r)) & slope_known
         cost = lethal.cost_layer(slope, slope_known, lethal_mask, lp)
 
         self._state = state
         self._seq += 1
-        nan = np.float32(np.nan)
+        # Fused arrays hold NaN wherever their cell is unknown (they start NaN, and only
+        # observed cells take finite measurements), so they go out as they are.
         layer_arrays = {
-            L.SLOPE: np.where(slope_known, slope, nan),
-            L.SLOPE_DIR: np.where(dir_known, slope_dir, nan),
-            L.SLOPE_VAR: np.where(slope_known, slope_var, nan),
-            L.SLOPE_DIR_VAR: np.where(dir_known, dir_var, nan),
-            L.ROUGHNESS: np.where(rough_known, rough, nan),
-            L.ROUGHNESS_VAR: np.where(rough_known, rough_var, nan),
+            L.SLOPE: slope,
+            L.SLOPE_DIR: slope_dir,
+            L.SLOPE_VAR: slope_var,
+            L.SLOPE_DIR_VAR: dir_var,
+            L.ROUGHNESS: rough,
+            L.ROUGHNESS_VAR: rough_var,
             L.ROUGHNESS_GRAD: rough_grad,
-            L.ROUGHNESS_GRAD_DIR: rough_grad_dir,
-            L.HEIGHT: np.where(valid, height, nan),
+            L.HEIGHT: height,
             L.LETHAL: lethal.mask_layer(lethal_mask, slope_known),
             L.VEGETATION: lethal.mask_layer(vegetation, slope_known),
             L.COST: cost,

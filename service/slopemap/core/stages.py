@@ -53,61 +53,63 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
         raise ValueError(f"roughness must be shaped ({xyz.shape[0]},), got {np.shape(roughness)}")
     rows, cols = shape
     n = xyz.shape[0]
-    inv_r = 1.0 / resolution_m
+    cells = rows * cols
+    scale = xyz.dtype.type(1.0 / resolution_m) if xyz.dtype.kind == "f" else 1.0 / resolution_m
     # Fractional cell coordinates relative to the window; NaN fails every comparison, so
     # non-finite x or y drop out here with no separate pass.
-    fx = xyz[:, 0] * inv_r - origin_ix
-    fy = xyz[:, 1] * inv_r - origin_iy
-    keep = (fx >= 0) & (fx < cols) & (fy >= 0) & (fy < rows)
-    z = xyz[keep, 2]
-    rough_in = None if roughness is None else np.asarray(roughness)[keep]
+    fx = xyz[:, 0] * scale
+    fx -= origin_ix
+    fy = xyz[:, 1] * scale
+    fy -= origin_iy
+    inside = np.flatnonzero((fx >= 0) & (fx < cols) & (fy >= 0) & (fy < rows))
+    z = np.take(xyz[:, 2], inside)
+    rough_in = None if roughness is None else np.take(np.asarray(roughness), inside)
     finite = np.isfinite(z) if rough_in is None else np.isfinite(z) & np.isfinite(rough_in)
-    n_kept = int(np.count_nonzero(keep))
-    n_bad_value = n_kept - int(np.count_nonzero(finite))
+    n_bad_value = inside.size - int(np.count_nonzero(finite))
     if n_bad_value:
-        keep[np.flatnonzero(keep)[~finite]] = False
-        z = z[finite]
+        inside, z = inside[finite], z[finite]
         rough_in = None if rough_in is None else rough_in[finite]
     # Truncation is floor here: kept coordinates are >= 0.
-    flat = fy[keep].astype(np.intp) * cols + fx[keep].astype(np.intp)
-    outside = ~keep
-    n_bad_xy = int(np.count_nonzero(~np.isfinite(xyz[outside, :2]).all(axis=1))) if n_kept < n else 0
-    cells = rows * cols
+    flat = np.take(fy, inside).astype(np.intp) * cols + np.take(fx, inside).astype(np.intp)
+    n_outside_or_bad_xy = n - inside.size - n_bad_value
+    n_bad_xy = 0
+    if n_outside_or_bad_xy:
+        n_bad_xy = n - int(np.count_nonzero(np.isfinite(fx) & np.isfinite(fy)))
     count = np.bincount(flat, minlength=cells)
     valid = count >= min_points
-    safe = np.maximum(count, 1)
-    height = np.bincount(flat, weights=z, minlength=cells) / safe
-    height = np.where(valid, height, np.nan).astype(np.float32).reshape(shape)
-    rough = None
-    if rough_in is not None:
-        rough = np.bincount(flat, weights=rough_in, minlength=cells) / safe
-        rough = np.where(valid, rough, np.nan).astype(np.float32).reshape(shape)
+
+    def mean(weights: np.ndarray) -> np.ndarray:
+        out = np.full(cells, np.nan, np.float32)
+        np.divide(np.bincount(flat, weights=weights, minlength=cells), count, out=out, where=valid)
+        return out.reshape(shape)
+
+    height = mean(z)
+    rough = None if rough_in is None else mean(rough_in)
     n_nonfinite = n_bad_xy + n_bad_value
-    n_outside = n - n_kept - n_bad_xy
+    n_outside = n_outside_or_bad_xy - n_bad_xy
     return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside)
 
 
-_FAR = np.float32(1e9)  # "no valid cell in reach" marker for the nearest-index images
+_FAR = 1e9  # "no valid cell in reach" marker for the nearest-index images
 
 
-def _nearest_valid(valid: np.ndarray, max_cells: int, axis: int) -> tuple[np.ndarray, np.ndarray]:
-    """Index along ``axis`` of the nearest valid cell at or before / at or after each cell.
+def _nearest_valid(valid: np.ndarray, flat_index: np.ndarray, max_cells: int, axis: int):
+    """Flat index of the nearest valid cell at or before / at or after each cell along ``axis``.
 
-    A one-sided max (min) filter of the positions of valid cells over ``[j - max, j]``
-    (``[j, j + max]``): -1e9 (1e9) where no valid cell is in reach. float32 ``(H, W)`` each.
+    The flat index ``r * W + c`` grows along both rows and columns, so a one-sided max (min)
+    filter of the valid cells' flat indices over ``[j - max, j]`` (``[j, j + max]``) finds the
+    nearest valid cell in reach: -1e9 (1e9) where there is none. Returns two ``(H, W)`` arrays
+    of ``flat_index``'s float dtype.
     """
-    rows, cols = valid.shape
     reach = max_cells + 1
     if axis == 1:
-        pos = np.arange(cols, dtype=np.float32)[None, :]
         kernel, anchor_before = np.ones((1, reach), np.uint8), (reach - 1, 0)
     else:
-        pos = np.arange(rows, dtype=np.float32)[:, None]
         kernel, anchor_before = np.ones((reach, 1), np.uint8), (0, reach - 1)
-    before = cv2.dilate(np.where(valid, pos, -_FAR), kernel, anchor=anchor_before,
-                        borderType=cv2.BORDER_CONSTANT, borderValue=float(-_FAR))
-    after = cv2.erode(np.where(valid, pos, _FAR), kernel, anchor=(0, 0),
-                      borderType=cv2.BORDER_CONSTANT, borderValue=float(_FAR))
+    before = cv2.dilate(np.where(valid, flat_index, -_FAR), kernel, anchor=anchor_before,
+                        borderType=cv2.BORDER_CONSTANT, borderValue=-_FAR)
+    after = cv2.erode(np.where(valid, flat_index, _FAR), kernel, anchor=(0, 0),
+                      borderType=cv2.BORDER_CONSTANT, borderValue=_FAR)
     return before, after
 
 
@@ -133,33 +135,36 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     channels, rows, cols = stack.shape
     flat = np.where(valid, stack, 0.0).astype(np.float32).reshape(channels, -1)
     valid = valid.copy()
+    # float32 holds every flat index exactly up to 2**24 cells; beyond, float64.
+    index_dtype = np.float32 if rows * cols < 2**24 else np.float64
+    flat_index = np.arange(rows * cols, dtype=index_dtype).reshape(rows, cols)
     for _ in range(passes if max_cells >= 1 else 0):
         if valid.all() or not valid.any():
             break
-        axes = []
+        pairs = []
         fillable = np.zeros(valid.shape, bool)
         for axis, stride in ((1, 1), (0, cols)):
-            before, after = _nearest_valid(valid, max_cells, axis)
-            ok = (before >= 0) & (after < _FAR)
-            fillable |= ok
-            axes.append((before.ravel(), after.ravel(), ok.ravel(), axis, stride))
+            before, after = _nearest_valid(valid, flat_index, max_cells, axis)
+            fillable |= (before >= 0) & (after < _FAR)
+            pairs.append((before.ravel(), after.ravel(), stride))
         holes = np.flatnonzero(fillable & ~valid)
         if holes.size == 0:
             break
+        here = holes.astype(index_dtype)
         num = np.zeros((channels, holes.size), np.float32)
         den = np.zeros(holes.size, np.float32)
-        for before, after, ok, axis, stride in axes:
-            ok_h = np.take(ok, holes)
-            here = (holes % cols if axis == 1 else holes // cols).astype(np.float32)
-            # Holes without a pair on this axis get a dummy span of 1 and weight 0.
-            b = np.where(ok_h, np.take(before, holes), here)
-            a = np.where(ok_h, np.take(after, holes), here)
-            span = np.maximum(a - b, 1.0)
-            weight = np.where(ok_h, 1.0 / span, 0.0).astype(np.float32)
-            t = (here - b) / span
-            line_start = holes - here.astype(np.intp) * stride
-            i_before = line_start + b.astype(np.intp) * stride
-            i_after = line_start + a.astype(np.intp) * stride
+        for before, after, stride in pairs:
+            b = np.take(before, holes)
+            a = np.take(after, holes)
+            ok = (b >= 0) & (a < _FAR)
+            # Holes without a pair on this axis borrow their own index and get weight 0.
+            b = np.where(ok, b, here)
+            a = np.where(ok, a, here + stride)
+            span = a - b  # in flat-index units: cells * stride
+            t = ((here - b) / span).astype(np.float32)
+            weight = np.where(ok, stride / span, 0.0).astype(np.float32)  # 1 / span in cells
+            i_before = b.astype(np.intp)
+            i_after = np.minimum(a.astype(np.intp), rows * cols - 1)
             for c in range(channels):
                 v_b = np.take(flat[c], i_before)
                 num[c] += (v_b + t * (np.take(flat[c], i_after) - v_b)) * weight
