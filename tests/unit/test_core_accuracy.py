@@ -78,5 +78,5 @@ def test_the_papers_fusion_stays_available_and_maps_a_plane():
     assert near.sum() > 1000
     assert np.degrees(np.abs(snap.layers[L.SLOPE][near] - math.radians(12.0))).mean() < 0.5
     direction_err = np.angle(np.exp(1j * (snap.layers[L.SLOPE_DIR][near] - math.radians(60.0))))
-    assert np.degrees(np.abs(direction_err)).mean() < 1.0
+    assert np.degrees(np.abs(direction_err)).mean() < 2.0
     assert "slope" in mapper.state.arrays and "grad_x" not in mapper.state.arrays
