@@ -1,0 +1,297 @@
+"""The deployment files agree with each other and with the package: pinned versions, mounted
+files that exist, zenoh configs that zenoh accepts, keys that match the service's defaults."""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import shutil
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+import zenoh
+
+from slopemap import config as C
+
+REPO = Path(__file__).resolve().parents[2]
+DEPLOY = REPO / "deploy"
+COMPOSE_FILES = ["docker-compose.yml", "docker-compose.secure.yml"]
+ZENOH_CONFIGS = sorted(p.relative_to(DEPLOY).as_posix() for p in (DEPLOY / "zenoh").rglob("*.json5"))
+PIN = re.compile(r"^([A-Za-z0-9_.\-\[\]]+)==([0-9][A-Za-z0-9.+\-]*)$")
+
+
+def _pyproject() -> dict:
+    return tomllib.loads((REPO / "pyproject.toml").read_text())
+
+
+def _zenoh_version() -> str:
+    for dep in _pyproject()["project"]["dependencies"]:
+        name, _, version = dep.partition("==")
+        if name.strip() == "eclipse-zenoh":
+            return version.strip()
+    raise AssertionError("eclipse-zenoh is not a dependency")
+
+
+def _compose(name: str) -> dict:
+    yaml = pytest.importorskip("ruamel.yaml")  # installed with rosbags
+    return yaml.YAML(typ="safe", pure=True).load((DEPLOY / name).read_text())
+
+
+def _zconf(rel: str, key: str):
+    return json.loads(zenoh.Config.from_file(str(DEPLOY / rel)).get_json(key))
+
+
+def _dockerfile() -> list[tuple[str, str]]:
+    """``(INSTRUCTION, arguments)`` of the Dockerfile, continuation lines joined, comments dropped."""
+    text = re.sub(r"\\\n", " ", (REPO / "Dockerfile").read_text())
+    out = []
+    for line in text.splitlines():
+        line = line.strip()
+        if line and not line.startswith("#"):
+            word, _, rest = line.partition(" ")
+            out.append((word.upper(), rest.strip()))
+    return out
+
+
+# ------------------------------------------------------------------ pinned, and the same pins
+
+
+def test_every_dependency_in_pyproject_is_pinned_exactly():
+    project = _pyproject()["project"]
+    deps = list(project["dependencies"])
+    for extra in project.get("optional-dependencies", {}).values():
+        deps.extend(extra)
+    assert deps
+    loose = [d for d in deps if not PIN.match(d.replace(" ", ""))]
+    assert not loose, f"not pinned with ==: {loose}"
+
+
+def test_makefile_and_dockerfile_both_install_the_pyproject_set():
+    makefile = (REPO / "Makefile").read_text()
+    assert re.search(r"pip install[^\n]*-e '\.\[test\]'", makefile), "the Makefile installs from pyproject"
+    steps = _dockerfile()
+    runs = " && ".join(args for word, args in steps if word == "RUN")
+    installs = [seg.strip() for seg in re.split(r"&&|;", runs) if "pip install" in seg]
+    assert installs, "the Dockerfile runs pip install"
+    for seg in installs:
+        argv = shlex.split(seg)
+        targets = [a for a in argv[argv.index("install") + 1:] if not a.startswith("-")]
+        # nothing named besides the project itself: no second, unpinned list of packages
+        assert targets == ["."], f"the Dockerfile must install only '.', got {seg!r}"
+        assert "-r" not in argv and "--requirement" not in argv
+    copies = " ".join(args for word, args in steps if word == "COPY")
+    assert "pyproject.toml" in copies and "service" in copies
+
+
+def test_dockerfile_base_is_a_pinned_slim_python_3_11():
+    bases = [args for word, args in _dockerfile() if word == "FROM"]
+    assert bases
+    for base in bases:
+        image = base.split()[0]
+        assert re.fullmatch(r"python:3\.11(\.\d+)?-slim-[a-z]+(@sha256:[0-9a-f]{64})?", image), image
+
+
+def test_dockerfile_runs_serve_as_non_root_with_a_health_check():
+    steps = dict((w, a) for w, a in _dockerfile())  # last of each instruction wins, as in Docker
+    user = steps["USER"].split(":")[0]
+    assert user not in ("", "0", "root")
+    assert json.loads(steps["ENTRYPOINT"])[:2] == ["slopemap", "serve"]
+    health = steps["HEALTHCHECK"]
+    cmd = json.loads(health[health.index("CMD") + 3:].strip())
+    assert cmd[:2] == ["slopemap", "health"]
+    assert "--timeout" in cmd
+    env = steps["ENV"]
+    assert "SLOPEMAP_CONFIG=/etc/slopemap/slopemap.toml" in env
+
+
+def test_dockerfile_copies_only_files_that_exist_and_are_not_dockerignored():
+    ignore = [line.strip() for line in (REPO / ".dockerignore").read_text().splitlines()
+              if line.strip() and not line.startswith("#")]
+    assert ignore[0] == "**", ".dockerignore starts from nothing and lets in what the image needs"
+    allowed = [p[1:].rstrip("/") for p in ignore if p.startswith("!")]
+    for word, args in _dockerfile():
+        if word != "COPY" or args.startswith("--from"):
+            continue
+        *sources, _dest = args.split()
+        for src in sources:
+            assert (REPO / src).exists(), f"COPY {src}: no such file in the repo"
+            assert any(src.rstrip("/") == a or src.startswith(a + "/") for a in allowed), \
+                f"COPY {src}: excluded by .dockerignore"
+
+
+# ------------------------------------------------------------------ compose
+
+
+@pytest.mark.parametrize("name", COMPOSE_FILES)
+def test_compose_mounts_only_files_in_the_repo(name):
+    doc = _compose(name)
+    mounts = 0
+    for svc_name, svc in doc["services"].items():
+        for vol in svc.get("volumes", []):
+            src = vol.split(":")[0] if isinstance(vol, str) else vol["source"]
+            assert src.startswith("."), f"{svc_name}: mount a repo file, not {src!r}"
+            assert "$" not in src
+            assert (DEPLOY / src).exists(), f"{name}: {svc_name} mounts {src}, which is not in the repo"
+            mounts += 1
+    assert mounts
+
+
+def test_compose_pins_images_to_the_zenoh_release_of_the_wheel():
+    doc = _compose("docker-compose.yml")
+    services = doc["services"]
+    assert set(services) >= {"router", "slopemap", "ros2-bridge"}
+    version = _zenoh_version()
+    assert services["router"]["image"] == f"eclipse/zenoh:{version}"
+    bridge = services["ros2-bridge"]["image"]
+    major_minor = ".".join(version.split(".")[:2])
+    assert re.fullmatch(rf"eclipse/zenoh-bridge-ros2dds:{re.escape(major_minor)}\.\d+", bridge), bridge
+    assert services["slopemap"]["build"]["context"] == ".."
+    assert (DEPLOY / services["slopemap"]["build"]["context"] / services["slopemap"]["build"]["dockerfile"]).is_file()
+    for svc in services.values():
+        assert svc.get("network_mode") == "host"  # DDS discovery, and the router reachable by the fleet
+    # every config a command names is mounted at that path
+    for svc_name, svc in services.items():
+        cmd = svc.get("command") or []
+        if "-c" in cmd:
+            path = cmd[cmd.index("-c") + 1]
+            assert any(v.split(":")[1] == path for v in svc["volumes"]), f"{svc_name}: {path} not mounted"
+
+
+def test_secure_overlay_replaces_every_plain_config():
+    plain = _compose("docker-compose.yml")["services"]
+    secure = _compose("docker-compose.secure.yml")["services"]
+    assert set(secure) == set(plain)
+    for name, svc in secure.items():
+        targets = {v.split(":")[1]: v.split(":")[0] for v in svc["volumes"]}
+        assert targets.get("/etc/slopemap/certs") == "./certs"
+        for vol in plain[name].get("volumes", []):
+            src, target = vol.split(":")[:2]
+            if src.endswith(".json5"):
+                assert target in targets and "/secure/" in targets[target], f"{name}: {target} stays plain"
+
+
+# ------------------------------------------------------------------ zenoh configs
+
+
+@pytest.mark.parametrize("rel", ZENOH_CONFIGS)
+def test_zenoh_configs_are_accepted_by_zenoh(rel):
+    conf = zenoh.Config.from_file(str(DEPLOY / rel))
+    assert json.loads(conf.get_json("mode")) in ("peer", "client", "router")
+    assert json.loads(conf.get_json("scouting/multicast/enabled")) is (rel == "zenoh/peer.json5")
+
+
+def test_image_config_validates_and_points_at_the_mounted_zenoh_config():
+    loaded = C.load(file=str(DEPLOY / "slopemap.toml"), environ={})
+    assert loaded.config.zenoh.config_file == "/etc/slopemap/zenoh.json5"
+    assert loaded.config.keys.ns == C.KeysSection().ns
+
+
+def test_routers_store_the_tiles_of_every_namespace_in_memory():
+    for rel in ("zenoh/router.json5", "zenoh/secure/router.json5"):
+        storages = _zconf(rel, "plugins/storage_manager/storages")
+        (storage,) = storages.values()
+        assert storage["key_expr"] == "*/slope_map/tile/**"
+        assert storage["volume"] in ("memory", {"id": "memory"})
+        assert _zconf(rel, "plugins_loading/enabled") is True
+        assert _zconf(rel, "mode") == "router"
+
+
+@pytest.mark.parametrize("rel", ["zenoh/bridge-ros2dds.json5", "zenoh/secure/bridge-ros2dds.json5"])
+def test_vehicle_bridge_carries_exactly_the_service_topics(rel):
+    keys = C.load(file=str(DEPLOY / "slopemap.toml"), environ={}).config.keys
+    resolved = keys.resolved()
+    ros2 = _zconf(rel, "plugins/ros2dds")
+    ns = ros2["namespace"].strip("/")
+    assert ns == keys.ns, "the bridge's namespace is the service's keys.ns"
+
+    def topic(key: str) -> str:  # bridge: ROS 2 /a/b <-> key <ns>/a/b
+        assert key.startswith(ns + "/")
+        return key[len(ns):]
+
+    allow = ros2["allow"]
+    assert allow["publishers"] == [topic(resolved["cloud"]), topic(resolved["pose"])]
+    assert allow["subscribers"] == [topic(resolved["costmap"]), topic(resolved["grid_map"])]
+    for kind in ("service_servers", "service_clients", "action_servers", "action_clients"):
+        assert allow[kind] == []
+    assert "deny" not in ros2
+
+
+def test_operator_bridge_shows_every_vehicle_read_only():
+    ros2 = _zconf("zenoh/bridge-ros2dds-operator.json5", "plugins/ros2dds")
+    assert ros2["namespace"] == "/"
+    assert ros2["allow"]["publishers"] == []
+    subs = [re.compile(p) for p in ros2["allow"]["subscribers"]]
+    for t in ("/robot/slope_map/costmap", "/truck2/slope_map/grid_map"):
+        assert any(p.fullmatch(t) for p in subs), t
+    assert not any(p.fullmatch("/robot/ground_cloud") for p in subs)
+
+
+def test_secure_configs_use_mutual_tls_only():
+    for rel in ("zenoh/secure/router.json5", "zenoh/secure/slopemap.json5", "zenoh/secure/bridge-ros2dds.json5"):
+        tls = _zconf(rel, "transport/link/tls")
+        assert tls["enable_mtls"] is True
+        assert tls["root_ca_certificate"] == "/etc/slopemap/certs/ca.pem"
+        assert _zconf(rel, "transport/link/protocols") == ["tls"]
+        side = "listen" if rel.endswith("router.json5") else "connect"
+        for ep in _zconf(rel, f"{side}/endpoints"):
+            assert ep.startswith("tls/")
+        assert tls[f"{side}_certificate"].startswith("/etc/slopemap/certs/")
+        assert tls[f"{side}_private_key"].endswith("-key.pem")
+    assert _zconf("zenoh/secure/slopemap.json5", "transport/link/tls/connect_certificate").endswith("/slopemap.pem")
+    assert _zconf("zenoh/secure/bridge-ros2dds.json5",
+                  "transport/link/tls/connect_certificate").endswith("/perception.pem")
+
+
+def test_secure_router_policy_names_the_service_keys():
+    keys = C.KeysSection().resolved()
+    acl = _zconf("zenoh/secure/router.json5", "access_control")
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    rules = {r["id"]: r for r in acl["rules"]}
+    subjects = {s["id"]: s for s in acl["subjects"]}
+    granted: dict[str, set[str]] = {}
+    for policy in acl["policies"]:
+        for subject in policy["subjects"]:
+            for rule in policy["rules"]:
+                r = rules[rule]
+                if r["permission"] == "allow" and "ingress" in r["flows"] and "put" in r["messages"]:
+                    granted.setdefault(subject, set()).update(r["key_exprs"])
+    assert subjects["slopemap"]["cert_common_names"] == ["slopemap"]
+    assert subjects["perception"]["cert_common_names"] == ["perception"]
+    assert granted["slopemap"] == {keys["tile_prefix"].rsplit("/", 1)[0] + "/**"}
+    assert granted["perception"] == {keys["cloud"], keys["pose"]}
+    assert "anyone" not in granted, "an arbitrary certificate holder may not put anything"
+
+
+# ------------------------------------------------------------------ certificates
+
+
+@pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command")
+def test_make_certs_issues_one_cert_per_identity_and_keeps_the_ca_on_renewal(tmp_path):
+    script = DEPLOY / "certs" / "make-certs.sh"
+    subprocess.run(["bash", str(script), "-o", str(tmp_path), "-d", "2"], check=True, capture_output=True)
+    ca = (tmp_path / "ca.pem").read_bytes()
+    for name in ("router", "slopemap", "perception"):
+        cert = tmp_path / f"{name}.pem"
+        subprocess.run(["openssl", "verify", "-CAfile", str(tmp_path / "ca.pem"), str(cert)], check=True,
+                       capture_output=True)
+        subject = subprocess.run(["openssl", "x509", "-in", str(cert), "-noout", "-subject"], check=True,
+                                 capture_output=True, text=True).stdout
+        assert subject.strip().endswith(f"CN = {name}")
+        assert (tmp_path / f"{name}-key.pem").stat().st_mode & 0o077 == 0, "private keys are owner-only"
+    before = (tmp_path / "slopemap.pem").read_bytes()
+    subprocess.run(["bash", str(script), "-o", str(tmp_path), "slopemap"], check=True, capture_output=True)
+    assert (tmp_path / "ca.pem").read_bytes() == ca
+    assert (tmp_path / "slopemap.pem").read_bytes() != before
+
+
+def test_certificates_and_keys_are_ignored_by_git():
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    paths = ["deploy/certs/ca-key.pem", "deploy/certs/slopemap-key.pem", "deploy/certs/router.pem"]
+    result = subprocess.run(["git", "check-ignore", *paths], cwd=REPO, capture_output=True, text=True)
+    assert sorted(result.stdout.split()) == sorted(paths)
+    kept = subprocess.run(["git", "check-ignore", "deploy/certs/make-certs.sh"], cwd=REPO, capture_output=True)
+    assert kept.returncode == 1, "the script itself is tracked"
