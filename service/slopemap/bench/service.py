@@ -167,29 +167,29 @@ class _Driver:
 
 
 class _TileClock:
-    """Arrival time of the last tile of each update, by the update's stamp (decoded afterwards)."""
+    """Arrival time of the last tile of each update, by the update's stamp.
+
+    The arrival time is taken first; the stamp is read from the tile after (a few microseconds),
+    so that only the stamps, not the payloads, are kept.
+    """
 
     def __init__(self) -> None:
+        import msgpack
+
+        self._unpackb = msgpack.unpackb
         self.lock = threading.Lock()
-        self.raw: list[tuple[float, bytes]] = []
+        self.last: dict[int, float] = {}
 
     def __call__(self, sample) -> None:
         t = time.perf_counter()
-        payload = sample.payload.to_bytes()
+        stamp = self._unpackb(sample.payload.to_bytes(), raw=False)["header"]["stamp"]
+        key = stamp["sec"] * 1_000_000_000 + stamp["nanosec"]
         with self.lock:
-            self.raw.append((t, payload))
+            self.last[key] = max(self.last.get(key, t), t)
 
     def last_by_stamp(self) -> dict[int, float]:
-        import msgpack
-
-        out: dict[int, float] = {}
         with self.lock:
-            raw = list(self.raw)
-        for t, payload in raw:
-            header = msgpack.unpackb(payload, raw=False)["header"]["stamp"]
-            stamp = header["sec"] * 1_000_000_000 + header["nanosec"]
-            out[stamp] = max(out.get(stamp, t), t)
-        return out
+            return dict(self.last)
 
 
 def _latencies(driver: _Driver, tiles: _TileClock) -> list[float]:
@@ -334,7 +334,8 @@ def _sustained(quick: bool) -> list[Result]:
     rejected = sum(v for k, v in c.items() if k.startswith("clouds_rejected_"))
     cpu_s = marks["end"][0] - marks["warm"][0]
     wall_s = marks["end"][1] - marks["warm"][1]
-    processed_rate = len([s for s in driver.put_at if s in tiles.last_by_stamp()]) / max(1e-9, duration)
+    published = tiles.last_by_stamp()
+    processed_rate = len([s for s in driver.put_at if s in published]) / max(1e-9, duration)
     clouds_after_warm = max(1.0, processed * (wall_s / duration))
     growth_mb = (marks["end"][2] - marks["warm"][2]) / 1e6
     return [Result(
@@ -352,21 +353,34 @@ def _sustained(quick: bool) -> list[Result]:
 
 
 def _start_to_ready(quick: bool) -> list[Result]:
+    """Process start until the token is seen by a session that was already listening: the service
+    connects to it at once, so the figure is not quantised by a connect-retry period."""
+    import zenoh
+
     samples = []
     for _ in range(2 if quick else 5):
         port = _free_port()
-        watcher = None
-        t0 = time.perf_counter()
-        with _service(port) as proc:
-            # the watcher connects while the service starts; its connect retries until the port listens
-            watcher = _session(f"tcp/127.0.0.1:{port}")
-            try:
-                seen = _wait_token(watcher, f"{NS}/slope_map/alive", timeout=20)
-            finally:
-                watcher.close()
-            if seen is not None:
-                samples.append((seen - t0) * 1e3)
-            del proc
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+        watcher = zenoh.open(conf)
+        try:
+            seen = threading.Event()
+            stamp: list[float] = []
+
+            def on_token(_sample, stamp=stamp, seen=seen) -> None:
+                stamp.append(time.perf_counter())
+                seen.set()
+
+            sub = watcher.liveliness().declare_subscriber(f"{NS}/slope_map/alive", on_token)
+            t0 = time.perf_counter()
+            with _service(_free_port(), "--connect", f"tcp/127.0.0.1:{port}"):
+                if seen.wait(20):
+                    samples.append((stamp[0] - t0) * 1e3)
+            sub.undeclare()
+        finally:
+            watcher.close()
     return [Result("service start -> ready (token seen)", statistics.median(samples) if samples else None,
                    max(samples) if samples else None, target="<= 2000 ms", extra={"n": len(samples)})]
 

@@ -175,8 +175,7 @@ class Pipeline:
                 self._poses.clear()
                 self._reset_pending = reason
             self._poses.add(pose)
-            self.last_pose_stamp_ns = max(pose.stamp_ns, self.last_pose_stamp_ns or pose.stamp_ns) \
-                if reason is None else pose.stamp_ns
+            self.last_pose_stamp_ns = self._poses.latest.stamp_ns  # type: ignore[union-attr]
         self.last_pose_wall_ns = self._wall_ns()
         if reason is not None:
             self.log.warning("map reset requested (%s): %s", reason, detail)
