@@ -13,6 +13,7 @@ SUITES = {
     "core": "slopemap.bench.core",
     "wire": "slopemap.bench.wire",
     "service": "slopemap.bench.service",
+    "accuracy": "slopemap.bench.accuracy",
 }
 
 
