@@ -34,7 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
-            if exc.name != module_name:  # a real missing dependency, not an absent command
+            # The command's own module (or its package) is absent from this build: skip it.
+            # Anything else missing is a real broken dependency and must surface.
+            if exc.name is None or not (module_name == exc.name or module_name.startswith(exc.name + ".")):
                 raise
             continue
         cmd = sub.add_parser(name, help=help_text, description=help_text)
