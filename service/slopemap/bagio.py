@@ -111,7 +111,9 @@ def _pose_of_transform(stamp_ns: int, t: Any) -> Pose:
     norm = math.sqrt(sum(c * c for c in quat))
     if not (math.isfinite(norm) and norm > 0):
         raise BagError(f"a transform has a bad rotation {quat}")
-    return Pose(stamp_ns, (float(tr.x), float(tr.y), float(tr.z)), tuple(c / norm for c in quat))  # type: ignore[arg-type]
+    if abs(norm - 1.0) > 1e-9:  # leave rounding-level deviations alone, as the wire decoders do
+        quat = tuple(c / norm for c in quat)  # type: ignore[assignment]
+    return Pose(stamp_ns, (float(tr.x), float(tr.y), float(tr.z)), quat)  # type: ignore[arg-type]
 
 
 def strip_frame(frame: str) -> str:

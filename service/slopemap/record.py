@@ -1,0 +1,279 @@
+"""`slopemap record OUT`: the live input keys of a running system into a rosbag2 bag.
+
+Subscribes to the cloud and pose keys (and with ``--outputs`` the CDR costmap and grid_map) and
+writes every sample to ``OUT`` (mcap or sqlite3 storage) on the topic the ROS 2 bridge would use
+(key ``a/b`` -> topic ``/a/b``), logged at its arrival time. CDR samples are written as they came;
+msgpack GroundCloud and Pose are converted to sensor_msgs/PointCloud2 and geometry_msgs/PoseStamped.
+A pose topic takes the type of its first sample (PoseStamped or Odometry); later poses of the
+other type are converted to it. ``slopemap replay OUT`` reads the result.
+
+Stops after ``--duration`` s, or on SIGINT/SIGTERM; the bag is closed properly either way.
+Callbacks only enqueue; one thread decodes and writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from slopemap.bagio import BagError
+
+PROG = "slopemap record"
+
+
+@dataclasses.dataclass(frozen=True)
+class _Item:
+    kind: str  # cloud | pose | costmap | grid_map
+    payload: bytes
+    encoding: str | None
+    log_ns: int
+
+
+def topic_of(key: str) -> str:
+    """The ROS 2 topic zenoh-bridge-ros2dds maps to ``key``."""
+    return "/" + key.strip("/")
+
+
+class Recorder:
+    """Subscriptions on ``session`` and a writer thread into a :class:`slopemap.bagio.BagWriter`.
+
+    Args:
+        session: an open Zenoh session.
+        cfg: the service configuration (keys, input options).
+        bag: where samples go.
+        outputs: also record the CDR costmap and grid_map.
+    """
+
+    def __init__(self, session: Any, cfg: Any, bag: Any, *, outputs: bool = False,
+                 logger: logging.Logger | None = None, max_queue: int = 10_000) -> None:
+        from slopemap import wire
+        from slopemap.service.logutil import RateLimiter
+
+        self.session = session
+        self.cfg = cfg
+        self.bag = bag
+        self.log = logger or logging.getLogger("slopemap.record")
+        self.limited = RateLimiter(self.log, cfg.log.rate_limit_s)
+        keys = cfg.keys.resolved()
+        self.keys = {"cloud": keys["cloud"], "pose": keys["pose"]}
+        if outputs:
+            self.keys.update(costmap=keys["costmap"], grid_map=keys["grid_map"])
+        self.topics = {kind: topic_of(key) for kind, key in self.keys.items()}
+        self.limits = wire.DecodeLimits(max_points=cfg.input.max_points, max_payload_bytes=cfg.input.max_payload_bytes)
+        self._queue: queue.Queue[_Item | None] = queue.Queue(maxsize=max_queue)
+        self._subs: list[Any] = []
+        self._thread: threading.Thread | None = None
+        self.written = dict.fromkeys(self.keys, 0)
+        self.skipped: dict[str, int] = {}
+        self.dropped = 0
+        self.error: BaseException | None = None
+
+    # ------------------------------------------------------------------ callbacks
+
+    def _callback(self, kind: str) -> Any:
+        def on_sample(sample: Any) -> None:
+            encoding = str(sample.encoding) if sample.encoding is not None else None
+            item = _Item(kind, sample.payload.to_bytes(), encoding, time.time_ns())
+            try:
+                self._queue.put_nowait(item)
+            except queue.Full:
+                self.dropped += 1
+        return on_sample
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> None:
+        for kind, key in self.keys.items():
+            self._subs.append(self.session.declare_subscriber(key, self._callback(kind)))
+        self._thread = threading.Thread(target=self._write_loop, name="slopemap-record", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Undeclare, write what is queued, close the bag."""
+        for sub in self._subs:
+            try:
+                sub.undeclare()
+            except Exception:
+                pass
+        self._subs.clear()
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+        self.bag.close()
+
+    def _write_loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self.write(item)
+            except BagError as exc:
+                self.skipped[item.kind] = self.skipped.get(item.kind, 0) + 1
+                self.limited.warning(f"record_{item.kind}", "%s sample skipped: %s", item.kind, exc)
+            except Exception as exc:  # the bag cannot be written (disk full, ...): stop recording
+                self.error = exc
+                self.log.error("writing the bag failed: %s: %s", type(exc).__name__, exc)
+                return
+
+    # ------------------------------------------------------------------ conversion
+
+    def write(self, item: _Item) -> None:
+        msgtype, raw = self.convert(item)
+        self.bag.write(self.topics[item.kind], msgtype, item.log_ns, raw)
+        self.written[item.kind] += 1
+
+    def convert(self, item: _Item) -> tuple[str, bytes]:
+        """``(ROS 2 type, CDR bytes)`` of one sample; :class:`BagError` for an undecodable one."""
+        from slopemap import bagio, wire
+
+        try:
+            fmt = wire.detect_format(item.payload, item.encoding)
+        except wire.WireError as exc:
+            raise BagError(str(exc)) from None
+        try:
+            if item.kind == "cloud":
+                if fmt == wire.CDR:
+                    wire.decode_cloud(item.payload, wire.CDR, limits=self.limits,
+                                      roughness_field=self.cfg.input.roughness_field)  # checked, written as is
+                    return bagio.POINTCLOUD2, item.payload
+                cloud = wire.decode_cloud(item.payload, fmt, limits=self.limits,
+                                          roughness_field=self.cfg.input.roughness_field)
+                return bagio.POINTCLOUD2, wire.encode_cloud_cdr(cloud.xyz, cloud.roughness, cloud.stamp_ns,
+                                                                cloud.frame_id,
+                                                                roughness_field=self.cfg.input.roughness_field)
+            if item.kind == "pose":
+                return self._pose(item, fmt)
+            if fmt != wire.CDR:
+                raise BagError(f"{self.keys[item.kind]}: expected CDR, got {fmt}")
+            msgtype = bagio.OCCUPANCY_GRID if item.kind == "costmap" else bagio.GRID_MAP
+            bagio.deserialize(item.payload, msgtype, self.topics[item.kind])
+            return msgtype, item.payload
+        except wire.WireError as exc:
+            raise BagError(str(exc)) from None
+
+    def _pose(self, item: _Item, fmt: str) -> tuple[str, bytes]:
+        from slopemap import bagio, wire
+        from slopemap.wire import cdr
+
+        topic = self.topics["pose"]
+        wanted = self.bag.types.get(topic)
+        if fmt == wire.CDR:
+            configured = self.cfg.input.pose_type
+            if configured == "auto":
+                msgtype = _cdr_pose_type(item.payload)
+            else:
+                msgtype = bagio.ODOMETRY if configured == "Odometry" else bagio.POSE_STAMPED
+            if msgtype is None:
+                raise BagError(f"{self.keys['pose']}: neither a PoseStamped nor an Odometry")
+            if wanted is None or wanted == msgtype:
+                wire.decode_pose(item.payload, wire.CDR, ros_type="Odometry" if msgtype == bagio.ODOMETRY
+                                 else "PoseStamped", limits=self.limits)
+                return msgtype, item.payload
+        frame_id, pose = wire.decode_pose(item.payload, fmt, ros_type=self.cfg.input.pose_type, limits=self.limits)
+        if wanted == bagio.ODOMETRY:
+            return bagio.ODOMETRY, cdr.encode_odometry_cdr(pose, frame_id, self.cfg.input.vehicle_frame)
+        return bagio.POSE_STAMPED, cdr.encode_pose_cdr(pose, frame_id)
+
+
+def _cdr_pose_type(payload: bytes) -> str | None:
+    from slopemap import bagio
+    from slopemap.wire import cdr
+
+    for msgtype in (bagio.POSE_STAMPED, bagio.ODOMETRY):  # the deserialiser's size check tells them apart
+        try:
+            cdr.deserialize(payload, msgtype)
+            return msgtype
+        except Exception:
+            continue
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from slopemap.configcli import add_config_flags
+
+    parser.add_argument("out", metavar="OUT", help="the rosbag2 folder to create (must not exist)")
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage (default mcap)")
+    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
+    parser.add_argument("--outputs", action="store_true",
+                        help="also record the service's CDR costmap and grid_map outputs")
+    add_config_flags(parser)
+
+
+def _fail(text: str) -> int:
+    print(f"{PROG}: {text}", file=sys.stderr)
+    return 2
+
+
+def run(args: argparse.Namespace) -> int:
+    import zenoh
+
+    from slopemap import bagio
+    from slopemap.config import ConfigError
+    from slopemap.configcli import load_from_args
+    from slopemap.service.logutil import setup_logging
+    from slopemap.service.session import build_zenoh_config, client_section
+
+    try:
+        cfg = load_from_args(args).config
+        conf = build_zenoh_config(client_section(cfg.zenoh))
+    except (ConfigError, ValueError) as exc:
+        return _fail(str(exc))
+    if args.duration is not None and not args.duration > 0:
+        return _fail(f"--duration must be > 0 s, got {args.duration}")
+    logger = setup_logging(cfg.log.level)
+    stop = threading.Event()
+
+    def on_signal(_signum: int, _frame: object) -> None:  # only sets the event
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        try:
+            bag = bagio.BagWriter(args.out, args.storage)
+        except BagError as exc:
+            return _fail(str(exc))
+        try:
+            session = zenoh.open(conf)
+        except zenoh.ZError as exc:
+            bag.close()
+            print(f"{PROG}: cannot open the Zenoh session: {exc}", file=sys.stderr)
+            return 1
+        recorder = Recorder(session, cfg, bag, outputs=args.outputs, logger=logger)
+        try:
+            recorder.start()
+            print(f"{PROG}: recording {', '.join(recorder.keys.values())} to {args.out}", file=sys.stderr)
+            deadline = None if args.duration is None else time.monotonic() + args.duration
+            while not stop.is_set() and recorder.error is None:
+                remaining = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
+                if remaining <= 0:
+                    break
+                stop.wait(remaining)
+        finally:
+            recorder.stop()
+            session.close()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    counts = ", ".join(f"{recorder.topics[k]} {n}" for k, n in recorder.written.items())
+    extra = ""
+    if recorder.skipped:
+        extra += "; skipped " + ", ".join(f"{k} {v}" for k, v in recorder.skipped.items())
+    if recorder.dropped:
+        extra += f"; dropped {recorder.dropped} (queue full)"
+    print(f"{PROG}: wrote {args.out}: {counts}{extra}", file=sys.stderr)
+    if recorder.error is not None:
+        return 1
+    return 0
