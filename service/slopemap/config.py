@@ -198,6 +198,10 @@ class PublishSection(BaseModel):
     grid_map: bool = True
     grid_map_layers: list[str] = Field(default_factory=lambda: ["slope", "slope_dir", "lethal", "cost"])
     status_period_s: float = Field(1.0, gt=0.0, le=3600.0)
+    #: a map whose newest cloud arrived longer ago than this, s, is stale: its ``cost`` and ``lethal``
+    #: are published (once) and returned by ``latest`` as unknown (-1, 255), never as old free cells;
+    #: 0 = never stale
+    stale_after_s: float = Field(2.0, ge=0.0, le=3600.0)
     #: send map samples without batching (lower latency, more packets)
     express: bool = True
 

@@ -5,8 +5,10 @@ Threads:
   overwritten samples as drops for overload); the pose callback decodes the pose into the
   time-ordered buffer; the query callback enqueues the query. None of them blocks or calls Zenoh.
 - worker: takes the newest cloud, runs the pipeline, publishes tiles (congestion control BLOCK),
-  the CDR OccupancyGrid and GridMap.
-- queries: answers ``{ns}/slope_map/latest`` from the latest snapshot (one update, all layers).
+  the CDR OccupancyGrid and GridMap. When the map goes stale (no cloud made it for
+  ``publish.stale_after_s``) it publishes it once more with cost and lethal unknown.
+- queries: answers ``{ns}/slope_map/latest`` from the latest snapshot (one update, all layers),
+  stale-masked the same way; the reply's attachment is msgpack ``{age_s, stale}``.
 - status: publishes Status every ``publish.status_period_s``.
 - main: declares everything, then the liveliness token (ready), waits for SIGTERM/SIGINT, closes.
 """
@@ -14,6 +16,7 @@ Threads:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import os
 import queue
@@ -23,6 +26,8 @@ import threading
 import time
 from typing import Any
 
+import msgpack
+import numpy as np
 import psutil
 import zenoh
 
@@ -37,6 +42,25 @@ from slopemap.service.worker import LatestSlot, Pipeline, RawSample
 
 MSGPACK = zenoh.Encoding("application/msgpack")
 CDR = zenoh.Encoding("application/cdr")
+
+
+#: Layers that a stale map publishes and returns as unknown: what a planner acts on.
+STALE_UNKNOWN_LAYERS = (L.COST, L.LETHAL)
+
+
+def stale_view(snapshot: MapSnapshot) -> MapSnapshot:
+    """``snapshot`` with :data:`STALE_UNKNOWN_LAYERS` all unknown (cost -1, lethal 255).
+
+    A map nobody has updated for a while must not keep telling a planner that cells are free;
+    the slope layers stay, for display and diagnosis.
+    """
+    layers = dict(snapshot.layers)
+    for name in STALE_UNKNOWN_LAYERS:
+        if name in layers:
+            unknown = np.full(layers[name].shape, L.unknown_value(name), dtype=layers[name].dtype)
+            unknown.flags.writeable = False
+            layers[name] = unknown
+    return dataclasses.replace(snapshot, layers=layers)
 
 
 class MapPublisher:
@@ -55,6 +79,10 @@ class MapPublisher:
         self.grid_map = session.declare_publisher(keys["grid_map"], encoding=CDR, **opts) if pub.grid_map else None
         self._opts = opts
         self._last_publish: float | None = None
+
+    def due(self) -> bool:
+        """True when the rate limit (``min_period_s``) would let a publication through now."""
+        return self._last_publish is None or time.monotonic() - self._last_publish >= self.cfg.publish.min_period_s
 
     def publish(self, snapshot: MapSnapshot) -> bool:
         """Publish unless the last publication was less than ``min_period_s`` ago; True if published."""
@@ -116,6 +144,8 @@ class Service:
         self._declared: list[Any] = []
         self._token: Any = None
         self._proc = psutil.Process(os.getpid())
+        self._stale_published: MapSnapshot | None = None  # the snapshot last published as stale
+        self._stale_cache: tuple[MapSnapshot, MapSnapshot] | None = None  # (snapshot, its stale view)
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
 
@@ -139,11 +169,48 @@ class Service:
     def _worker(self, publisher: MapPublisher) -> None:
         while not self.stop.is_set():
             raw = self.clouds.take(timeout=0.25)
-            if raw is None:
-                continue
-            snapshot = self.pipeline.process_cloud(raw.payload, raw.encoding)
-            if snapshot is not None and not self.stop.is_set():
+            snapshot = None
+            if raw is not None:
+                snapshot = self.pipeline.process_cloud(raw.payload, raw.encoding, received_ns=raw.received_ns)
+            if self.stop.is_set():
+                break
+            if snapshot is not None:
                 publisher.publish(snapshot)
+            else:  # idle, or the cloud was refused: the map may have gone stale
+                self._publish_if_stale(publisher)
+
+    def current_map(self) -> tuple[MapSnapshot, float, bool] | None:
+        """``(snapshot, age_s, stale)`` of the map to serve (stale-masked when stale), None before one.
+
+        ``age_s`` is the time since the cloud of the snapshot arrived (monotonic clock, so message
+        stamps and wall-clock jumps do not change it).
+        """
+        timed = self.pipeline.latest_timed  # one object = one update
+        if timed is None:
+            return None
+        snapshot, received_ns = timed
+        age_s = max(0.0, (time.perf_counter_ns() - received_ns) / 1e9)
+        limit = self.cfg.publish.stale_after_s
+        if limit <= 0 or age_s <= limit:
+            return snapshot, age_s, False
+        cache = self._stale_cache
+        if cache is None or cache[0] is not snapshot:
+            cache = self._stale_cache = (snapshot, stale_view(snapshot))
+        return cache[1], age_s, True
+
+    def _publish_if_stale(self, publisher: MapPublisher) -> None:
+        current = self.current_map()
+        if current is None or not current[2]:
+            return
+        snapshot = self.pipeline.latest
+        if snapshot is None or snapshot is self._stale_published or not publisher.due():
+            return  # already told, or the rate limit says later (checked again on the next idle turn)
+        self._stale_published = snapshot
+        self.counters.add("map_stale_events")
+        self.log.warning("map seq %d is stale: its cloud arrived %.1f s ago (publish.stale_after_s = %g); "
+                         "publishing cost and lethal as unknown", snapshot.seq, current[1],
+                         self.cfg.publish.stale_after_s)
+        publisher.publish(current[0])
 
     def _answer_queries(self) -> None:
         while not self.stop.is_set():
@@ -167,12 +234,13 @@ class Service:
             self.counters.add("queries_rejected_bad_parameters")
             query.reply_err(str(exc))
             return
-        snapshot = self.pipeline.latest  # one object = one update
-        if snapshot is None:
+        current = self.current_map()
+        if current is None:
             self.counters.add("queries_rejected")
             self.counters.add("queries_rejected_no_map")
             query.reply_err("no map yet: no cloud has been processed")
             return
+        snapshot, age_s, stale = current
         if layers is None:
             layers = [n for n in L.ALL if n in snapshot.layers] + [n for n in snapshot.layers if n not in L.ALL]
         missing = [n for n in layers if n not in snapshot.layers]
@@ -182,10 +250,15 @@ class Service:
             query.reply_err(f"layer {missing[0]!r} is not in the map")
             return
         frame = self.cfg.input.map_frame
+        attachment = msgpack.packb({"age_s": round(age_s, 6), "stale": stale})
+        if stale:
+            self.counters.add("queries_stale")
         if fmt == "cdr":
-            query.reply(self.keys["latest"], wire.encode_grid_map_cdr(snapshot, layers, frame), encoding=CDR)
+            query.reply(self.keys["latest"], wire.encode_grid_map_cdr(snapshot, layers, frame), encoding=CDR,
+                        attachment=attachment)
         else:
-            query.reply(self.keys["latest"], wire.encode_gridmap(snapshot, layers, frame), encoding=MSGPACK)
+            query.reply(self.keys["latest"], wire.encode_gridmap(snapshot, layers, frame), encoding=MSGPACK,
+                        attachment=attachment)
 
     def _status_loop(self, publisher: zenoh.Publisher) -> None:
         period = self.cfg.publish.status_period_s

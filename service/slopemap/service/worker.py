@@ -133,6 +133,8 @@ class Pipeline:
         self._reset_pending: str | None = None  # reason, set by the pose path, acted on by the worker
         self._last_cloud_stamp: int | None = None
         self.latest: MapSnapshot | None = None  # replaced whole, so readers see one consistent update
+        #: ``(latest, arrival of its cloud in time.perf_counter_ns())``, replaced with ``latest``
+        self.latest_timed: tuple[MapSnapshot, int] | None = None
         self.last_error: str | None = None
         self.last_cloud_wall_ns: int | None = None
         self.last_pose_wall_ns: int | None = None
@@ -187,9 +189,16 @@ class Pipeline:
 
     # ---------------------------------------------------------------- clouds (worker thread)
 
-    def process_cloud(self, payload: bytes, encoding: Any = None) -> MapSnapshot | None:
-        """Decode, place and fuse one cloud; the new snapshot, or None if rejected. Never raises."""
+    def process_cloud(self, payload: bytes, encoding: Any = None, *,
+                      received_ns: int | None = None) -> MapSnapshot | None:
+        """Decode, place and fuse one cloud; the new snapshot, or None if rejected. Never raises.
+
+        ``received_ns``: arrival of the cloud, ``time.perf_counter_ns()`` (default: now); the age
+        of the map is counted from it.
+        """
         t0 = time.perf_counter()
+        if received_ns is None:
+            received_ns = time.perf_counter_ns()
         try:
             snapshot = self._process(payload, encoding)
         except Rejected as exc:
@@ -203,6 +212,7 @@ class Pipeline:
             return None
         self.times.add((time.perf_counter() - t0) * 1e3)
         self.counters.add("clouds_processed")
+        self.latest_timed = (snapshot, received_ns)
         self.latest = snapshot
         return snapshot
 
@@ -249,6 +259,7 @@ class Pipeline:
         """Discard the map (worker thread only)."""
         self.mapper.reset()
         self._last_cloud_stamp = None
+        self.latest_timed = None
         self.latest = None
         self.counters.add("map_resets")
         self.counters.add(f"map_resets_{reason}")
