@@ -31,15 +31,21 @@ def vegetation_mask(candidate: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarra
 
     Returns bool ``(H, W)``.
     """
+    out = np.zeros_like(candidate)
     if not params.vegetation_filter:
-        return np.zeros_like(candidate)
-    with np.errstate(invalid="ignore"):
-        r_sq = roughness_grad_x * roughness_grad_x + roughness_grad_y * roughness_grad_y
-        strong = r_sq > np.float32(params.roughness_grad_min_per_m) ** 2
-        dot = grad_x * roughness_grad_x + grad_y * roughness_grad_y
-        norm = np.sqrt((grad_x * grad_x + grad_y * grad_y) * r_sq)
-        aligned = dot > np.float32(math.cos(math.radians(params.alignment_max_deg))) * norm
-    return candidate & roughness_grad_valid & strong & aligned
+        return out
+    # Candidates are a small part of a map: test only them.
+    cells = np.flatnonzero(candidate & roughness_grad_valid)
+    if cells.size == 0:
+        return out
+    gx, gy = np.take(grad_x, cells), np.take(grad_y, cells)
+    rx, ry = np.take(roughness_grad_x, cells), np.take(roughness_grad_y, cells)
+    r_sq = rx * rx + ry * ry
+    strong = r_sq > np.float32(params.roughness_grad_min_per_m) ** 2
+    norm = np.sqrt((gx * gx + gy * gy) * r_sq)
+    aligned = gx * rx + gy * ry > np.float32(math.cos(math.radians(params.alignment_max_deg))) * norm
+    out.ravel()[cells[strong & aligned]] = True
+    return out
 
 
 def open_close(mask: np.ndarray, kernel_cells: int) -> np.ndarray:

@@ -177,8 +177,12 @@ class SlopeMapper:
                 rough, fusion.predict(rough_var, rough_known, fp), rough_known,
                 rough_smooth, v_new, rough_observed, fp)
             state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
-        rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
-        rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.float32(np.nan))
+        if rough_known.any():
+            rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
+            rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.float32(np.nan))
+        else:  # clouds without roughness: the layer stays unknown and the filter idle
+            rgx = rgy = rough_grad = rough
+            rgrad_ok = rough_known
 
         # Lethal map.
         lp = p.lethal

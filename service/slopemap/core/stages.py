@@ -55,61 +55,64 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     n = xyz.shape[0]
     cells = rows * cols
     scale = xyz.dtype.type(1.0 / resolution_m) if xyz.dtype.kind == "f" else 1.0 / resolution_m
-    # Fractional cell coordinates relative to the window; NaN fails every comparison, so
-    # non-finite x or y drop out here with no separate pass.
+    # Fractional cell coordinates relative to the window. NaN fails every comparison.
     fx = xyz[:, 0] * scale
     fx -= origin_ix
     fy = xyz[:, 1] * scale
     fy -= origin_iy
-    inside = np.flatnonzero((fx >= 0) & (fx < cols) & (fy >= 0) & (fy < rows))
-    z = np.take(xyz[:, 2], inside)
-    rough_in = None if roughness is None else np.take(np.asarray(roughness), inside)
-    finite = np.isfinite(z) if rough_in is None else np.isfinite(z) & np.isfinite(rough_in)
-    n_bad_value = inside.size - int(np.count_nonzero(finite))
-    if n_bad_value:
-        inside, z = inside[finite], z[finite]
-        rough_in = None if rough_in is None else rough_in[finite]
-    # Truncation is floor here: kept coordinates are >= 0.
-    flat = np.take(fy, inside).astype(np.intp) * cols + np.take(fx, inside).astype(np.intp)
-    n_outside_or_bad_xy = n - inside.size - n_bad_value
-    n_bad_xy = 0
-    if n_outside_or_bad_xy:
-        n_bad_xy = n - int(np.count_nonzero(np.isfinite(fx) & np.isfinite(fy)))
-    count = np.bincount(flat, minlength=cells)
+    z = xyz[:, 2]
+    finite_values = np.isfinite(z) if roughness is None else np.isfinite(z) & np.isfinite(roughness)
+    keep = (fx >= 0) & (fx < cols) & (fy >= 0) & (fy < rows) & finite_values
+    # Dropped points go to a dump row past the window instead of being compacted away: cheaper
+    # than boolean indexing, and their (possibly NaN) weights only touch the dump bins.
+    drop = ~keep
+    np.copyto(fx, 0, where=drop)
+    np.copyto(fy, rows, where=drop)
+    flat = fy.astype(np.intp) * cols + fx.astype(np.intp)  # truncation is floor: kept coords >= 0
+    n_kept = int(np.count_nonzero(keep))
+    n_nonfinite = 0
+    if n_kept < n:
+        finite_xy = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1])
+        n_nonfinite = n - int(np.count_nonzero(finite_xy & finite_values))
+    count = np.bincount(flat, minlength=cells + cols)[:cells]
     valid = count >= min_points
 
     def mean(weights: np.ndarray) -> np.ndarray:
         out = np.full(cells, np.nan, np.float32)
-        np.divide(np.bincount(flat, weights=weights, minlength=cells), count, out=out, where=valid)
+        np.divide(np.bincount(flat, weights=weights, minlength=cells + cols)[:cells], count, out=out, where=valid)
         return out.reshape(shape)
 
     height = mean(z)
-    rough = None if rough_in is None else mean(rough_in)
-    n_nonfinite = n_bad_xy + n_bad_value
-    n_outside = n_outside_or_bad_xy - n_bad_xy
+    rough = None if roughness is None else mean(np.asarray(roughness))
+    n_outside = n - n_kept - n_nonfinite
     return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside)
 
 
 _FAR = 1e9  # "no valid cell in reach" marker for the nearest-index images
 
 
-def _nearest_valid(valid: np.ndarray, flat_index: np.ndarray, max_cells: int, axis: int):
+def _nearest_valid(valid_index_low: np.ndarray, valid_index_high: np.ndarray, max_cells: int, axis: int):
     """Flat index of the nearest valid cell at or before / at or after each cell along ``axis``.
 
     The flat index ``r * W + c`` grows along both rows and columns, so a one-sided max (min)
     filter of the valid cells' flat indices over ``[j - max, j]`` (``[j, j + max]``) finds the
-    nearest valid cell in reach: -1e9 (1e9) where there is none. Returns two ``(H, W)`` arrays
-    of ``flat_index``'s float dtype.
+    nearest valid cell in reach.
+
+    Args:
+        valid_index_low, valid_index_high: ``(H, W)`` flat index at valid cells, -1e9 / +1e9
+            elsewhere.
+
+    Returns:
+        ``(before, after)``, ``(H, W)`` each: -1e9 (+1e9) where no valid cell is in reach.
     """
     reach = max_cells + 1
     if axis == 1:
         kernel, anchor_before = np.ones((1, reach), np.uint8), (reach - 1, 0)
     else:
         kernel, anchor_before = np.ones((reach, 1), np.uint8), (0, reach - 1)
-    before = cv2.dilate(np.where(valid, flat_index, -_FAR), kernel, anchor=anchor_before,
-                        borderType=cv2.BORDER_CONSTANT, borderValue=-_FAR)
-    after = cv2.erode(np.where(valid, flat_index, _FAR), kernel, anchor=(0, 0),
-                      borderType=cv2.BORDER_CONSTANT, borderValue=_FAR)
+    before = cv2.dilate(valid_index_low, kernel, anchor=anchor_before, borderType=cv2.BORDER_CONSTANT,
+                        borderValue=-_FAR)
+    after = cv2.erode(valid_index_high, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=_FAR)
     return before, after
 
 
@@ -143,11 +146,16 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
             break
         pairs = []
         fillable = np.zeros(valid.shape, bool)
+        invalid = ~valid
+        low = flat_index.copy()
+        np.copyto(low, -_FAR, where=invalid)
+        high = flat_index.copy()
+        np.copyto(high, _FAR, where=invalid)
         for axis, stride in ((1, 1), (0, cols)):
-            before, after = _nearest_valid(valid, flat_index, max_cells, axis)
+            before, after = _nearest_valid(low, high, max_cells, axis)
             fillable |= (before >= 0) & (after < _FAR)
             pairs.append((before.ravel(), after.ravel(), stride))
-        holes = np.flatnonzero(fillable & ~valid)
+        holes = np.flatnonzero(fillable & invalid)
         if holes.size == 0:
             break
         here = holes.astype(index_dtype)
