@@ -389,7 +389,7 @@ def tf_message_cdr(transforms: Sequence[tuple[str, str, Pose]]) -> bytes:
 def write_drive_bag(path: str | Path, frames: Iterable[Any], *, storage: str = "mcap", pose_source: str = "odometry",
                     cloud_frame: str = "base_link", sensor: Pose | None = None, map_frame: str = "odom",
                     vehicle_frame: str = "base_link", cloud_topic: str = "/points_ground",
-                    pose_topic: str = "/odom", pose_rate_div: int = 1) -> dict[str, int]:
+                    pose_topic: str = "/odom", pose_rate_div: int = 1, cloud_latency_s: float = 0.0) -> dict[str, int]:
     """Write simulated frames (:class:`slopemap.sim.Frame`: map-frame clouds, reported poses) as a bag.
 
     Args:
@@ -400,9 +400,11 @@ def write_drive_bag(path: str | Path, frames: Iterable[Any], *, storage: str = "
         cloud_frame: ``map_frame``, ``vehicle_frame`` or a sensor frame; a sensor frame needs
             ``sensor`` (its pose in the vehicle frame), written once to /tf_static.
         pose_rate_div: write a pose for every n-th frame only (>= 1), to test interpolation gaps.
+        cloud_latency_s: log each cloud this long after its stamp (a driver publishes a scan
+            after it ends); 0: 1 ns after its pose.
 
-    Each frame's pose is logged just before its cloud, both at the frame's stamp. Returns the
-    message count per topic.
+    Each frame's pose is logged at the frame's stamp, its cloud after it. Returns the message
+    count per topic.
     """
     from slopemap.sim.lidar import to_frame
 
@@ -431,6 +433,6 @@ def write_drive_bag(path: str | Path, frames: Iterable[Any], *, storage: str = "
                 xyz = to_frame(xyz, frame.pose)
             elif cloud_frame != map_frame:
                 xyz = to_frame(xyz, compose(frame.pose, sensor))  # type: ignore[arg-type]
-            bag.write(cloud_topic, POINTCLOUD2, stamp + 1,
+            bag.write(cloud_topic, POINTCLOUD2, stamp + max(1, int(round(cloud_latency_s * 1e9))),
                       cdr.encode_cloud_cdr(np.asarray(xyz, dtype=np.float32), frame.roughness, stamp, cloud_frame))
         return dict(bag.counts)
