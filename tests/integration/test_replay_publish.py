@@ -1,0 +1,90 @@
+"""`slopemap replay --publish` into a running service: the service's map equals the offline replay."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+import svc
+from slopemap import bagio, cli, wire
+from slopemap.core import layers as L
+from slopemap.config import ServiceConfig
+from slopemap.replay import open_source, replay_offline
+from slopemap.sim import LidarOptions, get_scene
+from slopemap.sim.drive import drive
+
+NS = "robot"
+
+
+@pytest.fixture(scope="module")
+def frames():
+    lidar = LidarOptions(rings=12, azimuth_step_deg=3.0)
+    return list(drive(get_scene("berms"), seconds=0.9, lidar=lidar, seed=5))
+
+
+def offline(bag):
+    source = open_source(bag, ServiceConfig())
+    try:
+        return replay_offline(source).snapshot
+    finally:
+        source.close()
+
+
+@pytest.mark.parametrize(("pose_source", "extra"), [("odometry", []), ("tf", ["--tf-format", "cdr"])],
+                         ids=["odometry-raw-cdr", "tf-as-cdr-posestamped"])
+def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames, capsys, pose_source, extra):
+    proc, session = service("--set", "publish.status_period_s=0.1")
+    status = svc.Collector()
+    sub = session.declare_subscriber(f"{NS}/slope_map/status", status)  # noqa: F841
+    # Warm the service up (its first update is slow) with a cloud 100 s later than the bag: the
+    # bag's first pose then goes back in time, which resets the map, as when a replay restarts.
+    f0 = frames[0]
+    later = dataclasses.replace(f0.pose, stamp_ns=f0.stamp_ns + 100 * 10**9)
+    for _ in range(20):  # until the service's subscriptions are known here
+        session.put(f"{NS}/pose", wire.encode_odometry_cdr(later, "odom"))
+        time.sleep(0.05)
+        session.put(f"{NS}/ground_cloud", wire.encode_cloud_cdr(f0.xyz, f0.roughness, later.stamp_ns, "odom"))
+        if svc.wait_for(lambda: (st := status.latest_status()) and st.counters["clouds_processed"] >= 1, 1.0):
+            break
+    warm = status.latest_status().counters["clouds_processed"]
+    assert warm >= 1, proc.log_text()
+
+    bag = tmp_path / "drive"
+    bagio.write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.03)
+    code = cli.main(["replay", str(bag), "--publish", "--rate", "1", "-q", "--mode", "peer",
+                     "--connect", _service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert f"published {len(frames)} clouds on {NS}/ground_cloud and {len(frames)} poses on {NS}/pose" in err
+
+    def processed():
+        st = status.latest_status()
+        return st if st and st.counters["clouds_processed"] == len(frames) + warm else None
+
+    st = svc.wait_for(processed, timeout=5)
+    assert st, (status.latest_status(), proc.log_text())
+    counters = st.counters
+    assert counters["clouds_dropped_overload"] == 0 and counters.get("map_resets_time_backwards") == 1, counters
+    replies = svc.get_latest(session, f"{NS}/slope_map/latest", "format=msgpack")
+    gm = wire.decode_gridmap(replies[0].ok.payload.to_bytes())
+    assert gm.seq == len(frames)
+    want = offline(bag)
+    assert (gm.shape[0], gm.shape[1]) == want.shape
+    assert (gm.origin.x, gm.origin.y) == pytest.approx(want.origin_m)
+    arrays = wire.gridmap_arrays(gm)
+    for name, array in want.layers.items():
+        got = arrays[name]
+        if name in (L.COST, L.LETHAL) and not np.array_equal(got, array):
+            # a map left without clouds for a while is served stale: cost and lethal all unknown
+            assert not L.is_known(name, got).any(), name
+            continue
+        assert np.array_equal(got, array, equal_nan=array.dtype.kind == "f"), name
+
+
+def _service_endpoint(proc) -> str:
+    """The endpoint the fixture made the service listen on (its command line)."""
+    args = proc.proc.args
+    return args[args.index("--listen") + 1]
