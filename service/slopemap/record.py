@@ -21,6 +21,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 from slopemap.bagio import BagError
@@ -44,21 +45,27 @@ def topic_of(key: str) -> str:
 class Recorder:
     """Subscriptions on ``session`` and a writer thread into a :class:`slopemap.bagio.BagWriter`.
 
+    The bag is created, written and closed by the writer thread (sqlite3 storage allows one thread).
+
     Args:
         session: an open Zenoh session.
         cfg: the service configuration (keys, input options).
-        bag: where samples go.
+        out: the bag folder to create.
+        storage: ``"mcap"`` or ``"sqlite3"``.
         outputs: also record the CDR costmap and grid_map.
     """
 
-    def __init__(self, session: Any, cfg: Any, bag: Any, *, outputs: bool = False,
+    def __init__(self, session: Any, cfg: Any, out: Any, storage: str = "mcap", *, outputs: bool = False,
                  logger: logging.Logger | None = None, max_queue: int = 10_000) -> None:
         from slopemap import wire
         from slopemap.service.logutil import RateLimiter
 
         self.session = session
         self.cfg = cfg
-        self.bag = bag
+        self.out = out
+        self.storage = storage
+        self.bag: Any = None
+        self._ready = threading.Event()
         self.log = logger or logging.getLogger("slopemap.record")
         self.limited = RateLimiter(self.log, cfg.log.rate_limit_s)
         keys = cfg.keys.resolved()
@@ -90,10 +97,16 @@ class Recorder:
     # ------------------------------------------------------------------ lifecycle
 
     def start(self) -> None:
-        for kind, key in self.keys.items():
-            self._subs.append(self.session.declare_subscriber(key, self._callback(kind)))
+        """Create the bag (:class:`BagError` if it cannot be), then subscribe."""
         self._thread = threading.Thread(target=self._write_loop, name="slopemap-record", daemon=True)
         self._thread.start()
+        self._ready.wait()
+        if self.bag is None:
+            self._thread.join()
+            self._thread = None
+            raise self.error if isinstance(self.error, BagError) else BagError(str(self.error))
+        for kind, key in self.keys.items():
+            self._subs.append(self.session.declare_subscriber(key, self._callback(kind)))
 
     def stop(self) -> None:
         """Undeclare, write what is queued, close the bag."""
@@ -107,9 +120,23 @@ class Recorder:
             self._queue.put(None)
             self._thread.join()
             self._thread = None
-        self.bag.close()
 
     def _write_loop(self) -> None:
+        from slopemap import bagio
+
+        try:
+            self.bag = bagio.BagWriter(self.out, self.storage)
+        except BagError as exc:
+            self.error = exc
+            return
+        finally:
+            self._ready.set()
+        try:
+            self._drain()
+        finally:
+            self.bag.close()
+
+    def _drain(self) -> None:
         while True:
             item = self._queue.get()
             if item is None:
@@ -241,19 +268,23 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
+        if Path(args.out).exists():
+            return _fail(f"{args.out} exists already; rosbag2 bags are never overwritten")
         try:
-            bag = bagio.BagWriter(args.out, args.storage)
+            bagio.storage_plugin(args.storage)
         except BagError as exc:
             return _fail(str(exc))
         try:
             session = zenoh.open(conf)
         except zenoh.ZError as exc:
-            bag.close()
             print(f"{PROG}: cannot open the Zenoh session: {exc}", file=sys.stderr)
             return 1
-        recorder = Recorder(session, cfg, bag, outputs=args.outputs, logger=logger)
+        recorder = Recorder(session, cfg, args.out, args.storage, outputs=args.outputs, logger=logger)
         try:
-            recorder.start()
+            try:
+                recorder.start()
+            except BagError as exc:
+                return _fail(str(exc))
             print(f"{PROG}: recording {', '.join(recorder.keys.values())} to {args.out}", file=sys.stderr)
             deadline = None if args.duration is None else time.monotonic() + args.duration
             while not stop.is_set() and recorder.error is None:
