@@ -53,7 +53,7 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
     assert warm >= 1, proc.log_text()
 
     bag = tmp_path / "drive"
-    bagio.write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.03)
+    bagio.write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.05)
     code = cli.main(["replay", str(bag), "--publish", "--rate", "1", "-q", "--mode", "peer",
                      "--connect", _service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])
     err = capsys.readouterr().err
