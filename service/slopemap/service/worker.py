@@ -151,7 +151,7 @@ class Pipeline:
                 frame_id, pose = wire.decode_pose(payload, _encoding_text(encoding), ros_type=self.cfg.input.pose_type,
                                                   limits=self.limits)
             except wire.WireError as exc:
-                raise Rejected(exc.reason, str(exc)) from None
+                raise Rejected(exc.reason, exc.detail) from None
             if frame_id != self.cfg.input.map_frame:
                 raise Rejected("wrong_frame", f"pose frame_id is {frame_id!r}, expected the map frame "
                                               f"{self.cfg.input.map_frame!r}")
@@ -222,7 +222,7 @@ class Pipeline:
             cloud = wire.decode_cloud(payload, _encoding_text(encoding), limits=self.limits,
                                       roughness_field=inp.roughness_field)
         except wire.WireError as exc:
-            raise Rejected(exc.reason, str(exc)) from None
+            raise Rejected(exc.reason, exc.detail) from None
         self.last_cloud_wall_ns = self._wall_ns()
         self._apply_resets(cloud.stamp_ns)
         frame = cloud.frame_id
