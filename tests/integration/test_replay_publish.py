@@ -54,7 +54,8 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
 
     bag = tmp_path / "drive"
     bagio.write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.05)
-    code = cli.main(["replay", str(bag), "--publish", "--rate", "1", "-q", "--mode", "peer",
+    # Half real time: a loaded CI machine must still keep up, or drops would change the map.
+    code = cli.main(["replay", str(bag), "--publish", "--rate", "0.5", "-q", "--mode", "peer",
                      "--connect", _service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])
     err = capsys.readouterr().err
     assert code == 0, err
