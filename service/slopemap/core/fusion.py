@@ -19,7 +19,7 @@ def measurement_variance(distance_m: np.ndarray, params: FusionParams) -> np.nda
     """v_new(d) = base + per_m d + far_gain max(0, d - far_start) (eq. 4); float32 like ``distance_m``."""
     d = distance_m
     return (params.variance_base + params.variance_per_m * d
-            + params.variance_far_gain * np.maximum(d - params.variance_far_start_m, 0.0)).astype(np.float32)
+            + params.variance_far_gain * np.maximum(d - params.variance_far_start_m, 0.0)).astype(np.float32, copy=False)
 
 
 def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:

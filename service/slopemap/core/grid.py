@@ -47,6 +47,6 @@ def cell_distances(origin_ix: int, origin_iy: int, shape: tuple[int, int], resol
                    x_m: float, y_m: float) -> np.ndarray:
     """Distance, m, from ``(x_m, y_m)`` to every cell centre: float32 ``shape``."""
     rows, cols = shape
-    dx = ((origin_ix + np.arange(cols) + 0.5) * resolution_m - x_m).astype(np.float32)
-    dy = ((origin_iy + np.arange(rows) + 0.5) * resolution_m - y_m).astype(np.float32)
+    dx = ((origin_ix + np.arange(cols) + 0.5) * resolution_m - x_m).astype(np.float32, copy=False)
+    dy = ((origin_iy + np.arange(rows) + 0.5) * resolution_m - y_m).astype(np.float32, copy=False)
     return np.hypot(dy[:, None], dx[None, :])

@@ -150,7 +150,7 @@ class SlopeMapper:
             slope_var = g_var
             with np.errstate(divide="ignore", invalid="ignore"):
                 # Delta method, rad^2; inf where the fused gradient is exactly zero.
-                dir_var = (g_var / (fx * fx + fy * fy)).astype(np.float32)
+                dir_var = (g_var / (fx * fx + fy * fy)).astype(np.float32, copy=False)
         else:
             slope_new, dir_new = stages.slope_and_direction(gx, gy)
             slope, slope_var, slope_known = fusion.update_scalar(

@@ -136,7 +136,7 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     single = values.ndim == 2
     stack = values[None] if single else values
     channels, rows, cols = stack.shape
-    flat = np.where(valid, stack, 0.0).astype(np.float32).reshape(channels, -1)
+    flat = np.where(valid, stack, 0.0).astype(np.float32, copy=False).reshape(channels, -1)
     valid = valid.copy()
     # float32 holds every flat index exactly up to 2**24 cells; beyond, float64.
     index_dtype = np.float32 if rows * cols < 2**24 else np.float64
@@ -169,8 +169,8 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
             b = np.where(ok, b, here)
             a = np.where(ok, a, here + stride)
             span = a - b  # in flat-index units: cells * stride
-            t = ((here - b) / span).astype(np.float32)
-            weight = np.where(ok, stride / span, 0.0).astype(np.float32)  # 1 / span in cells
+            t = ((here - b) / span).astype(np.float32, copy=False)
+            weight = np.where(ok, stride / span, 0.0).astype(np.float32, copy=False)  # 1 / span in cells
             i_before = b.astype(np.intp)
             i_after = np.minimum(a.astype(np.intp), rows * cols - 1)
             for c in range(channels):
@@ -186,12 +186,12 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
 
 def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """3 x 3 uniform mean over valid neighbours only, at valid cells; float32 ``(H, W)``, NaN elsewhere."""
-    v = np.where(valid, values, 0.0).astype(np.float32)
-    w = valid.astype(np.float32)
+    v = np.where(valid, values, 0.0).astype(np.float32, copy=False)
+    w = valid.astype(np.float32, copy=False)
     total = cv2.boxFilter(v, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
     weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(valid, total / weight, np.nan).astype(np.float32)
+        return np.where(valid, total / weight, np.nan).astype(np.float32, copy=False)
 
 
 def fully_supported(valid: np.ndarray) -> np.ndarray:
@@ -206,7 +206,7 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     Returns ``(d/dx, d/dy, valid)``: float32 ``(H, W)`` each, d/dy positive towards +y (increasing
     row); a cell is valid only if all nine inputs are, so the window border never is.
     """
-    v = np.where(valid, values, 0.0).astype(np.float32)
+    v = np.where(valid, values, 0.0).astype(np.float32, copy=False)
     scale = 1.0 / (SOBEL_DIVISOR * resolution_m)
     gx = cv2.Sobel(v, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
     gy = cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
