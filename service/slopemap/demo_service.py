@@ -1,0 +1,246 @@
+"""The demo's two Zenoh participants: the service as its own process, and the simulated vehicle's
+session connected to it.
+
+The service listens on ``tcp/127.0.0.1:<free port>`` and the vehicle connects there, both with
+multicast scouting off, so the two find each other the same way on any machine with a loopback
+(multicast is often blocked on CI hosts and laptops on corporate networks).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from slopemap import wire
+
+
+class DemoError(RuntimeError):
+    """The demo cannot go on; ``str()`` is the reason shown to the user."""
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def tail(path: Path, lines: int = 15) -> str:
+    """The last ``lines`` lines of a text file ('' if unreadable)."""
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return ""
+    return "\n".join(text.rstrip().splitlines()[-lines:])
+
+
+def serve_flags(ns: str, port: int, user_sets: Sequence[str], config_file: str | None,
+                status_period_s: float) -> list[str]:
+    """``slopemap serve`` flags: the demo's zenoh and key settings, then the user's."""
+    flags = ["--mode", "peer", "--listen", endpoint(port), "--ns", ns,
+             "--set", "zenoh.overrides.scouting/multicast/enabled=false",
+             "--set", f"publish.status_period_s={status_period_s:g}"]
+    if config_file:
+        flags += ["--config", config_file]
+    for item in user_sets:
+        flags += ["--set", item]
+    return flags
+
+
+class ServiceProcess:
+    """``python -m slopemap.cli serve FLAGS`` with stdout and stderr going to ``log_path``."""
+
+    def __init__(self, flags: Sequence[str], log_path: Path) -> None:
+        self.flags = list(flags)
+        self.log_path = log_path
+        self.command = [sys.executable, "-m", "slopemap.cli", "serve", *self.flags]
+        env = dict(os.environ)
+        env.setdefault("RUST_LOG", "error")
+        self._log = open(log_path, "wb")
+        try:
+            self.proc = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
+                                         stdin=subprocess.DEVNULL, env=env)
+        except OSError as exc:
+            self._log.close()
+            raise DemoError(f"cannot start the service ({self.command[0]}): {exc}") from None
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def log_tail(self, lines: int = 15) -> str:
+        self._log.flush()
+        return tail(self.log_path, lines)
+
+    def died(self, what: str) -> DemoError:
+        """The error to raise when the process has exited while it should run."""
+        code = self.proc.poll()
+        text = self.log_tail()
+        return DemoError(f"{what} (exit code {code}); its log {self.log_path}:\n{text}" if text
+                         else f"{what} (exit code {code}); its log {self.log_path} is empty")
+
+    def stop(self, timeout: float = 5.0) -> int | None:
+        """SIGTERM, then SIGKILL after ``timeout`` s; the exit code (None if it had to be killed)."""
+        code = self.proc.poll()
+        if code is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                code = self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+                code = None
+        self._log.close()
+        return code
+
+
+class StatusWatch:
+    """Keeps the newest decoded Status of one service (Zenoh callback; only stores)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self.latest: Any = None
+        self.count = 0
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        try:
+            status = wire.decode_status(sample.payload.to_bytes())
+        except wire.WireError:
+            return
+        with self._cond:
+            self.latest = status
+            self.count += 1
+            self._cond.notify_all()
+
+    @staticmethod
+    def handled(status: Any) -> int:
+        """Clouds the service is done with: processed, rejected for any reason, or dropped."""
+        if status is None:
+            return 0
+        c = status.counters
+        return (c.get("clouds_processed", 0) + c.get("clouds_dropped_overload", 0)
+                + sum(v for k, v in c.items() if k.startswith("clouds_rejected_")))
+
+    def wait_handled(self, clouds: int, timeout: float, alive: Any = None, *, poses: int = 0) -> Any:
+        """The first Status that shows ``clouds`` clouds handled and ``poses`` poses received, or
+        None after ``timeout`` s. ``alive()`` (checked every 0.2 s) returning False ends the wait
+        early with None."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not self._done(self.latest, clouds, poses):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(min(left, 0.2))
+                if alive is not None and not alive():
+                    return None
+            return self.latest
+
+    @classmethod
+    def _done(cls, status: Any, clouds: int, poses: int) -> bool:
+        if status is None:
+            return clouds <= 0 and poses <= 0
+        return cls.handled(status) >= clouds and status.counters.get("poses_received", 0) >= poses
+
+
+def vehicle_config(connect: str) -> zenoh.Config:
+    """A peer that connects to ``connect`` only: no listening, no multicast scouting."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps("peer"))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps([connect]))
+    conf.insert_json5("listen/endpoints", json.dumps([]))
+    return conf
+
+
+class Vehicle:
+    """The simulated vehicle's Zenoh session: publishes clouds and poses, watches Status, queries
+    the latest map.
+
+    Args:
+        connect: the service's endpoint.
+        keys: the service's resolved keys (``cloud``, ``pose``, ``status``, ``latest``, ``alive``).
+        cdr: publish ROS 2 CDR (PointCloud2, PoseStamped) instead of msgpack.
+    """
+
+    def __init__(self, connect: str, keys: dict[str, str], *, cdr: bool = False) -> None:
+        self.keys = keys
+        self.cdr = cdr
+        try:
+            self.session = zenoh.open(vehicle_config(connect))
+        except zenoh.ZError as exc:
+            raise DemoError(f"cannot open the vehicle's Zenoh session: {exc}") from None
+        enc = zenoh.Encoding("application/cdr" if cdr else "application/msgpack")
+        block = zenoh.CongestionControl.BLOCK  # a dropped cloud would skew the comparison with the twin
+        self.cloud_pub = self.session.declare_publisher(keys["cloud"], encoding=enc, congestion_control=block)
+        self.pose_pub = self.session.declare_publisher(keys["pose"], encoding=enc, congestion_control=block)
+        self.status = StatusWatch()
+        self._status_sub = self.session.declare_subscriber(keys["status"], self.status)
+        self._token_seen = threading.Event()
+        self._token_lost = threading.Event()
+        self._alive_sub = self.session.liveliness().declare_subscriber(keys["alive"], self._on_token,
+                                                                       history=True)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self._token_seen.set()
+        else:
+            self._token_lost.set()
+
+    @property
+    def token_lost(self) -> bool:
+        return self._token_lost.is_set()
+
+    def wait_alive(self, timeout: float, proc: ServiceProcess) -> None:
+        """Until the service's liveliness token is seen; DemoError if it exits or times out."""
+        deadline = time.monotonic() + timeout
+        while not self._token_seen.wait(0.1):
+            if proc.poll() is not None:
+                raise proc.died("the service failed to start")
+            if time.monotonic() > deadline:
+                raise DemoError(f"the service did not come up within {timeout:g} s (no liveliness token on "
+                                f"{self.keys['alive']}); its log {proc.log_path}:\n{proc.log_tail()}")
+
+    def put_pose(self, pose: Any, frame_id: str) -> None:
+        payload = (wire.encode_pose_cdr(pose, frame_id) if self.cdr
+                   else wire.encode_pose_msgpack(pose, frame_id))
+        self.pose_pub.put(payload)
+
+    def put_cloud(self, payload: bytes) -> None:
+        self.cloud_pub.put(payload)
+
+    def encode_cloud(self, xyz: Any, roughness: Any, stamp_ns: int, frame_id: str) -> bytes:
+        return (wire.encode_cloud_cdr(xyz, roughness, stamp_ns, frame_id) if self.cdr
+                else wire.encode_cloud_msgpack(xyz, roughness, stamp_ns, frame_id))
+
+    def get_latest(self, timeout: float = 10.0) -> tuple[bytes | None, str | None]:
+        """``(payload, None)`` of the ``latest`` reply, or ``(None, reason)``."""
+        try:
+            replies = list(self.session.get(f"{self.keys['latest']}?format=msgpack", timeout=timeout))
+        except zenoh.ZError as exc:
+            return None, f"the query failed: {exc}"
+        for reply in replies:
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes(), None
+            return None, f"the service refused: {reply.err.payload.to_string()}"
+        return None, f"no reply on {self.keys['latest']} within {timeout:g} s"
+
+    def close(self) -> None:
+        try:
+            self.session.close()
+        except zenoh.ZError:
+            pass
