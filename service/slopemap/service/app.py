@@ -151,7 +151,11 @@ class Service:
 
     def _on_cloud(self, sample: zenoh.Sample) -> None:
         t = time.perf_counter_ns()
-        self.clouds.put(RawSample(sample.payload.to_bytes(), str(sample.encoding), t))
+        payload, encoding = sample.payload.to_bytes(), str(sample.encoding)
+        if not self.pipeline.screen_cloud(payload, encoding):
+            self.clouds.refuse()
+            return
+        self.clouds.put(RawSample(payload, encoding, t))
 
     def _on_pose(self, sample: zenoh.Sample) -> None:
         self.pipeline.on_pose(sample.payload.to_bytes(), str(sample.encoding))

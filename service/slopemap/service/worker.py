@@ -55,6 +55,11 @@ class LatestSlot:
             self._cond.notify()
         return dropped
 
+    def refuse(self) -> None:
+        """Count an item that was received but refused before it reached the slot."""
+        with self._cond:
+            self.received += 1
+
     def take(self, timeout: float | None = None) -> Any:
         """The newest item, waiting up to ``timeout`` s; None if there was none."""
         with self._cond:
@@ -125,6 +130,8 @@ class Pipeline:
         self.limits = wire.DecodeLimits(max_points=inp.max_points, max_payload_bytes=inp.max_payload_bytes)
         self._poses = PoseBuffer(inp.pose_buffer_len, int(round(inp.pose_tolerance_ms * 1e6)))
         self._pose_lock = threading.Lock()
+        self._pose_arrived = threading.Condition(self._pose_lock)
+        self._pose_wait_s = inp.pose_wait_ms / 1e3
         self._extrinsics = {
             frame: Pose(0, tuple(e.translation), tuple(e.rotation))  # type: ignore[arg-type]
             for frame, e in inp.extrinsics.items()
@@ -178,14 +185,38 @@ class Pipeline:
                 self._reset_pending = reason
             self._poses.add(pose)
             self.last_pose_stamp_ns = self._poses.latest.stamp_ns  # type: ignore[union-attr]
+            self._pose_arrived.notify_all()
         self.last_pose_wall_ns = self._wall_ns()
         if reason is not None:
             self.log.warning("map reset requested (%s): %s", reason, detail)
         return True
 
     def lookup_pose(self, stamp_ns: int) -> Pose | None:
+        """The vehicle pose at ``stamp_ns``; waits up to ``input.pose_wait_ms`` for a pose at or
+        after the stamp when the buffer has none yet, so a cloud that overtook its pose is still
+        interpolated rather than placed at the last pose."""
         with self._pose_lock:
+            if self._pose_wait_s > 0 and self._poses.latest is not None:
+                self._pose_arrived.wait_for(lambda: self._poses.latest is None
+                                            or self._poses.latest.stamp_ns >= stamp_ns, self._pose_wait_s)
             return self._poses.lookup(stamp_ns)
+
+    # ---------------------------------------------------------------- clouds (callback thread)
+
+    def screen_cloud(self, payload: bytes, encoding: Any = None) -> bool:
+        """Cheap checks before the latest-only slot (size, format bytes); False if refused.
+
+        Run in the subscriber callback, so a flood of junk cannot push valid clouds out of the
+        one-item slot. Counted and logged like any rejection. Never raises.
+        """
+        try:
+            self.limits.check_payload(payload)
+            wire.detect_format(payload, _encoding_text(encoding))
+        except wire.WireError as exc:
+            self.counters.add(f"clouds_rejected_{exc.reason}")
+            self._error(f"cloud_{exc.reason}", f"cloud rejected: {exc}")
+            return False
+        return True
 
     # ---------------------------------------------------------------- clouds (worker thread)
 
