@@ -366,9 +366,12 @@ class SceneRun:
         if vehicle.token_lost:
             return DemoError(f"the service's liveliness token vanished during scene {self.name}; its log "
                              f"{proc.log_path}:\n{proc.log_tail()}")
-        handled = vehicle.status.handled(vehicle.status.latest)
+        watch = vehicle.status
+        handled = watch.handled(watch.latest)
+        bad = (f", {watch.bad} that do not decode ({watch.bad_reason}: is the service another version?)"
+               if watch.bad else "")
         return DemoError(f"the service stopped handling clouds during scene {self.name} ({handled} of {sent} "
-                         f"handled after 30 s, {vehicle.status.count} Status messages seen); its log "
+                         f"handled after 30 s; {watch.count} Status messages seen{bad}); its log "
                          f"{proc.log_path}:\n{proc.log_tail()}")
 
     def _score(self, scene: Any, gridmap: Any, twin_snap: Any, off_params: Any) -> dict[str, Any]:

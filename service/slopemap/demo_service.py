@@ -115,11 +115,16 @@ class StatusWatch:
         self._cond = threading.Condition()
         self.latest: Any = None
         self.count = 0
+        self.bad = 0
+        self.bad_reason: str | None = None
 
     def __call__(self, sample: zenoh.Sample) -> None:
         try:
             status = wire.decode_status(sample.payload.to_bytes())
-        except wire.WireError:
+        except wire.WireError as exc:
+            with self._cond:
+                self.bad += 1
+                self.bad_reason = str(exc)
             return
         with self._cond:
             self.latest = status
