@@ -261,8 +261,8 @@ class Service:
             query.reply(self.keys["latest"], wire.encode_grid_map_cdr(snapshot, layers, frame), encoding=CDR,
                         attachment=attachment)
         else:
-            query.reply(self.keys["latest"], wire.encode_gridmap(snapshot, layers, frame), encoding=MSGPACK,
-                        attachment=attachment)
+            query.reply(self.keys["latest"], wire.encode_gridmap(snapshot, layers, frame, age_s=age_s, stale=stale),
+                        encoding=MSGPACK, attachment=attachment)
 
     def _status_loop(self, publisher: zenoh.Publisher) -> None:
         period = self.cfg.publish.status_period_s
@@ -280,6 +280,8 @@ class Service:
         counters["clouds_dropped_overload"] = self.clouds.dropped
         snap = self.pipeline.latest
         cloud_age, pose_age = self.pipeline.ages_s()
+        current = self.current_map()
+        map_age, map_stale = (None, None) if current is None else current[1:]
         return wire.encode_status(
             stamp_ns=time.time_ns(),
             frame_id=self.cfg.input.map_frame,
@@ -294,6 +296,8 @@ class Service:
             cloud_age_s=cloud_age,
             pose_age_s=pose_age,
             rss_bytes=self._proc.memory_info().rss,
+            map_age_s=map_age,
+            map_stale=map_stale,
         )
 
     # ------------------------------------------------------------------ lifecycle

@@ -201,6 +201,10 @@ class GridMap(_Model):
     vehicle: PoseBody = Field(description="vehicle pose at the stamp, map frame")
     layers: dict[Annotated[str, Field(pattern=_NAME_PATTERN, max_length=64)], Array] = Field(
         description="layer name -> array")
+    age_s: float | None = Field(default=None, ge=0,
+                                description="optional: time since the cloud behind this map arrived, s")
+    stale: bool | None = Field(default=None, description="optional: true when age_s is past the service's "
+                                                         "stale limit; cost and lethal are then all unknown")
 
     @model_validator(mode="after")
     def _check(self) -> GridMap:
@@ -252,6 +256,9 @@ class Status(_Model):
     pose_age_s: float | None = Field(default=None, ge=0,
                                      description="optional: age of the newest pose at publication, s")
     rss_bytes: int | None = Field(default=None, ge=0, description="optional: resident memory of the service, bytes")
+    map_age_s: float | None = Field(default=None, ge=0,
+                                    description="optional: time since the cloud behind the current map arrived, s")
+    map_stale: bool | None = Field(default=None, description="optional: true when map_age_s is past the stale limit")
 
 
 #: Top-level messages, in the order of the contract.

@@ -219,18 +219,27 @@ def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size:
     return out
 
 
-def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id: str) -> bytes:
-    """The GridMap of the whole window for ``layers`` (None: all of the snapshot's)."""
+def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id: str, *,
+                   age_s: float | None = None, stale: bool | None = None) -> bytes:
+    """The GridMap of the whole window for ``layers`` (None: all of the snapshot's).
+
+    ``age_s`` and ``stale`` (optional fields) say how old the data behind the map is.
+    """
     names = _check_layers(snapshot, layers)
     rows, cols = snapshot.shape
     ox, oy = snapshot.origin_m
     v = snapshot.vehicle
-    return pack({
+    msg = {
         "schema": M.GRID_MAP_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "seq": int(snapshot.seq),
         "resolution": float(snapshot.resolution_m), "origin": {"x": float(ox), "y": float(oy)},
         "shape": [int(rows), int(cols)], "vehicle": _pose_body(v.position, v.orientation),
         "layers": {n: array_map(snapshot.layers[n]) for n in names},
-    })
+    }
+    if age_s is not None:
+        msg["age_s"] = float(age_s)
+    if stale is not None:
+        msg["stale"] = bool(stale)
+    return pack(msg)
 
 
 def decode_gridmap(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.GridMap:
@@ -263,6 +272,8 @@ def encode_status(
     cloud_age_s: float | None = None,
     pose_age_s: float | None = None,
     rss_bytes: int | None = None,
+    map_age_s: float | None = None,
+    map_stale: bool | None = None,
 ) -> bytes:
     """A Status message, validated against the model (1 Hz: cost does not matter).
 
@@ -279,7 +290,7 @@ def encode_status(
         "schema": M.STATUS_SCHEMA, "header": header(stamp_ns, frame_id), "version": version,
         "uptime_s": float(uptime_s), "counters": {str(k): int(v) for k, v in counters.items()},
         "update_ms": times, "map": m, "last_error": last_error, "cloud_age_s": cloud_age_s,
-        "pose_age_s": pose_age_s, "rss_bytes": rss_bytes,
+        "pose_age_s": pose_age_s, "rss_bytes": rss_bytes, "map_age_s": map_age_s, "map_stale": map_stale,
     }
     return _dump(M.validate(M.Status, obj))  # type: ignore[arg-type]
 
