@@ -194,7 +194,7 @@ class PublishSection(BaseModel):
     model_config = _FROZEN
 
     #: layers published as msgpack tiles on ``{tile_prefix}/{layer}/{tx}/{ty}``
-    tile_layers: list[str] = Field(default_factory=lambda: ["slope", "cost"])
+    tile_layers: list[str] = Field(default_factory=lambda: ["slope", "lethal", "cost"])
     #: minimum time between two map publications (tiles, costmap, grid_map), s; 0 = every update
     min_period_s: float = Field(0.0, ge=0.0, le=3600.0)
     costmap: bool = True
