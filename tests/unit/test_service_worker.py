@@ -11,6 +11,7 @@ import pytest
 
 from slopemap import config as C
 from slopemap import wire
+from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, yaw_quaternion
 from slopemap.service.logutil import RateLimiter
 from slopemap.service.status import Counters, UpdateTimes
@@ -19,24 +20,26 @@ from slopemap.service.worker import LatestSlot, Pipeline
 T0 = 1_700_000_000_000_000_000
 
 
-class FakeMapper:
-    """Records what the pipeline hands to the core."""
+class RecordingMapper(SlopeMapper):
+    """The real core, recording what the pipeline hands to it."""
 
-    def __init__(self) -> None:
+    def __init__(self, params) -> None:
+        super().__init__(params)
         self.calls: list[tuple[np.ndarray, np.ndarray | None, Pose]] = []
         self.resets = 0
 
     def update(self, xyz, roughness, vehicle):
         self.calls.append((np.array(xyz, dtype=np.float64), roughness, vehicle))
-        return ("snapshot", len(self.calls))
+        return super().update(xyz, roughness, vehicle)
 
     def reset(self):
         self.resets += 1
+        super().reset()
 
 
-def _pipeline(**flags) -> tuple[Pipeline, FakeMapper, Counters]:
+def _pipeline(**flags) -> tuple[Pipeline, RecordingMapper, Counters]:
     cfg = C.load(environ={}, flags=flags).config
-    mapper = FakeMapper()
+    mapper = RecordingMapper(cfg.core)
     counters = Counters()
     logger = logging.getLogger("slopemap.test")
     return Pipeline(cfg, counters, UpdateTimes(), logger, mapper=mapper), mapper, counters
@@ -77,13 +80,14 @@ def test_map_frame_cloud_is_used_as_is_with_the_interpolated_pose():
     assert _feed_pose(p, _pose(T0, x=0.0))
     assert _feed_pose(p, _pose(T0 + 100_000_000, x=1.0))
     xyz = [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]
-    assert p.process_cloud(_cloud(xyz, T0 + 50_000_000)) == ("snapshot", 1)
+    snap = p.process_cloud(_cloud(xyz, T0 + 50_000_000))
+    assert snap is not None and snap.seq == 1 and snap.stats.points_in == 2
     pts, rough, vehicle = mapper.calls[0]
     np.testing.assert_allclose(pts, xyz)
     assert rough is None
     assert vehicle.position[0] == pytest.approx(0.5)
     assert counters.get("clouds_processed") == 1
-    assert p.latest == ("snapshot", 1)
+    assert p.latest is snap
 
 
 def test_vehicle_and_sensor_frames_are_transformed():
