@@ -153,3 +153,19 @@ def test_status_watch_counts_every_way_a_cloud_is_handled():
     assert watch.wait_handled(6, 0.01, poses=40) is status
     assert watch.wait_handled(7, 0.01) is None
     assert watch.wait_handled(6, 0.01, poses=41) is None
+
+
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_redraws_one_line_on_a_tty():
+    out = _Tty()
+    p = demo.Progress(out, width=10)
+    p.start("[1/1] ridge", 4)
+    p.update(2)
+    p.finish("done")
+    text = out.getvalue()
+    assert "\r[1/1] ridge [#####.....] 2/4 clouds" in text
+    assert text.count("\n") == 1 and text.endswith("done\n")
