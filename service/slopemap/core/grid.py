@@ -49,4 +49,5 @@ def cell_distances(origin_ix: int, origin_iy: int, shape: tuple[int, int], resol
     rows, cols = shape
     dx = ((origin_ix + np.arange(cols) + 0.5) * resolution_m - x_m).astype(np.float32, copy=False)
     dy = ((origin_iy + np.arange(rows) + 0.5) * resolution_m - y_m).astype(np.float32, copy=False)
-    return np.hypot(dy[:, None], dx[None, :])
+    # sqrt of a broadcast sum: several times cheaper than np.hypot on the full grid
+    return np.sqrt((dy * dy)[:, None] + (dx * dx)[None, :])

@@ -179,7 +179,8 @@ class SlopeMapper:
             state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
         if rough_known.any():
             rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
-            rough_grad = np.where(rgrad_ok, np.hypot(rgx, rgy), np.float32(np.nan))
+            rough_grad = np.sqrt(rgx * rgx + rgy * rgy)
+            rough_grad[~rgrad_ok] = np.nan
         else:  # clouds without roughness: the layer stays unknown and the filter idle
             rgx = rgy = rough_grad = rough
             rgrad_ok = rough_known

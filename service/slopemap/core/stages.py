@@ -215,4 +215,4 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
 
 def slope_and_direction(gx: np.ndarray, gy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Slope ``atan(|grad h|)`` and ascent azimuth ``atan2(dh/dy, dh/dx)``, rad, float32."""
-    return np.arctan(np.hypot(gx, gy)), np.arctan2(gy, gx)
+    return np.arctan(np.sqrt(gx * gx + gy * gy)), np.arctan2(gy, gx)
