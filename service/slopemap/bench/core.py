@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from slopemap.bench.common import Result, timed
+from slopemap.bench.common import Result, summarise, time_interleaved, timed
 from slopemap.core import fusion, grid, lethal, stages
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, GridParams
@@ -63,7 +63,10 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     ix0, iy0 = grid.centred_origin(0.0, 0.0, resolution_m, cells)
     shape = (cells, cells)
 
-    floor = timed(f"core.floor_bincount[{tag}]", lambda: floor_binning(xyz, resolution_m, cells), repeats=repeats)
+    # The floor and the whole update are timed in turn, so their ratio sees one load.
+    paired = time_interleaved({"floor": lambda: floor_binning(xyz, resolution_m, cells),
+                               "update": lambda: mapper.update(xyz, rough, pose)}, repeats=repeats)
+    floor = summarise(f"core.floor_bincount[{tag}]", paired["floor"])
     out = [floor]
 
     def bin_():
@@ -99,9 +102,8 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
                                     f"<= {target_ms} ms" if target_ms else ""]))
     state_bytes = mapper.state.nbytes
     snap_bytes = sum(a.nbytes for a in mapper.snapshot.layers.values())
-    out.append(timed(f"core.update[{tag}]", lambda: mapper.update(xyz, rough, pose), repeats=repeats,
-                     baseline=floor, target=target, state_mb=round(state_bytes / 2**20, 1),
-                     snapshot_mb=round(snap_bytes / 2**20, 1)))
+    out.append(summarise(f"core.update[{tag}]", paired["update"], baseline=floor, target=target,
+                         state_mb=round(state_bytes / 2**20, 1), snapshot_mb=round(snap_bytes / 2**20, 1)))
     return out
 
 

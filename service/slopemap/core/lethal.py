@@ -65,7 +65,9 @@ def open_close(mask: np.ndarray, kernel_cells: int) -> np.ndarray:
 
 def mask_layer(mask: np.ndarray, known: np.ndarray) -> np.ndarray:
     """A uint8 0/1 layer from ``mask`` with 255 where not ``known``."""
-    return np.where(known, mask.astype(np.uint8), np.uint8(L.UNKNOWN_U8)).astype(np.uint8)
+    k = known.view(np.uint8)
+    # 255 - k * (255 - m): m where known, 255 elsewhere; branch-free.
+    return np.uint8(L.UNKNOWN_U8) - k * (np.uint8(L.UNKNOWN_U8) - mask.view(np.uint8))
 
 
 def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams) -> np.ndarray:
@@ -74,8 +76,10 @@ def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, par
         threshold = math.radians(params.lethal_slope_deg)
         with np.errstate(invalid="ignore"):
             graded = 1 + np.floor((L.COST_GRADED_MAX - 1) * np.clip(slope_rad / threshold, 0.0, 1.0))
-        free = np.nan_to_num(graded, nan=L.COST_FREE).astype(np.int8)
+        free = np.nan_to_num(graded, nan=L.COST_FREE).astype(np.int16)
     else:
-        free = np.zeros(slope_rad.shape, np.int8)
-    cost = np.where(lethal, np.int8(L.COST_LETHAL), free)
-    return np.where(known, cost, np.int8(L.UNKNOWN_COST)).astype(np.int8)
+        free = np.int16(L.COST_FREE)
+    # Branch-free: value = lethal ? 100 : free; cost = known ? value : -1.
+    value = free + lethal.view(np.uint8) * (np.int16(L.COST_LETHAL) - free)
+    cost = known.view(np.uint8) * (value - np.int16(L.UNKNOWN_COST)) + np.int16(L.UNKNOWN_COST)
+    return cost.astype(np.int8)

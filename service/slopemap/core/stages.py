@@ -126,35 +126,43 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
 
     Args:
         values: ``(H, W)`` or ``(C, H, W)`` float32; channels share the mask and are filled alike.
+            Values under an invalid mask are never read.
         valid: ``(H, W)`` bool.
         max_cells: furthest a filled neighbour may be, in cells.
         passes: number of passes.
 
     Returns:
-        ``(filled values, same shape as values, float32; new valid mask)``.
+        ``(filled values, same shape as values, float32; new valid mask)``. Cells still invalid
+        keep their input values.
     """
     single = values.ndim == 2
     stack = values[None] if single else values
     channels, rows, cols = stack.shape
-    flat = np.where(valid, stack, 0.0).astype(np.float32, copy=False).reshape(channels, -1)
+    cells = rows * cols
+    # One zero cell past the end: holes without a pair on an axis read it, with weight 0, so no
+    # invalid (possibly NaN) cell is ever read and no masking of the input is needed.
+    flat = np.empty((channels, cells + 1), np.float32)
+    flat[:, :cells] = stack.reshape(channels, cells)
+    flat[:, cells] = 0.0
     valid = valid.copy()
     # float32 holds every flat index exactly up to 2**24 cells; beyond, float64.
-    index_dtype = np.float32 if rows * cols < 2**24 else np.float64
-    flat_index = np.arange(rows * cols, dtype=index_dtype).reshape(rows, cols)
+    index_dtype = np.float32 if cells < 2**24 else np.float64
+    flat_index = np.arange(cells, dtype=index_dtype).reshape(rows, cols)
+    far = index_dtype(2 * _FAR)
+    sentinel = index_dtype(cells)
     for _ in range(passes if max_cells >= 1 else 0):
         if valid.all() or not valid.any():
             break
+        invalid = ~valid
+        # Arithmetic, not np.where: masks of ring clouds defeat branch prediction.
+        low = flat_index - invalid * far
+        high = flat_index + invalid * far
         pairs = []
         fillable = np.zeros(valid.shape, bool)
-        invalid = ~valid
-        low = flat_index.copy()
-        np.copyto(low, -_FAR, where=invalid)
-        high = flat_index.copy()
-        np.copyto(high, _FAR, where=invalid)
         for axis, stride in ((1, 1), (0, cols)):
             before, after = _nearest_valid(low, high, max_cells, axis)
             fillable |= (before >= 0) & (after < _FAR)
-            pairs.append((before.ravel(), after.ravel(), stride))
+            pairs.append((before.ravel(), after.ravel(), index_dtype(stride)))
         holes = np.flatnonzero(fillable & invalid)
         if holes.size == 0:
             break
@@ -164,15 +172,13 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
         for before, after, stride in pairs:
             b = np.take(before, holes)
             a = np.take(after, holes)
-            ok = (b >= 0) & (a < _FAR)
-            # Holes without a pair on this axis borrow their own index and get weight 0.
-            b = np.where(ok, b, here)
-            a = np.where(ok, a, here + stride)
-            span = a - b  # in flat-index units: cells * stride
+            ok = ((b >= 0) & (a < _FAR)).astype(index_dtype)
+            miss = 1 - ok
+            span = (a - b) * ok + stride * miss  # flat-index units (cells * stride); never 0
             t = ((here - b) / span).astype(np.float32, copy=False)
-            weight = np.where(ok, stride / span, 0.0).astype(np.float32, copy=False)  # 1 / span in cells
-            i_before = b.astype(np.intp)
-            i_after = np.minimum(a.astype(np.intp), rows * cols - 1)
+            weight = (ok * stride / span).astype(np.float32, copy=False)  # 1 / span in cells, or 0
+            i_before = (b * ok + sentinel * miss).astype(np.intp)
+            i_after = (a * ok + sentinel * miss).astype(np.intp)
             for c in range(channels):
                 v_b = np.take(flat[c], i_before)
                 num[c] += (v_b + t * (np.take(flat[c], i_after) - v_b)) * weight
@@ -180,18 +186,26 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
         # Every read above is done: writing in place keeps "pass k sees pass k-1" exact.
         flat[:, holes] = num / den
         valid.ravel()[holes] = True
-    out = flat.reshape(stack.shape)
+    out = flat[:, :cells].reshape(stack.shape)
     return (out[0] if single else out), valid
 
 
+_FINITE_MAX = np.float32(3e38)
+
+
 def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """3 x 3 uniform mean over valid neighbours only, at valid cells; float32 ``(H, W)``, NaN elsewhere."""
-    v = np.where(valid, values, 0.0).astype(np.float32, copy=False)
-    w = valid.astype(np.float32, copy=False)
+    """3 x 3 uniform mean over valid neighbours only, at valid cells; float32 ``(H, W)``, NaN elsewhere.
+
+    Values under an invalid mask may be anything, NaN included; they are never used.
+    """
+    w = valid.astype(np.float32)
+    # Branch-free masking (np.where is slow on ring-shaped masks): clamp NaN and inf to finite
+    # values, then zero the invalid cells by multiplying with the mask.
+    v = np.fmin(np.fmax(values, -_FINITE_MAX), _FINITE_MAX, dtype=np.float32) * w
     total = cv2.boxFilter(v, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
     weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(valid, total / weight, np.nan).astype(np.float32, copy=False)
+        return (total * w) / (weight * w)  # 0 / 0 = NaN at invalid cells
 
 
 def fully_supported(valid: np.ndarray) -> np.ndarray:
@@ -204,9 +218,10 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     """Sobel gradient of ``values`` (eqs. 2-3), per metre of ground.
 
     Returns ``(d/dx, d/dy, valid)``: float32 ``(H, W)`` each, d/dy positive towards +y (increasing
-    row); a cell is valid only if all nine inputs are, so the window border never is.
+    row); a cell is valid only if all nine inputs are, so the window border never is. Values
+    under an invalid mask only reach invalid outputs (NaN may spread there); the mask decides.
     """
-    v = np.where(valid, values, 0.0).astype(np.float32, copy=False)
+    v = np.asarray(values, dtype=np.float32)
     scale = 1.0 / (SOBEL_DIVISOR * resolution_m)
     gx = cv2.Sobel(v, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
     gy = cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
