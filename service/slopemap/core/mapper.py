@@ -128,11 +128,10 @@ class SlopeMapper:
         binned = stages.bin_points(xyz_map, roughness, origin_ix=ix0, origin_iy=iy0, shape=shape,
                                    resolution_m=r, min_points=p.instant.min_points_per_cell)
         max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
-        channels = binned.height if binned.roughness is None else np.stack([binned.height, binned.roughness])
-        filled, valid = stages.fill_holes(channels, binned.valid, max_cells=max_cells,
+        filled, valid = stages.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
                                           passes=p.instant.hole_fill_passes)
-        height_filled = filled if binned.roughness is None else filled[0]
-        height = stages.smooth_masked(height_filled, valid)
+        smoothed = stages.smooth_masked(filled, valid)  # (C, H, W): height, then roughness if any
+        height = smoothed[0]
         support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
         gx, gy, grad_ok = stages.gradient(height, support, r)
 
@@ -171,7 +170,7 @@ class SlopeMapper:
         # Roughness: fused directly, then its gradient.
         rough, rough_var, rough_known = state["roughness"], state["roughness_var"], state["roughness_known"]
         if binned.roughness is not None:
-            rough_smooth = stages.smooth_masked(filled[1], valid)
+            rough_smooth = smoothed[1]
             rough_observed = valid if math.isinf(fp.max_range_m) else valid & (distance <= fp.max_range_m)
             rough, rough_var, rough_known = fusion.update_scalar(
                 rough, fusion.predict(rough_var, rough_known, fp), rough_known,

@@ -29,6 +29,8 @@ class Binned:
         count: ``(H, W)`` int64 points per cell.
         points_nonfinite: points dropped for a non-finite coordinate or roughness.
         points_outside: finite points dropped for falling outside the window.
+        channels: ``(C, H, W)`` float32, height then roughness if any; ``height`` and
+            ``roughness`` are views of it.
     """
 
     height: np.ndarray
@@ -37,6 +39,7 @@ class Binned:
     count: np.ndarray
     points_nonfinite: int
     points_outside: int
+    channels: np.ndarray
 
 
 def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int, origin_iy: int,
@@ -77,15 +80,15 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     count = np.bincount(flat, minlength=cells + cols)[:cells]
     valid = count >= min_points
 
-    def mean(weights: np.ndarray) -> np.ndarray:
-        out = np.full(cells, np.nan, np.float32)
-        np.divide(np.bincount(flat, weights=weights, minlength=cells + cols)[:cells], count, out=out, where=valid)
-        return out.reshape(shape)
-
-    height = mean(z)
-    rough = None if roughness is None else mean(np.asarray(roughness))
+    weights = [z] if roughness is None else [z, np.asarray(roughness)]
+    channels = np.full((len(weights), cells), np.nan, np.float32)
+    for out, w in zip(channels, weights):
+        np.divide(np.bincount(flat, weights=w, minlength=cells + cols)[:cells], count, out=out, where=valid)
+    channels = channels.reshape(len(weights), rows, cols)
+    height = channels[0]
+    rough = None if roughness is None else channels[1]
     n_outside = n - n_kept - n_nonfinite
-    return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside)
+    return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside, channels)
 
 
 _FAR = 1e9  # "no valid cell in reach" marker for the nearest-index images
@@ -194,18 +197,26 @@ _FINITE_MAX = np.float32(3e38)
 
 
 def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """3 x 3 uniform mean over valid neighbours only, at valid cells; float32 ``(H, W)``, NaN elsewhere.
+    """3 x 3 uniform mean over valid neighbours only, at valid cells; NaN elsewhere.
 
-    Values under an invalid mask may be anything, NaN included; they are never used.
+    Args:
+        values: ``(H, W)`` or ``(C, H, W)`` (channels sharing the mask); values under an invalid
+            mask may be anything, NaN included, and are never used.
+        valid: ``(H, W)`` bool.
+
+    Returns float32 of the shape of ``values``.
     """
     w = valid.astype(np.float32)
+    weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT) * w
     # Branch-free masking (np.where is slow on ring-shaped masks): clamp NaN and inf to finite
     # values, then zero the invalid cells by multiplying with the mask.
     v = np.fmin(np.fmax(values, -_FINITE_MAX), _FINITE_MAX, dtype=np.float32) * w
-    total = cv2.boxFilter(v, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    out = np.empty(v.shape, np.float32)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return (total * w) / (weight * w)  # 0 / 0 = NaN at invalid cells
+        for src, dst in zip(v.reshape(-1, *valid.shape), out.reshape(-1, *valid.shape)):
+            total = cv2.boxFilter(src, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+            np.divide(total * w, weight, out=dst)  # 0 / 0 = NaN at invalid cells
+    return out
 
 
 def fully_supported(valid: np.ndarray) -> np.ndarray:
