@@ -152,7 +152,7 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     index_dtype = np.float32 if cells < 2**24 else np.float64
     flat_index = np.arange(cells, dtype=index_dtype).reshape(rows, cols)
     far = index_dtype(2 * _FAR)
-    sentinel = index_dtype(cells)
+    sentinel = index_dtype(cells)  # flat[:, cells] (also reachable as index -1) is the zero cell
     for _ in range(passes if max_cells >= 1 else 0):
         if valid.all() or not valid.any():
             break
@@ -175,16 +175,27 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
         for before, after, stride in pairs:
             b = np.take(before, holes)
             a = np.take(after, holes)
-            ok = ((b >= 0) & (a < _FAR)).astype(index_dtype)
-            miss = 1 - ok
-            span = (a - b) * ok + stride * miss  # flat-index units (cells * stride); never 0
-            t = ((here - b) / span).astype(np.float32, copy=False)
-            weight = (ok * stride / span).astype(np.float32, copy=False)  # 1 / span in cells, or 0
-            i_before = (b * ok + sentinel * miss).astype(np.intp)
-            i_after = (a * ok + sentinel * miss).astype(np.intp)
+            # A missing side is -1e9 / +1e9: the span stays positive and finite, the weight is
+            # made 0, and the index is clamped onto the zero sentinel (index -1 and ``cells``).
+            span = a - b  # flat-index units: cells * stride
+            t = here - b
+            t /= span
+            weight = ((b >= 0) & (a < _FAR)).astype(np.float32)
+            weight *= stride
+            weight /= span  # 1 / span in cells, or 0
+            np.maximum(b, -1, out=b)
+            np.minimum(a, sentinel, out=a)
+            i_before = b.astype(np.intp)
+            i_after = a.astype(np.intp)
+            t = t.astype(np.float32, copy=False)
             for c in range(channels):
                 v_b = np.take(flat[c], i_before)
-                num[c] += (v_b + t * (np.take(flat[c], i_after) - v_b)) * weight
+                v = np.take(flat[c], i_after)
+                v -= v_b
+                v *= t
+                v += v_b
+                v *= weight
+                num[c] += v
             den += weight
         # Every read above is done: writing in place keeps "pass k sees pass k-1" exact.
         flat[:, holes] = num / den
