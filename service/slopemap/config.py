@@ -166,7 +166,7 @@ class InputSection(BaseModel):
     pose_tolerance_ms: float = Field(100.0, ge=0.0, le=60_000.0)
     #: a cloud newer than every pose waits this long for a pose at or after its stamp, so it is
     #: placed by interpolation rather than by the last pose (0: never wait), ms
-    pose_wait_ms: float = Field(50.0, ge=0.0, le=1_000.0)
+    pose_wait_ms: float = Field(20.0, ge=0.0, le=1_000.0)
     roughness_field: str = "roughness"
     max_points: int = Field(2_000_000, ge=1)
     max_payload_bytes: int = Field(256 * 1024 * 1024, ge=1024)

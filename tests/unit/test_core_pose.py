@@ -54,3 +54,14 @@ def test_buffer_refuses_to_bridge_a_long_gap_and_drops_the_oldest():
     for t in (1010, 1020, 1030):
         buf.add(Pose(t, (0.0, 0.0, 0.0)))
     assert len(buf) == 3 and buf.lookup(0) is None
+
+
+def test_brackets_says_when_lookup_interpolates():
+    buf = PoseBuffer(capacity=10, tolerance_ns=50)
+    assert not buf.brackets(0)
+    buf.add(Pose(100, (0.0, 0.0, 0.0)))
+    assert buf.brackets(100) and not buf.brackets(120)  # 120 is only "close to the newest"
+    buf.add(Pose(200, (1.0, 0.0, 0.0)))
+    assert buf.brackets(150) and not buf.brackets(99) and not buf.brackets(201)
+    buf.add(Pose(400, (3.0, 0.0, 0.0)))  # a gap wider than twice the tolerance
+    assert not buf.brackets(300)

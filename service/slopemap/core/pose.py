@@ -144,6 +144,15 @@ class PoseBuffer:
         if len(self._poses) > self.capacity:
             del self._stamps[0], self._poses[0]
 
+    def brackets(self, stamp_ns: int) -> bool:
+        """True when :meth:`lookup` would interpolate between two poses (or hit one exactly)."""
+        if not self._poses or not self._stamps[0] <= stamp_ns <= self._stamps[-1]:
+            return False
+        i = bisect.bisect_left(self._stamps, stamp_ns)
+        if self._stamps[i] == stamp_ns:
+            return True
+        return self._stamps[i] - self._stamps[i - 1] <= 2 * self.tolerance_ns
+
     def lookup(self, stamp_ns: int) -> Pose | None:
         """The pose at ``stamp_ns``, or None when no pose is within the tolerance."""
         if not self._poses:

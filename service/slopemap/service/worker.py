@@ -29,6 +29,10 @@ from slopemap.service.logutil import RateLimiter
 from slopemap.service.status import Counters, UpdateTimes
 
 
+#: Poses count as flowing (worth waiting for) if one arrived this recently.
+_POSES_FLOWING_NS = 1_000_000_000
+
+
 class LatestSlot:
     """Holds at most one item; ``put`` replaces an untaken item and counts it as dropped.
 
@@ -192,14 +196,28 @@ class Pipeline:
         return True
 
     def lookup_pose(self, stamp_ns: int) -> Pose | None:
-        """The vehicle pose at ``stamp_ns``; waits up to ``input.pose_wait_ms`` for a pose at or
-        after the stamp when the buffer has none yet, so a cloud that overtook its pose is still
-        interpolated rather than placed at the last pose."""
+        """The vehicle pose at ``stamp_ns``.
+
+        A cloud can overtake the poses published just before it (a large sample is delivered
+        ahead of small ones). When the buffer cannot interpolate at the stamp yet, wait up to
+        ``input.pose_wait_ms`` for poses that bracket it; then interpolate, or fall back to the
+        best lookup seen (the nearest pose within the tolerance, or None).
+        """
         with self._pose_lock:
-            if self._pose_wait_s > 0 and self._poses.latest is not None:
-                self._pose_arrived.wait_for(lambda: self._poses.latest is None
-                                            or self._poses.latest.stamp_ns >= stamp_ns, self._pose_wait_s)
-            return self._poses.lookup(stamp_ns)
+            latest = self._poses.latest
+            # Worth waiting only for a cloud just ahead of the newest pose, while poses flow.
+            overtook = latest is not None and 0 < stamp_ns - latest.stamp_ns <= self._poses.tolerance_ns \
+                and self.last_pose_wall_ns is not None \
+                and self._wall_ns() - self.last_pose_wall_ns < _POSES_FLOWING_NS
+            if not overtook or self._pose_wait_s <= 0 or self._poses.brackets(stamp_ns):
+                return self._poses.lookup(stamp_ns)
+            fallback = self._poses.lookup(stamp_ns)
+            bracketed = self._pose_arrived.wait_for(lambda: self._poses.brackets(stamp_ns), self._pose_wait_s)
+            self.counters.add("clouds_waited_for_pose" if bracketed else "clouds_pose_wait_timeouts")
+            found = self._poses.lookup(stamp_ns)
+            # A pose or time jump may have cleared the buffer meanwhile: keep what the cloud
+            # arrived with rather than refusing it.
+            return found if found is not None else fallback
 
     # ---------------------------------------------------------------- clouds (callback thread)
 
@@ -282,6 +300,8 @@ class Pipeline:
             reason = "time_backwards"
             self.log.warning("map reset requested (time_backwards): cloud stamp went back %.3f s",
                              (self._last_cloud_stamp - stamp_ns) / 1e9)
+            with self._pose_lock:  # the buffered poses belong to the time before the jump
+                self._poses.clear()
         if reason is None:
             return
         self.reset(reason)
