@@ -111,7 +111,7 @@ def test_tiles_and_costmap(service):
         assert len(keys) == len(set(keys))
         per_layer = {layer: {(tx, ty) for lay, tx, ty in keys if lay == layer} for layer in ("slope", "cost", "lethal")}
         assert per_layer["slope"] == per_layer["cost"] == per_layer["lethal"]
-        assert len(per_layer["slope"]) >= 9  # 167 cells of 64-cell tiles around the origin: 3 or 4 a side
+        assert len(per_layer["slope"]) >= 4  # 167 cells of 128-cell tiles around the origin: 2 or 3 a side
 
     # the CDR OccupancyGrid decodes with rosbags and matches the msgpack cost layer
     _, payload, encoding, _ = costmaps.items()[-1]

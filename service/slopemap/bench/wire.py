@@ -12,6 +12,7 @@ import numpy as np
 
 from slopemap.bench.common import Result, timed
 from slopemap.core import layers as L
+from slopemap.core.params import GridParams
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.wire import (
@@ -26,7 +27,7 @@ from slopemap.wire import (
 
 N_POINTS = 100_000
 CELLS = 167
-TILE_SIZE = 64
+TILE_SIZE = GridParams().tile_size  # the service's default
 
 
 def _snapshot(cells: int) -> MapSnapshot:

@@ -33,14 +33,16 @@ class GridParams:
     Attributes:
         resolution_m: cell side, m (paper: 0.3).
         size_m: window side, m; the window is N x N cells, N = round(size_m / resolution_m).
-        tile_size: cells per side of a world-anchored output tile.
+        tile_size: cells per side of a world-anchored output tile. 128 keeps a 50 m window to
+            4-9 tiles a layer; every tile is one Zenoh put (~30 us), which is what the
+            end-to-end latency pays for.
     """
 
     __pydantic_config__ = _FORBID
 
     resolution_m: float = 0.3
     size_m: float = 50.0
-    tile_size: int = 64
+    tile_size: int = 128
 
     def __post_init__(self) -> None:
         _check("resolution_m", _finite(self.resolution_m) and 0.01 <= self.resolution_m <= 10.0,
