@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -23,21 +22,15 @@ from typing import Any
 import zenoh
 
 from slopemap import wire
+from slopemap.service.session import free_loopback_port, loopback_endpoint
 
 
 class DemoError(RuntimeError):
     """The demo cannot go on; ``str()`` is the reason shown to the user."""
 
 
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+free_port = free_loopback_port
+endpoint = loopback_endpoint
 
 
 def tail(path: Path, lines: int = 15) -> str:

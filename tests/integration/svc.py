@@ -7,7 +7,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -19,20 +18,15 @@ import numpy as np
 import zenoh
 
 from slopemap import wire
+from slopemap.service.session import free_loopback_port, loopback_endpoint
 from slopemap.core.pose import Pose
 
 REPO = Path(__file__).resolve().parents[2]
 NO_SCOUTING = '{"scouting/multicast/enabled"=false}'
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def endpoint(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+free_port = free_loopback_port
+endpoint = loopback_endpoint
 
 
 def session_config(*, mode: str = "peer", connect: list[str] | None = None,

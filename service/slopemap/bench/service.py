@@ -16,7 +16,6 @@ import json
 import math
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -47,9 +46,9 @@ s.close()
 
 
 def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    from slopemap.service.session import free_loopback_port
+
+    return free_loopback_port()
 
 
 def _session(connect: str):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 
 import zenoh
 
@@ -46,3 +47,15 @@ def client_section(section: ZenohSection) -> ZenohSection:
     never listen on the service's endpoints, never be a router."""
     mode = "peer" if section.mode == "router" else section.mode
     return section.model_copy(update={"listen": [], "mode": mode})
+
+
+def free_loopback_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now (for local tools and tests)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def loopback_endpoint(port: int) -> str:
+    """The Zenoh endpoint ``tcp/127.0.0.1:<port>``."""
+    return f"tcp/127.0.0.1:{port}"
