@@ -240,6 +240,7 @@ def test_malformed_flood_with_valid_traffic(service):
                 for dt in (-50 * MS, 50 * MS):
                     session.put(pose_key, wire.encode_pose_msgpack(svc.pose_at(stamp + dt), "odom"), **block)
                     sent["poses"] += 1
+                time.sleep(0.003)  # a scan follows its poses; back to back, the cloud can overtake them
                 session.put(cloud_key, wire.encode_cloud_msgpack(xyz, None, stamp, "odom"), **block)
                 sent["clouds"] += 1
                 stamp += 100 * MS

@@ -80,13 +80,17 @@ def test_pose_jump_and_time_backwards_reset_the_map(service):
     sub = session.declare_subscriber(f"{NS}/slope_map/status", status)
     xyz = svc.ramp_cloud(step_m=0.2)
     t0 = time.time_ns()
+    # Each cloud follows its poses by a few ms, as a scan follows the localisation: put back to
+    # back, the large cloud can be delivered before the small poses.
     for dt in (0, 100_000_000):
         svc.put_pose(session, f"{NS}/pose", svc.pose_at(t0 + dt))
+    time.sleep(0.01)
     svc.put_cloud(session, f"{NS}/ground_cloud", xyz, t0 + 50_000_000)
     _counters(status, lambda c: c["clouds_processed"] == 1)
     # the vehicle teleports 10 m
     svc.put_pose(session, f"{NS}/pose", svc.pose_at(t0 + 200_000_000, x=10.0))
     svc.put_pose(session, f"{NS}/pose", svc.pose_at(t0 + 300_000_000, x=10.0))
+    time.sleep(0.01)
     svc.put_cloud(session, f"{NS}/ground_cloud", xyz + [10.0, 0, 0], t0 + 250_000_000)
     st = _counters(status, lambda c: c["clouds_processed"] == 2)
     assert st.counters.get("map_resets_pose_jump") == 1
@@ -95,6 +99,7 @@ def test_pose_jump_and_time_backwards_reset_the_map(service):
     back = t0 - 60_000_000_000
     for dt in (0, 100_000_000):
         svc.put_pose(session, f"{NS}/pose", svc.pose_at(back + dt))
+    time.sleep(0.01)
     svc.put_cloud(session, f"{NS}/ground_cloud", xyz, back + 50_000_000)
     st = _counters(status, lambda c: c["clouds_processed"] == 3)
     assert st.counters.get("map_resets_time_backwards") == 1
