@@ -50,6 +50,24 @@ def load_from_args(args: argparse.Namespace) -> C.Loaded:
     return C.load(file=getattr(args, "config", None), flags=flags_from_args(args))
 
 
+def load_client_config(args: argparse.Namespace):
+    """``(config, zenoh.Config)`` for a short-lived tool that talks to a running service.
+
+    The zenoh section is the service's, made safe for a client (never listen, never a router).
+    Raises ``ValueError`` (a :class:`ConfigError`, or zenoh refusing an override) naming the item.
+    """
+    from slopemap.service.session import build_zenoh_config, client_section
+
+    cfg = load_from_args(args).config
+    return cfg, build_zenoh_config(client_section(cfg.zenoh))
+
+
+def fail(prog: str, text: str, code: int = 2) -> int:
+    """Print ``prog: text`` to stderr and return ``code`` (2: bad arguments or configuration)."""
+    print(f"{prog}: {text}", file=sys.stderr)
+    return code
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_flags(parser)
     parser.add_argument("--plain", action="store_true", help="omit the source comments")

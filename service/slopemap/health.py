@@ -28,16 +28,12 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from slopemap import wire
-    from slopemap.config import ConfigError
-    from slopemap.configcli import load_from_args
-    from slopemap.service.session import build_zenoh_config, client_section
+    from slopemap.configcli import fail, load_client_config
 
     try:
-        cfg = load_from_args(args).config
-        conf = build_zenoh_config(client_section(cfg.zenoh))
-    except (ConfigError, ValueError) as exc:
-        print(f"slopemap health: {exc}", file=sys.stderr)
-        return 2
+        cfg, conf = load_client_config(args)
+    except ValueError as exc:
+        return fail("slopemap health", str(exc))
     keys = cfg.keys.resolved()
     deadline = time.monotonic() + args.timeout
     try:

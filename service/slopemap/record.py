@@ -240,23 +240,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _fail(text: str) -> int:
-    print(f"{PROG}: {text}", file=sys.stderr)
-    return 2
+    from slopemap.configcli import fail
+
+    return fail(PROG, text)
 
 
 def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from slopemap import bagio
-    from slopemap.config import ConfigError
-    from slopemap.configcli import load_from_args
+    from slopemap.configcli import load_client_config
     from slopemap.service.logutil import setup_logging
-    from slopemap.service.session import build_zenoh_config, client_section
 
     try:
-        cfg = load_from_args(args).config
-        conf = build_zenoh_config(client_section(cfg.zenoh))
-    except (ConfigError, ValueError) as exc:
+        cfg, conf = load_client_config(args)
+    except ValueError as exc:
         return _fail(str(exc))
     if args.duration is not None and not args.duration > 0:
         return _fail(f"--duration must be > 0 s, got {args.duration}")

@@ -483,8 +483,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _fail(text: str) -> int:
-    print(f"{PROG}: {text}", file=sys.stderr)
-    return 2
+    from slopemap.configcli import fail
+
+    return fail(PROG, text)
 
 
 def run(args: argparse.Namespace) -> int:
