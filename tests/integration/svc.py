@@ -119,6 +119,18 @@ def put_cloud(session: zenoh.Session, key: str, xyz: np.ndarray, stamp_ns: int, 
     session.put(key, wire.encode_cloud_msgpack(xyz, roughness, stamp_ns, frame_id), encoding="application/msgpack")
 
 
+def put_scan(session: zenoh.Session, ns: str, xyz: np.ndarray, *, x: float = 0.0,
+             stamp_ns: int | None = None) -> int:
+    """Poses 50 ms either side of now (the vehicle at ``(x, 0)``), then, 50 ms later as a driver
+    publishes a finished scan, the cloud at that stamp; returns the stamp."""
+    t = time.time_ns() if stamp_ns is None else stamp_ns
+    for dt in (-50_000_000, 50_000_000):
+        put_pose(session, f"{ns}/pose", pose_at(t + dt, x=x))
+    time.sleep(0.05)
+    put_cloud(session, f"{ns}/ground_cloud", xyz, t)
+    return t
+
+
 def get_latest(session: zenoh.Session, key: str, parameters: str = "", timeout: float = 5.0) -> list[zenoh.Reply]:
     selector = f"{key}?{parameters}" if parameters else key
     return list(session.get(selector, timeout=timeout))

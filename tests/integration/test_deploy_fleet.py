@@ -16,11 +16,7 @@ FLEET = ("truck1", "truck2")
 
 
 def _feed(session, ns: str, offset_x: float) -> None:
-    t = time.time_ns()
-    for dt in (-50_000_000, 50_000_000):
-        svc.put_pose(session, f"{ns}/pose", svc.pose_at(t + dt, x=offset_x))
-    time.sleep(0.05)
-    svc.put_cloud(session, f"{ns}/ground_cloud", svc.ramp_cloud(step_m=0.25, centre=(offset_x, 0.0)), t)
+    svc.put_scan(session, ns, svc.ramp_cloud(step_m=0.25, centre=(offset_x, 0.0)), x=offset_x)
 
 
 def _latest_by_ns(session) -> dict[str, object]:

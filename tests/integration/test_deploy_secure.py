@@ -186,11 +186,7 @@ def test_the_service_runs_behind_the_secure_router(router, pki, clients, tmp_pat
         gridmap = None
         deadline = time.monotonic() + 15.0
         while gridmap is None and time.monotonic() < deadline:
-            t = time.time_ns()
-            for dt in (-50_000_000, 50_000_000):
-                svc.put_pose(perception, f"{NS}/pose", svc.pose_at(t + dt))
-            time.sleep(0.05)
-            svc.put_cloud(perception, f"{NS}/ground_cloud", xyz, t)
+            svc.put_scan(perception, NS, xyz)
             time.sleep(0.3)
             replies = [r for r in svc.get_latest(viewer, f"{NS}/slope_map/latest", "layers=slope", timeout=2.0)
                        if r.ok is not None]

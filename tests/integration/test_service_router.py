@@ -15,11 +15,7 @@ def _feed_and_get(session, seq_before: int, timeout: float = 15.0) -> int:
     xyz = svc.ramp_cloud(step_m=0.2)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        t = time.time_ns()
-        for dt in (-50_000_000, 50_000_000):
-            svc.put_pose(session, f"{NS}/pose", svc.pose_at(t + dt))
-        time.sleep(0.05)
-        svc.put_cloud(session, f"{NS}/ground_cloud", xyz, t)
+        svc.put_scan(session, NS, xyz)
         time.sleep(0.2)
         replies = svc.get_latest(session, f"{NS}/slope_map/latest", "layers=slope", timeout=2.0)
         if replies and replies[0].ok is not None:

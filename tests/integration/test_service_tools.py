@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 
 import cv2
 
@@ -35,11 +34,7 @@ def test_health_and_snapshot(service, tmp_path):
     assert refused.returncode == 1 and "no map yet" in refused.stderr
 
     xyz = svc.ramp_cloud(step_m=0.15)
-    t = time.time_ns()
-    for dt in (-50_000_000, 50_000_000):
-        svc.put_pose(session, "robot/pose", svc.pose_at(t + dt))
-    time.sleep(0.05)
-    svc.put_cloud(session, "robot/ground_cloud", xyz, t)
+    svc.put_scan(session, "robot", xyz)
     assert svc.wait_for(lambda: any(r.ok for r in svc.get_latest(session, "robot/slope_map/latest", "layers=cost")),
                         timeout=10)
 
