@@ -8,18 +8,26 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
+from slopemap.core import ops
 from slopemap.core.params import FusionParams
 
 TWO_PI = 2.0 * math.pi
 
 
 def measurement_variance(distance_m: np.ndarray, params: FusionParams) -> np.ndarray:
-    """v_new(d) = base + per_m d + far_gain max(0, d - far_start) (eq. 4); float32 like ``distance_m``."""
-    d = distance_m
-    return (params.variance_base + params.variance_per_m * d
-            + params.variance_far_gain * np.maximum(d - params.variance_far_start_m, 0.0)).astype(np.float32, copy=False)
+    """v_new(d) = base + per_m d + far_gain max(0, d - far_start) (eq. 4); float32 of ``distance_m``'s shape."""
+    d = ops.mat(np.asarray(distance_m, np.float32))
+    # addWeighted and threshold take plain doubles; OpenCV's scalar arguments would turn a
+    # 1 x 1 array into a 4 x 1 one.
+    out = cv2.addWeighted(d, params.variance_per_m, d, 0.0, params.variance_base)
+    far = cv2.addWeighted(d, params.variance_far_gain, d, 0.0,
+                          -params.variance_far_gain * params.variance_far_start_m)
+    cv2.threshold(far, 0.0, 0.0, cv2.THRESH_TOZERO, dst=far)
+    cv2.add(out, far, dst=out)
+    return out.reshape(np.shape(distance_m))
 
 
 def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:
@@ -37,16 +45,36 @@ def predict(variance: np.ndarray, known: np.ndarray, params: FusionParams) -> np
     """Variance before the update: process noise added to known cells (extension; 0 in the paper)."""
     if params.process_noise == 0.0:
         return variance
-    return np.where(known, variance + np.float32(params.process_noise), variance)
+    var = ops.mat(variance)
+    return ops.put(known, cv2.addWeighted(var, 1.0, var, 0.0, params.process_noise), var.copy()).reshape(
+        np.shape(variance))
 
 
-def _gain_and_variance(variance, known, v_new, observed, params: FusionParams):
-    """Gain (eqs. 5-6) and the variance after the step (eqs. 9-10); first observations take v_new."""
-    gain = variance / (variance + v_new)  # NaN where unknown: never used there
-    new_var = np.where(observed, np.where(known, (1.0 - gain) * variance, v_new), variance)
+def _step(variance, known, v_new, observed, params: FusionParams):
+    """Gain (eqs. 5-6), the variance after the step (eqs. 9-10), and where each case applies.
+
+    Returns ``(gain, new variance, update, first)``: ``update`` marks known cells that are
+    observed (the Kalman step), ``first`` unknown cells that are (they take the measurement).
+    """
+    var = ops.mat(variance)
+    gain = cv2.divide(var, cv2.add(var, ops.mat(v_new)))  # NaN where unknown: never read there
+    observed8 = ops.mask8(observed)
+    update = cv2.bitwise_and(observed8, ops.mask8(known))
+    first = cv2.subtract(observed8, update)
+    new_var = var.copy()
+    ops.put(update, cv2.multiply(cv2.addWeighted(gain, -1.0, gain, 0.0, 1.0), var), new_var)  # (1 - k) v
+    ops.put(first, v_new, new_var)
     if params.variance_floor > 0.0:
-        new_var = np.where(observed, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
-    return gain, new_var.astype(np.float32, copy=False)
+        ops.put(observed8, np.maximum(new_var, np.float32(params.variance_floor)), new_var)
+    return gain, new_var.reshape(np.shape(variance)), update, first
+
+
+def _fused(value, measured, gain, update, first):
+    """The value after the step: the Kalman blend where ``update``, the measurement where ``first``."""
+    out = ops.mat(value).copy()
+    ops.put(update, ops.lerp(value, measured, gain), out)
+    ops.put(first, measured, out)
+    return out.reshape(np.shape(value))
 
 
 def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
@@ -54,12 +82,11 @@ def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, me
     """One Kalman step for a scalar layer (eqs. 5, 7, 9).
 
     Cells not ``observed`` keep their state; a cell's first observation takes ``measured`` and
-    ``v_new``. Returns ``(value, variance, known)``, new float32 / bool arrays.
+    ``v_new``. All arrays share one shape; values and variances are contiguous float32. Returns
+    ``(value, variance, known)``, new float32 / bool arrays.
     """
-    gain, new_var = _gain_and_variance(variance, known, v_new, observed, params)
-    stepped = np.where(known, value + gain * (measured - value), measured)
-    new_value = np.where(observed, stepped, value).astype(np.float32, copy=False)
-    return new_value, new_var, known | observed
+    gain, new_var, update, first = _step(variance, known, v_new, observed, params)
+    return _fused(value, measured, gain, update, first), new_var, known | observed
 
 
 def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
@@ -68,10 +95,13 @@ def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, mea
 
     ``a <- wrap(a + k wrap(a_new - a))``, so averaging -179 and 179 deg gives 180 deg.
     """
-    gain, new_var = _gain_and_variance(variance, known, v_new, observed, params)
-    stepped = np.where(known, wrap_angle(angle + gain * wrap_angle(measured - angle)), measured)
-    new_angle = np.where(observed, stepped, angle).astype(np.float32, copy=False)
-    return new_angle, new_var, known | observed
+    gain, new_var, update, first = _step(variance, known, v_new, observed, params)
+    with np.errstate(invalid="ignore"):  # NaN angles of unknown cells are never kept
+        stepped = wrap_angle(angle + gain.reshape(np.shape(angle)) * wrap_angle(measured - angle))
+    out = ops.mat(angle).copy()
+    ops.put(update, stepped, out)
+    ops.put(first, measured, out)
+    return out.reshape(np.shape(angle)), new_var, known | observed
 
 
 def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
@@ -81,9 +111,6 @@ def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: n
 
     Returns ``(vx, vy, variance, known)``, new float32 / bool arrays.
     """
-    gain, new_var = _gain_and_variance(variance, known, v_new, observed, params)
-    out = []
-    for value, measured in ((vx, mx), (vy, my)):
-        stepped = np.where(known, value + gain * (measured - value), measured)
-        out.append(np.where(observed, stepped, value).astype(np.float32, copy=False))
-    return out[0], out[1], new_var, known | observed
+    gain, new_var, update, first = _step(variance, known, v_new, observed, params)
+    return (_fused(vx, mx, gain, update, first), _fused(vy, my, gain, update, first), new_var,
+            known | observed)

@@ -6,9 +6,10 @@ import dataclasses
 import math
 import types
 
+import cv2
 import numpy as np
 
-from slopemap.core import fusion, grid, lethal, stages
+from slopemap.core import fusion, grid, lethal, ops, stages
 from slopemap.core import layers as L
 from slopemap.core.params import CoreParams
 from slopemap.core.pose import Pose
@@ -147,9 +148,8 @@ class SlopeMapper:
             slope, slope_dir = stages.slope_and_direction(fx, fy)
             slope_known = g_known
             slope_var = g_var
-            with np.errstate(divide="ignore", invalid="ignore"):
-                # Delta method, rad^2; inf where the fused gradient is exactly zero.
-                dir_var = (g_var / (fx * fx + fy * fy)).astype(np.float32, copy=False)
+            # Delta method, rad^2; inf where the fused gradient is exactly zero.
+            dir_var = cv2.divide(g_var, cv2.add(cv2.multiply(fx, fx), cv2.multiply(fy, fy)))
         else:
             slope_new, dir_new = stages.slope_and_direction(gx, gy)
             slope, slope_var, slope_known = fusion.update_scalar(
@@ -178,8 +178,7 @@ class SlopeMapper:
             state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
         if rough_known.any():
             rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
-            rough_grad = np.sqrt(rgx * rgx + rgy * rgy)
-            rough_grad[~rgrad_ok] = np.nan
+            rough_grad = ops.select(rgrad_ok, ops.hypot(rgx, rgy), np.full(shape, np.nan, np.float32))
         else:  # clouds without roughness: the layer stays unknown and the filter idle
             rgx = rgy = rough_grad = rough
             rgrad_ok = rough_known

@@ -11,6 +11,8 @@ import dataclasses
 import cv2
 import numpy as np
 
+from slopemap.core import ops
+
 #: cv2.Sobel(ksize=3) returns this many times ``r`` times the gradient: 2 (central difference)
 #: x 4 (the 1-2-1 smoothing weights). dh/dx = Sx / (SOBEL_DIVISOR * r).
 SOBEL_DIVISOR = 8.0
@@ -204,9 +206,6 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     return (out[0] if single else out), valid
 
 
-_FINITE_MAX = np.float32(3e38)
-
-
 def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """3 x 3 uniform mean over valid neighbours only, at valid cells; NaN elsewhere.
 
@@ -218,16 +217,18 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     Returns float32 of the shape of ``values``.
     """
     w = valid.astype(np.float32)
-    weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT) * w
-    # Branch-free masking (np.where is slow on ring-shaped masks): clamp NaN and inf to finite
-    # values, then zero the invalid cells by multiplying with the mask.
-    v = np.fmin(np.fmax(values, -_FINITE_MAX), _FINITE_MAX, dtype=np.float32) * w
-    out = np.empty(v.shape, np.float32)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        for src, dst in zip(v.reshape(-1, *valid.shape), out.reshape(-1, *valid.shape)):
-            total = cv2.boxFilter(src, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-            np.divide(total * w, weight, out=dst)  # 0 / 0 = NaN at invalid cells
-    return out
+    weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    cv2.multiply(weight, w, dst=weight)
+    mask = ops.mask8(valid)
+    stack = np.asarray(values, np.float32).reshape(-1, *valid.shape)
+    out = np.empty(stack.shape, np.float32)
+    for src, dst in zip(stack, out):
+        # Only valid cells are copied onto zeros, so NaN under the mask never enters a sum.
+        total = cv2.copyTo(np.ascontiguousarray(src), mask, np.zeros(valid.shape, np.float32))
+        cv2.boxFilter(total, -1, (3, 3), dst=total, normalize=False, borderType=cv2.BORDER_CONSTANT)
+        cv2.multiply(total, w, dst=total)
+        cv2.divide(total, weight, dst=dst)  # 0 / 0 = NaN at invalid cells
+    return out.reshape(np.shape(values))
 
 
 def fully_supported(valid: np.ndarray) -> np.ndarray:
@@ -251,5 +252,14 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
 
 
 def slope_and_direction(gx: np.ndarray, gy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Slope ``atan(|grad h|)`` and ascent azimuth ``atan2(dh/dy, dh/dx)``, rad, float32."""
-    return np.arctan(np.sqrt(gx * gx + gy * gy)), np.arctan2(gy, gx)
+    """Slope ``atan(|grad h|)`` and ascent azimuth ``atan2(dh/dy, dh/dx)`` in [-pi, pi], rad.
+
+    Float32 of the inputs' shape (contiguous, at most 2-D); NaN where either component is.
+    """
+    x, y = ops.mat(gx), ops.mat(gy)
+    slope = np.arctan(ops.hypot(x, y))
+    # NaN cells throw numpy's arctan2 off its fast path (several times slower on a map with
+    # unknown cells): it runs on zeros there, and the NaN comes back from the slope.
+    direction = np.arctan2(cv2.patchNaNs(y.copy(), 0.0), cv2.patchNaNs(x.copy(), 0.0))
+    cv2.add(direction, cv2.subtract(slope, slope), dst=direction)  # + 0, or NaN with the slope
+    return slope.reshape(np.shape(gx)), direction.reshape(np.shape(gx))
