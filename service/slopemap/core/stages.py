@@ -83,9 +83,12 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     valid = count >= min_points
 
     weights = [z] if roughness is None else [z, np.asarray(roughness)]
-    channels = np.full((len(weights), cells), np.nan, np.float32)
-    for out, w in zip(channels, weights):
-        np.divide(np.bincount(flat, weights=w, minlength=cells + cols)[:cells], count, out=out, where=valid)
+    channels = np.empty((len(weights), cells), np.float32)
+    with np.errstate(invalid="ignore"):  # empty cells: 0 / 0 = NaN, as wanted
+        for out, w in zip(channels, weights):
+            np.divide(np.bincount(flat, weights=w, minlength=cells + cols)[:cells], count, out=out)
+    if min_points > 1:
+        channels[:, ~valid] = np.nan
     channels = channels.reshape(len(weights), rows, cols)
     height = channels[0]
     rough = None if roughness is None else channels[1]
@@ -93,32 +96,46 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside, channels)
 
 
-_FAR = 1e9  # "no valid cell in reach" marker for the nearest-index images
+_NONE_BEFORE, _NONE_AFTER = -(2**15), 2**15 - 1  # int16 "no valid cell" markers
 
 
-def _nearest_valid(valid_index_low: np.ndarray, valid_index_high: np.ndarray, max_cells: int, axis: int):
-    """Flat index of the nearest valid cell at or before / at or after each cell along ``axis``.
+def _reach(valid8: np.ndarray, coord: np.ndarray, max_cells: int, axis: int):
+    """Cells to the nearest valid cell at or before / at or after each cell along ``axis``.
 
-    The flat index ``r * W + c`` grows along both rows and columns, so a one-sided max (min)
-    filter of the valid cells' flat indices over ``[j - max, j]`` (``[j, j + max]``) finds the
-    nearest valid cell in reach.
+    A one-sided max (min) filter over ``[j - max, j]`` (``[j, j + max]``) of the valid cells'
+    coordinates along the axis finds the nearest valid cell in reach. int16 keeps the filters on
+    OpenCV's widest vector path.
 
     Args:
-        valid_index_low, valid_index_high: ``(H, W)`` flat index at valid cells, -1e9 / +1e9
-            elsewhere.
+        valid8: ``(H, W)`` uint8 0/1.
+        coord: ``(H, W)`` int16, each cell's column (axis 1) or row (axis 0).
 
     Returns:
-        ``(before, after)``, ``(H, W)`` each: -1e9 (+1e9) where no valid cell is in reach.
+        ``(before, after)``, int16 ``(H, W)`` each: the distance, or more than ``max_cells``
+        (at least 2**15 - 1 - side) where no valid cell is in reach.
     """
     reach = max_cells + 1
     if axis == 1:
         kernel, anchor_before = np.ones((1, reach), np.uint8), (reach - 1, 0)
     else:
         kernel, anchor_before = np.ones((reach, 1), np.uint8), (0, reach - 1)
-    before = cv2.dilate(valid_index_low, kernel, anchor=anchor_before, borderType=cv2.BORDER_CONSTANT,
-                        borderValue=-_FAR)
-    after = cv2.erode(valid_index_high, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=_FAR)
-    return before, after
+    low = cv2.copyTo(coord, valid8, np.full(coord.shape, _NONE_BEFORE, np.int16))
+    high = cv2.copyTo(coord, valid8, np.full(coord.shape, _NONE_AFTER, np.int16))
+    before = cv2.dilate(low, kernel, anchor=anchor_before, borderType=cv2.BORDER_CONSTANT,
+                        borderValue=_NONE_BEFORE)
+    after = cv2.erode(high, kernel, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=_NONE_AFTER)
+    # Saturating int16: j - (-2**15) stays 2**15 - 1.
+    return cv2.subtract(coord, before), cv2.subtract(after, coord)
+
+
+def _offset(index: np.ndarray, distance: np.ndarray, stride: int) -> np.ndarray:
+    """``index + distance * stride`` as intp, in place on one new array (mixed-type numpy
+    arithmetic would cast on the fly at three times the cost)."""
+    out = distance.astype(np.intp)
+    if stride != 1:
+        out *= stride
+    out += index
+    return out
 
 
 def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes: int = 2):
@@ -131,78 +148,77 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
 
     Args:
         values: ``(H, W)`` or ``(C, H, W)`` float32; channels share the mask and are filled alike.
-            Values under an invalid mask are never read.
+            Values under an invalid mask are never read. H and W are below 2**15.
         valid: ``(H, W)`` bool.
         max_cells: furthest a filled neighbour may be, in cells.
         passes: number of passes.
 
     Returns:
         ``(filled values, same shape as values, float32; new valid mask)``. Cells still invalid
-        keep their input values.
+        hold 0.
     """
     single = values.ndim == 2
     stack = values[None] if single else values
     channels, rows, cols = stack.shape
+    if max(rows, cols) >= _NONE_AFTER // 2:
+        raise ValueError(f"fill_holes takes fewer than {_NONE_AFTER // 2} cells a side, got {rows} x {cols}")
     cells = rows * cols
-    # One zero cell past the end: holes without a pair on an axis read it, with weight 0, so no
-    # invalid (possibly NaN) cell is ever read and no masking of the input is needed.
-    flat = np.empty((channels, cells + 1), np.float32)
-    flat[:, :cells] = stack.reshape(channels, cells)
-    flat[:, cells] = 0.0
-    valid = valid.copy()
-    # float32 holds every flat index exactly up to 2**24 cells; beyond, float64.
-    index_dtype = np.float32 if cells < 2**24 else np.float64
-    flat_index = np.arange(cells, dtype=index_dtype).reshape(rows, cols)
-    far = index_dtype(2 * _FAR)
-    sentinel = index_dtype(cells)  # flat[:, cells] (also reachable as index -1) is the zero cell
+    max_cells = min(max_cells, max(rows, cols))
+    valid = np.ascontiguousarray(valid, bool).copy()
+    valid8 = valid.view(np.uint8)
+    # Invalid cells start at 0, so every read below is finite: a hole without a pair on an axis
+    # reads some cell with weight 0, and 0 * NaN would poison it.
+    flat = np.zeros((channels, cells), np.float32)
+    for c in range(channels):
+        cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), valid8, flat[c].reshape(rows, cols))
+    coords = (np.broadcast_to(np.arange(cols, dtype=np.int16), (rows, cols)).copy(),
+              np.broadcast_to(np.arange(rows, dtype=np.int16)[:, None], (rows, cols)).copy())
     for _ in range(passes if max_cells >= 1 else 0):
         if valid.all() or not valid.any():
             break
-        invalid = ~valid
-        # Arithmetic, not np.where: masks of ring clouds defeat branch prediction.
-        low = flat_index - invalid * far
-        high = flat_index + invalid * far
-        pairs = []
+        reaches = []
         fillable = np.zeros(valid.shape, bool)
-        for axis, stride in ((1, 1), (0, cols)):
-            before, after = _nearest_valid(low, high, max_cells, axis)
-            fillable |= (before >= 0) & (after < _FAR)
-            pairs.append((before.ravel(), after.ravel(), index_dtype(stride)))
-        holes = np.flatnonzero(fillable & invalid)
+        for axis, coord in ((1, coords[0]), (0, coords[1])):
+            before, after = _reach(valid8, coord, max_cells, axis)
+            fillable |= np.maximum(before, after) <= max_cells
+            reaches.append((before.ravel(), after.ravel(), 1 if axis == 1 else cols))
+        holes = np.flatnonzero(fillable & ~valid)
         if holes.size == 0:
             break
-        here = holes.astype(index_dtype)
-        num = np.zeros((channels, holes.size), np.float32)
-        den = np.zeros(holes.size, np.float32)
-        for before, after, stride in pairs:
-            b = np.take(before, holes)
-            a = np.take(after, holes)
-            # A missing side is -1e9 / +1e9: the span stays positive and finite, the weight is
-            # made 0, and the index is clamped onto the zero sentinel (index -1 and ``cells``).
-            span = a - b  # flat-index units: cells * stride
-            t = here - b
-            t /= span
-            weight = ((b >= 0) & (a < _FAR)).astype(np.float32)
-            weight *= stride
-            weight /= span  # 1 / span in cells, or 0
-            np.maximum(b, -1, out=b)
-            np.minimum(a, sentinel, out=a)
-            i_before = b.astype(np.intp)
-            i_after = a.astype(np.intp)
-            t = t.astype(np.float32, copy=False)
+        num = np.empty((channels, holes.size), np.float32)
+        den = np.empty(holes.size, np.float32)
+        for k, (before, after, stride) in enumerate(reaches):
+            d_before = np.take(before, holes)
+            d_after = np.take(after, holes)
+            paired = np.maximum(d_before, d_after) <= max_cells
+            # Paired spans are at most 2 * max_cells; an unpaired one may wrap in int16 but is
+            # never 0 (both distances are >= 1 at a hole), and its weight is 0 anyway.
+            span = (d_before + d_after).astype(np.float32)
+            t = np.divide(d_before, span, dtype=np.float32)  # where along the pair the hole sits
+            weight = np.divide(paired, span, dtype=np.float32)  # 1 / span, or 0 without a pair
+            i_before, i_after = _offset(holes, d_before, -stride), _offset(holes, d_after, stride)
             for c in range(channels):
-                v_b = np.take(flat[c], i_before)
-                v = np.take(flat[c], i_after)
-                v -= v_b
+                # Unpaired reads fall anywhere, clipped into the grid; their weight is 0.
+                v_before = np.take(flat[c], i_before, mode="clip")
+                v = np.take(flat[c], i_after, mode="clip")
+                v -= v_before
                 v *= t
-                v += v_b
+                v += v_before
                 v *= weight
-                num[c] += v
-            den += weight
+                if k == 0:
+                    num[c] = v
+                else:
+                    num[c] += v
+            if k == 0:
+                den[:] = weight
+            else:
+                den += weight
         # Every read above is done: writing in place keeps "pass k sees pass k-1" exact.
-        flat[:, holes] = num / den
+        num /= den
+        for c in range(channels):
+            flat[c][holes] = num[c]  # fancy assignment: about twice as fast as np.put
         valid.ravel()[holes] = True
-    out = flat[:, :cells].reshape(stack.shape)
+    out = flat.reshape(stack.shape)
     return (out[0] if single else out), valid
 
 
