@@ -254,7 +254,7 @@ def _latency(quick: bool) -> list[Result]:
     import zenoh
 
     port = _free_port()
-    n_clouds = 30 if quick else 100
+    n_clouds = 30 if quick else 300  # a p99 needs a few hundred samples to be more than the maximum
     results: list[Result] = []
     with _service(port) as proc:
         session = _session(f"tcp/127.0.0.1:{port}")

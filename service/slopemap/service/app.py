@@ -303,6 +303,7 @@ class Service:
     # ------------------------------------------------------------------ lifecycle
 
     def start(self) -> None:
+        wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys

@@ -11,6 +11,7 @@ from slopemap.wire.cdr import (
     encode_odometry_cdr,
     encode_pose_cdr,
 )
+from slopemap.wire.cdr import warm_up as warm_up_cdr
 from slopemap.wire.decode import CDR, MSGPACK, Cloud, decode_cloud, decode_pose, detect_format
 from slopemap.wire.errors import DecodeLimits, WireError
 from slopemap.wire.messages import GridMap, GroundCloud, Pose, Status, Tile
@@ -61,4 +62,5 @@ __all__ = [
     "encode_tiles",
     "gridmap_arrays",
     "read_points",
+    "warm_up_cdr",
 ]

@@ -274,3 +274,20 @@ def decode_grid_map_cdr(payload: bytes | memoryview) -> tuple[Any, dict[str, np.
             raise WireError("bad_data_length", f"layer {name}: {arr.data.size} values for {gm_rows}x{gm_cols}")
         out[name] = arr.data.reshape(gm_cols, gm_rows)[::-1, ::-1]
     return msg, out
+
+
+def warm_up() -> None:
+    """Build now the rosbags (de)serialisers of every message slopemap reads or writes.
+
+    rosbags generates a type's serialiser on its first use, about 10 ms per type here; a service
+    calls this before it says it is ready, so that its first map goes out as fast as the rest.
+    """
+    pose = VehiclePose(0, (0.0, 0.0, 0.0))
+    layers = {L.COST: np.zeros((2, 2), np.int8), L.SLOPE: np.zeros((2, 2), np.float32)}
+    snapshot = MapSnapshot(seq=0, stamp_ns=0, resolution_m=1.0, origin_ix=0, origin_iy=0, vehicle=pose,
+                           layers=layers)
+    encode_occupancy_grid_cdr(snapshot, "map")
+    decode_grid_map_cdr(encode_grid_map_cdr(snapshot, [L.SLOPE], "map"))
+    decode_cloud_cdr(encode_cloud_cdr(np.zeros((1, 3), np.float32), np.zeros(1, np.float32), 0, "map"))
+    decode_pose_cdr(encode_pose_cdr(pose, "map"), "auto")
+    decode_pose_cdr(encode_odometry_cdr(pose, "map"), "auto")
