@@ -232,6 +232,17 @@ class ResetSection(BaseModel):
     time_backwards_s: float = Field(1.0, ge=0.0)
 
 
+class ComputeSection(BaseModel):
+    """How much of the computer the core may use."""
+
+    model_config = _FROZEN
+
+    #: OpenCV threads for the core's image and elementwise kernels: 1 keeps an update on the
+    #: worker thread alone (measured: 8 % slower at 1M points than on two cores, the same at
+    #: 100k), 0 leaves OpenCV's default of one per core
+    threads: int = Field(1, ge=0, le=256)
+
+
 class LogSection(BaseModel):
     model_config = _FROZEN
 
@@ -256,6 +267,7 @@ class ServiceConfig(BaseModel):
     input: InputSection = Field(default_factory=InputSection)
     publish: PublishSection = Field(default_factory=PublishSection)
     reset: ResetSection = Field(default_factory=ResetSection)
+    compute: ComputeSection = Field(default_factory=ComputeSection)
     log: LogSection = Field(default_factory=LogSection)
 
 

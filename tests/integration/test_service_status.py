@@ -133,3 +133,10 @@ def test_sigint_also_stops(service):
     proc, _session = service()
     proc.proc.send_signal(signal.SIGINT)
     assert proc.proc.wait(5) == 0
+
+
+def test_compute_threads_bound_the_cores_opencv_uses(service):
+    proc, _ = service("--set", "compute.threads=1")
+    assert svc.wait_for(lambda: "1 OpenCV threads" in proc.log_text(), timeout=5.0), proc.log_text()
+    proc3, _ = service("--set", "compute.threads=3")
+    assert svc.wait_for(lambda: "3 OpenCV threads" in proc3.log_text(), timeout=5.0), proc3.log_text()

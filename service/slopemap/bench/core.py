@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from slopemap.bench.common import Result, summarise, time_interleaved, timed
@@ -102,12 +103,37 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
                                     f"<= {target_ms} ms" if target_ms else ""]))
     state_bytes = mapper.state.nbytes
     snap_bytes = sum(a.nbytes for a in mapper.snapshot.layers.values())
+    threads = cv2.getNumThreads()
     out.append(summarise(f"core.update[{tag}]", paired["update"], baseline=floor, target=target,
-                         state_mb=round(state_bytes / 2**20, 1), snapshot_mb=round(snap_bytes / 2**20, 1)))
+                         state_mb=round(state_bytes / 2**20, 1), snapshot_mb=round(snap_bytes / 2**20, 1),
+                         opencv_threads=threads))
+    # The same update with OpenCV's default of one thread per core (``compute.threads = 0``).
+    cv2.setNumThreads(-1)
+    try:
+        wide = time_interleaved({"floor": lambda: floor_binning(xyz, resolution_m, cells),
+                                 "update": lambda: mapper.update(xyz, rough, pose)}, repeats=max(3, repeats // 3))
+        all_cores = cv2.getNumThreads()
+    finally:
+        cv2.setNumThreads(threads)
+    floor_wide = summarise(f"core.floor_bincount[{tag}, same run as all cores]", wide["floor"])
+    out += [floor_wide, summarise(f"core.update[{tag}, OpenCV on all cores]", wide["update"], baseline=floor_wide,
+                                  opencv_threads=all_cores)]
     return out
 
 
 def run(*, quick: bool = False) -> list[Result]:
+    """Every case with OpenCV's threads as the service sets them by default (``compute.threads``)."""
+    from slopemap.config import ComputeSection
+
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(ComputeSection().threads or -1)
+    try:
+        return _run(quick)
+    finally:
+        cv2.setNumThreads(previous)
+
+
+def _run(quick: bool) -> list[Result]:
     repeats_small, repeats_large = (10, 3) if quick else (60, 15)
     # A 64-ring sensor's scan on the paper's map; a 128-ring sensor's on a fine, large one.
     results = _case(100_000, 64, 0.3, 50.0, repeats_small, 2.5, None)

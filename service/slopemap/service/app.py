@@ -26,6 +26,7 @@ import threading
 import time
 from typing import Any
 
+import cv2
 import msgpack
 import numpy as np
 import psutil
@@ -303,6 +304,8 @@ class Service:
     # ------------------------------------------------------------------ lifecycle
 
     def start(self) -> None:
+        if self.cfg.compute.threads:
+            cv2.setNumThreads(self.cfg.compute.threads)
         wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
@@ -320,9 +323,9 @@ class Service:
             thread.start()
             self._threads.append(thread)
         self._token = session.liveliness().declare_token(keys["alive"])
-        self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s",
-                      (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(), keys["cloud"], keys["pose"],
-                      keys["tile_prefix"], keys["alive"])
+        self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s, "
+                      "%d OpenCV threads", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
+                      keys["cloud"], keys["pose"], keys["tile_prefix"], keys["alive"], cv2.getNumThreads())
 
     def close(self) -> None:
         self.stop.set()
