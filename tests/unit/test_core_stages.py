@@ -100,6 +100,14 @@ def test_fill_leaves_cells_beyond_the_limit_empty():
     assert not valid[0, 1:3].any()
 
 
+def test_fill_refuses_a_side_its_int16_distances_cannot_hold():
+    wide = np.zeros((1, 2**14), np.float32)
+    with pytest.raises(ValueError, match="at most 16383 cells a side"):
+        stages.fill_holes(wide, np.zeros(wide.shape, bool), max_cells=2)
+    _, valid = stages.fill_holes(wide[:, 1:], np.arange(2**14 - 1)[None] % 2 == 0, max_cells=1)
+    assert valid.all()  # the largest side still fills
+
+
 def test_fill_needs_a_pair_not_one_side():
     v, ok = _grid("1 2 . .")
     out, valid = stages.fill_holes(v, ok, max_cells=3, passes=2)

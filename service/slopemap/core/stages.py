@@ -97,6 +97,8 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
 
 
 _NONE_BEFORE, _NONE_AFTER = -(2**15), 2**15 - 1  # int16 "no valid cell" markers
+# A side this long keeps "none" (a distance of at least 2**15 - side) beyond any reach (<= side).
+_MAX_SIDE = 2**14 - 1
 
 
 def _reach(valid8: np.ndarray, coord: np.ndarray, max_cells: int, axis: int):
@@ -148,7 +150,7 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
 
     Args:
         values: ``(H, W)`` or ``(C, H, W)`` float32; channels share the mask and are filled alike.
-            Values under an invalid mask are never read. H and W are below 2**15.
+            Values under an invalid mask are never read. H and W are at most 2**14 - 1.
         valid: ``(H, W)`` bool.
         max_cells: furthest a filled neighbour may be, in cells.
         passes: number of passes.
@@ -160,8 +162,8 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     single = values.ndim == 2
     stack = values[None] if single else values
     channels, rows, cols = stack.shape
-    if max(rows, cols) >= _NONE_AFTER // 2:
-        raise ValueError(f"fill_holes takes fewer than {_NONE_AFTER // 2} cells a side, got {rows} x {cols}")
+    if max(rows, cols) > _MAX_SIDE:
+        raise ValueError(f"fill_holes takes at most {_MAX_SIDE} cells a side, got {rows} x {cols}")
     cells = rows * cols
     max_cells = min(max_cells, max(rows, cols))
     valid = np.ascontiguousarray(valid, bool).copy()
