@@ -95,3 +95,16 @@ def test_elementwise_kernels_equal_numpy_wherever_the_array_sits_in_memory(shape
     s, d = stages.slope_and_direction(a, b)
     np.testing.assert_array_equal(s, np.arctan(want))
     np.testing.assert_array_equal(d, np.arctan2(b, a))
+
+
+@settings(max_examples=50, deadline=None)
+@given(angles=hnp.arrays(np.float64, st.integers(1, 50), elements=st.floats(-30.0, 30.0)))
+def test_wrap_angle_lands_in_the_half_open_turn_and_keeps_the_direction(angles):
+    from slopemap.core.fusion import wrap_angle
+
+    for dtype, tol in ((np.float64, 1e-9), (np.float32, 1e-5)):
+        w = wrap_angle(angles.astype(dtype))
+        assert w.dtype == dtype and w.shape == angles.shape
+        assert ((w > -np.pi) & (w <= np.float32(np.pi) if dtype == np.float32 else w <= np.pi)).all()
+        np.testing.assert_allclose(np.cos(w), np.cos(angles), atol=tol * 10)
+        np.testing.assert_allclose(np.sin(w), np.sin(angles), atol=tol * 10)

@@ -31,14 +31,19 @@ def measurement_variance(distance_m: np.ndarray, params: FusionParams) -> np.nda
 
 
 def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:
-    """Angles wrapped to (-pi, pi]."""
+    """Angles wrapped to (-pi, pi]: a new array of the input's shape (float32 stays float32)."""
     a = np.asarray(angle_rad)
     kind = a.dtype.type if a.dtype.kind == "f" else np.float64
     two_pi, pi = kind(TWO_PI), kind(math.pi)
     # rint is much cheaper than remainder; exact for |angle| up to a few turns.
-    wrapped = a - two_pi * np.rint(a * kind(1.0 / TWO_PI))
-    wrapped = np.where(wrapped <= -pi, wrapped + two_pi, wrapped)
-    return np.minimum(wrapped, pi).astype(kind, copy=False)
+    turns = np.atleast_1d(a * kind(1.0 / TWO_PI))
+    np.rint(turns, out=turns)
+    turns *= two_pi
+    wrapped = np.subtract(a, turns, dtype=kind)
+    # -pi belongs to +pi; arithmetic on the mask, since np.where branches per cell.
+    wrapped += (wrapped <= -pi) * two_pi
+    np.minimum(wrapped, pi, out=wrapped)
+    return wrapped.reshape(a.shape)
 
 
 def predict(variance: np.ndarray, known: np.ndarray, params: FusionParams) -> np.ndarray:
