@@ -34,6 +34,17 @@ def test_binning_uses_the_window_origin_and_counts_dropped_points():
     np.testing.assert_allclose(b.height[0], [1.0, 7.0])
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_binning_puts_a_point_just_below_a_cell_edge_in_the_lower_cell(dtype):
+    # A large window, so that the flat index is large, and x one ulp below the edge of cell 8000.
+    edge = dtype(8000 * R)
+    below = np.nextafter(edge, dtype(0))
+    xyz = np.array([[below, 4000 * R, 1.0], [edge, 4000 * R, 2.0]], dtype)
+    b = stages.bin_points(xyz, None, origin_ix=0, origin_iy=0, shape=(8192, 8192), resolution_m=R)
+    assert b.count[4000, 7999] == 1 and b.count[4000, 8000] == 1
+    assert b.height[4000, 7999] == 1.0 and b.height[4000, 8000] == 2.0
+
+
 def test_binning_respects_min_points():
     xyz = np.array([[0.1, 0.1, 1.0], [0.2, 0.2, 3.0], [0.7, 0.1, 5.0]], np.float32)
     b = stages.bin_points(xyz, None, origin_ix=0, origin_iy=0, shape=(1, 2), resolution_m=R, min_points=2)

@@ -70,11 +70,20 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     keep = (fx >= 0) & (fx < cols) & (fy >= 0) & (fy < rows) & finite_values
     # Dropped points go to a dump row past the window instead of being compacted away: cheaper
     # than boolean indexing, and their (possibly NaN) weights only touch the dump bins.
-    drop = ~keep
-    np.copyto(fx, 0, where=drop)
-    np.copyto(fy, rows, where=drop)
-    flat = fy.astype(np.intp) * cols + fx.astype(np.intp)  # truncation is floor: kept coords >= 0
     n_kept = int(np.count_nonzero(keep))
+    if n_kept < n:
+        drop = ~keep
+        np.copyto(fx, 0, where=drop)
+        np.copyto(fy, rows, where=drop)
+    # row * cols + col; truncation is floor here (kept coordinates are >= 0).
+    flat = fy.astype(np.intp)
+    flat *= cols
+    if fx.dtype == np.float32:
+        # One pass: the sum is exact in float64 (a float32 column sits at least 6e-8 below the next
+        # integer, far above float64's rounding at these magnitudes), and the cast truncates it.
+        np.add(flat, fx, out=flat, casting="unsafe")
+    else:  # a float64 column just below an integer would round up in the sum
+        flat += fx.astype(np.intp)
     n_nonfinite = 0
     if n_kept < n:
         finite_xy = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1])
