@@ -153,6 +153,17 @@ def test_fill_keeps_valid_cells_bit_exact_and_fills_all_channels():
     assert (valid >= ok).all()
 
 
+def test_fill_leaves_unfilled_cells_at_zero_and_smoothing_may_rely_on_it():
+    rng = np.random.default_rng(3)
+    h = rng.normal(size=(2, 9, 11)).astype(np.float32)
+    ok = rng.random((9, 11)) > 0.7
+    h[:, ~ok] = np.nan
+    filled, valid = stages.fill_holes(h, ok, max_cells=1)
+    assert (~valid).any() and (filled[:, ~valid] == 0).all()
+    np.testing.assert_array_equal(stages.smooth_masked(filled, valid, invalid_is_zero=True),
+                                  stages.smooth_masked(filled, valid))
+
+
 def test_smoothing_averages_valid_neighbours_only():
     v, ok = _grid("""
     1 . 3

@@ -131,7 +131,8 @@ class SlopeMapper:
         max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
         filled, valid = stages.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
                                           passes=p.instant.hole_fill_passes)
-        smoothed = stages.smooth_masked(filled, valid)  # (C, H, W): height, then roughness if any
+        # (C, H, W): height, then roughness if any; the fill leaves its unfilled cells at 0.
+        smoothed = stages.smooth_masked(filled, valid, invalid_is_zero=True)
         height = smoothed[0]
         support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
         gx, gy, grad_ok = stages.gradient(height, support, r)

@@ -149,6 +149,34 @@ def _offset(index: np.ndarray, distance: np.ndarray, stride: int) -> np.ndarray:
     return out
 
 
+def _interpolate(flat: np.ndarray, holes: np.ndarray, before: np.ndarray, after: np.ndarray, stride: int):
+    """Linear interpolation at ``holes`` between the pair along one axis, for every channel.
+
+    Args:
+        flat: ``(C, H * W)`` float32 values.
+        holes: flat indices of cells with a pair on this axis.
+        before, after: ``(H * W,)`` int16 distances to the pair (see :func:`_reach`).
+        stride: flat-index step along the axis (1 or W).
+
+    Returns:
+        ``(values (C, n) float32, span (n,) float32)``, span = the pair's distance apart, cells.
+    """
+    d_before = np.take(before, holes)
+    d_after = np.take(after, holes)
+    span = (d_before + d_after).astype(np.float32)
+    t = np.divide(d_before, span, dtype=np.float32)  # where along the pair the hole sits
+    i_before, i_after = _offset(holes, d_before, -stride), _offset(holes, d_after, stride)
+    out = np.empty((flat.shape[0], holes.size), np.float32)
+    for c, dst in enumerate(out):
+        v_before = np.take(flat[c], i_before)
+        v = np.take(flat[c], i_after)
+        v -= v_before
+        v *= t
+        v += v_before
+        dst[:] = v
+    return out, span
+
+
 def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes: int = 2):
     """The paper's line hole fill, in float, vectorised.
 
@@ -177,8 +205,7 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     max_cells = min(max_cells, max(rows, cols))
     valid = np.ascontiguousarray(valid, bool).copy()
     valid8 = valid.view(np.uint8)
-    # Invalid cells start at 0, so every read below is finite: a hole without a pair on an axis
-    # reads some cell with weight 0, and 0 * NaN would poison it.
+    # Only valid cells are ever read; invalid ones start at 0, so that those left unfilled are 0.
     flat = np.zeros((channels, cells), np.float32)
     for c in range(channels):
         cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), valid8, flat[c].reshape(rows, cols))
@@ -187,59 +214,48 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     for _ in range(passes if max_cells >= 1 else 0):
         if valid.all() or not valid.any():
             break
-        reaches = []
-        fillable = np.zeros(valid.shape, bool)
+        reaches, paired = [], []
         for axis, coord in ((1, coords[0]), (0, coords[1])):
             before, after = _reach(valid8, coord, max_cells, axis)
-            fillable |= np.maximum(before, after) <= max_cells
             reaches.append((before.ravel(), after.ravel(), 1 if axis == 1 else cols))
-        holes = np.flatnonzero(fillable & ~valid)
-        if holes.size == 0:
+            paired.append(np.maximum(before, after) <= max_cells)
+        # Holes by the pairs they have: a row pair only, a column pair only, or both. Each class
+        # is interpolated on its own axes, so no work goes to an axis without a pair.
+        empty = ~valid
+        both = paired[0] & paired[1] & empty
+        row_only = (paired[0] & empty) ^ both
+        col_only = (paired[1] & empty) ^ both
+        classes = [np.flatnonzero(m) for m in (row_only, col_only, both)]
+        if not any(h.size for h in classes):
             break
-        num = np.empty((channels, holes.size), np.float32)
-        den = np.empty(holes.size, np.float32)
-        for k, (before, after, stride) in enumerate(reaches):
-            d_before = np.take(before, holes)
-            d_after = np.take(after, holes)
-            paired = np.maximum(d_before, d_after) <= max_cells
-            # Paired spans are at most 2 * max_cells; an unpaired one may wrap in int16 but is
-            # never 0 (both distances are >= 1 at a hole), and its weight is 0 anyway.
-            span = (d_before + d_after).astype(np.float32)
-            t = np.divide(d_before, span, dtype=np.float32)  # where along the pair the hole sits
-            weight = np.divide(paired, span, dtype=np.float32)  # 1 / span, or 0 without a pair
-            i_before, i_after = _offset(holes, d_before, -stride), _offset(holes, d_after, stride)
-            for c in range(channels):
-                # Unpaired reads fall anywhere, clipped into the grid; their weight is 0.
-                v_before = np.take(flat[c], i_before, mode="clip")
-                v = np.take(flat[c], i_after, mode="clip")
-                v -= v_before
-                v *= t
-                v += v_before
-                v *= weight
-                if k == 0:
-                    num[c] = v
-                else:
-                    num[c] += v
-            if k == 0:
-                den[:] = weight
-            else:
-                den += weight
+        row_vals, _ = _interpolate(flat, classes[0], *reaches[0])
+        col_vals, _ = _interpolate(flat, classes[1], *reaches[1])
+        v_row, span_row = _interpolate(flat, classes[2], *reaches[0])
+        v_col, span_col = _interpolate(flat, classes[2], *reaches[1])
+        # Weights 1 / span: (v_r / s_r + v_c / s_c) / (1 / s_r + 1 / s_c) = (v_r s_c + v_c s_r) / (s_r + s_c).
+        v_row *= span_col
+        v_col *= span_row
+        v_row += v_col
+        span_row += span_col
+        v_row /= span_row
         # Every read above is done: writing in place keeps "pass k sees pass k-1" exact.
-        num /= den
-        for c in range(channels):
-            flat[c][holes] = num[c]  # fancy assignment: about twice as fast as np.put
-        valid.ravel()[holes] = True
+        for holes, values_c in zip(classes, (row_vals, col_vals, v_row)):
+            for c in range(channels):
+                flat[c][holes] = values_c[c]  # fancy assignment: about twice as fast as np.put
+            valid.ravel()[holes] = True
     out = flat.reshape(stack.shape)
     return (out[0] if single else out), valid
 
 
-def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: bool = False) -> np.ndarray:
     """3 x 3 uniform mean over valid neighbours only, at valid cells; NaN elsewhere.
 
     Args:
         values: ``(H, W)`` or ``(C, H, W)`` (channels sharing the mask); values under an invalid
             mask may be anything, NaN included, and are never used.
         valid: ``(H, W)`` bool.
+        invalid_is_zero: every invalid cell of ``values`` holds 0 (as :func:`fill_holes` leaves
+            them), so the masking copy is skipped.
 
     Returns float32 of the shape of ``values``.
     """
@@ -250,9 +266,10 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     stack = np.asarray(values, np.float32).reshape(-1, *valid.shape)
     out = np.empty(stack.shape, np.float32)
     for src, dst in zip(stack, out):
-        # Only valid cells are copied onto zeros, so NaN under the mask never enters a sum.
-        total = cv2.copyTo(np.ascontiguousarray(src), mask, np.zeros(valid.shape, np.float32))
-        cv2.boxFilter(total, -1, (3, 3), dst=total, normalize=False, borderType=cv2.BORDER_CONSTANT)
+        src = np.ascontiguousarray(src)
+        if not invalid_is_zero:  # valid cells onto zeros, so NaN under the mask never enters a sum
+            src = cv2.copyTo(src, mask, np.zeros(valid.shape, np.float32))
+        total = cv2.boxFilter(src, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
         cv2.multiply(total, w, dst=total)
         cv2.divide(total, weight, dst=dst)  # 0 / 0 = NaN at invalid cells
     return out.reshape(np.shape(values))
