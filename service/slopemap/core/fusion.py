@@ -67,7 +67,7 @@ def _step(variance, known, v_new, observed, params: FusionParams):
     update = cv2.bitwise_and(observed8, ops.mask8(known))
     first = cv2.subtract(observed8, update)
     new_var = var.copy()
-    ops.put(update, cv2.multiply(cv2.addWeighted(gain, -1.0, gain, 0.0, 1.0), var), new_var)  # (1 - k) v
+    ops.put(update, cv2.multiply(gain, ops.mat(v_new)), new_var)  # (1 - k) v = k v_new, one pass fewer
     ops.put(first, v_new, new_var)
     if params.variance_floor > 0.0:
         ops.put(observed8, np.maximum(new_var, np.float32(params.variance_floor)), new_var)

@@ -146,11 +146,12 @@ class SlopeMapper:
                 state["grad_x"], state["grad_y"], fusion.predict(state["grad_var"], state["grad_known"], fp),
                 state["grad_known"], gx, gy, v_new, observed, fp)
             state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
-            slope, slope_dir = stages.slope_and_direction(fx, fy)
+            grad_norm2 = ops.norm2(fx, fy)
+            slope, slope_dir = stages.slope_and_direction(fx, fy, norm2=grad_norm2)
             slope_known = g_known
             slope_var = g_var
             # Delta method, rad^2; inf where the fused gradient is exactly zero.
-            dir_var = cv2.divide(g_var, cv2.add(cv2.multiply(fx, fx), cv2.multiply(fy, fy)))
+            dir_var = cv2.divide(g_var, grad_norm2)
         else:
             slope_new, dir_new = stages.slope_and_direction(gx, gy)
             slope, slope_var, slope_known = fusion.update_scalar(

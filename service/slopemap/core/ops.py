@@ -49,14 +49,20 @@ def lerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out.reshape(np.shape(a))
 
 
+def norm2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a * a + b * b``, float32, rounded as numpy rounds it."""
+    a2, b2 = mat(a), mat(b)
+    out = cv2.multiply(a2, a2)
+    cv2.add(out, cv2.multiply(b2, b2), dst=out)
+    return out.reshape(np.shape(a))
+
+
 def hypot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``sqrt(a * a + b * b)``, float32, rounded as numpy rounds it.
 
     Not ``cv2.magnitude``: its vector body fuses the multiply-add and its scalar head does not,
     so its last bit depends on where the array happens to sit in memory.
     """
-    a2, b2 = mat(a), mat(b)
-    out = cv2.multiply(a2, a2)
-    cv2.add(out, cv2.multiply(b2, b2), dst=out)
+    out = norm2(a, b)
     cv2.sqrt(out, dst=out)
-    return out.reshape(np.shape(a))
+    return out

@@ -260,8 +260,9 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
     Returns float32 of the shape of ``values``.
     """
     w = valid.astype(np.float32)
-    weight = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    cv2.multiply(weight, w, dst=weight)
+    # 1 / (valid neighbours) at valid cells, 0 / 0 = NaN at invalid ones: shared by every channel.
+    neighbours = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours))
     mask = ops.mask8(valid)
     stack = np.asarray(values, np.float32).reshape(-1, *valid.shape)
     out = np.empty(stack.shape, np.float32)
@@ -270,8 +271,7 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
         if not invalid_is_zero:  # valid cells onto zeros, so NaN under the mask never enters a sum
             src = cv2.copyTo(src, mask, np.zeros(valid.shape, np.float32))
         total = cv2.boxFilter(src, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        cv2.multiply(total, w, dst=total)
-        cv2.divide(total, weight, dst=dst)  # 0 / 0 = NaN at invalid cells
+        cv2.multiply(total, per_cell, dst=dst)
     return out.reshape(np.shape(values))
 
 
@@ -295,13 +295,14 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     return gx, gy, fully_supported(valid)
 
 
-def slope_and_direction(gx: np.ndarray, gy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def slope_and_direction(gx: np.ndarray, gy: np.ndarray, *, norm2: np.ndarray | None = None):
     """Slope ``atan(|grad h|)`` and ascent azimuth ``atan2(dh/dy, dh/dx)`` in [-pi, pi], rad.
 
     Float32 of the inputs' shape (contiguous, at most 2-D); NaN where either component is.
+    ``norm2``, when the caller has it, is ``ops.norm2(gx, gy)`` and saves computing it again.
     """
     x, y = ops.mat(gx), ops.mat(gy)
-    slope = np.arctan(ops.hypot(x, y))
+    slope = np.arctan(cv2.sqrt(ops.norm2(x, y) if norm2 is None else ops.mat(norm2)))
     # NaN cells throw numpy's arctan2 off its fast path (several times slower on a map with
     # unknown cells): it runs on zeros there, and the NaN comes back from the slope.
     direction = np.arctan2(cv2.patchNaNs(y.copy(), 0.0), cv2.patchNaNs(x.copy(), 0.0))
