@@ -238,7 +238,7 @@ class ComputeSection(BaseModel):
     model_config = _FROZEN
 
     #: OpenCV threads for the core's image and elementwise kernels: 1 keeps an update on the
-    #: worker thread alone (measured: 8 % slower at 1M points than on two cores, the same at
+    #: worker thread alone (measured: about 10 % slower at 1M points than on two cores, the same at
     #: 100k), 0 leaves OpenCV's default of one per core
     threads: int = Field(1, ge=0, le=256)
 
