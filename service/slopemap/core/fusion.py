@@ -74,10 +74,10 @@ def _step(variance, known, v_new, observed, params: FusionParams):
     return gain, new_var.reshape(np.shape(variance)), update, first
 
 
-def _fused(value, measured, gain, update, first):
-    """The value after the step: the Kalman blend where ``update``, the measurement where ``first``."""
+def _fused(value, stepped, measured, update, first):
+    """The value after the step: ``stepped`` where ``update``, ``measured`` where ``first``, else ``value``."""
     out = ops.mat(value).copy()
-    ops.put(update, ops.lerp(value, measured, gain), out)
+    ops.put(update, stepped, out)
     ops.put(first, measured, out)
     return out.reshape(np.shape(value))
 
@@ -91,7 +91,8 @@ def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, me
     ``(value, variance, known)``, new float32 / bool arrays.
     """
     gain, new_var, update, first = _step(variance, known, v_new, observed, params)
-    return _fused(value, measured, gain, update, first), new_var, known | observed
+    stepped = ops.lerp(value, measured, gain)
+    return _fused(value, stepped, measured, update, first), new_var, known | observed
 
 
 def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
@@ -103,10 +104,7 @@ def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, mea
     gain, new_var, update, first = _step(variance, known, v_new, observed, params)
     with np.errstate(invalid="ignore"):  # NaN angles of unknown cells are never kept
         stepped = wrap_angle(angle + gain.reshape(np.shape(angle)) * wrap_angle(measured - angle))
-    out = ops.mat(angle).copy()
-    ops.put(update, stepped, out)
-    ops.put(first, measured, out)
-    return out.reshape(np.shape(angle)), new_var, known | observed
+    return _fused(angle, stepped, measured, update, first), new_var, known | observed
 
 
 def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
@@ -117,5 +115,5 @@ def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: n
     Returns ``(vx, vy, variance, known)``, new float32 / bool arrays.
     """
     gain, new_var, update, first = _step(variance, known, v_new, observed, params)
-    return (_fused(vx, mx, gain, update, first), _fused(vy, my, gain, update, first), new_var,
-            known | observed)
+    return (_fused(vx, ops.lerp(vx, mx, gain), mx, update, first),
+            _fused(vy, ops.lerp(vy, my, gain), my, update, first), new_var, known | observed)
