@@ -68,6 +68,17 @@ def fail(prog: str, text: str, code: int = 2) -> int:
     return code
 
 
+def open_session(prog: str, conf: Any) -> Any | None:
+    """A Zenoh session on ``conf``, or None after printing why it could not be opened (exit 1)."""
+    import zenoh
+
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        fail(prog, f"cannot open the Zenoh session: {exc}")
+        return None
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_flags(parser)
     parser.add_argument("--plain", action="store_true", help="omit the source comments")

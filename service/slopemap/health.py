@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
 
     from slopemap import wire
-    from slopemap.configcli import fail, load_client_config
+    from slopemap.configcli import fail, load_client_config, open_session
 
     try:
         cfg, conf = load_client_config(args)
@@ -36,10 +36,8 @@ def run(args: argparse.Namespace) -> int:
         return fail("slopemap health", str(exc))
     keys = cfg.keys.resolved()
     deadline = time.monotonic() + args.timeout
-    try:
-        session = zenoh.open(conf)
-    except zenoh.ZError as exc:
-        print(f"slopemap health: cannot open a Zenoh session: {exc}", file=sys.stderr)
+    session = open_session("slopemap health", conf)
+    if session is None:
         return 1
     try:
         alive = False

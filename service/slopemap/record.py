@@ -246,10 +246,8 @@ def _fail(text: str) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    import zenoh
-
     from slopemap import bagio
-    from slopemap.configcli import load_client_config
+    from slopemap.configcli import load_client_config, open_session
     from slopemap.service.logutil import setup_logging
 
     try:
@@ -272,10 +270,8 @@ def run(args: argparse.Namespace) -> int:
             bagio.storage_plugin(args.storage)
         except BagError as exc:
             return _fail(str(exc))
-        try:
-            session = zenoh.open(conf)
-        except zenoh.ZError as exc:
-            print(f"{PROG}: cannot open the Zenoh session: {exc}", file=sys.stderr)
+        session = open_session(PROG, conf)
+        if session is None:
             return 1
         recorder = Recorder(session, cfg, args.out, args.storage, outputs=args.outputs, logger=logger)
         try:

@@ -546,8 +546,7 @@ def _ms(value: float | None) -> str:
 
 def _run_publish(args: argparse.Namespace, cfg: Any, source: Source, progress: Progress,
                  logger: logging.Logger) -> int:
-    import zenoh
-
+    from slopemap.configcli import open_session
     from slopemap.service.session import build_zenoh_config, client_section
 
     try:
@@ -561,10 +560,8 @@ def _run_publish(args: argparse.Namespace, cfg: Any, source: Source, progress: P
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        try:
-            session = zenoh.open(conf)
-        except zenoh.ZError as exc:
-            print(f"{PROG}: cannot open the Zenoh session: {exc}", file=sys.stderr)
+        session = open_session(PROG, conf)
+        if session is None:
             return 1
         try:
             counts = publish(source, session, cfg.keys.resolved(), rate=args.rate, tf_format=args.tf_format,

@@ -21,10 +21,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
-    import zenoh
 
     from slopemap import wire
-    from slopemap.configcli import fail, load_client_config
+    from slopemap.configcli import fail, load_client_config, open_session
 
     try:
         cfg, conf = load_client_config(args)
@@ -32,10 +31,8 @@ def run(args: argparse.Namespace) -> int:
         return fail("slopemap snapshot", str(exc))
     key = cfg.keys.resolved()["latest"]
     params = "format=msgpack" + (f";layers={args.layers}" if args.layers else "")
-    try:
-        session = zenoh.open(conf)
-    except zenoh.ZError as exc:
-        print(f"slopemap snapshot: cannot open a Zenoh session: {exc}", file=sys.stderr)
+    session = open_session("slopemap snapshot", conf)
+    if session is None:
         return 1
     try:
         replies = list(session.get(f"{key}?{params}", timeout=args.timeout))
