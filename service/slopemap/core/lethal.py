@@ -10,7 +10,7 @@ import math
 import cv2
 import numpy as np
 
-from slopemap.core import layers as L
+from slopemap.core import layers
 from slopemap.core.params import LethalParams
 
 
@@ -67,7 +67,7 @@ def mask_layer(mask: np.ndarray, known: np.ndarray) -> np.ndarray:
     """A uint8 0/1 layer from ``mask`` with 255 where not ``known``."""
     k = known.view(np.uint8)
     # 255 - k * (255 - m): m where known, 255 elsewhere; branch-free.
-    return np.uint8(L.UNKNOWN_U8) - k * (np.uint8(L.UNKNOWN_U8) - mask.view(np.uint8))
+    return np.uint8(layers.UNKNOWN_U8) - k * (np.uint8(layers.UNKNOWN_U8) - mask.view(np.uint8))
 
 
 def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams) -> np.ndarray:
@@ -75,11 +75,11 @@ def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, par
     if params.graded_cost:
         threshold = math.radians(params.lethal_slope_deg)
         with np.errstate(invalid="ignore"):
-            graded = 1 + np.floor((L.COST_GRADED_MAX - 1) * np.clip(slope_rad / threshold, 0.0, 1.0))
-        free = np.nan_to_num(graded, nan=L.COST_FREE).astype(np.int16)
+            graded = 1 + np.floor((layers.COST_GRADED_MAX - 1) * np.clip(slope_rad / threshold, 0.0, 1.0))
+        free = np.nan_to_num(graded, nan=layers.COST_FREE).astype(np.int16)
     else:
-        free = np.int16(L.COST_FREE)
+        free = np.int16(layers.COST_FREE)
     # Branch-free: value = lethal ? 100 : free; cost = known ? value : -1.
-    value = free + lethal.view(np.uint8) * (np.int16(L.COST_LETHAL) - free)
-    cost = known.view(np.uint8) * (value - np.int16(L.UNKNOWN_COST)) + np.int16(L.UNKNOWN_COST)
+    value = free + lethal.view(np.uint8) * (np.int16(layers.COST_LETHAL) - free)
+    cost = known.view(np.uint8) * (value - np.int16(layers.UNKNOWN_COST)) + np.int16(layers.UNKNOWN_COST)
     return cost.astype(np.int8)

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 
 from slopemap.core import fusion, grid, lethal, ops, stages
-from slopemap.core import layers as L
-from slopemap.core.params import CoreParams
+from slopemap.core import layers
+from slopemap.core.params import CoreParams, FusionParams, LethalParams
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot, UpdateStats
 
@@ -67,6 +67,222 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+@dataclasses.dataclass(frozen=True)
+class _Instant:
+    """Step 1, one cloud's instantaneous map; ``(H, W)`` arrays unless stated.
+
+    Attributes:
+        binned: the per-cell means before filling.
+        valid: bool, cells observed or filled.
+        smoothed: ``(C, H, W)`` float32, height (m) then roughness if the cloud has it.
+        grad_x, grad_y: float32 Sobel dh/dx, dh/dy, m/m.
+        grad_ok: bool, cells whose gradient is valid.
+    """
+
+    binned: stages.Binned
+    valid: np.ndarray
+    smoothed: np.ndarray
+    grad_x: np.ndarray
+    grad_y: np.ndarray
+    grad_ok: np.ndarray
+
+    @property
+    def height_m(self) -> np.ndarray:
+        return self.smoothed[0]
+
+    @property
+    def roughness(self) -> np.ndarray | None:
+        """Float32 smoothed roughness, or None when the cloud has none."""
+        return None if self.binned.roughness is None else self.smoothed[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Slope:
+    """Step 2, the fused slope; float32 ``(H, W)``, NaN where unknown, unless stated.
+
+    Attributes:
+        slope_rad: magnitude atan(|grad h|).
+        dir_rad: azimuth of steepest ascent, (-pi, pi].
+        slope_var: variance of the fused slope (v_m).
+        dir_var: variance of the fused direction (v_a), rad^2.
+        known: bool, cells with a fused slope.
+        grad_x, grad_y: the fused ascent as a gradient, m/m; 0 in paper fusion where the
+            direction is unknown.
+    """
+
+    slope_rad: np.ndarray
+    dir_rad: np.ndarray
+    slope_var: np.ndarray
+    dir_var: np.ndarray
+    known: np.ndarray
+    grad_x: np.ndarray
+    grad_y: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class _Roughness:
+    """Step 3, the fused roughness and its gradient; float32 ``(H, W)`` unless stated.
+
+    Attributes:
+        value, var: fused roughness in [0, 1] and its variance; NaN where unknown.
+        known: bool, cells with a fused roughness.
+        grad_x, grad_y: d roughness / dx, dy, 1/m, read only where ``grad_ok``.
+        grad_ok: bool, cells whose gradient is valid.
+        grad_norm_per_m: |grad roughness|, 1/m; NaN where not ``grad_ok``.
+    """
+
+    value: np.ndarray
+    var: np.ndarray
+    known: np.ndarray
+    grad_x: np.ndarray
+    grad_y: np.ndarray
+    grad_ok: np.ndarray
+    grad_norm_per_m: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class _Lethal:
+    """Step 4, the lethal map; ``(H, W)``.
+
+    Attributes:
+        mask: bool, lethal cells (after vegetation filter and open/close).
+        vegetation: bool, candidates removed as vegetation.
+        cost: int8 OccupancyGrid cost.
+    """
+
+    mask: np.ndarray
+    vegetation: np.ndarray
+    cost: np.ndarray
+
+
+def _within_range(mask: np.ndarray, distance_m: np.ndarray, max_range_m: float) -> np.ndarray:
+    """``mask`` limited to cells no farther than ``max_range_m``; bool ``(H, W)``."""
+    return mask if math.isinf(max_range_m) else mask & (distance_m <= max_range_m)
+
+
+def _instant(xyz_map: np.ndarray, roughness: np.ndarray | None, origin_ix: int, origin_iy: int,
+             p: CoreParams) -> _Instant:
+    """Step 1: bin, fill holes along rows and columns, smooth, Sobel gradient (eqs. 1-3)."""
+    r, n = p.grid.resolution_m, p.grid.cells
+    binned = stages.bin_points(xyz_map, roughness, origin_ix=origin_ix, origin_iy=origin_iy, shape=(n, n),
+                               resolution_m=r, min_points=p.instant.min_points_per_cell)
+    max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
+    filled, valid = stages.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
+                                      passes=p.instant.hole_fill_passes)
+    # The fill leaves its unfilled cells at 0.
+    smoothed = stages.smooth_masked(filled, valid, invalid_is_zero=True)
+    support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
+    gx, gy, grad_ok = stages.gradient(smoothed[0], support, r)
+    return _Instant(binned, valid, smoothed, gx, gy, grad_ok)
+
+
+def _fuse_gradient_vector(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
+                          fp: FusionParams) -> tuple[FusedState, _Slope]:
+    """Step 2, ``slope_fusion = "vector"``: fuse (dh/dx, dh/dy), then take slope and azimuth."""
+    fx, fy, g_var, g_known = fusion.update_vector(
+        state["grad_x"], state["grad_y"], fusion.predict(state["grad_var"], state["grad_known"], fp),
+        state["grad_known"], instant.grad_x, instant.grad_y, v_new, observed, fp)
+    state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
+    grad_norm2 = ops.norm2(fx, fy)
+    slope_rad, dir_rad = stages.slope_and_direction(fx, fy, norm2=grad_norm2)
+    # Delta method, rad^2; inf where the fused gradient is exactly zero.
+    dir_var = cv2.divide(g_var, grad_norm2)
+    return state, _Slope(slope_rad, dir_rad, g_var, dir_var, g_known, fx, fy)
+
+
+def _fuse_slope_and_direction(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
+                              fp: FusionParams) -> tuple[FusedState, _Slope]:
+    """Step 2, ``slope_fusion = "paper"``: fuse slope as a scalar and direction as an angle (eqs. 7-8)."""
+    slope_new, dir_new = stages.slope_and_direction(instant.grad_x, instant.grad_y)
+    slope_rad, slope_var, slope_known = fusion.update_scalar(
+        state["slope"], fusion.predict(state["slope_var"], state["slope_known"], fp),
+        state["slope_known"], slope_new, v_new, observed, fp)
+    dir_observed = observed
+    if fp.direction_min_slope_deg > 0.0:
+        dir_observed = observed & (slope_new >= math.radians(fp.direction_min_slope_deg))
+    dir_rad, dir_var, dir_known = fusion.update_angle(
+        state["slope_dir"], fusion.predict(state["slope_dir_var"], state["dir_known"], fp),
+        state["dir_known"], dir_new, v_new, dir_observed, fp)
+    state = state.replaced(slope=slope_rad, slope_var=slope_var, slope_known=slope_known,
+                           slope_dir=dir_rad, slope_dir_var=dir_var, dir_known=dir_known)
+    # The vegetation test needs the ascent as a vector; a cell without a direction has none.
+    tan_slope = np.where(dir_known, np.tan(slope_rad), 0.0)
+    fx, fy = tan_slope * np.cos(dir_rad), tan_slope * np.sin(dir_rad)
+    return state, _Slope(slope_rad, dir_rad, slope_var, dir_var, slope_known, fx, fy)
+
+
+def _fuse_slope(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
+                fp: FusionParams) -> tuple[FusedState, _Slope]:
+    """Step 2: the distance-weighted Kalman update of slope and direction (eqs. 4-10)."""
+    fuse = _fuse_gradient_vector if fp.slope_fusion == "vector" else _fuse_slope_and_direction
+    return fuse(state, instant, v_new, observed, fp)
+
+
+def _fuse_roughness(state: FusedState, instant: _Instant, distance_m: np.ndarray, v_new: np.ndarray,
+                    fp: FusionParams, resolution_m: float) -> tuple[FusedState, _Roughness]:
+    """Step 3: fuse roughness directly (when the cloud has it), then take its gradient."""
+    rough, rough_var, rough_known = state["roughness"], state["roughness_var"], state["roughness_known"]
+    if instant.roughness is not None:
+        rough, rough_var, rough_known = fusion.update_scalar(
+            rough, fusion.predict(rough_var, rough_known, fp), rough_known, instant.roughness, v_new,
+            _within_range(instant.valid, distance_m, fp.max_range_m), fp)
+        state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
+    if rough_known.any():
+        rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, resolution_m)
+        rgrad = ops.select(rgrad_ok, ops.hypot(rgx, rgy), np.full(rough.shape, np.nan, np.float32))
+    else:  # no cell has a roughness yet: the layer stays unknown and the filter idle
+        rgx = rgy = rgrad = rough
+        rgrad_ok = rough_known
+    return state, _Roughness(rough, rough_var, rough_known, rgx, rgy, rgrad_ok, rgrad)
+
+
+def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolution_m: float) -> _Lethal:
+    """Step 4: threshold, vegetation filter, opening then closing, cost."""
+    with np.errstate(invalid="ignore"):
+        candidate = slope.known & (slope.slope_rad > math.radians(lp.lethal_slope_deg))
+    vegetation = lethal.vegetation_mask(candidate, slope.grad_x, slope.grad_y, rough.grad_x, rough.grad_y,
+                                        rough.grad_ok, lp)
+    mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m)) & slope.known
+    return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp))
+
+
+def _layers(instant: _Instant, slope: _Slope, rough: _Roughness,
+            lethal_map: _Lethal) -> types.MappingProxyType:
+    """Step 5: every snapshot layer, read-only, in its :data:`layers.DTYPE`."""
+    # Fused arrays hold NaN wherever their cell is unknown (they start NaN, and only
+    # observed cells take finite measurements), so they go out as they are.
+    arrays = {
+        layers.SLOPE: slope.slope_rad,
+        layers.SLOPE_DIR: slope.dir_rad,
+        layers.SLOPE_VAR: slope.slope_var,
+        layers.SLOPE_DIR_VAR: slope.dir_var,
+        layers.ROUGHNESS: rough.value,
+        layers.ROUGHNESS_VAR: rough.var,
+        layers.ROUGHNESS_GRAD: rough.grad_norm_per_m,
+        layers.HEIGHT: instant.height_m,
+        layers.LETHAL: lethal.mask_layer(lethal_map.mask, slope.known),
+        layers.VEGETATION: lethal.mask_layer(lethal_map.vegetation, slope.known),
+        layers.COST: lethal_map.cost,
+    }
+    return types.MappingProxyType({k: _frozen(v.astype(layers.DTYPE[k], copy=False))
+                                   for k, v in arrays.items()})
+
+
+def _stats(points_in: int, instant: _Instant, observed: np.ndarray, moved: tuple[int, int]) -> UpdateStats:
+    """Step 5: what the update did with its points."""
+    binned = instant.binned
+    cells_observed = int(np.count_nonzero(binned.valid))
+    return UpdateStats(
+        points_in=points_in,
+        points_nonfinite=binned.points_nonfinite,
+        points_outside=binned.points_outside,
+        cells_observed=cells_observed,
+        cells_filled=int(np.count_nonzero(instant.valid)) - cells_observed,
+        cells_fused=int(np.count_nonzero(observed)),
+        moved_cells=moved,
+    )
+
+
 class SlopeMapper:
     """SwRI's ground-slope mapping: a rolling fused slope map and its lethal cost map.
 
@@ -111,118 +327,34 @@ class SlopeMapper:
             The snapshot of every layer after this update.
         """
         p = self.params
-        r = p.grid.resolution_m
-        n = p.grid.cells
-        vx, vy = float(vehicle.position[0]), float(vehicle.position[1])
-        if not (math.isfinite(vx) and math.isfinite(vy)):
+        r, n = p.grid.resolution_m, p.grid.cells
+        vx_m, vy_m = float(vehicle.position[0]), float(vehicle.position[1])
+        if not (math.isfinite(vx_m) and math.isfinite(vy_m)):
             raise ValueError(f"vehicle position must be finite, got {vehicle.position}")
-        ix0, iy0 = grid.centred_origin(vx, vy, r, n)
-        fp = p.fusion
-        if self._state is None:
-            state, moved = FusedState.empty(ix0, iy0, n, fp.slope_fusion), (0, 0)
-        else:
-            moved = (ix0 - self._state.origin_ix, iy0 - self._state.origin_iy)
-            state = self._state.moved_to(ix0, iy0)
-        shape = (n, n)
+        ix0, iy0 = grid.centred_origin(vx_m, vy_m, r, n)
+        state, moved = self._state_at(ix0, iy0)
 
-        # The instantaneous map.
-        binned = stages.bin_points(xyz_map, roughness, origin_ix=ix0, origin_iy=iy0, shape=shape,
-                                   resolution_m=r, min_points=p.instant.min_points_per_cell)
-        max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
-        filled, valid = stages.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
-                                          passes=p.instant.hole_fill_passes)
-        # (C, H, W): height, then roughness if any; the fill leaves its unfilled cells at 0.
-        smoothed = stages.smooth_masked(filled, valid, invalid_is_zero=True)
-        height = smoothed[0]
-        support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
-        gx, gy, grad_ok = stages.gradient(height, support, r)
-
-        # Fusion over time (eqs. 4-10).
-        distance = grid.cell_distances(ix0, iy0, shape, r, vx, vy)
-        v_new = fusion.measurement_variance(distance, fp)
-        observed = grad_ok if math.isinf(fp.max_range_m) else grad_ok & (distance <= fp.max_range_m)
-        if fp.slope_fusion == "vector":
-            fx, fy, g_var, g_known = fusion.update_vector(
-                state["grad_x"], state["grad_y"], fusion.predict(state["grad_var"], state["grad_known"], fp),
-                state["grad_known"], gx, gy, v_new, observed, fp)
-            state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
-            grad_norm2 = ops.norm2(fx, fy)
-            slope, slope_dir = stages.slope_and_direction(fx, fy, norm2=grad_norm2)
-            slope_known = g_known
-            slope_var = g_var
-            # Delta method, rad^2; inf where the fused gradient is exactly zero.
-            dir_var = cv2.divide(g_var, grad_norm2)
-        else:
-            slope_new, dir_new = stages.slope_and_direction(gx, gy)
-            slope, slope_var, slope_known = fusion.update_scalar(
-                state["slope"], fusion.predict(state["slope_var"], state["slope_known"], fp),
-                state["slope_known"], slope_new, v_new, observed, fp)
-            dir_observed = observed
-            if fp.direction_min_slope_deg > 0.0:
-                dir_observed = observed & (slope_new >= math.radians(fp.direction_min_slope_deg))
-            slope_dir, dir_var, dir_known = fusion.update_angle(
-                state["slope_dir"], fusion.predict(state["slope_dir_var"], state["dir_known"], fp),
-                state["dir_known"], dir_new, v_new, dir_observed, fp)
-            state = state.replaced(slope=slope, slope_var=slope_var, slope_known=slope_known,
-                                   slope_dir=slope_dir, slope_dir_var=dir_var, dir_known=dir_known)
-            # The vegetation test needs the ascent as a vector; a cell without a direction has none.
-            tan_slope = np.where(dir_known, np.tan(slope), 0.0)
-            fx, fy = tan_slope * np.cos(slope_dir), tan_slope * np.sin(slope_dir)
-
-        # Roughness: fused directly, then its gradient.
-        rough, rough_var, rough_known = state["roughness"], state["roughness_var"], state["roughness_known"]
-        if binned.roughness is not None:
-            rough_smooth = smoothed[1]
-            rough_observed = valid if math.isinf(fp.max_range_m) else valid & (distance <= fp.max_range_m)
-            rough, rough_var, rough_known = fusion.update_scalar(
-                rough, fusion.predict(rough_var, rough_known, fp), rough_known,
-                rough_smooth, v_new, rough_observed, fp)
-            state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
-        if rough_known.any():
-            rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, r)
-            rough_grad = ops.select(rgrad_ok, ops.hypot(rgx, rgy), np.full(shape, np.nan, np.float32))
-        else:  # clouds without roughness: the layer stays unknown and the filter idle
-            rgx = rgy = rough_grad = rough
-            rgrad_ok = rough_known
-
-        # Lethal map.
-        lp = p.lethal
-        with np.errstate(invalid="ignore"):
-            candidate = slope_known & (slope > math.radians(lp.lethal_slope_deg))
-        vegetation = lethal.vegetation_mask(candidate, fx, fy, rgx, rgy, rgrad_ok, lp)
-        lethal_mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(r)) & slope_known
-        cost = lethal.cost_layer(slope, slope_known, lethal_mask, lp)
+        instant = _instant(xyz_map, roughness, ix0, iy0, p)
+        distance_m = grid.cell_distances(ix0, iy0, (n, n), r, vx_m, vy_m)
+        v_new = fusion.measurement_variance(distance_m, p.fusion)
+        observed = _within_range(instant.grad_ok, distance_m, p.fusion.max_range_m)
+        state, slope = _fuse_slope(state, instant, v_new, observed, p.fusion)
+        state, rough = _fuse_roughness(state, instant, distance_m, v_new, p.fusion, r)
+        lethal_map = _lethal_layers(slope, rough, p.lethal, r)
 
         self._state = state
         self._seq += 1
-        # Fused arrays hold NaN wherever their cell is unknown (they start NaN, and only
-        # observed cells take finite measurements), so they go out as they are.
-        layer_arrays = {
-            L.SLOPE: slope,
-            L.SLOPE_DIR: slope_dir,
-            L.SLOPE_VAR: slope_var,
-            L.SLOPE_DIR_VAR: dir_var,
-            L.ROUGHNESS: rough,
-            L.ROUGHNESS_VAR: rough_var,
-            L.ROUGHNESS_GRAD: rough_grad,
-            L.HEIGHT: height,
-            L.LETHAL: lethal.mask_layer(lethal_mask, slope_known),
-            L.VEGETATION: lethal.mask_layer(vegetation, slope_known),
-            L.COST: cost,
-        }
-        stats = UpdateStats(
-            points_in=int(np.shape(xyz_map)[0]),
-            points_nonfinite=binned.points_nonfinite,
-            points_outside=binned.points_outside,
-            cells_observed=int(np.count_nonzero(binned.valid)),
-            cells_filled=int(np.count_nonzero(valid)) - int(np.count_nonzero(binned.valid)),
-            cells_fused=int(np.count_nonzero(observed)),
-            moved_cells=moved,
-        )
         self._snapshot = MapSnapshot(
             seq=self._seq, stamp_ns=vehicle.stamp_ns, resolution_m=r, origin_ix=ix0, origin_iy=iy0,
-            vehicle=vehicle,
-            layers=types.MappingProxyType({k: _frozen(v.astype(L.DTYPE[k], copy=False)) for k, v in layer_arrays.items()}),
-            stats=stats,
+            vehicle=vehicle, layers=_layers(instant, slope, rough, lethal_map),
+            stats=_stats(int(np.shape(xyz_map)[0]), instant, observed, moved),
         )
         return self._snapshot
+
+    def _state_at(self, origin_ix: int, origin_iy: int) -> tuple[FusedState, tuple[int, int]]:
+        """The fused state moved to the window origin, and the ``(dx, dy)`` move in cells."""
+        if self._state is None:
+            return FusedState.empty(origin_ix, origin_iy, self.params.grid.cells,
+                                    self.params.fusion.slope_fusion), (0, 0)
+        moved = (origin_ix - self._state.origin_ix, origin_iy - self._state.origin_iy)
+        return self._state.moved_to(origin_ix, origin_iy), moved

@@ -12,6 +12,10 @@ import math
 
 import numpy as np
 
+#: How far from 1 a quaternion's norm may be before it is refused rather than normalised: wider
+#: than float32 rounding of a message, narrower than any real mistake.
+UNIT_QUATERNION_TOLERANCE = 1e-3
+
 
 @dataclasses.dataclass(frozen=True)
 class Pose:
@@ -33,8 +37,13 @@ class Pose:
 
     @property
     def yaw_rad(self) -> float:
-        x, y, z, w = self.orientation
-        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        return quaternion_yaw(self.orientation)
+
+
+def quaternion_yaw(q: tuple[float, float, float, float]) -> float:
+    """Heading of the unit quaternion ``(x, y, z, w)`` about +z, rad in [-pi, pi]."""
+    x, y, z, w = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def quaternion_to_matrix(q: tuple[float, float, float, float]) -> np.ndarray:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from slopemap.core import layers as L
+from slopemap.core.layers import unknown_value
 from slopemap.core.snapshot import MapSnapshot
 
 
@@ -24,7 +24,7 @@ def tile_indices(origin_ix: int, origin_iy: int, shape: tuple[int, int], tile_si
 def extract_tile(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size: int) -> np.ndarray:
     """Layer ``layer`` over tile ``(tx, ty)``: a new ``(tile_size, tile_size)`` array of the layer's dtype."""
     src = snapshot.layers[layer]
-    out = np.full((tile_size, tile_size), L.unknown_value(layer), dtype=src.dtype)
+    out = np.full((tile_size, tile_size), unknown_value(layer), dtype=src.dtype)
     rows, cols = src.shape
     # Tile's lattice span relative to the window, clipped to the window.
     c0, r0 = tx * tile_size - snapshot.origin_ix, ty * tile_size - snapshot.origin_iy
