@@ -30,10 +30,9 @@ from rosbags.typesys import Stores, get_typestore
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "property"))
 from test_wire_fuzz import VALID, decode_all, msgpack_values, mutated  # noqa: E402
 
-from slopemap import config as C  # noqa: E402
+from slopemap.config import load  # noqa: E402
 from slopemap import wire  # noqa: E402
-from slopemap.service.status import Counters, UpdateTimes  # noqa: E402
-from slopemap.service.worker import Pipeline  # noqa: E402
+from slopemap.pipeline import Counters, Pipeline, UpdateTimes  # noqa: E402
 
 EXAMPLES = int(os.environ.get("SLOPEMAP_FUZZ_EXAMPLES", "0"))
 pytestmark = pytest.mark.skipif(EXAMPLES <= 0, reason="fuzz target: set SLOPEMAP_FUZZ_EXAMPLES=N to run")
@@ -173,7 +172,7 @@ _PIPELINE: list[tuple[Pipeline, Counters]] = []
 
 def pipeline() -> tuple[Pipeline, Counters]:
     if not _PIPELINE:
-        cfg = C.load(environ={}, flags={"input.max_points": LIMITS.max_points,
+        cfg = load(environ={}, flags={"input.max_points": LIMITS.max_points,
                                         "input.max_payload_bytes": LIMITS.max_payload_bytes,
                                         "log.rate_limit_s": 3600}).config
         counters = Counters()

@@ -21,10 +21,10 @@ def service(tmp_path):
 
     def start(*extra: str, ns: str = "robot"):
         port = svc.free_port()
-        proc = svc.ServiceProcess(["--mode", "peer", "--listen", svc.endpoint(port), "--ns", ns, *extra],
+        proc = svc.start_service(["--mode", "peer", "--listen", svc.endpoint(port), "--ns", ns, *extra],
                                   tmp_path / f"service-{port}.log")
         procs.append(proc)
-        session = svc.open_session(connect=[svc.endpoint(port)])
+        session = svc.peer_session(connect=[svc.endpoint(port)])
         sessions.append(session)
         if not svc.wait_alive(session, f"{ns}/slope_map/alive"):
             raise AssertionError("service not alive:\n" + proc.log_text())

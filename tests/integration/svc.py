@@ -3,12 +3,8 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -18,7 +14,8 @@ import numpy as np
 import zenoh
 
 from slopemap import wire
-from slopemap.service.session import free_loopback_port, loopback_endpoint
+from slopemap.service.process import ServiceProcess, child_env
+from slopemap.service.session import endpoints_config, free_loopback_port, loopback_endpoint
 from slopemap.core.pose import Pose
 
 REPO = Path(__file__).resolve().parents[2]
@@ -29,59 +26,22 @@ free_port = free_loopback_port
 endpoint = loopback_endpoint
 
 
-def session_config(*, mode: str = "peer", connect: list[str] | None = None,
-                   listen: list[str] | None = None) -> zenoh.Config:
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/endpoints", json.dumps(connect or []))
-    conf.insert_json5("listen/endpoints", json.dumps(listen or []))
-    return conf
-
-
-def open_session(**kwargs) -> zenoh.Session:
-    return zenoh.open(session_config(**kwargs))
+def peer_session(*, mode: str = "peer", connect: list[str] | None = None,
+                 listen: list[str] | None = None) -> zenoh.Session:
+    """A test session on loopback endpoints only, multicast scouting off."""
+    return zenoh.open(endpoints_config(mode=mode, connect=connect or [], listen=listen or []))
 
 
 def service_env() -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOPEMAP_")}
+    """The environment of a child process of the tests: no SLOPEMAP_* variables, this checkout first."""
+    env = child_env()
     env["PYTHONPATH"] = str(REPO / "service") + os.pathsep + env.get("PYTHONPATH", "")
-    env.setdefault("RUST_LOG", "error")
     return env
 
 
-class ServiceProcess:
-    """``slopemap serve`` in its own process, stderr captured to a file for post-mortems."""
-
-    def __init__(self, args: list[str], log_path: Path) -> None:
-        self.log_path = log_path
-        self._log = open(log_path, "wb")
-        cmd = [sys.executable, "-m", "slopemap.cli", "serve", "--set", f"zenoh.overrides={NO_SCOUTING}", *args]
-        self.started = time.monotonic()
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=service_env(),
-                                     cwd=str(REPO))
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def log_text(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def terminate(self, timeout: float = 5.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-        try:
-            return self.proc.wait(timeout)
-        finally:
-            self.close()
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
-        self._log.close()
+def start_service(args: list[str], log_path: Path) -> ServiceProcess:
+    """``slopemap serve ARGS`` without multicast scouting, from this checkout, its output in ``log_path``."""
+    return ServiceProcess(["--set", f"zenoh.overrides={NO_SCOUTING}", *args], log_path, env=service_env(), cwd=REPO)
 
 
 def wait_alive(session: zenoh.Session, key: str, timeout: float = 15.0) -> bool:
@@ -169,8 +129,5 @@ class Collector:
 
 @contextlib.contextmanager
 def running_service(args: list[str], log_path: Path) -> Iterator[ServiceProcess]:
-    svc = ServiceProcess(args, log_path)
-    try:
-        yield svc
-    finally:
-        svc.close()
+    with start_service(args, log_path) as proc:
+        yield proc

@@ -29,12 +29,12 @@ def _latest_by_ns(session) -> dict[str, object]:
 
 def test_one_router_serves_every_vehicle_map(tmp_path):
     ep = svc.endpoint(svc.free_port())
-    router = svc.open_session(mode="router", listen=[ep])
-    procs = [svc.ServiceProcess(["--zenoh-config", str(CLIENT_CONF), "--connect", ep, "--ns", ns],
+    router = svc.peer_session(mode="router", listen=[ep])
+    procs = [svc.start_service(["--zenoh-config", str(CLIENT_CONF), "--connect", ep, "--ns", ns],
                                 tmp_path / f"{ns}.log") for ns in FLEET]
     client = None
     try:
-        client = svc.open_session(mode="client", connect=[ep])
+        client = svc.peer_session(mode="client", connect=[ep])
         for ns, proc in zip(FLEET, procs):
             assert svc.wait_alive(client, f"{ns}/slope_map/alive"), proc.log_text()
         maps: dict[str, object] = {}
@@ -59,7 +59,7 @@ def test_one_router_serves_every_vehicle_map(tmp_path):
         assert health("truck2") == 0
         assert health("truck3") == 1
         for proc in procs:
-            assert proc.terminate() == 0
+            assert proc.stop() == 0
     finally:
         if client is not None:
             client.close()

@@ -18,6 +18,7 @@ import zenoh
 
 import svc
 from slopemap import wire
+from slopemap.service.session import endpoints_config
 
 DEPLOY = svc.REPO / "deploy"
 ROUTER_CONF = DEPLOY / "zenoh" / "secure" / "router.json5"
@@ -128,7 +129,7 @@ def test_a_certificate_from_another_ca_cannot_connect(router, pki, rogue_pki):
 
 def test_plain_tcp_cannot_reach_the_router(router):
     port = int(router.rsplit(":", 1)[1])
-    conf = svc.session_config(mode="client", connect=[svc.endpoint(port)])
+    conf = endpoints_config(mode="client", connect=[svc.endpoint(port)])
     conf.insert_json5("scouting/timeout", "1500")
     with pytest.raises(zenoh.ZError):
         zenoh.open(conf).close()
@@ -177,7 +178,7 @@ def test_the_service_runs_behind_the_secure_router(router, pki, clients, tmp_pat
     toml_overrides = "{" + ", ".join(f"{json.dumps(k)} = {json.dumps(v)}" for k, v in overrides.items()) + "}"
     flags = ["--zenoh-config", str(CLIENT_CONF), "--connect", router, "--ns", NS,
              "--set", f"zenoh.overrides={toml_overrides}"]
-    proc = svc.ServiceProcess(flags, tmp_path / "service.log")
+    proc = svc.start_service(flags, tmp_path / "service.log")
     try:
         viewer = clients("operator")
         assert svc.wait_alive(viewer, f"{NS}/slope_map/alive"), proc.log_text()
@@ -198,6 +199,6 @@ def test_the_service_runs_behind_the_secure_router(router, pki, clients, tmp_pat
                                 env=svc.service_env(), cwd=str(svc.REPO), capture_output=True, text=True,
                                 timeout=60)
         assert health.returncode == 0, health.stderr
-        assert proc.terminate() == 0
+        assert proc.stop() == 0
     finally:
         proc.close()

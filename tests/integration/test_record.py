@@ -11,12 +11,15 @@ import numpy as np
 import pytest
 
 import svc
-from slopemap import bagio, wire
+from slopemap import wire
+from slopemap.bag import ODOMETRY, POINTCLOUD2, POSE_STAMPED, messages, open_bag
+from slopemap.wire.cdr import OCCUPANCY_GRID
 from slopemap.config import ServiceConfig, load
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import transform_points
-from slopemap.record import Recorder
-from slopemap.replay import open_source, replay_offline
+from slopemap.recording.record import Recorder
+from slopemap.recording.replay import replay_offline
+from slopemap.recording.source import open_source
 from slopemap.sim import LidarOptions, get_scene
 from slopemap.sim.drive import drive
 from slopemap.sim.lidar import to_frame
@@ -43,8 +46,8 @@ def test_record_then_replay_round_trip(tmp_path, frames):
     """msgpack clouds (vehicle frame) and msgpack poses recorded as CDR; the replayed map equals the
     core fed the same clouds and poses."""
     port = svc.free_port()
-    pub_session = svc.open_session(listen=[svc.endpoint(port)])
-    rec_session = svc.open_session(connect=[svc.endpoint(port)])
+    pub_session = svc.peer_session(listen=[svc.endpoint(port)])
+    rec_session = svc.peer_session(connect=[svc.endpoint(port)])
     bag_path = tmp_path / "rec"
     recorder = Recorder(rec_session, ServiceConfig(), bag_path, "mcap")
     try:
@@ -65,7 +68,7 @@ def test_record_then_replay_round_trip(tmp_path, frames):
         rec_session.close()
         pub_session.close()
     assert recorder.written == {"cloud": len(frames), "pose": len(frames)}
-    assert recorder.bag.types == {"/robot/ground_cloud": bagio.POINTCLOUD2, "/robot/pose": bagio.POSE_STAMPED}
+    assert recorder.bag.types == {"/robot/ground_cloud": POINTCLOUD2, "/robot/pose": POSE_STAMPED}
 
     source = open_source(bag_path, ServiceConfig())
     try:
@@ -89,8 +92,8 @@ def test_cdr_kept_as_is_and_odometry_type_kept(tmp_path, frames):
     """CDR samples are written byte for byte; a pose topic keeps the type of its first sample and a
     later msgpack pose is converted to it; undecodable samples are skipped and counted."""
     port = svc.free_port()
-    pub_session = svc.open_session(listen=[svc.endpoint(port)])
-    rec_session = svc.open_session(connect=[svc.endpoint(port)])
+    pub_session = svc.peer_session(listen=[svc.endpoint(port)])
+    rec_session = svc.peer_session(connect=[svc.endpoint(port)])
     bag_path = tmp_path / "rec"
     cfg = load(flags={"keys.ns": "car7"}).config
     recorder = Recorder(rec_session, cfg, bag_path, "sqlite3", outputs=True)
@@ -116,24 +119,24 @@ def test_cdr_kept_as_is_and_odometry_type_kept(tmp_path, frames):
         pub_session.close()
     assert recorder.written == {"cloud": 1, "pose": 2, "costmap": 1, "grid_map": 0}
     assert recorder.skipped == {"cloud": 1}
-    reader = bagio.open_bag(bag_path)
+    reader = open_bag(bag_path)
     try:
         got = {}
-        for conn, _, raw in bagio.messages(reader, reader.connections):
+        for conn, _, raw in messages(reader, reader.connections):
             got.setdefault(conn.topic, []).append((conn.msgtype, raw))
     finally:
         reader.close()
-    assert got["/car7/ground_cloud"] == [(bagio.POINTCLOUD2, cloud)]
-    assert got["/car7/slope_map/costmap"] == [(bagio.OCCUPANCY_GRID, costmap)]
+    assert got["/car7/ground_cloud"] == [(POINTCLOUD2, cloud)]
+    assert got["/car7/slope_map/costmap"] == [(OCCUPANCY_GRID, costmap)]
     (t0, raw0), (t1, raw1) = got["/car7/pose"]
-    assert t0 == t1 == bagio.ODOMETRY and raw0 == odom
+    assert t0 == t1 == ODOMETRY and raw0 == odom
     frame_id, pose = wire.decode_pose(raw1, ros_type="Odometry")
     assert frame_id == "odom" and pose == f1.pose
 
 
 def test_record_command_stops_on_sigint_and_replays(tmp_path, frames):
     port = svc.free_port()
-    pub_session = svc.open_session(listen=[svc.endpoint(port)])
+    pub_session = svc.peer_session(listen=[svc.endpoint(port)])
     out = tmp_path / "drive"
     cmd = [sys.executable, "-m", "slopemap.cli", "record", str(out), "--storage", "sqlite3", "--mode", "peer",
            "--connect", svc.endpoint(port), "--set", f"zenoh.overrides={svc.NO_SCOUTING}"]

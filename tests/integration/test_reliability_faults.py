@@ -6,7 +6,8 @@ The router restarting under a client-mode service is tests/integration/test_serv
 Each test prints one ``reliability: {...}`` line with its measured figures (``pytest -s``).
 
 Run as a script (``python test_reliability_faults.py feed <endpoint> <ns>``) this file is the
-publisher that the vanishing-publisher test kills.
+publisher that the vanishing-publisher test kills; that is why it is one file, a little over 400
+lines: the feeder and the tests that kill it share the helpers below.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ import zenoh
 
 import svc
 from slopemap import wire
-from slopemap.core import layers as L
+from slopemap.core import layers
+from slopemap.service.process import ServiceProcess
 
 NS = "robot"
 SLOPE_DEG = 10.0
@@ -112,7 +114,7 @@ def settled(st) -> bool:
     return done == c["clouds_received"]
 
 
-def listen_endpoint(proc: svc.ServiceProcess) -> str:
+def listen_endpoint(proc: ServiceProcess) -> str:
     args = list(proc.proc.args)
     return args[args.index("--listen") + 1]
 
@@ -125,9 +127,9 @@ def test_service_restart_while_clients_query(tmp_path):
     (client mode) is killed with SIGKILL and started again: the client gets a map within 2 s of the
     new service's liveliness token, and the client never raises."""
     ep = svc.endpoint(svc.free_port())
-    router = svc.open_session(mode="router", listen=[ep])
-    client = svc.open_session(mode="client", connect=[ep])
-    feeder = svc.open_session(mode="client", connect=[ep])
+    router = svc.peer_session(mode="router", listen=[ep])
+    client = svc.peer_session(mode="client", connect=[ep])
+    feeder = svc.peer_session(mode="client", connect=[ep])
     args = ["--mode", "client", "--connect", ep, "--ns", NS]
     ready: list[float] = []
     gone: list[float] = []
@@ -160,7 +162,7 @@ def test_service_restart_while_clients_query(tmp_path):
             send_scan(feeder, xyz, time.time_ns())
             time.sleep(PERIOD_S)
 
-    procs = [svc.ServiceProcess(args, tmp_path / "service-1.log")]
+    procs = [svc.start_service(args, tmp_path / "service-1.log")]
     threads = [threading.Thread(target=query_loop, daemon=True), threading.Thread(target=feed_loop, daemon=True)]
     try:
         assert svc.wait_for(lambda: ready, timeout=15), procs[0].log_text()
@@ -174,7 +176,7 @@ def test_service_restart_while_clients_query(tmp_path):
         assert svc.wait_for(lambda: gone, timeout=10), "the token must go with the process"
         time.sleep(0.5)  # clients query a missing service for a while
         n_ready = len(ready)
-        procs.append(svc.ServiceProcess(args, tmp_path / "service-2.log"))
+        procs.append(svc.start_service(args, tmp_path / "service-2.log"))
         t_start = time.monotonic()
         assert svc.wait_for(lambda: len(ready) > n_ready, timeout=15), procs[1].log_text()
         t_ready = ready[n_ready]
@@ -192,7 +194,7 @@ def test_service_restart_while_clients_query(tmp_path):
         report("service_restart", start_to_ready_s=round(t_ready - t_start, 2),
                ready_to_first_map_s=round(gap, 2), queries_during_outage=len(outage),
                queries_total=len(answers))
-        assert procs[1].terminate() == 0
+        assert procs[1].stop() == 0
     finally:
         stop.set()
         for th in threads:
@@ -207,7 +209,7 @@ def test_service_restart_while_clients_query(tmp_path):
 
 def _feeder_main(endpoint: str, ns: str) -> None:
     """The publisher process: 10 Hz scans until killed (bounded at 10 min)."""
-    session = svc.open_session(mode="peer", connect=[endpoint])
+    session = svc.peer_session(mode="peer", connect=[endpoint])
     print("feeding", flush=True)
     stream(session, 600.0, ns=ns)
 
@@ -230,7 +232,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         gm, att = latest(session, "layers=slope,cost,lethal")
         assert gm is not None and att["stale"] is False and att["age_s"] < 0.5, att
         cost = wire.gridmap_arrays(gm)["cost"]
-        free_before = int((cost == L.COST_FREE).sum())
+        free_before = int((cost == layers.COST_FREE).sum())
         assert free_before > 1000  # the 10 deg ramp is free ground
         assert ramp_error_deg(gm) < 0.5
         publisher.kill()
@@ -252,7 +254,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         gm, att = latest(session, "layers=slope,cost,lethal")
         assert att["stale"] is True and att["age_s"] > stale_after, att
         arrays = wire.gridmap_arrays(gm)
-        assert np.all(arrays["cost"] == L.UNKNOWN_COST) and np.all(arrays["lethal"] == L.UNKNOWN_U8)
+        assert np.all(arrays["cost"] == layers.UNKNOWN_COST) and np.all(arrays["lethal"] == layers.UNKNOWN_U8)
         assert np.isfinite(arrays["slope"]).sum() > 1000  # the slope is kept, for display
         st = status_matching(status, lambda s: s.counters.get("map_stale_events", 0) == 1)
         time.sleep(0.6)
@@ -262,7 +264,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         stream(session, 0.5)
         gm, att = latest(session, "layers=cost")
         assert att["stale"] is False, att
-        assert int((wire.gridmap_arrays(gm)["cost"] == L.COST_FREE).sum()) > 1000
+        assert int((wire.gridmap_arrays(gm)["cost"] == layers.COST_FREE).sum()) > 1000
         report("publisher_vanishes", stale_after_s=stale_after, free_cells_before=free_before,
                stale_costmaps=len(stale_costmap()),
                status_cloud_age_when_stale_s=round(st.cloud_age_s, 2) if st.cloud_age_s else None,
@@ -275,7 +277,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         pub_log.close()
         for sub in subs:
             sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 def test_clouds_without_poses_and_poses_without_clouds(service):
@@ -315,14 +317,14 @@ def test_clouds_without_poses_and_poses_without_clouds(service):
     # Every cloud without a pose is refused, or dropped unseen by the latest-only rule.
     assert c["clouds_rejected_no_pose"] + c["clouds_dropped_overload"] == 30, c
     gm, att = latest(session, "layers=cost")
-    assert att["stale"] is True and np.all(wire.gridmap_arrays(gm)["cost"] == L.UNKNOWN_COST), att
+    assert att["stale"] is True and np.all(wire.gridmap_arrays(gm)["cost"] == layers.UNKNOWN_COST), att
     assert c.get("map_stale_events", 0) == stale_before + 1, c
     report("clouds_without_poses", clouds_refused_no_pose=c["clouds_rejected_no_pose"],
            clouds_processed=c["clouds_processed"], poses_received=c["poses_received"],
            stale_while_clouds_arrive=bool(att["stale"]), age_s_at_check=round(att["age_s"], 2),
            check_after_poses_stopped_s=round(time.monotonic() - t_stop_poses, 2))
     sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 def test_stamps_jump_forward_and_back(service):
@@ -360,7 +362,7 @@ def test_stamps_jump_forward_and_back(service):
     assert figures["back_within_limit"]["seq"] >= figures["back_past_limit"]["seq"] + 3  # and not here
     report("stamp_jumps", clouds=sent, processed=c["clouds_processed"], map_resets=c["map_resets"], phases=figures)
     sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 def test_ten_times_burst_of_clouds(service):
@@ -407,7 +409,7 @@ def test_ten_times_burst_of_clouds(service):
            rss_mb_before=round(st0.rss_bytes / 2**20, 1), rss_mb_after=round(st3.rss_bytes / 2**20, 1))
     assert st3.rss_bytes - st0.rss_bytes < 100 * 2**20
     sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 if __name__ == "__main__":

@@ -138,7 +138,7 @@ def test_service_refuses_oversized_clouds_and_says_why(service):
     assert growth < 64 * 2**20, f"RSS grew {growth / 2**20:.0f} MB"
     assert proc.proc.poll() is None
     sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 # ------------------------------------------------------------------------------------------------
@@ -303,4 +303,4 @@ def test_malformed_flood_with_valid_traffic(service):
     assert n_bad / min(elapsed, SOAK_S) > 0.5 * BAD_PER_S, "the sender could not keep the rate"
     assert growth < 32 * 2**20, f"RSS grew {growth / 2**20:.1f} MB"
     sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0

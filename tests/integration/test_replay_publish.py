@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 
 import svc
-from slopemap import bagio, cli, wire
-from slopemap.core import layers as L
+from slopemap import cli, wire
+from slopemap.sim.bag import write_drive_bag
+from slopemap.core import layers
 from slopemap.config import ServiceConfig
-from slopemap.replay import open_source, replay_offline
+from slopemap.recording.replay import replay_offline
+from slopemap.recording.source import open_source
 from slopemap.sim import LidarOptions, get_scene
 from slopemap.sim.drive import drive
 
@@ -53,7 +55,7 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
     assert warm >= 1, proc.log_text()
 
     bag = tmp_path / "drive"
-    bagio.write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.05)
+    write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.05)
     # Half real time: a loaded CI machine must still keep up, or drops would change the map.
     code = cli.main(["replay", str(bag), "--publish", "--rate", "0.5", "-q", "--mode", "peer",
                      "--connect", _service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])
@@ -78,9 +80,9 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
     arrays = wire.gridmap_arrays(gm)
     for name, array in want.layers.items():
         got = arrays[name]
-        if name in (L.COST, L.LETHAL) and not np.array_equal(got, array):
+        if name in (layers.COST, layers.LETHAL) and not np.array_equal(got, array):
             # a map left without clouds for a while is served stale: cost and lethal all unknown
-            assert not L.is_known(name, got).any(), name
+            assert not layers.is_known(name, got).any(), name
             continue
         assert np.array_equal(got, array, equal_nan=array.dtype.kind == "f"), name
 

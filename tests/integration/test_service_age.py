@@ -6,7 +6,7 @@ import time
 
 import svc
 from slopemap import wire
-from slopemap.core import layers as L
+from slopemap.core import layers
 from test_service_map import NS, _drive_ramp, _latest
 
 
@@ -17,14 +17,14 @@ def test_latest_and_status_carry_the_map_age_and_turn_stale(service):
     _drive_ramp(session, n_clouds=2, period_s=0.05)
     fresh = wire.decode_gridmap(_latest(session).payload.to_bytes())
     assert fresh.stale is False and 0.0 <= fresh.age_s < 1.0
-    assert L.is_known(L.COST, wire.gridmap_arrays(fresh)[L.COST]).any()
+    assert layers.is_known(layers.COST, wire.gridmap_arrays(fresh)[layers.COST]).any()
     st = svc.wait_for(lambda: (s := status.latest_status()) and s.map_stale is False and s, timeout=5)
     assert st and st.map_age_s is not None and st.map_age_s < 1.0, proc.log_text()
 
     time.sleep(1.3)  # no clouds: past the limit
     old = wire.decode_gridmap(_latest(session).payload.to_bytes())
     assert old.stale is True and old.age_s > 1.0
-    assert not L.is_known(L.COST, wire.gridmap_arrays(old)[L.COST]).any()  # never old "free" cells
+    assert not layers.is_known(layers.COST, wire.gridmap_arrays(old)[layers.COST]).any()  # never old "free" cells
     assert old.seq == fresh.seq
     st = svc.wait_for(lambda: (s := status.latest_status()) and s.map_stale and s, timeout=5)
     assert st and st.map_age_s > 1.0

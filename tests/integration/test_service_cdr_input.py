@@ -64,4 +64,4 @@ def test_cdr_vehicle_frame_cloud_with_odometry_and_rate_limit(service):
     assert gm.vehicle.position.x == 5.0 and gm.vehicle.position.y == -3.0
     for sub in subs:
         sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0

@@ -2,17 +2,15 @@
 
 from __future__ import annotations
 
-import math
 import time
 
-import msgpack
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
 import svc
 from slopemap import wire
-from slopemap.core import layers as L
+from slopemap.core.layers import CONTRACT
 
 NS = "robot"
 SLOPE_DEG = 10.0
@@ -50,7 +48,7 @@ def test_ramp_slope_and_latest_query(service):
     assert str(sample.encoding).startswith("application/msgpack")
     gm = wire.decode_gridmap(sample.payload.to_bytes())
     arrays = wire.gridmap_arrays(gm)
-    assert set(arrays) >= set(L.CONTRACT)
+    assert set(arrays) >= set(CONTRACT)
     slope = np.degrees(arrays["slope"])
     known = np.isfinite(slope)
     assert known.sum() > 0.3 * slope.size  # the ramp covers 30 m x 30 m of the 50 m window
@@ -81,7 +79,7 @@ def test_ramp_slope_and_latest_query(service):
         replies = svc.get_latest(session, f"{NS}/slope_map/latest", params)
         assert len(replies) == 1 and replies[0].err is not None
         assert reason in replies[0].err.payload.to_string()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 def test_tiles_and_costmap(service):
@@ -129,4 +127,4 @@ def test_tiles_and_costmap(service):
     assert grid.info.origin.position.y == pytest.approx(gm.origin.y)
     for sub in subs:
         sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0

@@ -28,24 +28,24 @@ def _feed_and_get(session, seq_before: int, timeout: float = 15.0) -> int:
 def test_client_mode_survives_a_router_restart(tmp_path):
     port = svc.free_port()
     ep = svc.endpoint(port)
-    router = svc.open_session(mode="router", listen=[ep])
-    proc = svc.ServiceProcess(["--mode", "client", "--connect", ep, "--ns", NS], tmp_path / "service.log")
+    router = svc.peer_session(mode="router", listen=[ep])
+    proc = svc.start_service(["--mode", "client", "--connect", ep, "--ns", NS], tmp_path / "service.log")
     client = None
     try:
-        client = svc.open_session(mode="client", connect=[ep])
+        client = svc.peer_session(mode="client", connect=[ep])
         assert svc.wait_alive(client, f"{NS}/slope_map/alive"), proc.log_text()
         seq = _feed_and_get(client, 0)
         client.close()
         router.close()
         time.sleep(1.0)
         assert proc.proc.poll() is None, "the service must not exit when its router goes"
-        router = svc.open_session(mode="router", listen=[ep])
-        client = svc.open_session(mode="client", connect=[ep])
+        router = svc.peer_session(mode="router", listen=[ep])
+        client = svc.peer_session(mode="client", connect=[ep])
         assert svc.wait_alive(client, f"{NS}/slope_map/alive", timeout=20), proc.log_text()
         seq2 = _feed_and_get(client, seq)
         assert seq2 > seq
         assert proc.proc.poll() is None
-        assert proc.terminate() == 0
+        assert proc.stop() == 0
     finally:
         if client is not None:
             client.close()

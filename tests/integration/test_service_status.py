@@ -6,7 +6,6 @@ import signal
 import time
 
 import svc
-from slopemap import wire
 
 NS = "robot"
 
@@ -71,7 +70,7 @@ def test_counters_for_bad_stale_unknown_frame_and_overload(service):
     assert st.update_ms.p50 is not None and st.update_ms.max >= st.update_ms.p50
     assert st.uptime_s > 0
     sub.undeclare()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 def test_pose_jump_and_time_backwards_reset_the_map(service):
@@ -107,7 +106,7 @@ def test_pose_jump_and_time_backwards_reset_the_map(service):
     assert st.map.seq == 1
     sub.undeclare()
     assert "map reset (pose_jump)" in proc.log_text()
-    assert proc.terminate() == 0
+    assert proc.stop() == 0
 
 
 def test_sigterm_exits_cleanly_and_the_token_goes(service):

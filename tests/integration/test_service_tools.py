@@ -52,4 +52,4 @@ def test_health_and_snapshot(service, tmp_path):
     assert set(wire.decode_gridmap(raw.read_bytes()).layers) == {"cost", "slope"}
     bad = _tool("snapshot", "--connect", listen, "--layers", "nope")
     assert bad.returncode == 1 and "unknown layer 'nope'" in bad.stderr
-    assert proc.terminate() == 0
+    assert proc.stop() == 0

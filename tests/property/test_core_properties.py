@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slopemap.core import layers as L
+from slopemap.core.layers import ALL, COST, COST_FREE, COST_LETHAL, DTYPE, HEIGHT, LETHAL, ROUGHNESS, ROUGHNESS_VAR, SLOPE, SLOPE_DIR, SLOPE_VAR, UNKNOWN_COST, VEGETATION
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, GridParams, InstantParams
 from slopemap.core.pose import Pose
@@ -36,8 +36,8 @@ def test_whole_cell_translation_of_terrain_and_vehicle_translates_the_map(seed, 
     moved = xyz + np.array([kx * R, ky * R, 0.0])
     b = SlopeMapper(SMALL).update(moved, rough, Pose(0, (0.1 + kx * R, 0.2 + ky * R, 0.0)))
     assert (b.origin_ix - a.origin_ix, b.origin_iy - a.origin_iy) == (kx, ky)
-    for name in L.ALL:
-        if name == L.HEIGHT:
+    for name in ALL:
+        if name == HEIGHT:
             np.testing.assert_array_equal(b.layers[name], a.layers[name])
         else:
             np.testing.assert_allclose(b.layers[name], a.layers[name], rtol=1e-5, atol=1e-6, err_msg=name)
@@ -53,7 +53,7 @@ def test_rotating_a_plane_rotates_the_ascent_direction(azimuth_deg, turn_deg, sl
         az = math.radians(az_deg)
         z = math.tan(math.radians(slope_deg)) * (math.cos(az) * x + math.sin(az) * y)
         snap = SlopeMapper(SMALL).update(np.column_stack([x, y, z]), None, Pose(0, (0.0, 0.0, 0.0)))
-        d = snap.layers[L.SLOPE_DIR]
+        d = snap.layers[SLOPE_DIR]
         return np.angle(np.mean(np.exp(1j * d[np.isfinite(d)])))
 
     turned = mapped_direction(azimuth_deg + turn_deg)
@@ -79,18 +79,18 @@ def test_no_nan_in_a_cell_marked_known(seed, n, nan_fraction, with_roughness, pa
     for step in range(3):
         snap = mapper.update(xyz + step * 0.7, rough, Pose(step, (step * 0.7, 0.0, 0.0)))
     layers = snap.layers
-    known = layers[L.COST] != L.UNKNOWN_COST
-    np.testing.assert_array_equal(known, np.isfinite(layers[L.SLOPE]))
-    assert np.isfinite(layers[L.SLOPE_VAR][known]).all()
-    assert np.isin(layers[L.LETHAL], [0, 1, 255]).all()
-    assert ((layers[L.LETHAL] == 255) == ~known).all()
-    assert ((layers[L.VEGETATION] == 255) == ~known).all()
-    assert np.isin(layers[L.COST], [L.UNKNOWN_COST, L.COST_FREE, L.COST_LETHAL]).all()
-    rk = np.isfinite(layers[L.ROUGHNESS])
-    assert np.isfinite(layers[L.ROUGHNESS_VAR][rk]).all()
-    assert ((layers[L.ROUGHNESS] >= 0) & (layers[L.ROUGHNESS] <= 1))[rk].all()
+    known = layers[COST] != UNKNOWN_COST
+    np.testing.assert_array_equal(known, np.isfinite(layers[SLOPE]))
+    assert np.isfinite(layers[SLOPE_VAR][known]).all()
+    assert np.isin(layers[LETHAL], [0, 1, 255]).all()
+    assert ((layers[LETHAL] == 255) == ~known).all()
+    assert ((layers[VEGETATION] == 255) == ~known).all()
+    assert np.isin(layers[COST], [UNKNOWN_COST, COST_FREE, COST_LETHAL]).all()
+    rk = np.isfinite(layers[ROUGHNESS])
+    assert np.isfinite(layers[ROUGHNESS_VAR][rk]).all()
+    assert ((layers[ROUGHNESS] >= 0) & (layers[ROUGHNESS] <= 1))[rk].all()
     for name, arr in layers.items():
-        assert arr.dtype == L.DTYPE[name] and arr.shape == snap.shape and not arr.flags.writeable
+        assert arr.dtype == DTYPE[name] and arr.shape == snap.shape and not arr.flags.writeable
     total = snap.stats
     assert total.points_in == n
     assert total.points_nonfinite + total.points_outside <= n

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from slopemap.core import layers as L
+from slopemap.core.layers import ALL, DTYPE
 from slopemap.core import tiles
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
@@ -216,8 +216,8 @@ def test_poses_round_trip_exactly(stamp, position, q, encode):
 def test_tiles_and_gridmap_round_trip(rows, cols, ox, oy, tile_size, seed):
     r = np.random.default_rng(seed)
     layers = {}
-    for name in L.ALL:
-        dt = L.DTYPE[name]
+    for name in ALL:
+        dt = DTYPE[name]
         layers[name] = (r.normal(size=(rows, cols)) if dt == np.float32 else r.integers(-1, 256, (rows, cols))).astype(dt)
     snap = MapSnapshot(1, 2, 0.2, ox, oy, Pose(0, (0.0, 0.0, 0.0)), layers)
     for key, payload in encode_tiles(snap, None, tile_size, "map"):

@@ -8,18 +8,18 @@ import tomllib
 
 import pytest
 
-from slopemap import config as C
-from slopemap import configcli
+from slopemap.config import ConfigError, load, parse_scalar, to_toml
+from slopemap.cli.flags import add_config_flags, flags_from_args
 
 
 def _error(**kwargs) -> str:
-    with pytest.raises(C.ConfigError) as info:
-        C.load(**{"environ": {}, **kwargs})
+    with pytest.raises(ConfigError) as info:
+        load(**{"environ": {}, **kwargs})
     return str(info.value)
 
 
 def test_defaults_follow_the_contract():
-    cfg = C.load(environ={}).config
+    cfg = load(environ={}).config
     keys = cfg.keys.resolved()
     assert keys == {
         "cloud": "robot/ground_cloud",
@@ -74,7 +74,7 @@ def test_precedence_file_then_env_then_flag(tmp_path):
                     '[publish]\ntile_layers = ["cost"]\n')
     env = {"SLOPEMAP_KEYS__NS": "from_env", "SLOPEMAP_CORE__GRID__SIZE_M": "30",
            "SLOPEMAP_PUBLISH__TILE_LAYERS": "slope,lethal"}
-    loaded = C.load(file=str(path), environ=env, flags={"keys.ns": "from_flag"})
+    loaded = load(file=str(path), environ=env, flags={"keys.ns": "from_flag"})
     cfg = loaded.config
     assert cfg.keys.ns == "from_flag"
     assert cfg.core.grid.size_m == 30.0
@@ -90,7 +90,7 @@ def test_precedence_file_then_env_then_flag(tmp_path):
 def test_config_file_from_environment(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text("[reset]\npose_jump_m = 9.0\n")
-    assert C.load(environ={"SLOPEMAP_CONFIG": str(path)}).config.reset.pose_jump_m == 9.0
+    assert load(environ={"SLOPEMAP_CONFIG": str(path)}).config.reset.pose_jump_m == 9.0
 
 
 def test_missing_or_broken_file(tmp_path):
@@ -101,31 +101,31 @@ def test_missing_or_broken_file(tmp_path):
 
 
 def test_model_is_frozen():
-    cfg = C.load(environ={}).config
+    cfg = load(environ={}).config
     with pytest.raises(Exception):
         cfg.keys.ns = "x"  # type: ignore[misc]
 
 
 def test_scalar_parsing():
-    assert C.parse_scalar("20") == 20
-    assert C.parse_scalar("0.5") == 0.5
-    assert C.parse_scalar("true") is True
-    assert C.parse_scalar("truck1") == "truck1"
-    assert C.parse_scalar('["a", "b"]') == ["a", "b"]
-    assert C.parse_scalar("inf") == float("inf")
+    assert parse_scalar("20") == 20
+    assert parse_scalar("0.5") == 0.5
+    assert parse_scalar("true") is True
+    assert parse_scalar("truck1") == "truck1"
+    assert parse_scalar('["a", "b"]') == ["a", "b"]
+    assert parse_scalar("inf") == float("inf")
 
 
 def test_toml_output_round_trips_and_names_sources(tmp_path):
-    loaded = C.load(environ={"SLOPEMAP_KEYS__NS": "t1"},
+    loaded = load(environ={"SLOPEMAP_KEYS__NS": "t1"},
                     flags={"input.extrinsics.velodyne.translation": [1.0, 0.0, 2.0],
                            "zenoh.overrides": {"scouting/multicast/enabled": False}})
-    text = C.to_toml(loaded)
+    text = to_toml(loaded)
     assert 'ns = "t1"  # env' in text
     assert "translation = [1.0, 0.0, 2.0]  # flag" in text
     assert "max_range_m = inf  # default" in text
     path = tmp_path / "out.toml"
     path.write_text(text)
-    again = C.load(file=str(path), environ={}).config
+    again = load(file=str(path), environ={}).config
     assert again == loaded.config
     assert tomllib.loads(text)["zenoh"]["overrides"] == {"scouting/multicast/enabled": False}
 
@@ -134,10 +134,10 @@ def test_cli_flags_map_to_keys():
     import argparse
 
     parser = argparse.ArgumentParser()
-    configcli.add_config_flags(parser)
+    add_config_flags(parser)
     args = parser.parse_args(["--mode", "client", "--connect", "tcp/127.0.0.1:1", "--connect", "tcp/127.0.0.1:2",
                               "--ns", "r2", "--set", "core.lethal.lethal_slope_deg=20"])
-    flags = configcli.flags_from_args(args)
+    flags = flags_from_args(args)
     assert flags == {"zenoh.mode": "client", "zenoh.connect": ["tcp/127.0.0.1:1", "tcp/127.0.0.1:2"],
                      "keys.ns": "r2", "core.lethal.lethal_slope_deg": 20}
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from slopemap.core import layers as L
+from slopemap.core import layers
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose
 from slopemap.sim.lidar import LidarOptions, scan
@@ -44,21 +44,21 @@ def _within(snap, radius_m):
 def test_slope_rmse_and_direction_error_after_twenty_scans(slope_deg, azimuth_deg):
     snap = _map_plane(slope_deg, azimuth_deg)
     near = _within(snap, 20.0)
-    slope = snap.layers[L.SLOPE]
+    slope = snap.layers[layers.SLOPE]
     known = near & np.isfinite(slope)
     assert known.sum() > 0.3 * near.sum()  # most of the disc is mapped
     rmse = math.sqrt(np.mean((np.degrees(slope[known]) - slope_deg) ** 2))
     assert rmse <= 0.5, f"slope RMSE {rmse:.3f} deg"
     if slope_deg >= 5.0:
-        direction = snap.layers[L.SLOPE_DIR][known]
+        direction = snap.layers[layers.SLOPE_DIR][known]
         err = np.degrees(np.abs(np.angle(np.exp(1j * (direction - math.radians(azimuth_deg))))))
         assert math.sqrt(np.mean(err**2)) <= 2.0, f"direction RMS error {math.sqrt(np.mean(err**2)):.2f} deg"
     # Steeper than the threshold is lethal everywhere it is known; gentler is free.
-    cost = snap.layers[L.COST][known]
+    cost = snap.layers[layers.COST][known]
     if slope_deg > 17.5:
-        assert (cost == L.COST_LETHAL).mean() > 0.95
+        assert (cost == layers.COST_LETHAL).mean() > 0.95
     elif slope_deg < 15.0:
-        assert (cost == L.COST_FREE).all()
+        assert (cost == layers.COST_FREE).all()
 
 
 def test_the_papers_fusion_stays_available_and_maps_a_plane():
@@ -74,9 +74,9 @@ def test_the_papers_fusion_stays_available_and_maps_a_plane():
     for i in range(5):
         pose = Pose(i, (0.0, 0.0, 0.0))
         snap = mapper.update(scan(scene, pose, LIDAR, rng).xyz, None, pose)
-    near = _within(snap, 15.0) & np.isfinite(snap.layers[L.SLOPE])
+    near = _within(snap, 15.0) & np.isfinite(snap.layers[layers.SLOPE])
     assert near.sum() > 1000
-    assert np.degrees(np.abs(snap.layers[L.SLOPE][near] - math.radians(12.0))).mean() < 0.5
-    direction_err = np.angle(np.exp(1j * (snap.layers[L.SLOPE_DIR][near] - math.radians(60.0))))
+    assert np.degrees(np.abs(snap.layers[layers.SLOPE][near] - math.radians(12.0))).mean() < 0.5
+    direction_err = np.angle(np.exp(1j * (snap.layers[layers.SLOPE_DIR][near] - math.radians(60.0))))
     assert np.degrees(np.abs(direction_err)).mean() < 2.0
     assert "slope" in mapper.state.arrays and "grad_x" not in mapper.state.arrays

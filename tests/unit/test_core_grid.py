@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from slopemap.core import grid
-from slopemap.core import layers as L
+from slopemap.core import layers
 from slopemap.core.mapper import FusedState, SlopeMapper
 from slopemap.core.params import CoreParams, GridParams
 from slopemap.core.pose import Pose
@@ -69,11 +69,11 @@ def test_mapper_moves_in_whole_cells_keeping_retained_cells_exact():
     s2 = m.update(np.empty((0, 3)), None, Pose(2, (2.2, -0.9, 0.0)))  # no points: only the move
     dx, dy = s2.origin_ix - s1.origin_ix, s2.origin_iy - s1.origin_iy
     assert s2.stats.moved_cells == (dx, dy) == (4, -2)
-    for name in (L.SLOPE, L.SLOPE_DIR, L.SLOPE_VAR):
+    for name in (layers.SLOPE, layers.SLOPE_DIR, layers.SLOPE_VAR):
         a, b = s1.layers[name], s2.layers[name]
         np.testing.assert_array_equal(b[2:, : b.shape[1] - 4], a[: a.shape[0] - 2, 4:])  # bit-exact incl. NaN
         assert np.isnan(b[:2]).all() and np.isnan(b[:, -4:]).all()  # entering cells unknown
-    assert (s2.layers[L.COST][:2] == L.UNKNOWN_COST).all()
+    assert (s2.layers[layers.COST][:2] == layers.UNKNOWN_COST).all()
 
 
 def test_ten_km_of_random_steps_leaves_no_drift_and_tiles_match_the_lattice():
@@ -106,7 +106,7 @@ def test_tiles_are_world_anchored_and_unknown_outside_the_window():
     tiles = tile_indices(snap.origin_ix, snap.origin_iy, snap.shape, 8)
     covered = np.zeros(snap.shape, int)
     for tx, ty in tiles:
-        arr = extract_tile(snap, L.SLOPE, tx, ty, 8)
+        arr = extract_tile(snap, layers.SLOPE, tx, ty, 8)
         assert arr.shape == (8, 8) and arr.dtype == np.float32
         for r in range(8):
             for c in range(8):
@@ -114,9 +114,9 @@ def test_tiles_are_world_anchored_and_unknown_outside_the_window():
                 row, col = iy - snap.origin_iy, ix - snap.origin_ix
                 if 0 <= row < snap.shape[0] and 0 <= col < snap.shape[1]:
                     covered[row, col] += 1
-                    assert arr[r, c].tobytes() == snap.layers[L.SLOPE][row, col].tobytes()
+                    assert arr[r, c].tobytes() == snap.layers[layers.SLOPE][row, col].tobytes()
                 else:
                     assert math.isnan(arr[r, c])
-        cost = extract_tile(snap, L.COST, tx, ty, 8)
+        cost = extract_tile(snap, layers.COST, tx, ty, 8)
         assert cost.dtype == np.int8
     assert (covered == 1).all()  # the tiles partition the window

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from slopemap.core import layers as L
+from slopemap.core import layers
 from slopemap.core import lethal
 from slopemap.core.params import LethalParams
 
@@ -85,9 +85,9 @@ def test_unknown_is_never_free():
     for params in (P, LethalParams(graded_cost=True)):
         cost = lethal.cost_layer(slope, known, lethal_mask, params)
         assert cost.dtype == np.int8
-        assert cost[0, 0] == L.UNKNOWN_COST
-        assert cost[0, 2] == L.COST_LETHAL
-    assert lethal.cost_layer(slope, known, lethal_mask, P)[0, 1] == L.COST_FREE
+        assert cost[0, 0] == layers.UNKNOWN_COST
+        assert cost[0, 2] == layers.COST_LETHAL
+    assert lethal.cost_layer(slope, known, lethal_mask, P)[0, 1] == layers.COST_FREE
     layer = lethal.mask_layer(lethal_mask, known)
     np.testing.assert_array_equal(layer, [[255, 0, 1]])
 
@@ -97,4 +97,4 @@ def test_graded_cost_rises_with_slope_and_stays_below_lethal():
     cost = lethal.cost_layer(slope, np.ones(slope.shape, bool), np.zeros(slope.shape, bool),
                              LethalParams(graded_cost=True))
     assert (np.diff(cost[0].astype(int)) >= 0).all()
-    assert cost.min() >= 1 and cost.max() <= L.COST_GRADED_MAX
+    assert cost.min() >= 1 and cost.max() <= layers.COST_GRADED_MAX

@@ -1,6 +1,5 @@
 """The demo's pure parts: acceptance checks, the table, strict JSON, progress lines, frames, flags."""
 
-import io
 import json
 import math
 import types
@@ -8,12 +7,12 @@ import types
 import numpy as np
 import pytest
 
-from slopemap import demo
-from slopemap import demo_report as R
-from slopemap.configcli import load_from_args
-from slopemap.core.pose import Pose, transform_points
-from slopemap.demo_service import StatusWatch, serve_flags
-from slopemap.sim.drive import Drive, ypr_quaternion
+from slopemap.cli import build_parser
+from slopemap.cli.flags import load_from_args
+from slopemap.demo import report
+from slopemap.demo.participants import StatusWatch, serve_flags
+from slopemap.demo.scene_run import DEMO_SCENES, check_user_sets, frame_count, parse_scenes
+from slopemap.sim.drive import Drive
 from slopemap.sim.lidar import LidarOptions
 from slopemap.sim.scenes import plane
 
@@ -34,7 +33,7 @@ def by_status(checks):
 
 
 def test_all_checks_pass_on_good_figures():
-    checks = R.acceptance({"vegetation": veg(false_lethal_veg_m2=5.0, false_lethal_veg_off_m2=100.0),
+    checks = report.acceptance({"vegetation": veg(false_lethal_veg_m2=5.0, false_lethal_veg_off_m2=100.0),
                            "slopes": scene(), "berms": scene()})
     assert [c.status for c in checks] == ["PASS", "PASS", "PASS", "PASS"]
     assert not any(c.failed for c in checks)
@@ -42,22 +41,22 @@ def test_all_checks_pass_on_good_figures():
 
 
 def test_each_limit_fails_just_past_it():
-    checks = R.acceptance({"vegetation": veg(false_lethal_veg_m2=21.0, false_lethal_veg_off_m2=100.0),
+    checks = report.acceptance({"vegetation": veg(false_lethal_veg_m2=21.0, false_lethal_veg_off_m2=100.0),
                            "slopes": scene(lethal_recall=0.90, lethal_recall_filter_off=0.95),  # 5.3 % lost
                            "berms": scene(lethal_iou=0.849)})
     assert by_status(checks) == {"vegetation": "FAIL", "slopes": "FAIL", "berms": "FAIL"}
 
 
 def test_recall_loss_is_relative_and_a_gain_is_no_loss():
-    assert R.recall_loss(0.9, 1.0) == pytest.approx(0.1)
-    assert R.recall_loss(0.5, 0.5) == 0.0
-    assert math.isnan(R.recall_loss(0.5, 0.0))
-    checks = R.acceptance({"berms": scene(lethal_recall=0.97, lethal_recall_filter_off=0.96)})
+    assert report.recall_loss(0.9, 1.0) == pytest.approx(0.1)
+    assert report.recall_loss(0.5, 0.5) == 0.0
+    assert math.isnan(report.recall_loss(0.5, 0.0))
+    checks = report.acceptance({"berms": scene(lethal_recall=0.97, lethal_recall_filter_off=0.96)})
     assert [c.status for c in checks if c.name.startswith("berms: filter")] == ["PASS"]
 
 
 def test_scenes_not_run_are_skipped_and_others_are_only_reported():
-    checks = R.acceptance({"ridge": scene(canopy_m2=0.0),
+    checks = report.acceptance({"ridge": scene(canopy_m2=0.0),
                            "cluttered": scene(lethal_recall=0.5, lethal_recall_filter_off=1.0)})
     status = by_status(checks)
     assert status["vegetation"] == "SKIP" and status["berms"] == "SKIP"
@@ -67,17 +66,17 @@ def test_scenes_not_run_are_skipped_and_others_are_only_reported():
 
 
 def test_a_vegetation_scene_with_nothing_to_remove_fails():
-    checks = R.acceptance({"vegetation": veg(false_lethal_veg_off_m2=0.0)})
+    checks = report.acceptance({"vegetation": veg(false_lethal_veg_off_m2=0.0)})
     assert by_status(checks)["vegetation"] == "FAIL"
 
 
 def test_a_recall_scene_with_too_little_lethal_is_skipped():
-    checks = R.acceptance({"slopes": scene(true_lethal_m2=1.0), "berms": scene()})
+    checks = report.acceptance({"slopes": scene(true_lethal_m2=1.0), "berms": scene()})
     assert [c.status for c in checks if c.name.startswith("slopes")] == ["SKIP"]
 
 
 def test_table_has_a_row_per_scene_and_dashes_for_unknowns():
-    text = R.table({"ridge": scene(frames=16, slope_rmse_deg=0.5, dir_err_median_deg=math.nan)})
+    text = report.table({"ridge": scene(frames=16, slope_rmse_deg=0.5, dir_err_median_deg=math.nan)})
     lines = text.splitlines()
     assert lines[0].startswith("scene") and set(lines[1]) <= {"-", " "}
     assert lines[2].split()[:3] == ["ridge", "16", "0.50"]
@@ -85,59 +84,35 @@ def test_table_has_a_row_per_scene_and_dashes_for_unknowns():
 
 
 def test_json_safe_is_strict_json():
-    obj = R.json_safe({"a": math.nan, "b": [math.inf, (1, 2.5)], "c": np.float32(0.5), "d": None})
+    obj = report.json_safe({"a": math.nan, "b": [math.inf, (1, 2.5)], "c": np.float32(0.5), "d": None})
     assert json.loads(json.dumps(obj, allow_nan=False)) == {"a": None, "b": [None, [1, 2.5]], "c": 0.5, "d": None}
-
-
-def test_progress_writes_plain_lines_when_not_a_tty():
-    out = io.StringIO()
-    p = demo.Progress(out)
-    p.start("[1/1] ridge", 8)
-    for k in range(1, 9):
-        p.update(k)
-    p.finish("done")
-    lines = out.getvalue().splitlines()
-    assert "\r" not in out.getvalue()
-    assert [line.split(": ")[1].split(",")[0] for line in lines[:-1]] == ["0/8 clouds", "2/8 clouds", "4/8 clouds",
-                                                                        "6/8 clouds"]
-    assert lines[-1].startswith("[1/1] ridge: 8/8 clouds in") and lines[-1].endswith("done")
 
 
 def test_frame_count_matches_the_drive():
     drive = Drive(plane(5.0), lidar=LidarOptions(rings=2, azimuth_step_deg=30.0), lidar_rate_hz=5.0)
-    assert demo.frame_count(1.0, 5.0) == 6 == sum(1 for _ in drive.frames(1.0))
-    assert demo.frame_count(0.0, 5.0) == 1
-
-
-def test_vehicle_frame_round_trip():
-    pose = Pose(0, (3.0, -2.0, 1.5), ypr_quaternion(0.7, 0.1, -0.05))
-    xyz = np.random.default_rng(1).normal(0.0, 10.0, (50, 3))
-    back = transform_points(demo.to_vehicle_frame(xyz, pose), pose)
-    assert np.abs(back - xyz).max() < 1e-4  # float32 on the wire
+    assert frame_count(1.0, 5.0) == 6 == sum(1 for _ in drive.frames(1.0))
+    assert frame_count(0.0, 5.0) == 1
 
 
 def test_scene_names():
-    assert demo.parse_scenes("all") == list(demo.DEMO_SCENES)
-    assert demo.parse_scenes("ridge, berms,ridge") == ["ridge", "berms"]
+    assert parse_scenes("all") == list(DEMO_SCENES)
+    assert parse_scenes("ridge, berms,ridge") == ["ridge", "berms"]
     with pytest.raises(ValueError, match="unknown scene 'moon'"):
-        demo.parse_scenes("moon")
+        parse_scenes("moon")
     with pytest.raises(ValueError, match="empty"):
-        demo.parse_scenes(" , ")
+        parse_scenes(" , ")
 
 
 def test_the_demo_owns_zenoh_and_keys():
-    demo.check_user_sets(["core.lethal.lethal_slope_deg=20"])
+    check_user_sets(["core.lethal.lethal_slope_deg=20"])
     for item in ("zenoh.mode=client", "keys.ns=x"):
         with pytest.raises(ValueError, match="sets zenoh"):
-            demo.check_user_sets([item])
+            check_user_sets([item])
 
 
 def test_serve_flags_load_as_a_loopback_peer_without_multicast():
     flags = serve_flags("demo/ridge", 7999, ["core.lethal.lethal_slope_deg=20"], None, 0.05)
-    sets = [flags[i + 1] for i, f in enumerate(flags) if f == "--set"]
-    args = types.SimpleNamespace(config=None, set_values=sets, mode="peer", listen=["tcp/127.0.0.1:7999"],
-                                 ns="demo/ridge", connect=None, zenoh_config=None)
-    cfg = load_from_args(args).config
+    cfg = load_from_args(build_parser().parse_args(["serve", *flags])).config
     assert cfg.zenoh.overrides == {"scouting/multicast/enabled": False}
     assert cfg.zenoh.listen == ["tcp/127.0.0.1:7999"] and cfg.keys.ns == "demo/ridge"
     assert cfg.core.lethal.lethal_slope_deg == 20 and cfg.publish.status_period_s == 0.05
@@ -153,19 +128,3 @@ def test_status_watch_counts_every_way_a_cloud_is_handled():
     assert watch.wait_handled(6, 0.01, poses=40) is status
     assert watch.wait_handled(7, 0.01) is None
     assert watch.wait_handled(6, 0.01, poses=41) is None
-
-
-class _Tty(io.StringIO):
-    def isatty(self):
-        return True
-
-
-def test_progress_redraws_one_line_on_a_tty():
-    out = _Tty()
-    p = demo.Progress(out, width=10)
-    p.start("[1/1] ridge", 4)
-    p.update(2)
-    p.finish("done")
-    text = out.getvalue()
-    assert "\r[1/1] ridge [#####.....] 2/4 clouds" in text
-    assert text.count("\n") == 1 and text.endswith("done\n")

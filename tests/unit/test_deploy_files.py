@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from slopemap import config as C
+from slopemap.config import KeysSection, load
 
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
@@ -184,9 +184,9 @@ def test_zenoh_configs_are_accepted_by_zenoh(rel):
 
 
 def test_image_config_validates_and_points_at_the_mounted_zenoh_config():
-    loaded = C.load(file=str(DEPLOY / "slopemap.toml"), environ={})
+    loaded = load(file=str(DEPLOY / "slopemap.toml"), environ={})
     assert loaded.config.zenoh.config_file == "/etc/slopemap/zenoh.json5"
-    assert loaded.config.keys.ns == C.KeysSection().ns
+    assert loaded.config.keys.ns == KeysSection().ns
 
 
 def test_routers_store_the_tiles_of_every_namespace_in_memory():
@@ -201,7 +201,7 @@ def test_routers_store_the_tiles_of_every_namespace_in_memory():
 
 @pytest.mark.parametrize("rel", ["zenoh/bridge-ros2dds.json5", "zenoh/secure/bridge-ros2dds.json5"])
 def test_vehicle_bridge_carries_exactly_the_service_topics(rel):
-    keys = C.load(file=str(DEPLOY / "slopemap.toml"), environ={}).config.keys
+    keys = load(file=str(DEPLOY / "slopemap.toml"), environ={}).config.keys
     resolved = keys.resolved()
     ros2 = _zconf(rel, "plugins/ros2dds")
     ns = ros2["namespace"].strip("/")
@@ -246,7 +246,7 @@ def test_secure_configs_use_mutual_tls_only():
 
 
 def test_secure_router_policy_names_the_service_keys():
-    keys = C.KeysSection().resolved()
+    keys = KeysSection().resolved()
     acl = _zconf("zenoh/secure/router.json5", "access_control")
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}

@@ -11,11 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from slopemap import bagio, cli, wire
+from slopemap import cli, wire
+from slopemap.bag import BagError, BagWriter, ODOMETRY, POINTCLOUD2, POSE_STAMPED, TF_MESSAGE, tf_message_cdr
+from slopemap.sim.bag import write_drive_bag
 from slopemap.config import ServiceConfig
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, compose, transform_points, yaw_quaternion
-from slopemap.replay import Progress, open_source, replay_offline
+from slopemap.recording.replay import replay_offline
+from slopemap.recording.source import open_source
 from slopemap.sim import LidarOptions, get_scene
 from slopemap.sim.drive import drive
 from slopemap.sim.lidar import to_frame
@@ -70,7 +73,7 @@ def replay(path, **kwargs):
 @pytest.mark.parametrize("pose_source", ["odometry", "pose", "tf"])
 def test_replayed_map_equals_core_fed_directly(tmp_path, frames, storage, pose_source):
     bag = tmp_path / "drive"
-    counts = bagio.write_drive_bag(bag, frames, storage=storage, pose_source=pose_source)
+    counts = write_drive_bag(bag, frames, storage=storage, pose_source=pose_source)
     assert counts["/points_ground"] == len(frames)
     source, result = replay(bag)
     assert source.selection.cloud_topic == "/points_ground"
@@ -86,7 +89,7 @@ def test_replayed_map_equals_core_fed_directly(tmp_path, frames, storage, pose_s
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_sensor_frame_clouds_use_tf_static(tmp_path, frames, storage):
     bag = tmp_path / "drive"
-    bagio.write_drive_bag(bag, frames, storage=storage, pose_source="tf", cloud_frame="lidar", sensor=SENSOR)
+    write_drive_bag(bag, frames, storage=storage, pose_source="tf", cloud_frame="lidar", sensor=SENSOR)
     source, result = replay(bag)
     assert set(source.extrinsics) == {"lidar"}
     assert result.metrics["static_frames"] == ["lidar"]
@@ -96,32 +99,32 @@ def test_sensor_frame_clouds_use_tf_static(tmp_path, frames, storage):
 
 def test_map_frame_clouds_and_storage_file_path(tmp_path, frames):
     bag = tmp_path / "drive"
-    bagio.write_drive_bag(bag, frames, storage="mcap", cloud_frame="odom")
+    write_drive_bag(bag, frames, storage="mcap", cloud_frame="odom")
     _, result = replay(bag / "drive.mcap")  # the storage file alone reads too
     assert_same_map(result.snapshot, expected_map(frames, "odom"))
 
 
 def _write(path: Path, items, storage="mcap"):
-    with bagio.BagWriter(path, storage) as bag:
+    with BagWriter(path, storage) as bag:
         for topic, msgtype, stamp, raw in items:
             bag.write(topic, msgtype, stamp, raw)
 
 
 def _tf(parent, child, pose):
-    return ("/tf", bagio.TF_MESSAGE, pose.stamp_ns, bagio.tf_message_cdr([(parent, child, pose)]))
+    return ("/tf", TF_MESSAGE, pose.stamp_ns, tf_message_cdr([(parent, child, pose)]))
 
 
 def test_tf_chain_with_static_edges_and_explicit_frames(tmp_path, frames):
     """map -> odom moving, odom -> base_footprint moving, base_footprint -> base_link static:
     --tf odom base_link composes the moving edge with the static one below it."""
     lift = Pose(0, (0.0, 0.0, 0.25), (0.0, 0.0, 0.0, 1.0))
-    items = [("/tf_static", bagio.TF_MESSAGE, 0, bagio.tf_message_cdr([("base_footprint", "base_link", lift)]))]
+    items = [("/tf_static", TF_MESSAGE, 0, tf_message_cdr([("base_footprint", "base_link", lift)]))]
     for f in frames:
         footprint = dataclasses.replace(compose(f.pose, Pose(0, (0.0, 0.0, -0.25))), stamp_ns=f.stamp_ns)
         items.append(_tf("map", "odom", Pose(f.stamp_ns, (1.0, 2.0, 0.0))))
         items.append(_tf("odom", "base_footprint", footprint))
         xyz = to_frame(f.xyz, f.pose).astype(np.float32)
-        items.append(("/pts", bagio.POINTCLOUD2, f.stamp_ns + 1,
+        items.append(("/pts", POINTCLOUD2, f.stamp_ns + 1,
                       wire.encode_cloud_cdr(xyz, f.roughness, f.stamp_ns, "base_link")))
     bag = tmp_path / "chain"
     _write(bag, items)
@@ -138,9 +141,9 @@ def test_tf_chain_with_static_edges_and_explicit_frames(tmp_path, frames):
     # With the frames named explicitly, and a chain with two moving edges refused.
     source, _ = replay(bag, tf=["odom", "base_link"])
     assert source.tf_poser.edge == ("odom", "base_footprint")
-    with pytest.raises(bagio.BagError, match="2 moving transforms"):
+    with pytest.raises(BagError, match="2 moving transforms"):
         replay(bag, tf=["map", "base_link"])
-    with pytest.raises(bagio.BagError, match="no transform chain"):
+    with pytest.raises(BagError, match="no transform chain"):
         replay(bag, tf=["odom", "camera"])
 
 
@@ -150,29 +153,29 @@ def test_ambiguous_topics_need_options(tmp_path, frames):
     odom = wire.encode_odometry_cdr(f.pose, "odom")
     pose = wire.encode_pose_cdr(f.pose, "odom")
     bag = tmp_path / "two"
-    _write(bag, [("/a", bagio.POINTCLOUD2, 1, cloud), ("/b", bagio.POINTCLOUD2, 2, cloud),
-                 ("/odom", bagio.ODOMETRY, 0, odom), ("/pose", bagio.POSE_STAMPED, 0, pose)])
-    with pytest.raises(bagio.BagError, match="2 PointCloud2 topics.*--cloud-topic"):
+    _write(bag, [("/a", POINTCLOUD2, 1, cloud), ("/b", POINTCLOUD2, 2, cloud),
+                 ("/odom", ODOMETRY, 0, odom), ("/pose", POSE_STAMPED, 0, pose)])
+    with pytest.raises(BagError, match="2 PointCloud2 topics.*--cloud-topic"):
         replay(bag)
-    with pytest.raises(bagio.BagError, match="2 pose topics.*--pose-topic"):
+    with pytest.raises(BagError, match="2 pose topics.*--pose-topic"):
         replay(bag, cloud_topic="/b")
     source, result = replay(bag, cloud_topic="/b", pose_topic="/pose")
     assert result.metrics["clouds"]["processed"] == 1 and source.cfg.input.pose_type == "PoseStamped"
-    with pytest.raises(bagio.BagError, match="--pose-topic /a: type sensor_msgs/msg/PointCloud2 is not"):
+    with pytest.raises(BagError, match="--pose-topic /a: type sensor_msgs/msg/PointCloud2 is not"):
         replay(bag, cloud_topic="/b", pose_topic="/a")
-    with pytest.raises(bagio.BagError, match="--cloud-topic /nope: no such topic"):
+    with pytest.raises(BagError, match="--cloud-topic /nope: no such topic"):
         replay(bag, cloud_topic="/nope")
-    with pytest.raises(bagio.BagError, match="exclusive"):
+    with pytest.raises(BagError, match="exclusive"):
         replay(bag, cloud_topic="/b", pose_topic="/pose", tf=["odom", "base_link"])
 
 
 def test_several_moving_tf_edges_need_tf_option(tmp_path, frames):
     f = frames[0]
     items = [_tf("world", "a", f.pose), _tf("world", "b", f.pose),
-             ("/c", bagio.POINTCLOUD2, f.stamp_ns + 1, wire.encode_cloud_cdr(f.xyz, f.roughness, f.stamp_ns, "world"))]
+             ("/c", POINTCLOUD2, f.stamp_ns + 1, wire.encode_cloud_cdr(f.xyz, f.roughness, f.stamp_ns, "world"))]
     bag = tmp_path / "tf2"
     _write(bag, items)
-    with pytest.raises(bagio.BagError, match=r"2 moving transforms \(world a, world b\).*--tf PARENT CHILD"):
+    with pytest.raises(BagError, match=r"2 moving transforms \(world a, world b\).*--tf PARENT CHILD"):
         replay(bag)
     source, result = replay(bag, tf=["world", "b"])
     assert source.cfg.input.map_frame == "world" and result.metrics["clouds"]["processed"] == 1
@@ -185,7 +188,7 @@ def _run_cli(capsys, *argv):
 
 def test_cli_writes_map_pngs_and_metrics(tmp_path, frames, capsys):
     bag = tmp_path / "drive"
-    bagio.write_drive_bag(bag, frames, storage="sqlite3")
+    write_drive_bag(bag, frames, storage="sqlite3")
     out = tmp_path / "out"
     code, err = _run_cli(capsys, bag, "--out", out, "--png-every", "0.5")
     assert code == 0, err
@@ -202,31 +205,11 @@ def test_cli_writes_map_pngs_and_metrics(tmp_path, frames, capsys):
     arrays = wire.gridmap_arrays(gm)
     assert np.array_equal(arrays["slope"], want.layers["slope"], equal_nan=True)
     assert np.array_equal(arrays["cost"], want.layers["cost"])
-    # not a TTY: short plain lines, the last at 100 %
-    lines = [ln for ln in err.splitlines() if ln.startswith("replay ")]
-    assert 1 <= len(lines) <= 5 and lines[-1].startswith("replay 100%")
-
-
-def test_progress_on_a_tty_redraws_one_line():
-    class Tty:
-        def __init__(self):
-            self.text = ""
-
-        def isatty(self):
-            return True
-
-        def write(self, s):
-            self.text += s
-
-        def flush(self):
-            pass
-
-    tty = Tty()
-    p = Progress(10.0, stream=tty)
-    p.update(5.0, 3)
-    p.update(10.0, 6, final=True)
-    assert tty.text.count("\r") == 2 and tty.text.endswith("\n")
-    assert "10.0/10.0 s" in tty.text and "6 clouds" in tty.text
+    # not a TTY: short plain lines, the last for the whole bag
+    lines = [ln for ln in err.splitlines() if ln.startswith("replay: ")]
+    total = f"{frames[-1].stamp_ns / 1e9 - frames[0].stamp_ns / 1e9:.1f}"
+    assert 1 <= len(lines) <= 5 and lines[-1].startswith(f"replay: {total}/{total} s in")
+    assert lines[-1].endswith(f"{len(frames)} clouds")
 
 
 def _bad(capsys, *argv):
@@ -251,7 +234,7 @@ def test_bad_bags_end_in_one_line_and_exit_2(tmp_path, frames, capsys):
     # truncated storage files, both kinds
     for storage, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")):
         bag = tmp_path / f"cut-{storage}"
-        bagio.write_drive_bag(bag, frames, storage=storage)
+        write_drive_bag(bag, frames, storage=storage)
         data = (bag / f"{bag.name}{suffix}").read_bytes()
         (bag / f"{bag.name}{suffix}").write_bytes(data[: len(data) // 2])
         line = _bad(capsys, bag, "--out", tmp_path / "o")
@@ -259,10 +242,10 @@ def test_bad_bags_end_in_one_line_and_exit_2(tmp_path, frames, capsys):
     # a bag without the needed topics, or with an unknown cloud topic type
     f = frames[0]
     only_poses = tmp_path / "poses"
-    _write(only_poses, [("/odom", bagio.ODOMETRY, 0, wire.encode_odometry_cdr(f.pose, "odom"))])
+    _write(only_poses, [("/odom", ODOMETRY, 0, wire.encode_odometry_cdr(f.pose, "odom"))])
     assert "no sensor_msgs/msg/PointCloud2 topic" in _bad(capsys, only_poses)
     only_clouds = tmp_path / "clouds"
-    _write(only_clouds, [("/c", bagio.POINTCLOUD2, 0, wire.encode_cloud_cdr(f.xyz, None, 0, "odom")),
+    _write(only_clouds, [("/c", POINTCLOUD2, 0, wire.encode_cloud_cdr(f.xyz, None, 0, "odom")),
                          ("/m", "nav_msgs/msg/OccupancyGrid", 0,
                           wire.encode_occupancy_grid_cdr(expected_map(frames[:1], "odom"), "odom"))])
     assert "no pose source" in _bad(capsys, only_clouds)
@@ -274,7 +257,7 @@ def test_bad_bags_end_in_one_line_and_exit_2(tmp_path, frames, capsys):
 def test_clouds_without_a_close_pose_are_counted_not_guessed(tmp_path, frames):
     """Poses on every 5th frame only (0.5 s apart, tolerance 0.1 s): clouds far from both are rejected."""
     bag = tmp_path / "sparse"
-    bagio.write_drive_bag(bag, frames, pose_rate_div=5)
+    write_drive_bag(bag, frames, pose_rate_div=5)
     _, result = replay(bag)
     clouds = result.metrics["clouds"]
     assert clouds["processed"] >= 3  # frames 0, 5, 10 have their own pose

@@ -9,18 +9,17 @@ import time
 import numpy as np
 import pytest
 
-from slopemap import config as C
+from slopemap.config import load
 from slopemap import wire
 from slopemap.core.pose import Pose
-from slopemap.service.status import Counters, UpdateTimes
-from slopemap.service.worker import Pipeline
+from slopemap.pipeline import Counters, Pipeline, UpdateTimes
 
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
 
 
 def _pipeline(**flags) -> tuple[Pipeline, Counters]:
-    cfg = C.load(environ={}, flags=flags).config
+    cfg = load(environ={}, flags=flags).config
     counters = Counters()
     return Pipeline(cfg, counters, UpdateTimes(), logging.getLogger("slopemap.test")), counters
 

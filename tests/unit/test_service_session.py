@@ -6,12 +6,12 @@ import json
 
 import pytest
 
-from slopemap import config as C
+from slopemap.config import ZenohSection, load
 from slopemap.service.session import build_zenoh_config, client_section
 
 
-def _section(**flags) -> C.ZenohSection:
-    return C.load(environ={}, flags={f"zenoh.{k}": v for k, v in flags.items()}).config.zenoh
+def _section(**flags) -> ZenohSection:
+    return load(environ={}, flags={f"zenoh.{k}": v for k, v in flags.items()}).config.zenoh
 
 
 def _get(conf, key):

@@ -9,13 +9,11 @@ import threading
 import numpy as np
 import pytest
 
-from slopemap import config as C
+from slopemap.config import load
 from slopemap import wire
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, yaw_quaternion
-from slopemap.service.logutil import RateLimiter
-from slopemap.service.status import Counters, UpdateTimes
-from slopemap.service.worker import LatestSlot, Pipeline
+from slopemap.pipeline import Counters, LatestSlot, Pipeline, RateLimiter, UpdateTimes
 
 T0 = 1_700_000_000_000_000_000
 
@@ -38,7 +36,7 @@ class RecordingMapper(SlopeMapper):
 
 
 def _pipeline(**flags) -> tuple[Pipeline, RecordingMapper, Counters]:
-    cfg = C.load(environ={}, flags=flags).config
+    cfg = load(environ={}, flags=flags).config
     mapper = RecordingMapper(cfg.core)
     counters = Counters()
     logger = logging.getLogger("slopemap.test")
@@ -214,7 +212,7 @@ def test_update_times_summary():
 def test_parse_query_parameters():
     import zenoh
 
-    from slopemap.service.app import parse_query
+    from slopemap.service.queries import parse_query
 
     assert parse_query(zenoh.Parameters("")) == (None, "msgpack")
     assert parse_query(zenoh.Parameters("layers=slope,cost;format=cdr")) == (["slope", "cost"], "cdr")

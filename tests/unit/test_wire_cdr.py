@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from slopemap.core import layers as L
+from slopemap.core.layers import ALL, COST, DTYPE, LETHAL, SLOPE, is_known
 from slopemap.core.pose import Pose, yaw_quaternion
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.wire import (
@@ -30,8 +30,8 @@ T = TYPESTORE.types
 def snapshot(rows=5, cols=7, origin=(-3, 10), resolution=0.5, seed=0):
     rng = np.random.default_rng(seed)
     layers = {}
-    for name in L.ALL:
-        dt = L.DTYPE[name]
+    for name in ALL:
+        dt = DTYPE[name]
         if dt == np.float32:
             a = rng.normal(size=(rows, cols)).astype(np.float32)
             a[0, 1] = np.nan
@@ -167,7 +167,7 @@ def test_occupancy_grid_follows_the_ros_convention():
     assert msg.info.origin.orientation.w == 1.0
     # OccupancyGrid: cell (i = col, j = row) is data[j * width + i] and covers
     # origin + ((i, j) + 0.5) * resolution; compare with the map's own cell lookup.
-    cost = snap.layers[L.COST]
+    cost = snap.layers[COST]
     for j in range(5):
         for i in range(7):
             x = msg.info.origin.position.x + (i + 0.5) * msg.info.resolution
@@ -177,7 +177,7 @@ def test_occupancy_grid_follows_the_ros_convention():
 
 def test_grid_map_follows_the_grid_map_convention():
     snap = snapshot()
-    names = [L.SLOPE, L.LETHAL, L.COST]
+    names = [SLOPE, LETHAL, COST]
     msg = TYPESTORE.deserialize_cdr(encode_grid_map_cdr(snap, names, "map"), "grid_map_msgs/msg/GridMap")
     assert list(msg.layers) == names and list(msg.basic_layers) == []
     assert msg.header.frame_id == "map" and msg.info.resolution == 0.5
@@ -200,13 +200,13 @@ def test_grid_map_follows_the_grid_map_convention():
                 y = cy + msg.info.length_y / 2 - 0.25 - 0.5 * j
                 want = src[snap.cell_of(x, y)]
                 got = matrix[i, j]
-                if L.is_known(name, np.asarray(want)):
+                if is_known(name, np.asarray(want)):
                     assert got == np.float32(want)
                 else:
                     assert np.isnan(got)
     _, arrays = decode_grid_map_cdr(encode_grid_map_cdr(snap, None, "map"))
     assert list(arrays) == list(snap.layers)
-    np.testing.assert_array_equal(arrays[L.SLOPE], snap.layers[L.SLOPE])
+    np.testing.assert_array_equal(arrays[SLOPE], snap.layers[SLOPE])
 
 
 def test_grid_map_type_matches_the_ros2_definition():

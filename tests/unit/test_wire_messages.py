@@ -12,7 +12,7 @@ import numpy as np
 import pydantic
 import pytest
 
-from slopemap.core import layers as L
+from slopemap.core.layers import ALL, COST, DTYPE, HEIGHT, LETHAL, SLOPE, is_known
 from slopemap.core import tiles
 from slopemap.core.pose import Pose, yaw_quaternion
 from slopemap.core.snapshot import MapSnapshot
@@ -40,8 +40,8 @@ SCHEMAS_DIR = Path(__file__).resolve().parents[2] / "schemas"
 def snapshot(rows=10, cols=12, origin=(-5, 3), seed=0):
     rng = np.random.default_rng(seed)
     layers = {}
-    for name in L.ALL:
-        dt = L.DTYPE[name]
+    for name in ALL:
+        dt = DTYPE[name]
         a = (rng.normal(size=(rows, cols)) if dt == np.float32 else rng.integers(0, 101, (rows, cols))).astype(dt)
         a.flags.writeable = False
         layers[name] = a
@@ -51,16 +51,16 @@ def snapshot(rows=10, cols=12, origin=(-5, 3), seed=0):
 
 def test_tile_round_trip_and_anchoring():
     snap = snapshot()
-    tile = decode_tile(encode_tile(snap, L.SLOPE, -1, 0, 4, "map"))
+    tile = decode_tile(encode_tile(snap, SLOPE, -1, 0, 4, "map"))
     assert isinstance(tile, Tile) and tile.schema_ == "slopemap.Tile/1"
-    assert (tile.layer, tile.seq, tile.tx, tile.ty, tile.tile_size, tile.resolution) == (L.SLOPE, 9, -1, 0, 4, 0.25)
+    assert (tile.layer, tile.seq, tile.tx, tile.ty, tile.tile_size, tile.resolution) == (SLOPE, 9, -1, 0, 4, 0.25)
     assert (tile.origin.x, tile.origin.y) == (-1.0, 0.0)
     assert tile.header.stamp.sec == 42 and tile.header.stamp.nanosec == 17 and tile.header.frame_id == "map"
     arr = tile.array.to_numpy()
     assert arr.shape == (4, 4) and arr.dtype == np.float32
     # lattice ix -4..-1, iy 0..3; the window starts at iy = 3, so rows 0..2 are unknown
     assert np.isnan(arr[:3]).all()
-    np.testing.assert_array_equal(arr[3], snap.layers[L.SLOPE][0, 1:5])
+    np.testing.assert_array_equal(arr[3], snap.layers[SLOPE][0, 1:5])
 
 
 @pytest.mark.parametrize("origin", [(-5, 3), (0, 0), (8, -8), (-17, 2)])
@@ -79,24 +79,24 @@ def test_encode_tiles_covers_the_window_with_encode_tile_bytes(origin):
 
 def test_tile_dtypes_and_unknowns_per_layer():
     snap = snapshot()
-    for name in (L.LETHAL, L.COST, L.HEIGHT):
+    for name in (LETHAL, COST, HEIGHT):
         arr = decode_tile(encode_tile(snap, name, -2, 0, 4, "map")).array.to_numpy()
-        assert arr.dtype == L.DTYPE[name]
-        assert not L.is_known(name, arr[0]).any()  # iy 0..2 lie outside the window
+        assert arr.dtype == DTYPE[name]
+        assert not is_known(name, arr[0]).any()  # iy 0..2 lie outside the window
 
 
 def test_gridmap_round_trip():
     snap = snapshot()
-    gm = decode_gridmap(encode_gridmap(snap, [L.SLOPE, L.COST], "map"))
+    gm = decode_gridmap(encode_gridmap(snap, [SLOPE, COST], "map"))
     assert isinstance(gm, GridMap) and gm.seq == 9 and gm.shape == [10, 12] and gm.resolution == 0.25
     assert (gm.origin.x, gm.origin.y) == (-1.25, 0.75)
     assert gm.vehicle.orientation.z == yaw_quaternion(1.0)[2]
     arrays = gm.arrays()
-    assert list(arrays) == [L.SLOPE, L.COST]
+    assert list(arrays) == [SLOPE, COST]
     for name, a in arrays.items():
-        assert a.dtype == L.DTYPE[name] and not a.flags.writeable
+        assert a.dtype == DTYPE[name] and not a.flags.writeable
         np.testing.assert_array_equal(a, snap.layers[name])
-    assert list(decode_gridmap(encode_gridmap(snap, None, "map")).layers) == list(L.ALL)
+    assert list(decode_gridmap(encode_gridmap(snap, None, "map")).layers) == list(ALL)
     with pytest.raises(WireError) as exc:
         encode_gridmap(snap, ["bogus"], "map")
     assert exc.value.reason == "unknown_layer"
@@ -184,7 +184,7 @@ def test_junk_payloads(payload, reason):
 
 def test_wrong_message_type_is_refused():
     with pytest.raises(WireError) as exc:
-        decode_pose(encode_gridmap(snapshot(), [L.COST], "map"))
+        decode_pose(encode_gridmap(snapshot(), [COST], "map"))
     assert exc.value.reason == "bad_schema"
     with pytest.raises(WireError):
         decode_gridmap(msgpack.packb({"schema": "slopemap.GridMap/1"}))
@@ -200,15 +200,15 @@ def test_encoding_hint_wins_over_sniffing():
 
 
 def test_models_are_frozen_and_strict():
-    gm = decode_gridmap(encode_gridmap(snapshot(), [L.COST], "map"))
+    gm = decode_gridmap(encode_gridmap(snapshot(), [COST], "map"))
     with pytest.raises(pydantic.ValidationError):
         gm.seq = 3  # type: ignore[misc]
-    bad = msgpack.unpackb(encode_gridmap(snapshot(), [L.COST], "map"))
+    bad = msgpack.unpackb(encode_gridmap(snapshot(), [COST], "map"))
     bad["layers"]["cost"]["data"] = bad["layers"]["cost"]["data"][:-1]
     with pytest.raises(WireError) as exc:
         decode_gridmap(msgpack.packb(bad, use_bin_type=True))
     assert exc.value.reason == "bad_data_length"
-    bad = msgpack.unpackb(encode_gridmap(snapshot(), [L.COST], "map"))
+    bad = msgpack.unpackb(encode_gridmap(snapshot(), [COST], "map"))
     bad["layers"]["cost"]["dtype"] = "uint8"
     with pytest.raises(WireError) as exc:
         decode_gridmap(msgpack.packb(bad, use_bin_type=True))
@@ -227,15 +227,17 @@ def test_checked_in_schemas_match_the_models():
 
 
 def test_schemas_command_writes_and_checks(tmp_path, capsys):
+    from slopemap.cli import schemas as command
+
     parser = argparse.ArgumentParser()
-    schemas.configure(parser)
-    assert schemas.run(parser.parse_args(["--out", str(tmp_path), "--check"])) == 1  # nothing there yet
-    assert schemas.run(parser.parse_args(["--out", str(tmp_path)])) == 0
-    assert schemas.run(parser.parse_args(["--out", str(tmp_path), "--check"])) == 0
+    command.configure(parser)
+    assert command.run(parser.parse_args(["--out", str(tmp_path), "--check"])) == 1  # nothing there yet
+    assert command.run(parser.parse_args(["--out", str(tmp_path)])) == 0
+    assert command.run(parser.parse_args(["--out", str(tmp_path), "--check"])) == 0
     path = tmp_path / "Tile.schema.json"
     path.write_text(path.read_text().replace("tile_size", "tilesize"))
     capsys.readouterr()
-    assert schemas.run(parser.parse_args(["--out", str(tmp_path), "--check"])) == 1
+    assert command.run(parser.parse_args(["--out", str(tmp_path), "--check"])) == 1
     assert "Tile.schema.json" in capsys.readouterr().err
 
 

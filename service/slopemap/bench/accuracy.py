@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from slopemap.bench.common import Result
-from slopemap.core import layers as L
+from slopemap.core import layers
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams
 from slopemap.core.pose import Pose
@@ -56,11 +56,11 @@ def _scans(slope_deg: float, azimuth_deg: float, n: int, seed: int):
 def _score(snap, slope_deg: float, azimuth_deg: float) -> tuple[float, float, float]:
     xc, yc = snap.cell_centres()
     vx, vy = snap.vehicle.position[:2]
-    slope = snap.layers[L.SLOPE]
+    slope = snap.layers[layers.SLOPE]
     near = np.hypot(xc - vx, yc - vy) <= RADIUS_M
     known = near & np.isfinite(slope)
     rmse = math.sqrt(np.mean((np.degrees(slope[known]) - slope_deg) ** 2))
-    err = np.angle(np.exp(1j * (snap.layers[L.SLOPE_DIR][known] - math.radians(azimuth_deg))))
+    err = np.angle(np.exp(1j * (snap.layers[layers.SLOPE_DIR][known] - math.radians(azimuth_deg))))
     dir_rms = math.degrees(math.sqrt(np.mean(err**2))) if slope_deg >= 5.0 else float("nan")
     return rmse, dir_rms, known.sum() / near.sum()
 

@@ -12,31 +12,31 @@
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
-import signal
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
+import zenoh
 
 from slopemap.bench.common import Result
+from slopemap.service.process import ServiceProcess, child_env
+from slopemap.service.session import endpoints_config, free_loopback_port, loopback_endpoint
 
 NO_SCOUTING = '{"scouting/multicast/enabled"=false}'
 NS = "bench"
 
 _ECHO = r"""
-import json, sys, threading, zenoh
-conf = zenoh.Config()
-conf.insert_json5("mode", '"peer"')
-conf.insert_json5("scouting/multicast/enabled", "false")
-conf.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
-s = zenoh.open(conf)
+import sys, zenoh
+from slopemap.service.session import endpoints_config
+s = zenoh.open(endpoints_config(listen=[sys.argv[1]]))
 pub = s.declare_publisher("bench/echo/out", congestion_control=zenoh.CongestionControl.BLOCK, express=True)
 sub = s.declare_subscriber("bench/echo/in", lambda sample: pub.put(sample.payload))
 tok = s.liveliness().declare_token("bench/echo/alive")
@@ -45,20 +45,8 @@ s.close()
 """
 
 
-def _free_port() -> int:
-    from slopemap.service.session import free_loopback_port
-
-    return free_loopback_port()
-
-
-def _session(connect: str):
-    import zenoh
-
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/endpoints", json.dumps([connect]))
-    return zenoh.open(conf)
+def _session(connect: str) -> zenoh.Session:
+    return zenoh.open(endpoints_config(connect=[connect]))
 
 
 def _wait_token(session, key: str, timeout: float = 20.0) -> float | None:
@@ -79,29 +67,16 @@ def _wait_token(session, key: str, timeout: float = 20.0) -> float | None:
     return stamp[0] if stamp else None
 
 
-def _env() -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SLOPEMAP_")}
-    env.setdefault("RUST_LOG", "error")
-    return env
-
-
 @contextlib.contextmanager
-def _service(port: int, *extra: str) -> Iterator[subprocess.Popen]:
-    cmd = [sys.executable, "-m", "slopemap.cli", "serve", "--mode", "peer", "--listen", f"tcp/127.0.0.1:{port}",
-           "--ns", NS, "--set", f"zenoh.overrides={NO_SCOUTING}", "--set", "log.level=WARNING", *extra]
-    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        yield proc
-    finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5)
-        if proc.stderr is not None:
-            proc.stderr.close()
+def _service(port: int, *extra: str) -> Iterator[ServiceProcess]:
+    with tempfile.TemporaryDirectory(prefix="slopemap-bench-") as tmp:
+        proc = ServiceProcess(["--mode", "peer", "--listen", loopback_endpoint(port), "--ns", NS,
+                               "--set", f"zenoh.overrides={NO_SCOUTING}", "--set", "log.level=WARNING", *extra],
+                              Path(tmp) / "service.log")
+        try:
+            yield proc
+        finally:
+            proc.stop()
 
 
 class _Ramp:
@@ -217,9 +192,9 @@ def _status(session, timeout: float = 3.0):
 
 
 def _baseline_round_trip(payload_bytes: int, repeats: int) -> Result:
-    port = _free_port()
-    ep = f"tcp/127.0.0.1:{port}"
-    echo = subprocess.Popen([sys.executable, "-c", _ECHO, ep], stdin=subprocess.PIPE, env=_env())
+    port = free_loopback_port()
+    ep = loopback_endpoint(port)
+    echo = subprocess.Popen([sys.executable, "-c", _ECHO, ep], stdin=subprocess.PIPE, env=child_env())
     try:
         session = _session(ep)
         try:
@@ -251,16 +226,14 @@ def _baseline_round_trip(payload_bytes: int, repeats: int) -> Result:
 
 
 def _latency(quick: bool) -> list[Result]:
-    import zenoh
-
-    port = _free_port()
+    port = free_loopback_port()
     n_clouds = 30 if quick else 300  # a p99 needs a few hundred samples to be more than the maximum
     results: list[Result] = []
     with _service(port) as proc:
-        session = _session(f"tcp/127.0.0.1:{port}")
+        session = _session(loopback_endpoint(port))
         try:
             if _wait_token(session, f"{NS}/slope_map/alive") is None:
-                raise RuntimeError("service did not come up: " + (proc.stderr.read(4000).decode() if proc.stderr else ""))
+                raise RuntimeError("service did not come up: " + proc.log_tail())
             tiles = _TileClock()
             sub = session.declare_subscriber(f"{NS}/slope_map/tile/**", tiles)
             time.sleep(0.3)
@@ -284,19 +257,18 @@ def _latency(quick: bool) -> list[Result]:
                "dropped": counters.get("clouds_dropped_overload", -1),
                "core_update_p50_ms": round(status.update_ms.p50, 3) if status and status.update_ms.p50 else -1,
                "p99_ratio": round(p99 / baseline.extra["p99_ms"], 2) if baseline.extra["p99_ms"] else -1}))
-    del zenoh
     return results
 
 
 def _sustained(quick: bool) -> list[Result]:
     import psutil
 
-    port = _free_port()
+    port = free_loopback_port()
     duration = 10.0 if quick else 60.0
     warmup = 3.0 if quick else 10.0
     with _service(port) as proc:
         ps = psutil.Process(proc.pid)
-        session = _session(f"tcp/127.0.0.1:{port}")
+        session = _session(loopback_endpoint(port))
         try:
             if _wait_token(session, f"{NS}/slope_map/alive") is None:
                 raise RuntimeError("service did not come up")
@@ -354,16 +326,10 @@ def _sustained(quick: bool) -> list[Result]:
 def _start_to_ready(quick: bool) -> list[Result]:
     """Process start until the token is seen by a session that was already listening: the service
     connects to it at once, so the figure is not quantised by a connect-retry period."""
-    import zenoh
-
     samples = []
     for _ in range(2 if quick else 5):
-        port = _free_port()
-        conf = zenoh.Config()
-        conf.insert_json5("mode", '"peer"')
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-        watcher = zenoh.open(conf)
+        port = free_loopback_port()
+        watcher = zenoh.open(endpoints_config(listen=[loopback_endpoint(port)]))
         try:
             seen = threading.Event()
             stamp: list[float] = []
@@ -374,7 +340,7 @@ def _start_to_ready(quick: bool) -> list[Result]:
 
             sub = watcher.liveliness().declare_subscriber(f"{NS}/slope_map/alive", on_token)
             t0 = time.perf_counter()
-            with _service(_free_port(), "--connect", f"tcp/127.0.0.1:{port}"):
+            with _service(free_loopback_port(), "--connect", loopback_endpoint(port)):
                 if seen.wait(20):
                     samples.append((stamp[0] - t0) * 1e3)
             sub.undeclare()

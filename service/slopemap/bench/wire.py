@@ -11,7 +11,7 @@ import msgpack
 import numpy as np
 
 from slopemap.bench.common import Result, timed
-from slopemap.core import layers as L
+from slopemap.core.layers import ALL, CONTRACT, DTYPE
 from slopemap.core.params import GridParams
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
@@ -33,8 +33,8 @@ TILE_SIZE = GridParams().tile_size  # the service's default
 def _snapshot(cells: int) -> MapSnapshot:
     rng = np.random.default_rng(0)
     layers = {}
-    for name in L.ALL:
-        dt = L.DTYPE[name]
+    for name in ALL:
+        dt = DTYPE[name]
         a = rng.random((cells, cells), dtype=np.float32) if dt == np.float32 else rng.integers(0, 2, (cells, cells))
         a = np.asarray(a, dtype=dt)
         a.flags.writeable = False
@@ -67,18 +67,18 @@ def run(*, quick: bool) -> list[Result]:
                          repeats=repeats, baseline=unpack))
 
     snap = _snapshot(CELLS)
-    n_tiles = len(encode_tiles(snap, L.ALL, TILE_SIZE, "map"))
+    n_tiles = len(encode_tiles(snap, ALL, TILE_SIZE, "map"))
     size = f"{CELLS}x{CELLS}"
-    layer_bytes = timed(f"baseline.tobytes[{len(L.ALL)} layers, {size}]",
+    layer_bytes = timed(f"baseline.tobytes[{len(ALL)} layers, {size}]",
                         lambda: [a.tobytes() for a in snap.layers.values()], repeats=repeats)
     results.append(layer_bytes)
-    results.append(timed(f"wire.encode_tiles[{size}, {len(L.ALL)} layers, T={TILE_SIZE}]",
-                         lambda: encode_tiles(snap, L.ALL, TILE_SIZE, "map"), repeats=repeats,
+    results.append(timed(f"wire.encode_tiles[{size}, {len(ALL)} layers, T={TILE_SIZE}]",
+                         lambda: encode_tiles(snap, ALL, TILE_SIZE, "map"), repeats=repeats,
                          target="<= 1 ms", baseline=layer_bytes, tiles=n_tiles))
-    results.append(timed(f"wire.encode_gridmap[{size}, {len(L.ALL)} layers]",
+    results.append(timed(f"wire.encode_gridmap[{size}, {len(ALL)} layers]",
                          lambda: encode_gridmap(snap, None, "map"), repeats=repeats, baseline=layer_bytes))
     results.append(timed(f"wire.encode_occupancy_grid_cdr[{size}]",
                          lambda: encode_occupancy_grid_cdr(snap, "map"), repeats=repeats))
-    results.append(timed(f"wire.encode_grid_map_cdr[{size}, {len(L.CONTRACT)} layers]",
-                         lambda: encode_grid_map_cdr(snap, L.CONTRACT, "map"), repeats=repeats))
+    results.append(timed(f"wire.encode_grid_map_cdr[{size}, {len(CONTRACT)} layers]",
+                         lambda: encode_grid_map_cdr(snap, CONTRACT, "map"), repeats=repeats))
     return results

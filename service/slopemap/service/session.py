@@ -1,4 +1,11 @@
-"""Opening the Zenoh session from the ``zenoh`` config section."""
+"""Every way this project builds a Zenoh session config, in one place.
+
+- :func:`build_zenoh_config`: the service's, from the ``zenoh`` config section;
+- :func:`client_section`: that section made safe for a short-lived tool (health, snapshot, record);
+- :func:`endpoints_config`: a session that reaches only the endpoints it is given, multicast
+  scouting off (the demo's vehicle, benchmarks and tests on loopback);
+- :func:`free_loopback_port`, :func:`loopback_endpoint`: a ``tcp/127.0.0.1:<port>`` to listen on.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +14,7 @@ import socket
 
 import zenoh
 
-from slopemap.config import ZenohSection
+from slopemap.config.schema import ZenohSection
 
 
 def build_zenoh_config(section: ZenohSection) -> zenoh.Config:
@@ -38,8 +45,16 @@ def build_zenoh_config(section: ZenohSection) -> zenoh.Config:
     return conf
 
 
-def open_session(section: ZenohSection) -> zenoh.Session:
-    return zenoh.open(build_zenoh_config(section))
+def endpoints_config(*, mode: str = "peer", connect: list[str] | tuple[str, ...] = (),
+                     listen: list[str] | tuple[str, ...] = ()) -> zenoh.Config:
+    """A session that connects to ``connect`` and listens on ``listen`` only: no multicast scouting,
+    so two such sessions meet the same way on any machine with a loopback."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    return conf
 
 
 def client_section(section: ZenohSection) -> ZenohSection:

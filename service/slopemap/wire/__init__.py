@@ -12,9 +12,18 @@ from slopemap.wire.cdr import (
     encode_pose_cdr,
 )
 from slopemap.wire.cdr import warm_up as warm_up_cdr
-from slopemap.wire.decode import CDR, MSGPACK, Cloud, decode_cloud, decode_pose, detect_format
+from slopemap.wire.decode import (
+    ENCODING_CDR,
+    ENCODING_MSGPACK,
+    FORMAT_CDR,
+    FORMAT_MSGPACK,
+    Cloud,
+    decode_cloud,
+    decode_pose,
+    detect_format,
+)
 from slopemap.wire.errors import DecodeLimits, WireError
-from slopemap.wire.messages import GridMap, GroundCloud, Pose, Status, Tile
+from slopemap.wire.messages import GridMap, GroundCloud, PoseMessage, Status, Tile
 from slopemap.wire.msgpack_codec import (
     decode_gridmap,
     decode_status,
@@ -28,16 +37,18 @@ from slopemap.wire.msgpack_codec import (
     encode_tiles,
     gridmap_arrays,
 )
-from slopemap.wire.pointcloud import read_points
+from slopemap.wire.pointcloud import pack_points, read_points
 
 __all__ = [
-    "CDR",
-    "MSGPACK",
+    "ENCODING_CDR",
+    "ENCODING_MSGPACK",
+    "FORMAT_CDR",
+    "FORMAT_MSGPACK",
     "Cloud",
     "DecodeLimits",
     "GridMap",
     "GroundCloud",
-    "Pose",
+    "PoseMessage",
     "Status",
     "Tile",
     "WireError",
@@ -61,6 +72,7 @@ __all__ = [
     "encode_tile",
     "encode_tiles",
     "gridmap_arrays",
+    "pack_points",
     "read_points",
     "warm_up_cdr",
 ]

@@ -22,11 +22,12 @@ from typing import Any
 import numpy as np
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from slopemap.core import layers as L
-from slopemap.core.pose import Pose as VehiclePose
+from slopemap.core.layers import COST, SLOPE, is_known
+from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
 from slopemap.wire.messages import INT32_MAX, NSEC_PER_SEC
+from slopemap.wire.pointcloud import pack_points, read_points
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -126,8 +127,6 @@ def encode_cloud_cdr(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: in
                      *, roughness_field: str = "roughness", little_endian: bool = True) -> bytes:
     """sensor_msgs/PointCloud2 of one unordered row: x, y, z (FLOAT32, or FLOAT64 for float64 input)
     and optionally a FLOAT32 ``roughness_field``."""
-    from slopemap.wire.msgpack_codec import pack_points
-
     fields, point_step, data = pack_points(xyz, roughness, roughness_field=roughness_field)
     n = len(xyz)
     pf = _T["sensor_msgs/msg/PointField"]
@@ -140,13 +139,13 @@ def encode_cloud_cdr(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: in
     return serialize(msg, POINTCLOUD2, little_endian=little_endian)
 
 
-def encode_pose_cdr(pose: VehiclePose, frame_id: str, *, little_endian: bool = True) -> bytes:
+def encode_pose_cdr(pose: Pose, frame_id: str, *, little_endian: bool = True) -> bytes:
     """geometry_msgs/PoseStamped."""
     msg = _T[POSE_STAMPED](header=_header(pose.stamp_ns, frame_id), pose=_pose(pose.position, pose.orientation))
     return serialize(msg, POSE_STAMPED, little_endian=little_endian)
 
 
-def encode_odometry_cdr(pose: VehiclePose, frame_id: str, child_frame_id: str = "base_link",
+def encode_odometry_cdr(pose: Pose, frame_id: str, child_frame_id: str = "base_link",
                         *, little_endian: bool = True) -> bytes:
     """nav_msgs/Odometry with zero covariances and twist."""
     zeros36 = np.zeros(36, dtype=np.float64)
@@ -169,8 +168,6 @@ def encode_odometry_cdr(pose: VehiclePose, frame_id: str, child_frame_id: str = 
 def decode_cloud_cdr(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS,
                      roughness_field: str = "roughness") -> tuple[int, str, np.ndarray, np.ndarray | None]:
     """``(stamp_ns, frame_id, xyz, roughness)`` of a CDR sensor_msgs/PointCloud2."""
-    from slopemap.wire.pointcloud import read_points
-
     msg = deserialize(payload, POINTCLOUD2)
     stamp_ns = stamp_of(msg.header, "PointCloud2")
     xyz, roughness = read_points(
@@ -217,7 +214,7 @@ def encode_occupancy_grid_cdr(snapshot: MapSnapshot, frame_id: str) -> bytes:
     ``[0, 0]`` with identity orientation, ``data`` = cost row-major with row 0 at min y: our
     layout is the OccupancyGrid layout, so the bytes go out unchanged (-1 unknown, 0..100).
     """
-    cost = np.ascontiguousarray(snapshot.layers[L.COST], dtype=np.int8)
+    cost = np.ascontiguousarray(snapshot.layers[COST], dtype=np.int8)
     rows, cols = cost.shape
     ox, oy = snapshot.origin_m
     info = _T["nav_msgs/msg/MapMetaData"](
@@ -232,7 +229,7 @@ def layer_as_float32(name: str, array: np.ndarray) -> np.ndarray:
     if array.dtype == np.float32:
         return array
     out = array.astype(np.float32)
-    out[~L.is_known(name, array)] = np.nan
+    out[~is_known(name, array)] = np.nan
     return out
 
 
@@ -282,12 +279,12 @@ def warm_up() -> None:
     rosbags generates a type's serialiser on its first use, about 10 ms per type here; a service
     calls this before it says it is ready, so that its first map goes out as fast as the rest.
     """
-    pose = VehiclePose(0, (0.0, 0.0, 0.0))
-    layers = {L.COST: np.zeros((2, 2), np.int8), L.SLOPE: np.zeros((2, 2), np.float32)}
+    pose = Pose(0, (0.0, 0.0, 0.0))
+    layers = {COST: np.zeros((2, 2), np.int8), SLOPE: np.zeros((2, 2), np.float32)}
     snapshot = MapSnapshot(seq=0, stamp_ns=0, resolution_m=1.0, origin_ix=0, origin_iy=0, vehicle=pose,
                            layers=layers)
     encode_occupancy_grid_cdr(snapshot, "map")
-    decode_grid_map_cdr(encode_grid_map_cdr(snapshot, [L.SLOPE], "map"))
+    decode_grid_map_cdr(encode_grid_map_cdr(snapshot, [SLOPE], "map"))
     decode_cloud_cdr(encode_cloud_cdr(np.zeros((1, 3), np.float32), np.zeros(1, np.float32), 0, "map"))
     decode_pose_cdr(encode_pose_cdr(pose, "map"), "auto")
     decode_pose_cdr(encode_odometry_cdr(pose, "map"), "auto")

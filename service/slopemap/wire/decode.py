@@ -11,24 +11,26 @@ from typing import Any
 
 import numpy as np
 
-from slopemap.core.pose import Pose as VehiclePose
+from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE, Pose
 from slopemap.wire import cdr
-from slopemap.wire import msgpack_codec as mp
+from slopemap.wire import msgpack_codec
 from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
 from slopemap.wire.pointcloud import read_points
 
-MSGPACK = "msgpack"
-CDR = "cdr"
+#: The two payload formats :func:`detect_format` tells apart.
+FORMAT_MSGPACK = "msgpack"
+FORMAT_CDR = "cdr"
+#: The Zenoh encodings that name them (what publishers set; the ROS 2 bridge sets none).
+ENCODING_MSGPACK = "application/msgpack"
+ENCODING_CDR = "application/cdr"
 
 #: Zenoh encoding -> format. Anything else (e.g. ``zenoh/bytes``, or none, as the ROS 2 bridge
 #: sends) falls back to the first bytes.
 _ENCODINGS = {
-    "application/msgpack": MSGPACK,
-    "application/x-msgpack": MSGPACK,
-    "application/cdr": CDR,
+    ENCODING_MSGPACK: FORMAT_MSGPACK,
+    "application/x-msgpack": FORMAT_MSGPACK,
+    ENCODING_CDR: FORMAT_CDR,
 }
-
-QUATERNION_TOLERANCE = 1e-3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,11 +65,11 @@ def detect_format(payload: bytes | memoryview, encoding: str | None = None) -> s
         raise WireError("empty", "payload is empty")
     head = bytes(payload[:4])
     if len(head) >= 4 and head[0] == 0 and head[1] in (0, 1) and head[2] == 0 and head[3] <= 3:
-        return CDR
+        return FORMAT_CDR
     if head[0] == 0 and len(head) < 4:
         raise WireError("truncated", f"{len(head)} bytes cannot hold a CDR header")
     if 0x80 <= head[0] <= 0x8F or head[0] in (0xDE, 0xDF):
-        return MSGPACK
+        return FORMAT_MSGPACK
     raise WireError("unknown_format", f"payload starts with {head.hex(' ')}: neither a CDR header nor a msgpack map"
                     + (f" (encoding {encoding!r})" if encoding else ""))
 
@@ -76,18 +78,18 @@ def decode_cloud(payload: bytes | memoryview, encoding: str | None = None, *,
                  limits: DecodeLimits = DEFAULT_LIMITS, roughness_field: str = "roughness") -> Cloud:
     """A GroundCloud (msgpack) or sensor_msgs/PointCloud2 (CDR) payload as a :class:`Cloud`."""
     limits.check_payload(payload)
-    if detect_format(payload, encoding) == CDR:
+    if detect_format(payload, encoding) == FORMAT_CDR:
         stamp_ns, frame_id, xyz, roughness = cdr.decode_cloud_cdr(payload, limits=limits,
                                                                   roughness_field=roughness_field)
         return Cloud(stamp_ns, frame_id, xyz, roughness)
-    msg = mp.decode_ground_cloud(payload, limits=limits)
+    msg = msgpack_codec.decode_ground_cloud(payload, limits=limits)
     xyz, roughness = read_points(
         msg.fields, point_step=msg.point_step, row_step=msg.row_step, height=msg.height, width=msg.width,
         is_bigendian=msg.is_bigendian, data=msg.data, roughness_field=roughness_field, limits=limits)
-    return Cloud(mp.stamp_ns_of(msg.header), msg.header.frame_id, xyz, roughness)
+    return Cloud(msgpack_codec.stamp_ns_of(msg.header), msg.header.frame_id, xyz, roughness)
 
 
-def _vehicle_pose(stamp_ns: int, body: Any, what: str) -> VehiclePose:
+def _vehicle_pose(stamp_ns: int, body: Any, what: str) -> Pose:
     p, q = body.position, body.orientation
     position = (float(p.x), float(p.y), float(p.z))
     quat = (float(q.x), float(q.y), float(q.z), float(q.w))
@@ -96,27 +98,28 @@ def _vehicle_pose(stamp_ns: int, body: Any, what: str) -> VehiclePose:
         if not math.isfinite(v):
             raise WireError("non_finite", f"{what}.pose.{name} is {v}", field=f"pose.{name}")
     norm = math.sqrt(sum(c * c for c in quat))
-    if abs(norm - 1.0) > QUATERNION_TOLERANCE:
+    if abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
         what_q = "zero" if norm == 0.0 else f"not unit (|q| = {norm:.6g})"
         raise WireError("non_unit_quaternion", f"{what}.pose.orientation is {what_q}", field="pose.orientation")
     if abs(norm - 1.0) > 1e-9:  # leave rounding-level deviations alone: round trips stay bit-exact
         quat = tuple(c / norm for c in quat)  # type: ignore[assignment]
-    return VehiclePose(stamp_ns, position, quat)  # type: ignore[arg-type]
+    return Pose(stamp_ns, position, quat)  # type: ignore[arg-type]
 
 
 def decode_pose(payload: bytes | memoryview, encoding: str | None = None, *, ros_type: str = "auto",
-                limits: DecodeLimits = DEFAULT_LIMITS) -> tuple[str, VehiclePose]:
+                limits: DecodeLimits = DEFAULT_LIMITS) -> tuple[str, Pose]:
     """``(frame_id, Pose)`` of a Pose (msgpack), geometry_msgs/PoseStamped or nav_msgs/Odometry (CDR).
 
     ``ros_type`` (``"auto"``, ``"PoseStamped"``, ``"Odometry"``) applies to CDR payloads only.
-    Non-finite values, quaternions off unit length by more than 1e-3 (zero included) and stamps
+    Non-finite values, quaternions off unit length by more than
+    :data:`~slopemap.core.pose.UNIT_QUATERNION_TOLERANCE` (zero included) and stamps
     out of range are rejected; a quaternion within the tolerance is normalised.
     """
     if ros_type not in ("auto", "PoseStamped", "Odometry"):
         raise ValueError(f"ros_type must be 'auto', 'PoseStamped' or 'Odometry', got {ros_type!r}")
     limits.check_payload(payload)
-    if detect_format(payload, encoding) == CDR:
+    if detect_format(payload, encoding) == FORMAT_CDR:
         stamp_ns, frame_id, body = cdr.decode_pose_cdr(payload, ros_type)
         return frame_id, _vehicle_pose(stamp_ns, body, ros_type if ros_type != "auto" else "Pose")
-    msg = mp.decode_pose_message(payload, limits=limits)
-    return msg.header.frame_id, _vehicle_pose(mp.stamp_ns_of(msg.header), msg.pose, "Pose")
+    msg = msgpack_codec.decode_pose_message(payload, limits=limits)
+    return msg.header.frame_id, _vehicle_pose(msgpack_codec.stamp_ns_of(msg.header), msg.pose, "Pose")

@@ -16,7 +16,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
-from slopemap.core import layers as L
+from slopemap.core.layers import DTYPE
 from slopemap.wire.errors import WireError
 
 # Versions of the messages; bump when a change is not backward compatible.
@@ -154,8 +154,11 @@ class GroundCloud(_Model):
     is_dense: bool = Field(description="true when no point is invalid (NaN points are dropped either way)")
 
 
-class Pose(_Model):
+# The message is "Pose" on the wire; the class name keeps it apart from core.pose.Pose, the decoded pose.
+class PoseMessage(_Model):
     """A stamped vehicle pose; mirrors geometry_msgs/PoseStamped."""
+
+    model_config = ConfigDict(**_Model.model_config, title="Pose")
 
     schema_: Literal["slopemap.Pose/1"] = Field(alias="schema", description="message type and version")
     header: Header = Field(description="stamp of the pose; frame_id is the map frame")
@@ -262,11 +265,11 @@ class Status(_Model):
 
 
 #: Top-level messages, in the order of the contract.
-MESSAGES: tuple[type[_Model], ...] = (GroundCloud, Pose, Tile, GridMap, Status)
+MESSAGES: tuple[type[_Model], ...] = (GroundCloud, PoseMessage, Tile, GridMap, Status)
 
 
 def _check_layer_dtype(name: str, array: Array) -> None:
-    expected = L.DTYPE.get(name)
+    expected = DTYPE.get(name)
     if expected is not None and np.dtype(array.dtype) != expected:
         raise PydanticCustomError("bad_dtype", "layer {name} must be {expected}, got {got}",
                                   {"name": name, "expected": str(expected), "got": array.dtype})

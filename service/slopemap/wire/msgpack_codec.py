@@ -15,12 +15,13 @@ import msgpack
 import numpy as np
 
 from slopemap import __version__
-from slopemap.core import layers as L
-from slopemap.core import tiles as T
-from slopemap.core.pose import Pose as VehiclePose
+from slopemap.core.layers import unknown_value
+from slopemap.core import tiles
+from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.wire import messages as M
+from slopemap.wire import messages
 from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
+from slopemap.wire.pointcloud import pack_points
 
 
 def pack(obj: Any) -> bytes:
@@ -42,17 +43,17 @@ def unpack(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS
         raise WireError("bad_msgpack", f"not msgpack: {type(exc).__name__}: {exc}") from None
 
 
-def _dump(model: M._Model) -> bytes:
+def _dump(model: messages._Model) -> bytes:
     return pack(model.model_dump(by_alias=True))
 
 
-def encode_message(model: M._Model) -> bytes:
+def encode_message(model: messages._Model) -> bytes:
     """Any message model as msgpack."""
     return _dump(model)
 
 
 def _time(stamp_ns: int) -> dict[str, int]:
-    sec, nanosec = divmod(int(stamp_ns), M.NSEC_PER_SEC)
+    sec, nanosec = divmod(int(stamp_ns), messages.NSEC_PER_SEC)
     return {"sec": sec, "nanosec": nanosec}
 
 
@@ -61,8 +62,8 @@ def header(stamp_ns: int, frame_id: str) -> dict[str, Any]:
     return {"stamp": _time(stamp_ns), "frame_id": frame_id}
 
 
-def stamp_ns_of(h: M.Header) -> int:
-    return h.stamp.sec * M.NSEC_PER_SEC + h.stamp.nanosec
+def stamp_ns_of(h: messages.Header) -> int:
+    return h.stamp.sec * messages.NSEC_PER_SEC + h.stamp.nanosec
 
 
 def _pose_body(position: Sequence[float], orientation: Sequence[float]) -> dict[str, Any]:
@@ -81,56 +82,31 @@ def array_map(array: np.ndarray) -> dict[str, Any]:
 # Inputs
 
 
-def pack_points(xyz: np.ndarray, roughness: np.ndarray | None, *,
-                roughness_field: str = "roughness") -> tuple[list[dict[str, Any]], int, bytes]:
-    """``(fields, point_step, data)`` of packed little-endian points: x, y, z as FLOAT32 (FLOAT64 when
-    ``xyz`` is float64), then ``roughness_field`` FLOAT32 when ``roughness`` is given."""
-    xyz = np.asarray(xyz)
-    if xyz.ndim != 2 or xyz.shape[1] != 3:
-        raise ValueError(f"xyz must be (N, 3), got {xyz.shape}")
-    ftype, code, size = ("<f8", 8, 8) if xyz.dtype == np.float64 else ("<f4", 7, 4)
-    names, formats = ["x", "y", "z"], [ftype] * 3
-    if roughness is not None:
-        roughness = np.asarray(roughness)
-        if roughness.shape != (len(xyz),):
-            raise ValueError(f"roughness must be ({len(xyz)},), got {roughness.shape}")
-        names.append(roughness_field)
-        formats.append("<f4")
-    dtype = np.dtype({"names": names, "formats": formats})
-    points = np.empty(len(xyz), dtype=dtype)
-    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    if roughness is not None:
-        points[roughness_field] = roughness
-    fields = [{"name": n, "offset": i * size, "datatype": code if i < 3 else 7, "count": 1}
-              for i, n in enumerate(names)]
-    return fields, dtype.itemsize, points.tobytes()
-
-
 def encode_cloud_msgpack(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: int, frame_id: str,
                          *, roughness_field: str = "roughness") -> bytes:
-    """A GroundCloud of one unordered row (see :func:`pack_points`)."""
+    """A GroundCloud of one unordered row (see :func:`~slopemap.wire.pointcloud.pack_points`)."""
     fields, point_step, data = pack_points(xyz, roughness, roughness_field=roughness_field)
     n = len(xyz)
     return pack({
-        "schema": M.GROUND_CLOUD_SCHEMA, "header": header(stamp_ns, frame_id), "height": 1, "width": n,
+        "schema": messages.GROUND_CLOUD_SCHEMA, "header": header(stamp_ns, frame_id), "height": 1, "width": n,
         "fields": fields, "is_bigendian": False, "point_step": point_step, "row_step": point_step * n,
         "data": data, "is_dense": bool(np.isfinite(np.asarray(xyz)).all()),
     })
 
 
-def encode_pose_msgpack(pose: VehiclePose, frame_id: str) -> bytes:
+def encode_pose_msgpack(pose: Pose, frame_id: str) -> bytes:
     """A Pose (geometry_msgs/PoseStamped) message."""
-    return pack({"schema": M.POSE_SCHEMA, "header": header(pose.stamp_ns, frame_id),
+    return pack({"schema": messages.POSE_SCHEMA, "header": header(pose.stamp_ns, frame_id),
                  "pose": _pose_body(pose.position, pose.orientation)})
 
 
-def decode_ground_cloud(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.GroundCloud:
+def decode_ground_cloud(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.GroundCloud:
     """The validated GroundCloud model of a msgpack payload (``data`` not yet interpreted)."""
-    return M.validate(M.GroundCloud, unpack(payload, limits=limits))  # type: ignore[return-value]
+    return messages.validate(messages.GroundCloud, unpack(payload, limits=limits))  # type: ignore[return-value]
 
 
-def decode_pose_message(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.Pose:
-    return M.validate(M.Pose, unpack(payload, limits=limits))  # type: ignore[return-value]
+def decode_pose_message(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.PoseMessage:
+    return messages.validate(messages.PoseMessage, unpack(payload, limits=limits))  # type: ignore[return-value]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -148,10 +124,10 @@ def _check_layers(snapshot: MapSnapshot, layers: Iterable[str] | None) -> list[s
 def tile_message(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size: int, frame_id: str) -> dict[str, Any]:
     r = float(snapshot.resolution_m)
     return {
-        "schema": M.TILE_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "layer": layer,
+        "schema": messages.TILE_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "layer": layer,
         "seq": int(snapshot.seq), "resolution": r, "tile_size": int(tile_size), "tx": int(tx), "ty": int(ty),
         "origin": {"x": tx * tile_size * r, "y": ty * tile_size * r},
-        "array": array_map(T.extract_tile(snapshot, layer, tx, ty, tile_size)),
+        "array": array_map(tiles.extract_tile(snapshot, layer, tx, ty, tile_size)),
     }
 
 
@@ -182,10 +158,10 @@ def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size:
         raise ValueError(f"tile_size must be >= 1, got {tile_size}")
     r = float(snapshot.resolution_m)
     rows, cols = snapshot.shape
-    indices = T.tile_indices(snapshot.origin_ix, snapshot.origin_iy, (rows, cols), tile_size)
+    indices = tiles.tile_indices(snapshot.origin_ix, snapshot.origin_iy, (rows, cols), tile_size)
     packer = msgpack.Packer(use_bin_type=True)
     # Keys in the order tile_message uses, so the bytes match encode_tile exactly.
-    head = (b"\x8a" + packer.pack("schema") + packer.pack(M.TILE_SCHEMA)
+    head = (b"\x8a" + packer.pack("schema") + packer.pack(messages.TILE_SCHEMA)
             + packer.pack("header") + packer.pack(header(snapshot.stamp_ns, frame_id)))
     after_layer = (packer.pack("seq") + packer.pack(int(snapshot.seq)) + packer.pack("resolution") + packer.pack(r)
                    + packer.pack("tile_size") + packer.pack(int(tile_size)))
@@ -208,7 +184,7 @@ def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size:
     for name in names:
         src = snapshot.layers[name]
         dtype = src.dtype.newbyteorder("<")
-        padded = np.full((pad_rows, pad_cols), L.unknown_value(name), dtype=dtype)
+        padded = np.full((pad_rows, pad_cols), unknown_value(name), dtype=dtype)
         padded[r_off:r_off + rows, c_off:c_off + cols] = src
         arr_head = k_array + b"\x83" + packer.pack("dtype") + packer.pack(dtype.name) + shape_part + packer.pack("data")
         prefix = head + k_layer + packer.pack(name) + after_layer
@@ -230,7 +206,7 @@ def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id
     ox, oy = snapshot.origin_m
     v = snapshot.vehicle
     msg = {
-        "schema": M.GRID_MAP_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "seq": int(snapshot.seq),
+        "schema": messages.GRID_MAP_SCHEMA, "header": header(snapshot.stamp_ns, frame_id), "seq": int(snapshot.seq),
         "resolution": float(snapshot.resolution_m), "origin": {"x": float(ox), "y": float(oy)},
         "shape": [int(rows), int(cols)], "vehicle": _pose_body(v.position, v.orientation),
         "layers": {n: array_map(snapshot.layers[n]) for n in names},
@@ -242,17 +218,17 @@ def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id
     return pack(msg)
 
 
-def decode_gridmap(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.GridMap:
+def decode_gridmap(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.GridMap:
     """The validated GridMap model; ``.arrays()`` gives the layers as numpy views."""
-    return M.validate(M.GridMap, unpack(payload, limits=limits))  # type: ignore[return-value]
+    return messages.validate(messages.GridMap, unpack(payload, limits=limits))  # type: ignore[return-value]
 
 
-def decode_tile(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.Tile:
+def decode_tile(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.Tile:
     """The validated Tile model; ``.array.to_numpy()`` gives the cells."""
-    return M.validate(M.Tile, unpack(payload, limits=limits))  # type: ignore[return-value]
+    return messages.validate(messages.Tile, unpack(payload, limits=limits))  # type: ignore[return-value]
 
 
-def gridmap_arrays(gridmap: M.GridMap) -> dict[str, np.ndarray]:
+def gridmap_arrays(gridmap: messages.GridMap) -> dict[str, np.ndarray]:
     """Layer name -> read-only ``(rows, cols)`` numpy view of a decoded GridMap."""
     return gridmap.arrays()
 
@@ -287,13 +263,13 @@ def encode_status(
     times = {k: (None if update_ms.get(k) is None else float(update_ms[k]))  # type: ignore[arg-type]
              for k in ("last", "p50", "p95", "max")}
     obj = {
-        "schema": M.STATUS_SCHEMA, "header": header(stamp_ns, frame_id), "version": version,
+        "schema": messages.STATUS_SCHEMA, "header": header(stamp_ns, frame_id), "version": version,
         "uptime_s": float(uptime_s), "counters": {str(k): int(v) for k, v in counters.items()},
         "update_ms": times, "map": m, "last_error": last_error, "cloud_age_s": cloud_age_s,
         "pose_age_s": pose_age_s, "rss_bytes": rss_bytes, "map_age_s": map_age_s, "map_stale": map_stale,
     }
-    return _dump(M.validate(M.Status, obj))  # type: ignore[arg-type]
+    return _dump(messages.validate(messages.Status, obj))  # type: ignore[arg-type]
 
 
-def decode_status(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> M.Status:
-    return M.validate(M.Status, unpack(payload, limits=limits))  # type: ignore[return-value]
+def decode_status(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.Status:
+    return messages.validate(messages.Status, unpack(payload, limits=limits))  # type: ignore[return-value]

@@ -148,3 +148,28 @@ def read_points(
         if roughness.dtype != target:  # a view whose dtype says '<f4' on a little-endian host: normalise
             roughness = roughness.astype(target)
     return xyz, roughness
+
+
+def pack_points(xyz: np.ndarray, roughness: np.ndarray | None, *,
+                roughness_field: str = "roughness") -> tuple[list[dict[str, Any]], int, bytes]:
+    """``(fields, point_step, data)`` of packed little-endian points: x, y, z as FLOAT32 (FLOAT64 when
+    ``xyz`` is float64), then ``roughness_field`` FLOAT32 when ``roughness`` is given."""
+    xyz = np.asarray(xyz)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"xyz must be (N, 3), got {xyz.shape}")
+    ftype, code, size = ("<f8", 8, 8) if xyz.dtype == np.float64 else ("<f4", 7, 4)
+    names, formats = ["x", "y", "z"], [ftype] * 3
+    if roughness is not None:
+        roughness = np.asarray(roughness)
+        if roughness.shape != (len(xyz),):
+            raise ValueError(f"roughness must be ({len(xyz)},), got {roughness.shape}")
+        names.append(roughness_field)
+        formats.append("<f4")
+    dtype = np.dtype({"names": names, "formats": formats})
+    points = np.empty(len(xyz), dtype=dtype)
+    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    if roughness is not None:
+        points[roughness_field] = roughness
+    fields = [{"name": n, "offset": i * size, "datatype": code if i < 3 else 7, "count": 1}
+              for i, n in enumerate(names)]
+    return fields, dtype.itemsize, points.tobytes()

@@ -1,28 +1,30 @@
-"""`slopemap` command line: one subcommand per module.
+"""`slopemap` command line: one subcommand per module of this package.
 
-Each subcommand lives in its own module exposing ``configure(parser)`` and ``run(args) -> int``,
-so commands stay independent and a heavy import (Zenoh) happens only for the command that needs it.
+Each subcommand module exposes ``configure(parser)`` and ``run(args) -> int``; what they share
+lives beside them: :mod:`~slopemap.cli.flags` (the configuration flags), :mod:`~slopemap.cli.errors`
+(one-line failures and exit codes), :mod:`~slopemap.cli.session` (a tool's Zenoh session),
+:mod:`~slopemap.cli.signals`, :mod:`~slopemap.cli.progress` and :mod:`~slopemap.cli.logs`.
+Library code never imports this package.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import sys
 
 from slopemap import __version__
 
 #: subcommand -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "serve": ("slopemap.service.app", "run the Zenoh service"),
-    "config": ("slopemap.configcli", "print the effective configuration and where each value came from"),
-    "demo": ("slopemap.demo", "drive simulated scenes through the service and report metrics"),
-    "snapshot": ("slopemap.snapshotcli", "fetch the latest map from a running service and render it"),
-    "health": ("slopemap.health", "exit 0 when a running service is seen alive"),
-    "replay": ("slopemap.replay", "replay a rosbag2 drive into the map"),
-    "record": ("slopemap.record", "record the live input keys to a rosbag2 file"),
-    "bench": ("slopemap.bench.cli", "benchmarks that print numbers"),
-    "schemas": ("slopemap.wire.schemas", "write or check the JSON Schemas of the messages"),
+    "serve": ("slopemap.cli.serve", "run the Zenoh service"),
+    "config": ("slopemap.cli.config", "print the effective configuration and where each value came from"),
+    "demo": ("slopemap.cli.demo", "drive simulated scenes through the service and report metrics"),
+    "snapshot": ("slopemap.cli.snapshot", "fetch the latest map from a running service and render it"),
+    "health": ("slopemap.cli.health", "exit 0 when a running service is seen alive"),
+    "replay": ("slopemap.cli.replay", "replay a rosbag2 drive into the map"),
+    "record": ("slopemap.cli.record", "record the live input keys to a rosbag2 file"),
+    "bench": ("slopemap.cli.bench", "benchmarks that print numbers"),
+    "schemas": ("slopemap.cli.schemas", "write or check the JSON Schemas of the messages"),
 }
 
 
@@ -51,7 +53,3 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:
         return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

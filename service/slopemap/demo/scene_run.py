@@ -1,135 +1,57 @@
-"""`slopemap demo`: drive the simulated scenes through the running service and report how good the
-maps are.
+"""One demo scene, end to end: a service of its own, the simulated vehicle driving it, the map scored.
 
-Per scene, two Zenoh participants:
+Per scene, two Zenoh participants (:mod:`slopemap.demo.participants`):
 
-- the service, ``python -m slopemap.cli serve`` in its own process, peer mode, listening on
+- the service, ``python -m slopemap serve`` in its own process, peer mode, listening on
   ``tcp/127.0.0.1:<free port>`` with multicast scouting off, keys under ``demo/<scene>``;
 - the simulated vehicle, a peer session in this process that connects to that endpoint. It
-  ray-casts a LiDAR over the scene while driving its path, publishes poses at ``--pose-rate``
-  and ground clouds (with roughness, in the vehicle frame, so the service places them with the
-  pose it interpolates at the cloud's stamp) at ``--rate``, then ``get``s the map from
-  ``demo/<scene>/slope_map/latest`` and scores it against the scene's truth.
+  ray-casts a LiDAR over the scene while driving its path, publishes poses and ground clouds
+  (with roughness, in the vehicle frame, so the service places them with the pose it
+  interpolates at the cloud's stamp), then ``get``s the map from ``demo/<scene>/slope_map/latest``
+  and scores it against the scene's truth.
 
 One service per scene (rather than one service reset between scenes) keeps each scene's map,
-counters and update times its own, with nothing to reset and no stale map to read by mistake;
-starting a service costs about a second.
+counters and update times its own, with nothing to reset and no stale map to read by mistake.
 
 The vehicle waits, before each cloud, until the service's Status shows the previous one handled,
 so no cloud is dropped for overload and the service maps exactly the clouds the in-process
 twin (a :class:`SlopeMapper` with ``vegetation_filter = false``, fed the same decoded clouds and
 poses) maps; the twin gives the "without the filter" figures, and since the filter does not touch
 the slope layer, its slope layer must equal the service's, which the report checks.
-
-Outputs in ``--out``: ``<scene>.png`` (service map | filter off | truth, the paper's colours),
-``report.json``, ``report.txt`` (the printed table and acceptance lines), ``config.toml`` (the
-service's configuration) and ``logs/<scene>-service.log``.
-
-Exit codes: 0 all acceptance checks passed (or were skipped), 1 a check failed, 2 bad arguments,
-3 the service failed to start or died, or a scene produced no map.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import math
 import sys
 import time
-import types
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
+
+import numpy as np
+
+from slopemap import render, wire
+from slopemap.config import ConfigError, KeysSection, Loaded, load, parse_set
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.pose import quaternion_yaw, transform_points
+from slopemap.demo.participants import DemoError, Vehicle, serve_flags
+from slopemap.service.process import ServiceProcess
+from slopemap.service.session import free_loopback_port, loopback_endpoint
+from slopemap.sim import metrics
+from slopemap.sim.drive import Drive
+from slopemap.sim.lidar import LidarOptions, to_frame
+from slopemap.sim.run import score
+from slopemap.sim.scenes import SCENES, get_scene
 
 #: The paper's section 4 scenes, in its order.
 DEMO_SCENES = ("street", "slopes", "berms", "cluttered", "ridge", "vegetation")
 #: How often the service publishes Status during the demo: the vehicle paces itself on it.
 STATUS_PERIOD_S = 0.05
-EXIT_CHECK_FAILED, EXIT_USAGE, EXIT_SERVICE = 1, 2, 3
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenes", default=",".join(DEMO_SCENES), metavar="A,B",
-                        help=f"scenes to drive, comma-separated (default: all: {','.join(DEMO_SCENES)})")
-    parser.add_argument("--seconds", type=float, default=None, metavar="S",
-                        help="drive at most this long per scene, simulated s (default: the whole path)")
-    parser.add_argument("--speed", type=float, default=3.0, metavar="M/S", help="vehicle speed, m/s (default 3)")
-    parser.add_argument("--rate", type=float, default=5.0, metavar="HZ",
-                        help="LiDAR revolutions (clouds) per simulated second (default 5)")
-    parser.add_argument("--pose-rate", type=float, default=50.0, metavar="HZ",
-                        help="poses per simulated second (default 50)")
-    parser.add_argument("--azimuth-step", type=float, default=0.4, metavar="DEG",
-                        help="LiDAR horizontal step, deg (default 0.4; the ray-cast cost grows as 1/step)")
-    parser.add_argument("--rings", type=int, default=64, help="LiDAR rings (default 64)")
-    parser.add_argument("--format", choices=("msgpack", "cdr"), default="msgpack", dest="wire_format",
-                        help="input encoding: msgpack GroundCloud/Pose or ROS 2 CDR PointCloud2/PoseStamped")
-    parser.add_argument("--radius", type=float, default=20.0, metavar="M",
-                        help="score the cells within this distance of the vehicle's final position, m (default 20)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the LiDAR noise (default 0)")
-    parser.add_argument("--scale", type=int, default=3, help="PNG pixels per cell (default 3)")
-    parser.add_argument("--out", default="demo-out", metavar="DIR", help="output folder (default demo-out/)")
-    parser.add_argument("--startup-timeout", type=float, default=30.0, metavar="S",
-                        help="how long to wait for the service to come up, s (default 30)")
-    g = parser.add_argument_group("service configuration (passed to `slopemap serve`; the demo sets zenoh.* "
-                                  "and keys.* itself)")
-    g.add_argument("--config", metavar="FILE", help="TOML configuration file for the service")
-    g.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="set_values",
-                   help="any dotted key, e.g. core.lethal.lethal_slope_deg=20; repeatable")
-
-
-# ------------------------------------------------------------------------------------------ progress
-
-
-class Progress:
-    """A progress bar on a TTY (redrawn in place); plain lines at 0, 25, 50, 75 % otherwise."""
-
-    def __init__(self, stream: TextIO, width: int = 28) -> None:
-        self.stream = stream
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-        self.width = width
-        self._label = ""
-        self._total = 1
-        self._t0 = 0.0
-        self._quarter = -1
-
-    def start(self, label: str, total: int) -> None:
-        self._label, self._total, self._t0, self._quarter = label, max(1, total), time.monotonic(), -1
-        self.update(0)
-
-    def update(self, done: int) -> None:
-        elapsed = time.monotonic() - self._t0
-        if self.tty:
-            filled = int(self.width * done / self._total)
-            bar = "#" * filled + "." * (self.width - filled)
-            self.stream.write(f"\r{self._label} [{bar}] {done}/{self._total} clouds {elapsed:5.1f} s")
-            self.stream.flush()
-            return
-        quarter = 4 * done // self._total
-        if quarter > self._quarter and done < self._total:
-            self._quarter = quarter
-            self.stream.write(f"{self._label}: {done}/{self._total} clouds, {elapsed:.1f} s\n")
-            self.stream.flush()
-
-    def finish(self, note: str) -> None:
-        elapsed = time.monotonic() - self._t0
-        if self.tty:
-            self.stream.write("\r\033[K")
-        self.stream.write(f"{self._label}: {self._total}/{self._total} clouds in {elapsed:.1f} s; {note}\n")
-        self.stream.flush()
-
-    def abort(self) -> None:
-        if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
-# ------------------------------------------------------------------------------------------ helpers
 
 
 def parse_scenes(text: str) -> list[str]:
     """Scene names from ``a,b`` (``all`` = every demo scene); ValueError naming a bad one."""
-    from slopemap.sim.scenes import SCENES
-
     names = [n.strip() for n in text.split(",") if n.strip()]
     if names == ["all"]:
         return list(DEMO_SCENES)
@@ -149,23 +71,10 @@ def check_user_sets(items: list[str]) -> None:
             raise ValueError(f"--set {key}: the demo sets zenoh.* and keys.* itself")
 
 
-def to_vehicle_frame(xyz_map: Any, pose: Any) -> Any:
-    """Map-frame points ``(N, 3)`` into the frame of ``pose`` (the inverse of
-    :func:`slopemap.core.pose.transform_points`), float32."""
-    import numpy as np
-
-    r = pose.rotation_matrix()
-    return ((np.asarray(xyz_map, dtype=np.float64) - np.asarray(pose.position)) @ r).astype(np.float32)
-
-
 def frame_count(seconds: float, rate_hz: float) -> int:
     """Clouds in a drive of ``seconds`` (as :meth:`slopemap.sim.drive.Drive.frames` counts them)."""
     period = int(round(1e9 / rate_hz))
     return int(math.floor(seconds * 1e9 / period + 1e-9)) + 1
-
-
-def yaw_of(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 @dataclasses.dataclass
@@ -176,7 +85,7 @@ class Options:
     speed_mps: float
     rate_hz: float
     pose_rate_hz: float
-    lidar: Any
+    lidar: LidarOptions
     cdr: bool
     radius_m: float
     seed: int
@@ -187,46 +96,42 @@ class Options:
     out: Path
 
 
-# ------------------------------------------------------------------------------------------ one scene
-
-
 class SceneRun:
-    """Start a service for one scene, drive it, fetch and score the map, stop the service."""
+    """Start a service for one scene, drive it, fetch and score the map, stop the service.
 
-    def __init__(self, name: str, opts: Options, progress: Progress, label: str) -> None:
+    Args:
+        name: the scene (:data:`DEMO_SCENES`).
+        opts: what every scene's drive shares.
+        progress: told ``start(label, clouds)``, ``update(done)``, ``finish(note)`` and ``abort()``
+            (a :class:`slopemap.cli.progress.Progress`, say).
+        label: the scene's label in the progress lines.
+    """
+
+    def __init__(self, name: str, opts: Options, progress: Any, label: str) -> None:
         self.name = name
         self.opts = opts
         self.progress = progress
         self.label = label
         self.ns = f"demo/{name}"
-        self.loaded: Any = None  # the configuration, as the service loads it
+        self.loaded: Loaded | None = None  # the configuration, as the service loads it
 
     def service_flags(self, port: int) -> list[str]:
-        from slopemap.demo_service import serve_flags
-
         return serve_flags(self.ns, port, self.opts.user_sets, self.opts.config_file, STATUS_PERIOD_S)
 
     def load_config(self, port: int) -> Any:
-        """The service's configuration, loaded here the way ``serve`` loads it."""
-        from slopemap.configcli import load_from_args
-        from slopemap.demo_service import endpoint
-
+        """The service's configuration, loaded here the way ``serve`` loads it from its flags."""
         flags = self.service_flags(port)
-        sets = [flags[i + 1] for i, f in enumerate(flags) if f == "--set"]
-        args = types.SimpleNamespace(config=self.opts.config_file, set_values=sets, mode="peer",
-                                     listen=[endpoint(port)], ns=self.ns, connect=None, zenoh_config=None)
-        return load_from_args(args)
+        dotted = dict(parse_set(flags[i + 1]) for i, f in enumerate(flags) if f == "--set")
+        dotted.update({"zenoh.mode": "peer", "zenoh.listen": [loopback_endpoint(port)], "keys.ns": self.ns})
+        return load(file=self.opts.config_file, flags=dotted)
 
     def run(self) -> dict[str, Any]:
-        from slopemap.config import ConfigError, KeysSection
-        from slopemap.demo_service import DemoError, ServiceProcess, Vehicle, endpoint, free_port
-
         logs = self.opts.out / "logs"
         logs.mkdir(parents=True, exist_ok=True)
         log_path = logs / f"{self.name}-service.log"
         t0 = time.monotonic()
         for attempt in range(3):  # the free port can be taken between our check and the service's bind
-            port = free_port()
+            port = free_loopback_port()
             local_error: ConfigError | None = None
             try:
                 self.loaded = self.load_config(port)
@@ -234,9 +139,12 @@ class SceneRun:
             except ConfigError as exc:  # the service is the authority: let it say why it refuses
                 local_error = exc
                 keys = KeysSection(ns=self.ns).resolved()
-            proc = ServiceProcess(self.service_flags(port), log_path)
             try:
-                vehicle = Vehicle(endpoint(port), keys, cdr=self.opts.cdr)
+                proc = ServiceProcess(self.service_flags(port), log_path)
+            except OSError as exc:
+                raise DemoError(f"cannot start the service ({sys.executable}): {exc}") from None
+            try:
+                vehicle = Vehicle(loopback_endpoint(port), keys, cdr=self.opts.cdr)
             except BaseException:
                 proc.stop()
                 raise
@@ -257,19 +165,12 @@ class SceneRun:
         finally:
             vehicle.close()
             code = proc.stop()
-        result["service"] = {"command": ["python", "-m", "slopemap.cli", "serve", *proc.flags],
-                             "endpoint": endpoint(port), "ns": self.ns, "startup_s": startup_s,
+        result["service"] = {"command": ["python", "-m", "slopemap", "serve", *proc.flags],
+                             "endpoint": loopback_endpoint(port), "ns": self.ns, "startup_s": startup_s,
                              "exit_code": code, "log": str(log_path)}
         return result
 
     def _drive_and_score(self, proc: Any, vehicle: Any) -> dict[str, Any]:
-        from slopemap import wire
-        from slopemap.core.mapper import SlopeMapper
-        from slopemap.core.pose import transform_points
-        from slopemap.demo_service import DemoError
-        from slopemap.sim.drive import Drive
-        from slopemap.sim.scenes import get_scene
-
         cfg = self.loaded.config
         opts = self.opts
         scene = get_scene(self.name)
@@ -312,7 +213,7 @@ class SceneRun:
                     raise self._stalled(proc, vehicle, sent)
                 wait_s += time.perf_counter() - t
                 true_pose = drive.true_pose(frame.stamp_ns)
-                payload = vehicle.encode_cloud(to_vehicle_frame(frame.xyz, true_pose), frame.roughness,
+                payload = vehicle.encode_cloud(to_frame(frame.xyz, true_pose).astype(np.float32), frame.roughness,
                                                frame.stamp_ns, vehicle_frame)
                 vehicle.put_cloud(payload)
                 sent += 1
@@ -359,10 +260,8 @@ class SceneRun:
         return result
 
     def _stalled(self, proc: Any, vehicle: Any, sent: int) -> Exception:
-        from slopemap.demo_service import DemoError
-
         if proc.poll() is not None:
-            return proc.died(f"the service died during scene {self.name}")
+            return DemoError(proc.exit_report(f"the service died during scene {self.name}"))
         if vehicle.token_lost:
             return DemoError(f"the service's liveliness token vanished during scene {self.name}; its log "
                              f"{proc.log_path}:\n{proc.log_tail()}")
@@ -375,12 +274,6 @@ class SceneRun:
                          f"{proc.log_path}:\n{proc.log_tail()}")
 
     def _score(self, scene: Any, gridmap: Any, twin_snap: Any, off_params: Any) -> dict[str, Any]:
-        import numpy as np
-
-        from slopemap import wire
-        from slopemap.sim import metrics
-        from slopemap.sim.run import score
-
         core = self.loaded.config.core
         lp = core.lethal
         layers = dict(wire.gridmap_arrays(gridmap))
@@ -425,15 +318,11 @@ class SceneRun:
         return out
 
     def _render(self, scene: Any, gridmap: Any, twin_snap: Any, result: dict[str, Any]) -> None:
-        import numpy as np
-
-        from slopemap import render
-
         lp = self.loaded.config.core.lethal
         r = gridmap.resolution
         v = gridmap.vehicle
         rc = ((v.position.y - gridmap.origin.y) / r - 0.5, (v.position.x - gridmap.origin.x) / r - 0.5)
-        yaw = yaw_of(v.orientation)
+        yaw = quaternion_yaw((v.orientation.x, v.orientation.y, v.orientation.z, v.orientation.w))
         scale = self.opts.scale
         iou = result["lethal_iou"]
         iou_text = f", lethal IoU {iou:.3f}" if math.isfinite(iou) else ""
@@ -454,102 +343,3 @@ class SceneRun:
         path = self.opts.out / f"{self.name}.png"
         render.write_png(str(path), image)
         result["png"] = str(path)
-
-
-# ------------------------------------------------------------------------------------------ the command
-
-
-def run(args: argparse.Namespace) -> int:
-    from slopemap import demo_report as R
-    from slopemap.config import to_toml
-    from slopemap.demo_service import DemoError
-    from slopemap.sim.lidar import LidarOptions
-
-    try:
-        scenes = parse_scenes(args.scenes)
-        check_user_sets(args.set_values)
-        for name, value in (("--speed", args.speed), ("--rate", args.rate), ("--pose-rate", args.pose_rate),
-                            ("--radius", args.radius)):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be > 0, got {value:g}")
-        if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 0):
-            raise ValueError(f"--seconds must be >= 0, got {args.seconds:g}")
-        if args.scale < 1:
-            raise ValueError(f"--scale must be >= 1, got {args.scale}")
-        lidar = LidarOptions(rings=args.rings, azimuth_step_deg=args.azimuth_step)
-    except ValueError as exc:
-        print(f"slopemap demo: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"slopemap demo: cannot create {out}: {exc.strerror}", file=sys.stderr)
-        return EXIT_USAGE
-    opts = Options(seconds=args.seconds, speed_mps=args.speed, rate_hz=args.rate, pose_rate_hz=args.pose_rate,
-                   lidar=lidar, cdr=args.wire_format == "cdr", radius_m=args.radius, seed=args.seed,
-                   scale=args.scale, startup_timeout_s=args.startup_timeout, config_file=args.config,
-                   user_sets=list(args.set_values), out=out)
-    progress = Progress(sys.stderr)
-    t0 = time.monotonic()
-    results: dict[str, dict[str, Any]] = {}
-    settings = {
-        "scenes": scenes, "seconds": args.seconds, "speed_mps": args.speed, "cloud_rate_hz": args.rate,
-        "pose_rate_hz": args.pose_rate, "lidar": dataclasses.asdict(lidar), "input_format": args.wire_format,
-        "cloud_frame": "vehicle frame (the service places clouds with the pose interpolated at their stamp)",
-        "score_radius_m": args.radius, "seed": args.seed, "status_period_s": STATUS_PERIOD_S,
-        "participants": "one `slopemap serve` process per scene (peer, listening on tcp/127.0.0.1:<free port>, "
-                        "multicast scouting off, keys under demo/<scene>) and the vehicle's peer session in the "
-                        "demo process connected to it",
-        "filter_off": "an in-process SlopeMapper with core.lethal.vegetation_filter = false, fed the same decoded "
-                      "clouds and poses as the service; the service runs with the configured filter",
-        "pacing": "the vehicle publishes a cloud once the service's Status shows the previous one handled, so the "
-                  "service and the in-process twin map the same clouds; simulated time, not wall time",
-        "cost_note": f"the ray-cast of one {lidar.rings}-ring scan at {lidar.azimuth_step_deg:g} deg azimuth step "
-                     "costs 0.1-0.4 s here, so the demo casts 5 clouds per simulated second rather than a real "
-                     "LiDAR's 10-20",
-    }
-    report: dict[str, Any] = {"settings": settings, "acceptance_definition": R.ACCEPTANCE_TEXT, "scenes": results}
-    error: str | None = None
-    config_written = False
-    try:
-        for k, name in enumerate(scenes):
-            label = f"[{k + 1}/{len(scenes)}] {name:<10}"
-            run_ = SceneRun(name, opts, progress, label)
-            results[name] = run_.run()
-            if not config_written:
-                header = ("# The configuration of the demo's services (this one served the first scene, "
-                          f"{name}).\n# Every scene's service has the same, with its own keys.ns = "
-                          "\"demo/<scene>\" and zenoh.listen = [\"tcp/127.0.0.1:<free port>\"].\n"
-                          "# '# <source>' = default | file | env | flag\n")
-                (out / "config.toml").write_text(header + to_toml(run_.loaded))
-                config_written = True
-    except DemoError as exc:
-        error = str(exc)
-    except KeyboardInterrupt:
-        error = "interrupted"
-    report["wall_s"] = time.monotonic() - t0
-    checks = R.acceptance(results) if error is None else []
-    report["acceptance"] = R.checks_json(checks)
-    report["error"] = error
-    (out / "report.json").write_text(json.dumps(R.json_safe(report), indent=2) + "\n")
-    if error is not None:
-        print(f"slopemap demo: {error}", file=sys.stderr)
-        return EXIT_SERVICE if error != "interrupted" else 130
-    text = [R.table(results), ""]
-    text += [c.line() for c in checks]
-    mismatched = [n for n, m in results.items() if m.get("twin_slope_max_diff_deg") not in (0.0, None)
-                  or m.get("twin_slope_unknown_mismatch_cells")]
-    text.append("")
-    text.append("filter off: in-process SlopeMapper (vegetation_filter = false) fed the same clouds and poses; "
-                + ("its slope layer equals the service's in every scene"
-                   if not mismatched else f"its slope layer differs from the service's in {', '.join(mismatched)}"))
-    text.append(f"clouds at {args.rate:g} Hz, poses at {args.pose_rate:g} Hz, {lidar.rings} rings at "
-                f"{lidar.azimuth_step_deg:g} deg azimuth step, {args.speed:g} m/s; scored within "
-                f"{args.radius:g} m of the final position; wall time {report['wall_s']:.1f} s")
-    text.append(f"wrote {out}/: " + ", ".join(f"{n}.png" for n in results) + ", report.json, report.txt, "
-                "config.toml, logs/")
-    body = "\n".join(text)
-    (out / "report.txt").write_text(body + "\n\nAcceptance: " + R.ACCEPTANCE_TEXT + "\n")
-    print(body)
-    return EXIT_CHECK_FAILED if any(c.failed for c in checks) else 0

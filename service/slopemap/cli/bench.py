@@ -1,4 +1,4 @@
-"""`slopemap bench`: run the benchmark suites and print a table (or JSON)."""
+"""`slopemap bench`: run the benchmark suites (:mod:`slopemap.bench`) and print a table (or JSON)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""The demo's two Zenoh participants: the service as its own process, and the simulated vehicle's
-session connected to it.
+"""The demo's side of its two Zenoh participants: the simulated vehicle's session, connected to the
+service (a :class:`slopemap.service.process.ServiceProcess`), and the Status it watches.
 
 The service listens on ``tcp/127.0.0.1:<free port>`` and the vehicle connects there, both with
 multicast scouting off, so the two find each other the same way on any machine with a loopback
@@ -8,44 +8,26 @@ multicast scouting off, so the two find each other the same way on any machine w
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import zenoh
 
 from slopemap import wire
-from slopemap.service.session import free_loopback_port, loopback_endpoint
+from slopemap.service.process import ServiceProcess
+from slopemap.service.session import endpoints_config, loopback_endpoint
 
 
 class DemoError(RuntimeError):
     """The demo cannot go on; ``str()`` is the reason shown to the user."""
 
 
-free_port = free_loopback_port
-endpoint = loopback_endpoint
-
-
-def tail(path: Path, lines: int = 15) -> str:
-    """The last ``lines`` lines of a text file ('' if unreadable)."""
-    try:
-        text = path.read_text(errors="replace")
-    except OSError:
-        return ""
-    return "\n".join(text.rstrip().splitlines()[-lines:])
-
-
 def serve_flags(ns: str, port: int, user_sets: Sequence[str], config_file: str | None,
                 status_period_s: float) -> list[str]:
     """``slopemap serve`` flags: the demo's zenoh and key settings, then the user's."""
-    flags = ["--mode", "peer", "--listen", endpoint(port), "--ns", ns,
+    flags = ["--mode", "peer", "--listen", loopback_endpoint(port), "--ns", ns,
              "--set", "zenoh.overrides.scouting/multicast/enabled=false",
              "--set", f"publish.status_period_s={status_period_s:g}"]
     if config_file:
@@ -53,52 +35,6 @@ def serve_flags(ns: str, port: int, user_sets: Sequence[str], config_file: str |
     for item in user_sets:
         flags += ["--set", item]
     return flags
-
-
-class ServiceProcess:
-    """``python -m slopemap.cli serve FLAGS`` with stdout and stderr going to ``log_path``."""
-
-    def __init__(self, flags: Sequence[str], log_path: Path) -> None:
-        self.flags = list(flags)
-        self.log_path = log_path
-        self.command = [sys.executable, "-m", "slopemap.cli", "serve", *self.flags]
-        env = dict(os.environ)
-        env.setdefault("RUST_LOG", "error")
-        self._log = open(log_path, "wb")
-        try:
-            self.proc = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
-                                         stdin=subprocess.DEVNULL, env=env)
-        except OSError as exc:
-            self._log.close()
-            raise DemoError(f"cannot start the service ({self.command[0]}): {exc}") from None
-
-    def poll(self) -> int | None:
-        return self.proc.poll()
-
-    def log_tail(self, lines: int = 15) -> str:
-        self._log.flush()
-        return tail(self.log_path, lines)
-
-    def died(self, what: str) -> DemoError:
-        """The error to raise when the process has exited while it should run."""
-        code = self.proc.poll()
-        text = self.log_tail()
-        return DemoError(f"{what} (exit code {code}); its log {self.log_path}:\n{text}" if text
-                         else f"{what} (exit code {code}); its log {self.log_path} is empty")
-
-    def stop(self, timeout: float = 5.0) -> int | None:
-        """SIGTERM, then SIGKILL after ``timeout`` s; the exit code (None if it had to be killed)."""
-        code = self.proc.poll()
-        if code is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                code = self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-                code = None
-        self._log.close()
-        return code
 
 
 class StatusWatch:
@@ -155,16 +91,6 @@ class StatusWatch:
         return cls.handled(status) >= clouds and status.counters.get("poses_received", 0) >= poses
 
 
-def vehicle_config(connect: str) -> zenoh.Config:
-    """A peer that connects to ``connect`` only: no listening, no multicast scouting."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps("peer"))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("connect/endpoints", json.dumps([connect]))
-    conf.insert_json5("listen/endpoints", json.dumps([]))
-    return conf
-
-
 class Vehicle:
     """The simulated vehicle's Zenoh session: publishes clouds and poses, watches Status, queries
     the latest map.
@@ -179,10 +105,10 @@ class Vehicle:
         self.keys = keys
         self.cdr = cdr
         try:
-            self.session = zenoh.open(vehicle_config(connect))
+            self.session = zenoh.open(endpoints_config(connect=[connect]))
         except zenoh.ZError as exc:
             raise DemoError(f"cannot open the vehicle's Zenoh session: {exc}") from None
-        enc = zenoh.Encoding("application/cdr" if cdr else "application/msgpack")
+        enc = zenoh.Encoding(wire.ENCODING_CDR if cdr else wire.ENCODING_MSGPACK)
         block = zenoh.CongestionControl.BLOCK  # a dropped cloud would skew the comparison with the twin
         self.cloud_pub = self.session.declare_publisher(keys["cloud"], encoding=enc, congestion_control=block)
         self.pose_pub = self.session.declare_publisher(keys["pose"], encoding=enc, congestion_control=block)
@@ -208,7 +134,7 @@ class Vehicle:
         deadline = time.monotonic() + timeout
         while not self._token_seen.wait(0.1):
             if proc.poll() is not None:
-                raise proc.died("the service failed to start")
+                raise DemoError(proc.exit_report("the service failed to start"))
             if time.monotonic() > deadline:
                 raise DemoError(f"the service did not come up within {timeout:g} s (no liveliness token on "
                                 f"{self.keys['alive']}); its log {proc.log_path}:\n{proc.log_tail()}")

@@ -1,4 +1,4 @@
-"""`slopemap record OUT`: the live input keys of a running system into a rosbag2 bag.
+"""Recording the live input keys of a running system into a rosbag2 bag (``slopemap record``).
 
 Subscribes to the cloud and pose keys (and with ``--outputs`` the CDR costmap and grid_map) and
 writes every sample to ``OUT`` (mcap or sqlite3 storage) on the topic the ROS 2 bridge would use
@@ -7,26 +7,24 @@ msgpack GroundCloud and Pose are converted to sensor_msgs/PointCloud2 and geomet
 A pose topic takes the type of its first sample (PoseStamped or Odometry); later poses of the
 other type are converted to it. ``slopemap replay OUT`` reads the result.
 
-Stops after ``--duration`` s, or on SIGINT/SIGTERM; the bag is closed properly either way.
-Callbacks only enqueue; one thread decodes and writes.
+Callbacks only enqueue; one thread decodes and writes, and :meth:`Recorder.stop` closes the bag
+properly.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import logging
 import queue
-import signal
-import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
-from slopemap.bagio import BagError
-
-PROG = "slopemap record"
+from slopemap import wire
+from slopemap.bag import ODOMETRY, POINTCLOUD2, POSE_STAMPED, BagError, BagWriter, deserialize
+from slopemap.config import ServiceConfig
+from slopemap.pipeline import RateLimiter
+from slopemap.wire import cdr
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +41,7 @@ def topic_of(key: str) -> str:
 
 
 class Recorder:
-    """Subscriptions on ``session`` and a writer thread into a :class:`slopemap.bagio.BagWriter`.
+    """Subscriptions on ``session`` and a writer thread into a :class:`slopemap.bag.BagWriter`.
 
     The bag is created, written and closed by the writer thread (sqlite3 storage allows one thread).
 
@@ -55,11 +53,8 @@ class Recorder:
         outputs: also record the CDR costmap and grid_map.
     """
 
-    def __init__(self, session: Any, cfg: Any, out: Any, storage: str = "mcap", *, outputs: bool = False,
+    def __init__(self, session: Any, cfg: ServiceConfig, out: Any, storage: str = "mcap", *, outputs: bool = False,
                  logger: logging.Logger | None = None, max_queue: int = 10_000) -> None:
-        from slopemap import wire
-        from slopemap.service.logutil import RateLimiter
-
         self.session = session
         self.cfg = cfg
         self.out = out
@@ -122,10 +117,8 @@ class Recorder:
             self._thread = None
 
     def _write_loop(self) -> None:
-        from slopemap import bagio
-
         try:
-            self.bag = bagio.BagWriter(self.out, self.storage)
+            self.bag = BagWriter(self.out, self.storage)
         except BagError as exc:
             self.error = exc
             return
@@ -160,145 +153,58 @@ class Recorder:
 
     def convert(self, item: _Item) -> tuple[str, bytes]:
         """``(ROS 2 type, CDR bytes)`` of one sample; :class:`BagError` for an undecodable one."""
-        from slopemap import bagio, wire
-
         try:
             fmt = wire.detect_format(item.payload, item.encoding)
         except wire.WireError as exc:
             raise BagError(str(exc)) from None
         try:
             if item.kind == "cloud":
-                if fmt == wire.CDR:
-                    wire.decode_cloud(item.payload, wire.CDR, limits=self.limits,
+                if fmt == wire.FORMAT_CDR:
+                    wire.decode_cloud(item.payload, wire.ENCODING_CDR, limits=self.limits,
                                       roughness_field=self.cfg.input.roughness_field)  # checked, written as is
-                    return bagio.POINTCLOUD2, item.payload
-                cloud = wire.decode_cloud(item.payload, fmt, limits=self.limits,
+                    return POINTCLOUD2, item.payload
+                cloud = wire.decode_cloud(item.payload, item.encoding, limits=self.limits,
                                           roughness_field=self.cfg.input.roughness_field)
-                return bagio.POINTCLOUD2, wire.encode_cloud_cdr(cloud.xyz, cloud.roughness, cloud.stamp_ns,
+                return POINTCLOUD2, wire.encode_cloud_cdr(cloud.xyz, cloud.roughness, cloud.stamp_ns,
                                                                 cloud.frame_id,
                                                                 roughness_field=self.cfg.input.roughness_field)
             if item.kind == "pose":
                 return self._pose(item, fmt)
-            if fmt != wire.CDR:
+            if fmt != wire.FORMAT_CDR:
                 raise BagError(f"{self.keys[item.kind]}: expected CDR, got {fmt}")
-            msgtype = bagio.OCCUPANCY_GRID if item.kind == "costmap" else bagio.GRID_MAP
-            bagio.deserialize(item.payload, msgtype, self.topics[item.kind])
+            msgtype = cdr.OCCUPANCY_GRID if item.kind == "costmap" else cdr.GRID_MAP
+            deserialize(item.payload, msgtype, self.topics[item.kind])
             return msgtype, item.payload
         except wire.WireError as exc:
             raise BagError(str(exc)) from None
 
     def _pose(self, item: _Item, fmt: str) -> tuple[str, bytes]:
-        from slopemap import bagio, wire
-        from slopemap.wire import cdr
-
         topic = self.topics["pose"]
         wanted = self.bag.types.get(topic)
-        if fmt == wire.CDR:
+        if fmt == wire.FORMAT_CDR:
             configured = self.cfg.input.pose_type
             if configured == "auto":
                 msgtype = _cdr_pose_type(item.payload)
             else:
-                msgtype = bagio.ODOMETRY if configured == "Odometry" else bagio.POSE_STAMPED
+                msgtype = ODOMETRY if configured == "Odometry" else POSE_STAMPED
             if msgtype is None:
                 raise BagError(f"{self.keys['pose']}: neither a PoseStamped nor an Odometry")
             if wanted is None or wanted == msgtype:
-                wire.decode_pose(item.payload, wire.CDR, ros_type="Odometry" if msgtype == bagio.ODOMETRY
+                wire.decode_pose(item.payload, wire.ENCODING_CDR, ros_type="Odometry" if msgtype == ODOMETRY
                                  else "PoseStamped", limits=self.limits)
                 return msgtype, item.payload
-        frame_id, pose = wire.decode_pose(item.payload, fmt, ros_type=self.cfg.input.pose_type, limits=self.limits)
-        if wanted == bagio.ODOMETRY:
-            return bagio.ODOMETRY, cdr.encode_odometry_cdr(pose, frame_id, self.cfg.input.vehicle_frame)
-        return bagio.POSE_STAMPED, cdr.encode_pose_cdr(pose, frame_id)
+        frame_id, pose = wire.decode_pose(item.payload, item.encoding, ros_type=self.cfg.input.pose_type,
+                                          limits=self.limits)
+        if wanted == ODOMETRY:
+            return ODOMETRY, cdr.encode_odometry_cdr(pose, frame_id, self.cfg.input.vehicle_frame)
+        return POSE_STAMPED, cdr.encode_pose_cdr(pose, frame_id)
 
 
 def _cdr_pose_type(payload: bytes) -> str | None:
-    from slopemap import bagio
-    from slopemap.wire import cdr
-
-    for msgtype in (bagio.POSE_STAMPED, bagio.ODOMETRY):  # the deserialiser's size check tells them apart
+    for msgtype in (POSE_STAMPED, ODOMETRY):  # the deserialiser's size check tells them apart
         try:
             cdr.deserialize(payload, msgtype)
             return msgtype
         except Exception:
             continue
     return None
-
-
-# ---------------------------------------------------------------------------------------------
-# CLI
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    from slopemap.configcli import add_config_flags
-
-    parser.add_argument("out", metavar="OUT", help="the rosbag2 folder to create (must not exist)")
-    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage (default mcap)")
-    parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
-    parser.add_argument("--outputs", action="store_true",
-                        help="also record the service's CDR costmap and grid_map outputs")
-    add_config_flags(parser)
-
-
-def _fail(text: str) -> int:
-    from slopemap.configcli import fail
-
-    return fail(PROG, text)
-
-
-def run(args: argparse.Namespace) -> int:
-    from slopemap import bagio
-    from slopemap.configcli import load_client_config, open_session
-    from slopemap.service.logutil import setup_logging
-
-    try:
-        cfg, conf = load_client_config(args)
-    except ValueError as exc:
-        return _fail(str(exc))
-    if args.duration is not None and not args.duration > 0:
-        return _fail(f"--duration must be > 0 s, got {args.duration}")
-    logger = setup_logging(cfg.log.level)
-    stop = threading.Event()
-
-    def on_signal(_signum: int, _frame: object) -> None:  # only sets the event
-        stop.set()
-
-    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        if Path(args.out).exists():
-            return _fail(f"{args.out} exists already; rosbag2 bags are never overwritten")
-        try:
-            bagio.storage_plugin(args.storage)
-        except BagError as exc:
-            return _fail(str(exc))
-        session = open_session(PROG, conf)
-        if session is None:
-            return 1
-        recorder = Recorder(session, cfg, args.out, args.storage, outputs=args.outputs, logger=logger)
-        try:
-            try:
-                recorder.start()
-            except BagError as exc:
-                return _fail(str(exc))
-            print(f"{PROG}: recording {', '.join(recorder.keys.values())} to {args.out}", file=sys.stderr)
-            deadline = None if args.duration is None else time.monotonic() + args.duration
-            while not stop.is_set() and recorder.error is None:
-                remaining = 0.5 if deadline is None else min(0.5, deadline - time.monotonic())
-                if remaining <= 0:
-                    break
-                stop.wait(remaining)
-        finally:
-            recorder.stop()
-            session.close()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    counts = ", ".join(f"{recorder.topics[k]} {n}" for k, n in recorder.written.items())
-    extra = ""
-    if recorder.skipped:
-        extra += "; skipped " + ", ".join(f"{k} {v}" for k, v in recorder.skipped.items())
-    if recorder.dropped:
-        extra += f"; dropped {recorder.dropped} (queue full)"
-    print(f"{PROG}: wrote {args.out}: {counts}{extra}", file=sys.stderr)
-    if recorder.error is not None:
-        return 1
-    return 0

@@ -1,46 +1,28 @@
-"""The service's configuration: one frozen pydantic model tree.
+"""The service's configuration: one frozen pydantic model tree, validated like every message.
 
-Values are merged in this order, later wins: defaults, a TOML file, ``SLOPEMAP_*`` environment
-variables (``SLOPEMAP_CORE__LETHAL__LETHAL_SLOPE_DEG=20``: double underscore = one level of
-nesting, values read as TOML scalars, else as plain strings), then command-line flags. Every
-value remembers where it came from, so ``slopemap config`` can say so.
-
-An unknown key or a bad value raises :class:`ConfigError`, whose message names the full dotted
-key (``core.lethal.lethal_slope_deg: must be in (0, 90) deg, got 120.0``).
+Each section is a model with ``extra="forbid"``, so an unknown key is an error; validators raise
+``ValueError`` with a sentence, which :func:`slopemap.config.loading.validate` turns into a
+:class:`~slopemap.config.errors.ConfigError` naming the full dotted key.
 
 The method's parameters (``core``) are :class:`slopemap.core.params.CoreParams`, embedded as is.
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
 import re
-import tomllib
-from collections.abc import Iterable, Mapping
 from typing import Any, Literal
 
-import pydantic
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from slopemap.core import layers as L
+from slopemap.core import layers
 from slopemap.core.params import CoreParams
-
-ENV_PREFIX = "SLOPEMAP_"
-#: Environment variable naming the TOML file (read when ``--config`` is not given).
-ENV_CONFIG_FILE = "SLOPEMAP_CONFIG"
-
-Source = Literal["default", "file", "env", "flag"]
+from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE
 
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
 _KEY_CHUNK = re.compile(r"^[^/*$#?\s]+$")
 #: the configurable keys of section ``keys``, besides ``ns``
 KEY_NAMES = ("cloud", "pose", "tile_prefix", "latest", "costmap", "grid_map", "status", "alive")
-
-
-class ConfigError(ValueError):
-    """A configuration problem; ``str()`` names the dotted key. Exit code 2."""
 
 
 def _split_list(value: Any) -> Any:
@@ -145,7 +127,7 @@ class Extrinsic(BaseModel):
     @classmethod
     def _unit_q(cls, value: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         norm = math.sqrt(sum(v * v for v in value))
-        if not math.isfinite(norm) or abs(norm - 1.0) > 1e-3:
+        if not math.isfinite(norm) or abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
             raise ValueError(f"must be a unit quaternion (x, y, z, w), got {value} (norm {norm:.6g})")
         return tuple(v / norm for v in value)  # type: ignore[return-value]
 
@@ -214,8 +196,8 @@ class PublishSection(BaseModel):
     @classmethod
     def _layers(cls, value: list[str]) -> list[str]:
         for name in value:
-            if name not in L.ALL:
-                raise ValueError(f"unknown layer {name!r}; layers are {', '.join(L.ALL)}")
+            if name not in layers.ALL:
+                raise ValueError(f"unknown layer {name!r}; layers are {', '.join(layers.ALL)}")
         if len(set(value)) != len(value):
             raise ValueError(f"a layer is listed twice: {value}")
         return value
@@ -269,225 +251,3 @@ class ServiceConfig(BaseModel):
     reset: ResetSection = Field(default_factory=ResetSection)
     compute: ComputeSection = Field(default_factory=ComputeSection)
     log: LogSection = Field(default_factory=LogSection)
-
-
-# --------------------------------------------------------------------------------------------
-# Loading with provenance
-
-
-class Loaded:
-    """A validated config and, per dotted key of a leaf value, where it came from."""
-
-    def __init__(self, config: ServiceConfig, sources: dict[str, Source]) -> None:
-        self.config = config
-        self.sources = sources
-
-    def source_of(self, dotted: str) -> Source:
-        """Source of ``dotted`` or of its nearest explicitly set parent; else ``default``."""
-        key = dotted
-        while key:
-            if key in self.sources:
-                return self.sources[key]
-            key = key.rpartition(".")[0]
-        return "default"
-
-
-def parse_scalar(text: str) -> Any:
-    """A value from an environment variable or ``--set``: TOML, then JSON, else the string."""
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        pass
-    try:
-        return json.loads(text)
-    except ValueError:
-        return text
-
-
-def _set_dotted(tree: dict[str, Any], dotted: str, value: Any) -> None:
-    parts = dotted.split(".")
-    node = tree
-    for i, part in enumerate(parts[:-1]):
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise ConfigError(f"{'.'.join(parts[:i + 1])}: is a value, cannot set {dotted}")
-        node = child
-    node[parts[-1]] = value
-
-
-def _leaves(tree: Mapping[str, Any], prefix: str = "") -> Iterable[str]:
-    for key, value in tree.items():
-        dotted = f"{prefix}{key}"
-        if isinstance(value, Mapping) and value:
-            yield from _leaves(value, dotted + ".")
-        else:
-            yield dotted
-
-
-def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> None:
-    for key, value in top.items():
-        if isinstance(value, Mapping) and isinstance(base.get(key), dict):
-            _merge(base[key], value)
-        else:
-            base[key] = dict(value) if isinstance(value, Mapping) else value
-
-
-def env_overrides(environ: Mapping[str, str]) -> dict[str, Any]:
-    """The ``SLOPEMAP_A__B=v`` variables as a nested dict ``{a: {b: v}}``."""
-    tree: dict[str, Any] = {}
-    for name in sorted(environ):
-        if not name.startswith(ENV_PREFIX) or name == ENV_CONFIG_FILE:
-            continue
-        dotted = ".".join(part.lower() for part in name[len(ENV_PREFIX):].split("__"))
-        if not dotted or any(not part for part in dotted.split(".")):
-            raise ConfigError(f"environment variable {name}: empty key part")
-        _set_dotted(tree, dotted, parse_scalar(environ[name]))
-    return tree
-
-
-def _format_error(err: Mapping[str, Any]) -> str:
-    loc = [str(part) for part in err["loc"]]
-    msg = str(err["msg"])
-    kind = err["type"]
-    if kind in ("extra_forbidden", "unexpected_keyword_argument"):
-        return f"unknown key: {'.'.join(loc)}"
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
-        # core.params raise "name must be ...": move the name into the key.
-        match = re.match(r"^([a-z_][a-z0-9_]*) (must .*)$", msg, re.S)
-        if match:
-            if not loc or loc[-1] != match.group(1):
-                loc.append(match.group(1))
-            msg = match.group(2)
-        else:
-            match = re.match(r"^([a-z_][a-z0-9_]*): (.*)$", msg, re.S)
-            if match and match.group(1) in (*KEY_NAMES, "extrinsics"):
-                loc.append(match.group(1))
-                msg = match.group(2)
-    elif "input" in err and kind not in ("missing",):
-        msg = f"{msg}, got {err['input']!r}"
-    return f"{'.'.join(loc) or '(top level)'}: {msg}"
-
-
-def validate(tree: Mapping[str, Any]) -> ServiceConfig:
-    """A :class:`ServiceConfig` from a nested dict, or :class:`ConfigError` naming the key."""
-    try:
-        return ServiceConfig.model_validate(tree)
-    except pydantic.ValidationError as exc:
-        raise ConfigError("; ".join(_format_error(e) for e in exc.errors())) from None
-
-
-def read_toml(path: str) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {path}: not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise ConfigError(f"config file {path}: {exc.strerror}") from None
-
-
-def load(
-    *,
-    file: str | None = None,
-    environ: Mapping[str, str] | None = None,
-    flags: Mapping[str, Any] | None = None,
-) -> Loaded:
-    """Merge defaults, ``file`` (else ``$SLOPEMAP_CONFIG``), the environment and ``flags``.
-
-    Args:
-        file: TOML file path, or None.
-        environ: environment to read ``SLOPEMAP_*`` from (default: ``os.environ``).
-        flags: dotted key -> value from the command line.
-
-    Raises:
-        ConfigError: naming the dotted key of the first problems found.
-    """
-    environ = os.environ if environ is None else environ
-    file = file or environ.get(ENV_CONFIG_FILE) or None
-    sources: dict[str, Source] = {}
-    tree: dict[str, Any] = {}
-    layers: list[tuple[Source, Mapping[str, Any]]] = []
-    if file:
-        layers.append(("file", read_toml(file)))
-    layers.append(("env", env_overrides(environ)))
-    flag_tree: dict[str, Any] = {}
-    for dotted, value in (flags or {}).items():
-        _set_dotted(flag_tree, dotted, value)
-    layers.append(("flag", flag_tree))
-    for source, layer in layers:
-        _merge(tree, layer)
-        for dotted in _leaves(layer):
-            # a later layer replacing a table replaces the sources below it
-            for key in [k for k in sources if k.startswith(dotted + ".")]:
-                del sources[key]
-            sources[dotted] = source
-    return Loaded(validate(tree), sources)
-
-
-# --------------------------------------------------------------------------------------------
-# TOML output
-
-
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE.match(key) else json.dumps(key)
-
-
-def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value)
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, Mapping):
-        return "{" + ", ".join(f"{_toml_key(str(k))} = {_toml_value(v)}" for k, v in value.items()) + "}"
-    if value is None:
-        raise TypeError("None has no TOML form")
-    return json.dumps(str(value))
-
-
-def to_toml(loaded: Loaded, *, annotate: bool = True) -> str:
-    """The effective configuration as TOML; with ``annotate``, each value's source as a comment.
-
-    Unset optional values (None) are written as comments, since TOML has no null.
-    """
-    data = loaded.config.model_dump(mode="python")
-    out: list[str] = []
-
-    def emit_table(path: list[str], table: Mapping[str, Any]) -> None:
-        scalars = [(k, v) for k, v in table.items() if not (isinstance(v, Mapping) and _is_table(path + [k], v))]
-        tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping) and _is_table(path + [k], v)]
-        if path and (scalars or not tables):
-            out.append("")
-            out.append("[" + ".".join(_toml_key(p) for p in path) + "]")
-        for key, value in scalars:
-            dotted = ".".join(path + [key])
-            note = f"  # {loaded.source_of(dotted)}" if annotate else ""
-            if value is None:
-                out.append(f"# {_toml_key(key)} =   (unset){note}")
-            else:
-                out.append(f"{_toml_key(key)} = {_toml_value(value)}{note}")
-        for key, value in tables:
-            emit_table(path + [key], value)
-
-    emit_table([], data)
-    return "\n".join(out).lstrip("\n") + "\n"
-
-
-def _is_table(path: list[str], value: Mapping[str, Any]) -> bool:
-    # zenoh.overrides keys are zenoh paths with '/', kept inline; everything else nests as tables.
-    return path != ["zenoh", "overrides"] and (bool(value) or len(path) <= 2)

@@ -1,17 +1,19 @@
-"""`slopemap config`: print the effective configuration and where each value came from.
+"""The configuration flags every command that reads the service's configuration shares.
 
-Also home of the flags shared by every command that builds a :class:`ServiceConfig`
-(``serve``, ``config``): ``--config``, ``--zenoh-config``, ``--mode``, ``--connect``,
-``--listen``, ``--ns`` and the general ``--set KEY=VALUE``.
+``--config``, ``--zenoh-config``, ``--mode``, ``--connect``, ``--listen``, ``--ns`` and the general
+``--set KEY=VALUE``, merged over the file and the ``SLOPEMAP_*`` environment by
+:func:`slopemap.config.load`.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
-from slopemap import config as C
+import zenoh
+
+from slopemap.config import Loaded, ServiceConfig, load, parse_set
+from slopemap.service.session import build_zenoh_config, client_section
 
 
 def add_config_flags(parser: argparse.ArgumentParser) -> None:
@@ -33,10 +35,8 @@ def flags_from_args(args: argparse.Namespace) -> dict[str, Any]:
     """Dotted key -> value of the flags that were given."""
     flags: dict[str, Any] = {}
     for item in getattr(args, "set_values", []) or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise C.ConfigError(f"--set expects KEY=VALUE, got {item!r}")
-        flags[key.strip()] = C.parse_scalar(value.strip())
+        key, value = parse_set(item)
+        flags[key] = value
     for attr, dotted in (("zenoh_config", "zenoh.config_file"), ("mode", "zenoh.mode"),
                          ("connect", "zenoh.connect"), ("listen", "zenoh.listen"), ("ns", "keys.ns")):
         value = getattr(args, attr, None)
@@ -45,52 +45,22 @@ def flags_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return flags
 
 
-def load_from_args(args: argparse.Namespace) -> C.Loaded:
+def load_from_args(args: argparse.Namespace) -> Loaded:
     """Load the configuration the flags describe; raises :class:`ConfigError`."""
-    return C.load(file=getattr(args, "config", None), flags=flags_from_args(args))
+    return load(file=getattr(args, "config", None), flags=flags_from_args(args))
 
 
-def load_client_config(args: argparse.Namespace):
+def load_client_config(args: argparse.Namespace) -> tuple[ServiceConfig, zenoh.Config]:
     """``(config, zenoh.Config)`` for a short-lived tool that talks to a running service.
 
     The zenoh section is the service's, made safe for a client (never listen, never a router).
     Raises ``ValueError`` (a :class:`ConfigError`, or zenoh refusing an override) naming the item.
     """
-    from slopemap.service.session import build_zenoh_config, client_section
-
     cfg = load_from_args(args).config
-    return cfg, build_zenoh_config(client_section(cfg.zenoh))
+    return cfg, client_zenoh_config(cfg)
 
 
-def fail(prog: str, text: str, code: int = 2) -> int:
-    """Print ``prog: text`` to stderr and return ``code`` (2: bad arguments or configuration)."""
-    print(f"{prog}: {text}", file=sys.stderr)
-    return code
-
-
-def open_session(prog: str, conf: Any) -> Any | None:
-    """A Zenoh session on ``conf``, or None after printing why it could not be opened (exit 1)."""
-    import zenoh
-
-    try:
-        return zenoh.open(conf)
-    except zenoh.ZError as exc:
-        fail(prog, f"cannot open the Zenoh session: {exc}")
-        return None
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    add_config_flags(parser)
-    parser.add_argument("--plain", action="store_true", help="omit the source comments")
-
-
-def run(args: argparse.Namespace) -> int:
-    try:
-        loaded = load_from_args(args)
-    except C.ConfigError as exc:
-        print(f"slopemap config: {exc}", file=sys.stderr)
-        return 2
-    if not args.plain:
-        print("# effective slopemap configuration; '# <source>' = default | file | env | flag")
-    sys.stdout.write(C.to_toml(loaded, annotate=not args.plain))
-    return 0
+def client_zenoh_config(cfg: ServiceConfig) -> zenoh.Config:
+    """The zenoh config of a short-lived tool that talks to the service ``cfg`` configures
+    (:func:`slopemap.service.session.client_section`); ``ValueError`` naming the item zenoh refused."""
+    return build_zenoh_config(client_section(cfg.zenoh))

@@ -5,12 +5,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
+
+import numpy as np
+
+from slopemap import wire
+from slopemap.cli.errors import EXIT_FAILURE, EXIT_USAGE, fail
+from slopemap.cli.flags import add_config_flags, load_client_config
+from slopemap.cli.session import open_client_session
+from slopemap.core.pose import quaternion_yaw
+
+PROG = "slopemap snapshot"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from slopemap.configcli import add_config_flags
-
     add_config_flags(parser)
     parser.add_argument("--out", metavar="PNG", help="render the map to this PNG file")
     parser.add_argument("--raw", metavar="FILE", help="write the GridMap reply as received (msgpack)")
@@ -20,20 +27,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from slopemap import wire
-    from slopemap.configcli import fail, load_client_config, open_session
-
     try:
         cfg, conf = load_client_config(args)
     except ValueError as exc:
-        return fail("slopemap snapshot", str(exc))
+        return fail(PROG, str(exc))
     key = cfg.keys.resolved()["latest"]
     params = "format=msgpack" + (f";layers={args.layers}" if args.layers else "")
-    session = open_session("slopemap snapshot", conf)
+    session = open_client_session(PROG, conf)
     if session is None:
-        return 1
+        return EXIT_FAILURE
     try:
         replies = list(session.get(f"{key}?{params}", timeout=args.timeout))
     finally:
@@ -43,16 +45,13 @@ def run(args: argparse.Namespace) -> int:
         if reply.ok is not None:
             payload = reply.ok.payload.to_bytes()
             break
-        print(f"slopemap snapshot: the service refused: {reply.err.payload.to_string()}", file=sys.stderr)
-        return 1
+        return fail(PROG, f"the service refused: {reply.err.payload.to_string()}", EXIT_FAILURE)
     if payload is None:
-        print(f"slopemap snapshot: no reply on {key} within {args.timeout:g} s", file=sys.stderr)
-        return 1
+        return fail(PROG, f"no reply on {key} within {args.timeout:g} s", EXIT_FAILURE)
     try:
         gridmap = wire.decode_gridmap(payload)
     except wire.WireError as exc:
-        print(f"slopemap snapshot: bad reply: {exc}", file=sys.stderr)
-        return 1
+        return fail(PROG, f"bad reply: {exc}", EXIT_FAILURE)
     layers = wire.gridmap_arrays(gridmap)
     rows, cols = gridmap.shape
     r = gridmap.resolution
@@ -71,18 +70,14 @@ def run(args: argparse.Namespace) -> int:
             fh.write(payload)
         print(f"wrote {args.raw}")
     if args.out:
-        try:
-            from slopemap import render
-        except ModuleNotFoundError:
-            print("slopemap snapshot: rendering is not available in this build", file=sys.stderr)
-            return 1
+        from slopemap import render
+
         if "slope" not in layers and "lethal" not in layers:
-            print("slopemap snapshot: --out needs the slope or lethal layer", file=sys.stderr)
-            return 2
+            return fail(PROG, "--out needs the slope or lethal layer", EXIT_USAGE)
         v = gridmap.vehicle
-        vehicle_rc = ((v.position.y - gridmap.origin.y) / r - 0.5, (v.position.x - gridmap.origin.x) / r - 0.5)
+        vehicle_rc = render.vehicle_cell((v.position.x, v.position.y), (gridmap.origin.x, gridmap.origin.y), r)
         q = v.orientation
-        yaw = math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+        yaw = quaternion_yaw((q.x, q.y, q.z, q.w))
         image = render.render_map(layers, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=args.scale,
                                   vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=f"{key} seq {gridmap.seq}",
                                   legend=True)

@@ -1,28 +1,11 @@
-"""Logging for the service: one line per event, warnings about bad input rate-limited."""
+"""Warnings about bad input, rate-limited per reason, so a flood of junk cannot flood the log."""
 
 from __future__ import annotations
 
 import logging
-import sys
 import threading
 import time
 from collections.abc import Callable
-
-LOGGER_NAME = "slopemap"
-
-
-def setup_logging(level: str) -> logging.Logger:
-    """Log lines ``<time> <level> slopemap: <message>`` to stderr, at ``level``."""
-    logger = logging.getLogger(LOGGER_NAME)
-    logger.setLevel(level)
-    if not any(getattr(h, "_slopemap", False) for h in logger.handlers):
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("%(asctime)s.%(msecs)03d %(levelname)s %(name)s: %(message)s",
-                                               "%Y-%m-%dT%H:%M:%S"))
-        handler._slopemap = True  # type: ignore[attr-defined]
-        logger.addHandler(handler)
-        logger.propagate = False
-    return logger
 
 
 class RateLimiter:

@@ -151,6 +151,13 @@ def side_by_side(map_layers: Mapping[str, np.ndarray], truth_layers: Mapping[str
     return np.hstack([pad(left), np.full((h, gap_px, 3), 255, np.uint8), pad(right)])
 
 
+def vehicle_cell(position_xy: tuple[float, float], origin_xy: tuple[float, float],
+                 resolution_m: float) -> tuple[float, float]:
+    """The ``(row, col)`` of a map-frame position (m) in an array whose cell ``[0, 0]`` has its lower
+    left corner at ``origin_xy`` (m): fractional, cell centres at whole numbers, as ``vehicle_rc`` wants."""
+    return ((position_xy[1] - origin_xy[1]) / resolution_m - 0.5, (position_xy[0] - origin_xy[0]) / resolution_m - 0.5)
+
+
 def write_png(path: str, image: np.ndarray) -> None:
     """Write a BGR (or grey) uint8 image as PNG; ``OSError`` when it cannot be written."""
     if image.dtype != np.uint8:

@@ -1,16 +1,12 @@
-"""The data path between Zenoh samples and the core, without Zenoh itself.
+""":class:`Pipeline`: poses and clouds in as bytes, snapshots out, every refusal counted.
 
-- :class:`LatestSlot`: the latest-only hand-over from the cloud callback to the worker thread,
-  counting every sample it overwrites (drops for overload).
-- :class:`Pipeline`: pose intake (decode, reset detection, time-ordered buffer) and cloud
-  processing (decode, pose lookup at the stamp, transform to the map frame, core update).
-
-Everything here is driven by plain method calls, so unit tests feed it bytes and read counters.
+Pose intake: decode, reset detection, time-ordered buffer. Cloud processing: decode, pose
+lookup at the stamp, transform to the map frame, core update. Driven by plain method calls, so
+the service, the offline replay and unit tests all feed it bytes and read its counters.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import threading
@@ -25,74 +21,13 @@ from slopemap.config import ServiceConfig
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, PoseBuffer, compose, transform_points
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.service.logutil import RateLimiter
-from slopemap.service.status import Counters, UpdateTimes
+from slopemap.pipeline.counters import Counters, UpdateTimes
+from slopemap.pipeline.errors import Rejected
+from slopemap.pipeline.ratelimit import RateLimiter
 
 
 #: Poses count as flowing (worth waiting for) if one arrived this recently.
 _POSES_FLOWING_NS = 1_000_000_000
-
-
-class LatestSlot:
-    """Holds at most one item; ``put`` replaces an untaken item and counts it as dropped.
-
-    A ring of one, like ``zenoh.handlers.RingChannel(1)``, but one that knows exactly how many
-    samples it overwrote, which the Status counters need. ``put`` never blocks for long (a lock
-    held for a few instructions), so it is safe in a Zenoh callback.
-    """
-
-    def __init__(self) -> None:
-        self._cond = threading.Condition(threading.Lock())
-        self._item: Any = None
-        self._has = False
-        self.received = 0
-        self.dropped = 0
-
-    def put(self, item: Any) -> bool:
-        """Store ``item``; True when an earlier, untaken item was dropped for it."""
-        with self._cond:
-            dropped = self._has
-            self._item, self._has = item, True
-            self.received += 1
-            if dropped:
-                self.dropped += 1
-            self._cond.notify()
-        return dropped
-
-    def refuse(self) -> None:
-        """Count an item that was received but refused before it reached the slot."""
-        with self._cond:
-            self.received += 1
-
-    def take(self, timeout: float | None = None) -> Any:
-        """The newest item, waiting up to ``timeout`` s; None if there was none."""
-        with self._cond:
-            if not self._has and not self._cond.wait_for(lambda: self._has, timeout):
-                return None
-            item, self._item, self._has = self._item, None, False
-            return item
-
-    def wake(self) -> None:
-        with self._cond:
-            self._cond.notify_all()
-
-
-@dataclasses.dataclass(frozen=True)
-class RawSample:
-    """What a callback hands over: the payload bytes, the Zenoh encoding and the arrival time."""
-
-    payload: bytes
-    encoding: str | None
-    received_ns: int  # time.perf_counter_ns() at arrival
-
-
-class Rejected(Exception):
-    """A cloud or pose that was refused for a counted reason."""
-
-    def __init__(self, reason: str, message: str) -> None:
-        super().__init__(f"{reason}: {message}")
-        self.reason = reason
-        self.detail = message
 
 
 def _encoding_text(encoding: Any) -> str | None:
@@ -158,17 +93,14 @@ class Pipeline:
         """Decode and buffer one pose; True if accepted. Never raises."""
         self.counters.add("poses_received")
         try:
-            try:
-                frame_id, pose = wire.decode_pose(payload, _encoding_text(encoding), ros_type=self.cfg.input.pose_type,
-                                                  limits=self.limits)
-            except wire.WireError as exc:
-                raise Rejected(exc.reason, exc.detail) from None
+            frame_id, pose = wire.decode_pose(payload, _encoding_text(encoding), ros_type=self.cfg.input.pose_type,
+                                              limits=self.limits)
             if frame_id != self.cfg.input.map_frame:
                 raise Rejected("wrong_frame", f"pose frame_id is {frame_id!r}, expected the map frame "
                                               f"{self.cfg.input.map_frame!r}")
             if not all(math.isfinite(v) for v in (*pose.position, *pose.orientation)):
                 raise Rejected("non_finite", "pose has a NaN or infinite value")
-        except Rejected as exc:
+        except wire.WireError as exc:  # Rejected included
             self.counters.add(f"poses_rejected_{exc.reason}")
             self._error(f"pose_{exc.reason}", f"pose rejected: {exc}")
             return False
@@ -250,7 +182,7 @@ class Pipeline:
             received_ns = time.perf_counter_ns()
         try:
             snapshot = self._process(payload, encoding)
-        except Rejected as exc:
+        except wire.WireError as exc:  # Rejected included
             self.counters.add(f"clouds_rejected_{exc.reason}")
             self._error(f"cloud_{exc.reason}", f"cloud rejected: {exc}")
             return None
@@ -267,11 +199,8 @@ class Pipeline:
 
     def _process(self, payload: bytes, encoding: Any) -> MapSnapshot:
         inp = self.cfg.input
-        try:
-            cloud = wire.decode_cloud(payload, _encoding_text(encoding), limits=self.limits,
-                                      roughness_field=inp.roughness_field)
-        except wire.WireError as exc:
-            raise Rejected(exc.reason, exc.detail) from None
+        cloud = wire.decode_cloud(payload, _encoding_text(encoding), limits=self.limits,
+                                  roughness_field=inp.roughness_field)
         self.last_cloud_wall_ns = self._wall_ns()
         self._apply_resets(cloud.stamp_ns)
         frame = cloud.frame_id

@@ -9,14 +9,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import threading
 import time
 
+import zenoh
+
+from slopemap import wire
+from slopemap.cli.errors import EXIT_FAILURE, fail
+from slopemap.cli.flags import add_config_flags, load_client_config
+from slopemap.cli.session import open_client_session
+
+
+PROG = "slopemap health"
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    from slopemap.configcli import add_config_flags
-
     add_config_flags(parser)
     parser.add_argument("--timeout", type=float, default=5.0, metavar="S",
                         help="how long to look for the service, s (default 5)")
@@ -25,20 +32,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import zenoh
-
-    from slopemap import wire
-    from slopemap.configcli import fail, load_client_config, open_session
-
     try:
         cfg, conf = load_client_config(args)
     except ValueError as exc:
-        return fail("slopemap health", str(exc))
+        return fail(PROG, str(exc))
     keys = cfg.keys.resolved()
     deadline = time.monotonic() + args.timeout
-    session = open_session("slopemap health", conf)
+    session = open_client_session(PROG, conf)
     if session is None:
-        return 1
+        return EXIT_FAILURE
     try:
         alive = False
         while not alive and time.monotonic() < deadline:
@@ -47,8 +49,7 @@ def run(args: argparse.Namespace) -> int:
             if not alive:
                 time.sleep(0.1)
         if not alive:
-            print(f"slopemap health: no service alive on {keys['alive']} within {args.timeout:g} s", file=sys.stderr)
-            return 1
+            return fail(PROG, f"no service alive on {keys['alive']} within {args.timeout:g} s", EXIT_FAILURE)
         if not args.status:
             print(f"alive: {keys['alive']}")
             return 0
@@ -64,8 +65,7 @@ def run(args: argparse.Namespace) -> int:
         event.wait(max(0.0, deadline - time.monotonic()) + cfg.publish.status_period_s)
         sub.undeclare()
         if not got:
-            print(f"slopemap health: alive, but no status on {keys['status']}", file=sys.stderr)
-            return 1
+            return fail(PROG, f"alive, but no status on {keys['status']}", EXIT_FAILURE)
         status = wire.decode_status(got[0])
         print(json.dumps(status.model_dump(mode="json", by_alias=True), indent=2))
         return 0

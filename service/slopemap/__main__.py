@@ -1,0 +1,7 @@
+"""``python -m slopemap``: the same as the ``slopemap`` command."""
+
+import sys
+
+from slopemap.cli import main
+
+sys.exit(main())

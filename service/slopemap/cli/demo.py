@@ -1,0 +1,83 @@
+"""`slopemap demo`: drive the simulated scenes through the running service and report how good the
+maps are (:mod:`slopemap.demo`).
+
+Exit codes: 0 all acceptance checks passed (or were skipped), 1 a check failed, 2 bad arguments,
+3 the service failed to start or died, or a scene produced no map.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from slopemap.cli.errors import fail
+from slopemap.cli.progress import Progress
+
+PROG = "slopemap demo"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenes", default="all", metavar="A,B",
+                        help="scenes to drive, comma-separated: street, slopes, berms, cluttered, ridge, vegetation "
+                             "(default: all, in the paper's order)")
+    parser.add_argument("--seconds", type=float, default=None, metavar="S",
+                        help="drive at most this long per scene, simulated s (default: the whole path)")
+    parser.add_argument("--speed", type=float, default=3.0, metavar="M/S", help="vehicle speed, m/s (default 3)")
+    parser.add_argument("--rate", type=float, default=5.0, metavar="HZ",
+                        help="LiDAR revolutions (clouds) per simulated second (default 5)")
+    parser.add_argument("--pose-rate", type=float, default=50.0, metavar="HZ",
+                        help="poses per simulated second (default 50)")
+    parser.add_argument("--azimuth-step", type=float, default=0.4, metavar="DEG",
+                        help="LiDAR horizontal step, deg (default 0.4; the ray-cast cost grows as 1/step)")
+    parser.add_argument("--rings", type=int, default=64, help="LiDAR rings (default 64)")
+    parser.add_argument("--format", choices=("msgpack", "cdr"), default="msgpack", dest="wire_format",
+                        help="input encoding: msgpack GroundCloud/Pose or ROS 2 CDR PointCloud2/PoseStamped")
+    parser.add_argument("--radius", type=float, default=20.0, metavar="M",
+                        help="score the cells within this distance of the vehicle's final position, m (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the LiDAR noise (default 0)")
+    parser.add_argument("--scale", type=int, default=3, help="PNG pixels per cell (default 3)")
+    parser.add_argument("--out", default="demo-out", metavar="DIR", help="output folder (default demo-out/)")
+    parser.add_argument("--startup-timeout", type=float, default=30.0, metavar="S",
+                        help="how long to wait for the service to come up, s (default 30)")
+    g = parser.add_argument_group("service configuration (passed to `slopemap serve`; the demo sets zenoh.* "
+                                  "and keys.* itself)")
+    g.add_argument("--config", metavar="FILE", help="TOML configuration file for the service")
+    g.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="set_values",
+                   help="any dotted key, e.g. core.lethal.lethal_slope_deg=20; repeatable")
+
+
+def run(args: argparse.Namespace) -> int:
+    from slopemap.demo.run import EXIT_USAGE, run_demo
+    from slopemap.demo.scene_run import Options, check_user_sets, parse_scenes
+    from slopemap.sim.lidar import LidarOptions
+
+    try:
+        scenes = parse_scenes(args.scenes)
+        check_user_sets(args.set_values)
+        for name, value in (("--speed", args.speed), ("--rate", args.rate), ("--pose-rate", args.pose_rate),
+                            ("--radius", args.radius)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value:g}")
+        if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 0):
+            raise ValueError(f"--seconds must be >= 0, got {args.seconds:g}")
+        if args.scale < 1:
+            raise ValueError(f"--scale must be >= 1, got {args.scale}")
+        lidar = LidarOptions(rings=args.rings, azimuth_step_deg=args.azimuth_step)
+    except ValueError as exc:
+        return fail(PROG, str(exc), EXIT_USAGE)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return fail(PROG, f"cannot create {out}: {exc.strerror}", EXIT_USAGE)
+    opts = Options(seconds=args.seconds, speed_mps=args.speed, rate_hz=args.rate, pose_rate_hz=args.pose_rate,
+                   lidar=lidar, cdr=args.wire_format == "cdr", radius_m=args.radius, seed=args.seed,
+                   scale=args.scale, startup_timeout_s=args.startup_timeout, config_file=args.config,
+                   user_sets=list(args.set_values), out=out)
+    outcome = run_demo(scenes, opts, Progress(sys.stderr))
+    if outcome.error is not None:
+        return fail(PROG, outcome.error, outcome.code)
+    print(outcome.text)
+    return outcome.code

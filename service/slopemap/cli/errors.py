@@ -1,0 +1,17 @@
+"""How a command says it failed: one line on stderr, ``PROG: reason``, and an exit code."""
+
+from __future__ import annotations
+
+import sys
+
+#: Exit codes shared by the commands: a failure at run time (Zenoh, a file, a check), and bad
+#: arguments or configuration.
+EXIT_FAILURE, EXIT_USAGE = 1, 2
+#: After SIGINT, as a shell reports it.
+EXIT_INTERRUPTED = 130
+
+
+def fail(prog: str, text: str, code: int = EXIT_USAGE) -> int:
+    """Print ``prog: text`` to stderr and return ``code`` (default 2: bad arguments or configuration)."""
+    print(f"{prog}: {text}", file=sys.stderr)
+    return code

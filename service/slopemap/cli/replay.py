@@ -1,0 +1,145 @@
+"""`slopemap replay BAG`: a recorded drive (rosbag2, .db3 or .mcap) into the slope map.
+
+Two modes:
+
+- default: in this process, as fast as possible, through the service's own pipeline
+  (:mod:`slopemap.recording.replay`); writes the final map (GridMap msgpack and PNG), a PNG every
+  ``--png-every`` s of bag time and the run's metrics (JSON) into ``--out``.
+- ``--publish``: into Zenoh at ``--rate`` times real time, for a running service
+  (:mod:`slopemap.recording.publish`).
+
+Poses come from ``--pose-topic`` (PoseStamped or Odometry) or ``--tf PARENT CHILD``; with neither,
+from the bag's one Odometry/PoseStamped topic, else from /tf (:mod:`slopemap.recording.source`).
+
+Exit codes: 0 done, 1 a Zenoh failure, 2 a bad bag, option or configuration (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from slopemap.cli.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, fail
+from slopemap.cli.flags import add_config_flags, client_zenoh_config, load_from_args
+from slopemap.cli.logs import setup_logging
+from slopemap.cli.progress import Progress
+from slopemap.cli.session import open_client_session
+from slopemap.cli.signals import stop_on_signals
+from slopemap.config import ConfigError, ServiceConfig
+
+PROG = "slopemap replay"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", metavar="BAG", help="rosbag2 folder, or its .db3 / .mcap file")
+    g = parser.add_argument_group("topics")
+    g.add_argument("--cloud-topic", metavar="TOPIC", help="sensor_msgs/PointCloud2 topic (default: the only one)")
+    g.add_argument("--pose-topic", metavar="TOPIC", help="geometry_msgs/PoseStamped or nav_msgs/Odometry topic "
+                                                         "(default: the only one, else /tf)")
+    g.add_argument("--tf", nargs=2, metavar=("PARENT", "CHILD"),
+                   help="take vehicle poses from /tf, the transform of CHILD (vehicle) in PARENT (map)")
+    o = parser.add_argument_group("offline (default)")
+    o.add_argument("--out", metavar="DIR", help="write map.msgpack, map.png, metrics.json (and PNGs) here "
+                                                "(default: replay-<bag name>)")
+    o.add_argument("--png-every", type=float, default=0.0, metavar="S",
+                   help="also render the map every S seconds of bag time (default: only the final map)")
+    o.add_argument("--scale", type=int, default=3, help="pixels per cell in the PNGs (default 3)")
+    p = parser.add_argument_group("publishing into a running service")
+    p.add_argument("--publish", action="store_true", help="publish into Zenoh in real time instead")
+    p.add_argument("--rate", type=float, default=1.0, help="times real time (default 1; 0 = as fast as possible)")
+    p.add_argument("--tf-format", choices=("msgpack", "cdr"), default="msgpack",
+                   help="poses from /tf as msgpack Pose or CDR PoseStamped (default msgpack)")
+    p.add_argument("--wait", type=float, default=5.0, metavar="S",
+                   help="wait up to S seconds for the service's subscribers (default 5)")
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    add_config_flags(parser)
+
+
+def _fail(text: str) -> int:
+    return fail(PROG, text, EXIT_USAGE)
+
+
+def run(args: argparse.Namespace) -> int:
+    from slopemap.bag import BagError
+    from slopemap.recording.replay import replay_offline, write_outputs
+    from slopemap.recording.source import bag_span, open_source
+
+    try:
+        cfg = load_from_args(args).config
+    except ConfigError as exc:
+        return _fail(str(exc))
+    if args.rate < 0 or not math.isfinite(args.rate):
+        return _fail(f"--rate must be >= 0, got {args.rate}")
+    if args.png_every < 0:
+        return _fail(f"--png-every must be >= 0 s, got {args.png_every}")
+    if args.scale < 1:
+        return _fail(f"--scale must be >= 1, got {args.scale}")
+    logger = setup_logging("WARNING" if args.quiet else cfg.log.level)
+    try:
+        source = open_source(args.bag, cfg, cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, tf=args.tf)
+    except BagError as exc:
+        return _fail(str(exc))
+    try:
+        if not args.quiet:
+            for note in source.notes:
+                print(f"{PROG}: {note}", file=sys.stderr)
+        _, total_s = bag_span(source.reader)
+        progress = Progress(enabled=not args.quiet)
+        progress.start("replay", float(total_s), "s")
+        if args.publish:
+            return _run_publish(args, cfg, source, progress, logger)
+        out = Path(args.out or f"replay-{Path(args.bag).resolve().name}")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            return _fail(f"--out {out}: {exc.strerror or exc}")
+        try:
+            result = replay_offline(source, out_dir=out, png_every_s=args.png_every, png_scale=args.scale,
+                                    progress=progress, logger=logger)
+        except BagError as exc:
+            return _fail(str(exc))
+        written = write_outputs(result, out, source.cfg, png_scale=args.scale)
+        m = result.metrics
+        rejected = ", ".join(f"{k} {v}" for k, v in m["clouds"]["rejected"].items()) or "none"
+        print(f"{PROG}: {m['clouds']['processed']}/{m['clouds']['received']} clouds mapped (rejected: {rejected}); "
+              f"update p50 {_ms(m['update_ms']['p50'])} p95 {_ms(m['update_ms']['p95'])} ms; "
+              f"wrote {len(written) + len(result.pngs)} files to {out}", file=sys.stderr)
+        if result.snapshot is None:
+            return _fail(f"no map: no cloud could be placed ({m['last_error'] or 'no clouds'})")
+        return 0
+    finally:
+        source.close()
+
+
+def _ms(value: float | None) -> str:
+    return "-" if value is None else f"{value:.1f}"
+
+
+def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, progress: Progress,
+                 logger: logging.Logger) -> int:
+    from slopemap.bag import BagError
+    from slopemap.recording.publish import publish
+
+    try:
+        conf = client_zenoh_config(cfg)
+    except ValueError as exc:
+        return _fail(str(exc))
+    with stop_on_signals() as stop:
+        session = open_client_session(PROG, conf)
+        if session is None:
+            return EXIT_FAILURE
+        try:
+            counts = publish(source, session, cfg.keys.resolved(), rate=args.rate, tf_format=args.tf_format,
+                             wait_s=args.wait, stop=stop, progress=progress, logger=logger)
+        except BagError as exc:
+            return _fail(str(exc))
+        finally:
+            session.close()
+    keys = cfg.keys.resolved()
+    print(f"{PROG}: published {counts['clouds']} clouds on {keys['cloud']} and {counts['poses']} poses on "
+          f"{keys['pose']}" + (" (interrupted)" if stop.is_set() else ""), file=sys.stderr)
+    return EXIT_INTERRUPTED if stop.is_set() else 0

@@ -1,0 +1,62 @@
+"""Publishing one map snapshot: msgpack tiles of every configured layer, the CDR costmap and GridMap."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import zenoh
+
+from slopemap import wire
+from slopemap.config import ServiceConfig
+from slopemap.core.snapshot import MapSnapshot
+from slopemap.pipeline import Counters
+from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
+
+
+class MapPublisher:
+    """Publishes one snapshot: tiles of every configured layer, then the CDR costmap and GridMap."""
+
+    def __init__(self, session: zenoh.Session, cfg: ServiceConfig, counters: Counters, logger: logging.Logger) -> None:
+        self.session = session
+        self.cfg = cfg
+        self.counters = counters
+        self.log = logger
+        keys = cfg.keys.resolved()
+        self.tile_prefix = keys["tile_prefix"]
+        pub = cfg.publish
+        opts = {"congestion_control": zenoh.CongestionControl.BLOCK, "express": pub.express}
+        cdr = {"encoding": CDR_ENCODING, **opts}
+        self.costmap = session.declare_publisher(keys["costmap"], **cdr) if pub.costmap else None
+        self.grid_map = session.declare_publisher(keys["grid_map"], **cdr) if pub.grid_map else None
+        self._opts = opts
+        self._last_publish: float | None = None
+
+    def due(self) -> bool:
+        """True when the rate limit (``min_period_s``) would let a publication through now."""
+        return self._last_publish is None or time.monotonic() - self._last_publish >= self.cfg.publish.min_period_s
+
+    def publish(self, snapshot: MapSnapshot) -> bool:
+        """Publish unless the last publication was less than ``min_period_s`` ago; True if published."""
+        pub = self.cfg.publish
+        now = time.monotonic()
+        if self._last_publish is not None and now - self._last_publish < pub.min_period_s:
+            self.counters.add("publications_skipped_rate_limit")
+            return False
+        self._last_publish = now
+        frame = self.cfg.input.map_frame
+        try:
+            if pub.tile_layers:
+                tiles = wire.encode_tiles(snapshot, pub.tile_layers, self.cfg.core.grid.tile_size, frame)
+                for suffix, payload in tiles:
+                    self.session.put(f"{self.tile_prefix}/{suffix}", payload, encoding=MSGPACK_ENCODING, **self._opts)
+            if self.costmap is not None:
+                self.costmap.put(wire.encode_occupancy_grid_cdr(snapshot, frame))
+            if self.grid_map is not None:
+                self.grid_map.put(wire.encode_grid_map_cdr(snapshot, pub.grid_map_layers, frame))
+        except zenoh.ZError as exc:
+            self.counters.add("publish_errors")
+            self.log.warning("publication of map seq %d failed: %s", snapshot.seq, exc)
+            return False
+        self.counters.add("publications")
+        return True

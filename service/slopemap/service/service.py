@@ -1,0 +1,202 @@
+"""`slopemap serve`: the Zenoh shell around the pipeline.
+
+Threads:
+- Zenoh callbacks: the cloud callback screens the payload and puts it in a latest-only slot
+  (counting overwritten samples as drops for overload); the pose callback decodes the pose into the
+  time-ordered buffer; the query callback enqueues the query. None of them blocks or calls Zenoh.
+- worker: takes the newest cloud, runs the pipeline, publishes the snapshot
+  (:class:`~slopemap.service.publisher.MapPublisher`). When the map goes stale (no cloud made it
+  for ``publish.stale_after_s``) it publishes it once more with cost and lethal unknown.
+- queries: answers ``{ns}/slope_map/latest`` (:class:`~slopemap.service.queries.LatestQueries`).
+- status: publishes Status every ``publish.status_period_s``.
+- the caller's: :meth:`Service.start` declares everything, then the liveliness token (ready);
+  :meth:`Service.close` undeclares the token first, then stops the threads and the session.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from typing import Any
+
+import cv2
+import psutil
+import zenoh
+
+from slopemap import __version__, wire
+from slopemap.config import ServiceConfig
+from slopemap.core.snapshot import MapSnapshot
+from slopemap.pipeline import Counters, LatestSlot, Pipeline, RawSample, UpdateTimes, stale_view
+from slopemap.service.encodings import MSGPACK_ENCODING
+from slopemap.service.publisher import MapPublisher
+from slopemap.service.queries import LatestQueries
+from slopemap.service.session import build_zenoh_config
+
+
+class Service:
+    """One running service: a session, its declarations and three threads.
+
+    Args:
+        cfg: the validated configuration.
+        logger: where the service logs (bad input rate-limited by the pipeline).
+    """
+
+    def __init__(self, cfg: ServiceConfig, logger: logging.Logger) -> None:
+        self.cfg = cfg
+        self.log = logger
+        self.keys = cfg.keys.resolved()
+        self.counters = Counters()
+        self.times = UpdateTimes()
+        self.pipeline = Pipeline(cfg, self.counters, self.times, logger)
+        self.clouds = LatestSlot()
+        self.queries = LatestQueries(cfg, self.counters, self.current_map, logger)
+        self.stop = threading.Event()
+        self.started_ns = time.monotonic_ns()
+        self.session: zenoh.Session | None = None
+        self._threads: list[threading.Thread] = []
+        self._declared: list[Any] = []
+        self._token: Any = None
+        self._proc = psutil.Process(os.getpid())
+        self._stale_published: MapSnapshot | None = None  # the snapshot last published as stale
+        self._stale_cache: tuple[MapSnapshot, MapSnapshot] | None = None  # (snapshot, its stale view)
+
+    # ------------------------------------------------------------------ callbacks (Zenoh threads)
+
+    def _on_cloud(self, sample: zenoh.Sample) -> None:
+        t = time.perf_counter_ns()
+        payload, encoding = sample.payload.to_bytes(), str(sample.encoding)
+        if not self.pipeline.screen_cloud(payload, encoding):
+            self.clouds.refuse()
+            return
+        self.clouds.put(RawSample(payload, encoding, t))
+
+    def _on_pose(self, sample: zenoh.Sample) -> None:
+        self.pipeline.on_pose(sample.payload.to_bytes(), str(sample.encoding))
+
+    # ------------------------------------------------------------------ threads
+
+    def _worker(self, publisher: MapPublisher) -> None:
+        while not self.stop.is_set():
+            raw = self.clouds.take(timeout=0.25)
+            snapshot = None
+            if raw is not None:
+                snapshot = self.pipeline.process_cloud(raw.payload, raw.encoding, received_ns=raw.received_ns)
+            if self.stop.is_set():
+                break
+            if snapshot is not None:
+                publisher.publish(snapshot)
+            else:  # idle, or the cloud was refused: the map may have gone stale
+                self._publish_if_stale(publisher)
+
+    def current_map(self) -> tuple[MapSnapshot, float, bool] | None:
+        """``(snapshot, age_s, stale)`` of the map to serve (stale-masked when stale), None before one.
+
+        ``age_s`` is the time since the cloud of the snapshot arrived (monotonic clock, so message
+        stamps and wall-clock jumps do not change it).
+        """
+        timed = self.pipeline.latest_timed  # one object = one update
+        if timed is None:
+            return None
+        snapshot, received_ns = timed
+        age_s = max(0.0, (time.perf_counter_ns() - received_ns) / 1e9)
+        limit = self.cfg.publish.stale_after_s
+        if limit <= 0 or age_s <= limit:
+            return snapshot, age_s, False
+        cache = self._stale_cache
+        if cache is None or cache[0] is not snapshot:
+            cache = self._stale_cache = (snapshot, stale_view(snapshot))
+        return cache[1], age_s, True
+
+    def _publish_if_stale(self, publisher: MapPublisher) -> None:
+        current = self.current_map()
+        if current is None or not current[2]:
+            return
+        snapshot = self.pipeline.latest
+        if snapshot is None or snapshot is self._stale_published or not publisher.due():
+            return  # already told, or the rate limit says later (checked again on the next idle turn)
+        self._stale_published = snapshot
+        self.counters.add("map_stale_events")
+        self.log.warning("map seq %d is stale: its cloud arrived %.1f s ago (publish.stale_after_s = %g); "
+                         "publishing cost and lethal as unknown", snapshot.seq, current[1],
+                         self.cfg.publish.stale_after_s)
+        publisher.publish(current[0])
+
+    def _status_loop(self, publisher: zenoh.Publisher) -> None:
+        period = self.cfg.publish.status_period_s
+        while not self.stop.wait(period):
+            try:
+                publisher.put(self.status_payload())
+            except zenoh.ZError as exc:
+                self.log.debug("status publication failed: %s", exc)
+            except Exception:
+                self.log.exception("status encoding failed")
+
+    def status_payload(self) -> bytes:
+        counters = self.counters.snapshot()
+        counters["clouds_received"] = self.clouds.received
+        counters["clouds_dropped_overload"] = self.clouds.dropped
+        snap = self.pipeline.latest
+        cloud_age, pose_age = self.pipeline.ages_s()
+        current = self.current_map()
+        map_age, map_stale = (None, None) if current is None else current[1:]
+        return wire.encode_status(
+            stamp_ns=time.time_ns(),
+            frame_id=self.cfg.input.map_frame,
+            version=__version__,
+            uptime_s=(time.monotonic_ns() - self.started_ns) / 1e9,
+            counters=counters,
+            update_ms=self.times.summary(),
+            map_origin=None if snap is None else snap.origin_m,
+            map_shape=None if snap is None else snap.shape,
+            map_seq=None if snap is None else snap.seq,
+            last_error=self.pipeline.last_error,
+            cloud_age_s=cloud_age,
+            pose_age_s=pose_age,
+            rss_bytes=self._proc.memory_info().rss,
+            map_age_s=map_age,
+            map_stale=map_stale,
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> None:
+        if self.cfg.compute.threads:
+            cv2.setNumThreads(self.cfg.compute.threads)
+        wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
+        conf = build_zenoh_config(self.cfg.zenoh)
+        self.session = session = zenoh.open(conf)
+        keys = self.keys
+        self._declared.append(session.declare_subscriber(keys["cloud"], self._on_cloud))
+        self._declared.append(session.declare_subscriber(keys["pose"], self._on_pose))
+        self._declared.append(session.declare_queryable(keys["latest"], self.queries.on_query))
+        status_pub = session.declare_publisher(keys["status"], encoding=MSGPACK_ENCODING)
+        self._declared.append(status_pub)
+        publisher = MapPublisher(session, self.cfg, self.counters, self.log)
+        for name, target, args in (("worker", self._worker, (publisher,)),
+                                   ("queries", self.queries.run, (self.stop,)),
+                                   ("status", self._status_loop, (status_pub,))):
+            thread = threading.Thread(target=target, args=args, name=f"slopemap-{name}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        self._token = session.liveliness().declare_token(keys["alive"])
+        self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s, "
+                      "%d OpenCV threads", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
+                      keys["cloud"], keys["pose"], keys["tile_prefix"], keys["alive"], cv2.getNumThreads())
+
+    def close(self) -> None:
+        self.stop.set()
+        self.clouds.wake()
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except zenoh.ZError:
+                pass
+        for thread in self._threads:
+            thread.join(timeout=1.0)
+            if thread.is_alive():
+                self.log.warning("thread %s did not stop within 1 s", thread.name)
+        if self.session is not None:
+            self.session.close()
+        self.log.info("stopped: %s", " ".join(f"{k}={v}" for k, v in sorted(self.counters.snapshot().items()) if v))
