@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from slopemap.core.params import CoreParams, FusionParams, GridParams, InstantParams, LethalParams
+from slopemap.core.params import CoreParams, FusionParams, GridParams, InstantParams, LethalParams, TraverseParams
 
 
 def test_defaults_reproduce_the_paper():
@@ -42,3 +42,46 @@ def test_params_are_frozen():
     p = LethalParams()
     with pytest.raises(AttributeError):
         p.lethal_slope_deg = 10.0  # type: ignore[misc]
+
+
+def test_traverse_defaults():
+    t = CoreParams().traverse
+    assert t == TraverseParams() and t.enabled
+    assert (t.max_pitch_up_deg, t.max_pitch_down_deg, t.max_roll_deg, t.heading_bins) == (25.0, 25.0, 15.0, 16)
+    assert t.speed_table == ((0.0, 5.0), (10.0, 2.5), (16.7, 1.0))
+    assert t.max_speed_mps is None and t.max_speed() == 5.0 and t.roughness_speed_gain == 0.0
+    assert TraverseParams(max_speed_mps=3.0).max_speed() == 3.0
+
+
+@pytest.mark.parametrize("key, value", [
+    ("speed_table", ((0.0, 5.0), (10.0, 2.5), (8.0, 1.0))),  # not increasing
+    ("speed_table", ((0.0, 5.0), (10.0, 2.5), (10.0, 1.0))),  # equal slopes
+    ("speed_table", ()),
+    ("speed_table", ((0.0, 5.0, 1.0),)),
+    ("speed_table", ((-1.0, 5.0),)),
+    ("speed_table", ((90.0, 5.0),)),
+    ("speed_table", ((0.0, math.nan),)),
+    ("speed_table", ((0.0, 5.0), (10.0, -0.5))),  # a negative speed
+    ("speed_table", 5.0),
+    ("heading_bins", 0),
+    ("heading_bins", 17),
+    ("heading_bins", 4.0),
+    ("max_pitch_up_deg", -5.0),
+    ("max_pitch_up_deg", 0.0),
+    ("max_pitch_down_deg", 90.0),
+    ("max_roll_deg", 120.0),
+    ("max_roll_deg", math.inf),
+    ("max_speed_mps", 0.0),
+    ("max_speed_mps", math.nan),
+    ("roughness_speed_gain", -0.1),
+])
+def test_traverse_refusals_raise_a_value_error_starting_with_the_field_name(key, value):
+    with pytest.raises(ValueError, match=f"^{key} must "):
+        TraverseParams(**{key: value})
+
+
+def test_a_speed_table_of_lists_becomes_a_tuple_of_float_pairs():
+    t = TraverseParams(speed_table=[[0, 4], [10, 2]])
+    assert t.speed_table == ((0.0, 4.0), (10.0, 2.0))
+    assert all(isinstance(v, float) for point in t.speed_table for v in point)
+    assert hash(t) == hash(TraverseParams(speed_table=((0.0, 4.0), (10.0, 2.0))))

@@ -37,6 +37,8 @@ def snapshot(rows=5, cols=7, origin=(-3, 10), resolution=0.5, seed=0):
             a[0, 1] = np.nan
         elif dt == np.uint8:
             a = rng.choice(np.array([0, 1, 255], np.uint8), size=(rows, cols))
+        elif dt == np.uint16:
+            a = rng.choice(np.array([0, 5, 0x8001, 0xFFFF], np.uint16), size=(rows, cols))
         else:
             a = rng.choice(np.array([-1, 0, 37, 100], np.int8), size=(rows, cols))
         a.flags.writeable = False

@@ -1,4 +1,5 @@
-"""Benchmarks of the numeric core: every stage, the whole update, and a binning floor.
+"""Benchmarks of the numeric core: every stage, the whole update, a binning floor, and the cost of
+the traverse layers (the update with them on versus off, and on a steep worst case).
 
 The floor is the least any implementation must do with the points: cell indices and a
 ``np.bincount`` of heights. Ratios to it are stable across machines and load; the absolute
@@ -7,15 +8,17 @@ milliseconds are not.
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import statistics
 
 import cv2
 import numpy as np
 
 from slopemap.bench.common import Result, summarise, time_interleaved, timed
-from slopemap.core import fusion, grid, lethal, stages
+from slopemap.core import fusion, grid, layers, lethal, stages
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.params import CoreParams, GridParams
+from slopemap.core.params import CoreParams, GridParams, TraverseParams
 from slopemap.core.pose import Pose
 
 
@@ -118,7 +121,42 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     floor_wide = summarise(f"core.floor_bincount[{tag}, same run as all cores]", wide["floor"])
     out += [floor_wide, summarise(f"core.update[{tag}, OpenCV on all cores]", wide["update"], baseline=floor_wide,
                                   opencv_threads=all_cores)]
-    return out
+    return out + traverse_cost(tag, xyz, rough, params, repeats)
+
+
+def traverse_cost(tag: str, xyz: np.ndarray, rough: np.ndarray, params: CoreParams, repeats: int, *,
+                  target: str = "traverse adds <= 15 % of the update") -> list[Result]:
+    """The update with the traverse layers (headings_blocked, speed_limit) on and off, timed in turn.
+
+    The ratio is on / off; ``added_ms`` is the median of the per-round differences, which sees
+    one load per pair.
+    """
+    pose = Pose(0, (0.0, 0.0, 2.0))
+    mappers = {"off": SlopeMapper(dataclasses.replace(params, traverse=TraverseParams(enabled=False))),
+               "on": SlopeMapper(dataclasses.replace(params, traverse=dataclasses.replace(params.traverse,
+                                                                                          enabled=True)))}
+    for mapper in mappers.values():
+        for _ in range(5):  # a map with history, as in steady state
+            mapper.update(xyz, rough, pose)
+    paired = time_interleaved({k: (lambda m=m: m.update(xyz, rough, pose)) for k, m in mappers.items()},
+                              repeats=repeats)
+    off = summarise(f"core.update[{tag}, traverse off]", paired["off"])
+    added_ms = statistics.median(a - b for a, b in zip(paired["on"], paired["off"]))
+    blocked = mappers["on"].snapshot.layers[layers.HEADINGS_BLOCKED]
+    partly = int(np.count_nonzero((blocked != 0) & (blocked != layers.UNKNOWN_U16)))
+    return [off, summarise(f"core.update[{tag}, traverse on]", paired["on"], baseline=off,
+                           target=target, added_ms=round(added_ms, 2),
+                           cells_some_heading_blocked=partly)]
+
+
+def traverse_worst_case(slope_deg: float, repeats: int) -> list[Result]:
+    """The traverse cost on a steep plane at 1M points: steeper than the 15 deg roll limit, so every
+    known cell exceeds in some headings. Under the lethal slope (16.7 deg) all of them take the
+    per-heading test and morphology, the worst case; above it most are lethal and skip it.
+    No target: the figure is for the reader."""
+    params = CoreParams(grid=GridParams(resolution_m=0.1, size_m=100.0))
+    xyz, rough = ring_cloud(1_000_000, 100.0, rings=128, slope_deg=slope_deg)
+    return traverse_cost(f"1000k pts, 1000x1000, {slope_deg:g} deg plane", xyz, rough, params, repeats, target="")
 
 
 def run(*, quick: bool = False) -> list[Result]:
@@ -138,4 +176,6 @@ def _run(quick: bool) -> list[Result]:
     # A 64-ring sensor's scan on the paper's map; a 128-ring sensor's on a fine, large one.
     results = _case(100_000, 64, 0.3, 50.0, repeats_small, 2.5, None)
     results += _case(1_000_000, 128, 0.1, 100.0, repeats_large, None, 80.0)
+    for slope_deg in (16.0, 20.0):
+        results += traverse_worst_case(slope_deg, repeats_large)
     return results

@@ -17,6 +17,9 @@ HEIGHT = "height"  # float32 m, latest scan's binned, filled, smoothed height (d
 LETHAL = "lethal"  # uint8: 0 free, 1 lethal, 255 unknown
 VEGETATION = "vegetation"  # uint8: 1 candidate slope removed as vegetation, 0 not, 255 unknown
 COST = "cost"  # int8 OccupancyGrid: -1 unknown, 0 free, 100 lethal (1..99 graded, optional)
+# What a vehicle may do there (core.traverse); present when core.traverse.enabled.
+HEADINGS_BLOCKED = "headings_blocked"  # uint16 bitmask: bit k set = heading 2 pi k / N blocked; 0xFFFF unknown
+SPEED_LIMIT = "speed_limit"  # float32 m/s: the speed table at the cell's slope, 0 on lethal, NaN unknown
 
 #: Every layer a snapshot carries, in a stable order.
 ALL = (
@@ -31,16 +34,23 @@ ALL = (
     LETHAL,
     VEGETATION,
     COST,
+    HEADINGS_BLOCKED,
+    SPEED_LIMIT,
 )
+
+#: The layers of :data:`ALL` made only when ``core.traverse.enabled``.
+TRAVERSE = (HEADINGS_BLOCKED, SPEED_LIMIT)
 
 #: The layers DESIGN.md section 4 names; the others are extensions.
 CONTRACT = (SLOPE, SLOPE_DIR, SLOPE_VAR, ROUGHNESS, ROUGHNESS_GRAD, HEIGHT, LETHAL, VEGETATION, COST)
 
 DTYPE: dict[str, np.dtype] = {name: np.dtype(np.float32) for name in ALL}
-DTYPE.update({LETHAL: np.dtype(np.uint8), VEGETATION: np.dtype(np.uint8), COST: np.dtype(np.int8)})
+DTYPE.update({LETHAL: np.dtype(np.uint8), VEGETATION: np.dtype(np.uint8), COST: np.dtype(np.int8),
+              HEADINGS_BLOCKED: np.dtype(np.uint16)})
 
 # Unknown value per dtype; NaN for floats.
 UNKNOWN_U8 = 255
+UNKNOWN_U16 = 0xFFFF  # every heading blocked; the slope layer tells unknown from lethal
 UNKNOWN_COST = -1
 COST_FREE = 0
 COST_LETHAL = 100
@@ -52,6 +62,8 @@ def unknown_value(name: str) -> float | int:
     dtype = DTYPE[name]
     if dtype == np.uint8:
         return UNKNOWN_U8
+    if dtype == np.uint16:
+        return UNKNOWN_U16
     if dtype == np.int8:
         return UNKNOWN_COST
     return float("nan")
@@ -62,6 +74,8 @@ def is_known(name: str, array: np.ndarray) -> np.ndarray:
     dtype = DTYPE[name]
     if dtype == np.uint8:
         return array != UNKNOWN_U8
+    if dtype == np.uint16:
+        return array != UNKNOWN_U16
     if dtype == np.int8:
         return array != UNKNOWN_COST
     return np.isfinite(array)

@@ -9,9 +9,9 @@ import types
 import cv2
 import numpy as np
 
-from slopemap.core import fusion, grid, lethal, ops, stages
+from slopemap.core import fusion, grid, lethal, ops, stages, traverse
 from slopemap.core import layers
-from slopemap.core.params import CoreParams, FusionParams, LethalParams
+from slopemap.core.params import CoreParams, FusionParams, LethalParams, TraverseParams
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot, UpdateStats
 
@@ -108,6 +108,7 @@ class _Slope:
         known: bool, cells with a fused slope.
         grad_x, grad_y: the fused ascent as a gradient, m/m; 0 in paper fusion where the
             direction is unknown.
+        dir_known: bool, cells whose ascent direction is known.
     """
 
     slope_rad: np.ndarray
@@ -117,6 +118,7 @@ class _Slope:
     known: np.ndarray
     grad_x: np.ndarray
     grad_y: np.ndarray
+    dir_known: np.ndarray
 
 
 @dataclasses.dataclass(frozen=True)
@@ -187,7 +189,10 @@ def _fuse_gradient_vector(state: FusedState, instant: _Instant, v_new: np.ndarra
     slope_rad, dir_rad = stages.slope_and_direction(fx, fy, norm2=grad_norm2)
     # Delta method, rad^2; inf where the fused gradient is exactly zero.
     dir_var = cv2.divide(g_var, grad_norm2)
-    return state, _Slope(slope_rad, dir_rad, g_var, dir_var, g_known, fx, fy)
+    # The direction is known wherever the gradient is, but for an exactly zero gradient; such a cell
+    # is flat, and flat cells are never steep enough for a direction to matter, so ``g_known`` is
+    # kept as the direction's mask rather than paying a full-grid test for zeros.
+    return state, _Slope(slope_rad, dir_rad, g_var, dir_var, g_known, fx, fy, g_known)
 
 
 def _fuse_slope_and_direction(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
@@ -208,7 +213,7 @@ def _fuse_slope_and_direction(state: FusedState, instant: _Instant, v_new: np.nd
     # The vegetation test needs the ascent as a vector; a cell without a direction has none.
     tan_slope = np.where(dir_known, np.tan(slope_rad), 0.0)
     fx, fy = tan_slope * np.cos(dir_rad), tan_slope * np.sin(dir_rad)
-    return state, _Slope(slope_rad, dir_rad, slope_var, dir_var, slope_known, fx, fy)
+    return state, _Slope(slope_rad, dir_rad, slope_var, dir_var, slope_known, fx, fy, dir_known)
 
 
 def _fuse_slope(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
@@ -246,9 +251,21 @@ def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolutio
     return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp))
 
 
-def _layers(instant: _Instant, slope: _Slope, rough: _Roughness,
-            lethal_map: _Lethal) -> types.MappingProxyType:
-    """Step 5: every snapshot layer, read-only, in its :data:`layers.DTYPE`."""
+def _traverse_layers(slope: _Slope, rough: _Roughness, lethal_map: _Lethal, tp: TraverseParams,
+                     kernel_cells: int) -> dict[str, np.ndarray]:
+    """What a vehicle may do on each cell (extension): the headings it may not take, its speed limit."""
+    return {
+        layers.HEADINGS_BLOCKED: traverse.headings_blocked(
+            slope.grad_x, slope.grad_y, slope.slope_rad, slope.known, slope.dir_known, lethal_map.mask, tp,
+            kernel_cells),
+        layers.SPEED_LIMIT: traverse.speed_limit(slope.slope_rad, slope.known, lethal_map.mask, rough.value,
+                                                 rough.known, tp),
+    }
+
+
+def _layers(instant: _Instant, slope: _Slope, rough: _Roughness, lethal_map: _Lethal,
+            traverse_layers: dict[str, np.ndarray]) -> types.MappingProxyType:
+    """Step 5: every snapshot layer, read-only, in its :data:`layers.DTYPE` and the order of :data:`layers.ALL`."""
     # Fused arrays hold NaN wherever their cell is unknown (they start NaN, and only
     # observed cells take finite measurements), so they go out as they are.
     arrays = {
@@ -263,6 +280,7 @@ def _layers(instant: _Instant, slope: _Slope, rough: _Roughness,
         layers.LETHAL: lethal.mask_layer(lethal_map.mask, slope.known),
         layers.VEGETATION: lethal.mask_layer(lethal_map.vegetation, slope.known),
         layers.COST: lethal_map.cost,
+        **traverse_layers,  # last, as in layers.ALL
     }
     return types.MappingProxyType({k: _frozen(v.astype(layers.DTYPE[k], copy=False))
                                    for k, v in arrays.items()})
@@ -284,7 +302,8 @@ def _stats(points_in: int, instant: _Instant, observed: np.ndarray, moved: tuple
 
 
 class SlopeMapper:
-    """SwRI's ground-slope mapping: a rolling fused slope map and its lethal cost map.
+    """SwRI's ground-slope mapping: a rolling fused slope map and its lethal cost map, and (extension,
+    ``core.traverse``) the headings and speed a vehicle may take on each cell.
 
     Not thread-safe: one caller drives it. Each :meth:`update` returns a new :class:`MapSnapshot`
     whose arrays are read-only and are never changed by later updates.
@@ -341,12 +360,15 @@ class SlopeMapper:
         state, slope = _fuse_slope(state, instant, v_new, observed, p.fusion)
         state, rough = _fuse_roughness(state, instant, distance_m, v_new, p.fusion, r)
         lethal_map = _lethal_layers(slope, rough, p.lethal, r)
+        # What a vehicle may do there: not a step of the paper; no layers when disabled.
+        traverse_layers = (_traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r))
+                           if p.traverse.enabled else {})
 
         self._state = state
         self._seq += 1
         self._snapshot = MapSnapshot(
             seq=self._seq, stamp_ns=vehicle.stamp_ns, resolution_m=r, origin_ix=ix0, origin_iy=iy0,
-            vehicle=vehicle, layers=_layers(instant, slope, rough, lethal_map),
+            vehicle=vehicle, layers=_layers(instant, slope, rough, lethal_map, traverse_layers),
             stats=_stats(int(np.shape(xyz_map)[0]), instant, observed, moved),
         )
         return self._snapshot

@@ -187,6 +187,84 @@ class LethalParams:
 
 
 @dataclasses.dataclass(frozen=True)
+class TraverseParams:
+    """What a vehicle may do on a cell: the headings it may take, and how fast (extension).
+
+    Heading bin k of N = ``heading_bins`` is psi_k = 2 pi k / N, in the map frame from +x
+    counter-clockwise (the ``slope_dir`` convention). With g = (dh/dx, dh/dy) the fused ascent
+    as a tan-slope vector and u_k = (cos psi_k, sin psi_k), a vehicle heading psi_k sees
+
+        pitch tangent p_k = g . u_k                          (positive nose up),
+        roll tangent  r_k = g_y cos psi_k - g_x sin psi_k,
+
+    i.e. pitch = atan(tan(slope) cos(psi_k - slope_dir)), roll = atan(tan(slope) sin(psi_k - slope_dir)).
+    A heading exceeds the limits when p_k > tan(max_pitch_up_deg), -p_k > tan(max_pitch_down_deg)
+    or |r_k| > tan(max_roll_deg). The speed limit is the ``speed_table`` interpolated linearly at
+    the cell's slope (held at the first and last points), capped at :meth:`max_speed`, and times
+    max(0, 1 - roughness_speed_gain * roughness) where the roughness is known.
+
+    Attributes:
+        enabled: make the ``headings_blocked`` and ``speed_limit`` layers.
+        max_pitch_up_deg: steepest climb, deg, in (0, 90).
+        max_pitch_down_deg: steepest descent, deg, in (0, 90).
+        max_roll_deg: largest side tilt, deg, in (0, 90).
+        heading_bins: N, headings per cell, 1..16 (one bit each of a uint16).
+        speed_table: points ``(slope_deg, speed_mps)``, slopes strictly increasing in [0, 90),
+            speeds >= 0. The default slows to 1 m/s at the paper's lethal slope, 16.7 deg.
+        max_speed_mps: upper bound on the speed limit, m/s; None: the table's first speed.
+        roughness_speed_gain: how much roughness (in [0, 1]) slows the vehicle; 0: not at all.
+    """
+
+    __pydantic_config__ = _FORBID
+
+    enabled: bool = True
+    max_pitch_up_deg: float = 25.0
+    max_pitch_down_deg: float = 25.0
+    max_roll_deg: float = 15.0
+    heading_bins: int = 16
+    speed_table: tuple[tuple[float, float], ...] = ((0.0, 5.0), (10.0, 2.5), (16.7, 1.0))
+    max_speed_mps: float | None = None
+    roughness_speed_gain: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_pitch_up_deg", "max_pitch_down_deg", "max_roll_deg"):
+            value = getattr(self, name)
+            _check(name, _finite(value) and 0 < value < 90, value, "in (0, 90) deg")
+        _check("heading_bins", isinstance(self.heading_bins, int) and not isinstance(self.heading_bins, bool)
+               and 1 <= self.heading_bins <= 16, self.heading_bins, "an integer in [1, 16]")
+        # The dataclass is frozen; a list of lists (Python callers) becomes the tuple of float pairs
+        # the field declares, so the params stay hashable and compare equal to the default.
+        object.__setattr__(self, "speed_table", _speed_table(self.speed_table))
+        _check("max_speed_mps", self.max_speed_mps is None
+               or (_finite(self.max_speed_mps) and self.max_speed_mps > 0), self.max_speed_mps, "None or > 0 m/s")
+        _check("roughness_speed_gain", _finite(self.roughness_speed_gain) and self.roughness_speed_gain >= 0,
+               self.roughness_speed_gain, ">= 0")
+
+    def max_speed(self) -> float:
+        """The effective upper bound on the speed limit, m/s: ``max_speed_mps`` or the table's first speed."""
+        return self.speed_table[0][1] if self.max_speed_mps is None else float(self.max_speed_mps)
+
+
+def _speed_table(table: object) -> tuple[tuple[float, float], ...]:
+    """``table`` as a tuple of ``(slope_deg, speed_mps)`` float pairs, or ValueError naming ``speed_table``."""
+    requirement = "at least one (slope_deg, speed_mps) pair"
+    try:
+        points = [tuple(point) for point in table]  # type: ignore[union-attr]
+    except TypeError:
+        _check("speed_table", False, table, requirement)
+    _check("speed_table", len(points) >= 1 and all(len(point) == 2 for point in points), table, requirement)
+    _check("speed_table", all(_finite(v) and not isinstance(v, bool) for point in points for v in point), table,
+           "pairs of finite numbers")
+    slopes = [float(slope) for slope, _ in points]
+    speeds = [float(speed) for _, speed in points]
+    _check("speed_table", all(0 <= s < 90 for s in slopes), table, "points with slopes in [0, 90) deg")
+    _check("speed_table", all(a < b for a, b in zip(slopes, slopes[1:])), table,
+           "points with strictly increasing slopes")
+    _check("speed_table", all(v >= 0 for v in speeds), table, "points with speeds >= 0 m/s")
+    return tuple(zip(slopes, speeds))
+
+
+@dataclasses.dataclass(frozen=True)
 class CoreParams:
     """Everything the method needs; the ``core`` section of the service's config."""
 
@@ -196,3 +274,4 @@ class CoreParams:
     instant: InstantParams = dataclasses.field(default_factory=InstantParams)
     fusion: FusionParams = dataclasses.field(default_factory=FusionParams)
     lethal: LethalParams = dataclasses.field(default_factory=LethalParams)
+    traverse: TraverseParams = dataclasses.field(default_factory=TraverseParams)

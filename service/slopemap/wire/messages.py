@@ -34,7 +34,7 @@ NSEC_PER_SEC = 1_000_000_000
 POINTFIELD_DTYPES: dict[int, str] = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
 
 #: Array dtypes allowed on the wire.
-ARRAY_DTYPES = ("float32", "uint8", "int8")
+ARRAY_DTYPES = ("float32", "uint8", "uint16", "int8")
 
 _NAME_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*$"
 
@@ -106,8 +106,9 @@ Shape = Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2, max_len
 class Array(_Model):
     """A 2-D layer array: little-endian, C order, row = y, row 0 at the smallest y."""
 
-    dtype: Literal["float32", "uint8", "int8"] = Field(
-        description="element type; unknown cells are NaN (float32), 255 (uint8 masks), -1 (int8 cost)")
+    dtype: Literal["float32", "uint8", "uint16", "int8"] = Field(
+        description="element type; unknown cells are NaN (float32), 255 (uint8 masks), 65535 (uint16 heading "
+                    "masks), -1 (int8 cost)")
     shape: Shape = Field(description="[rows, cols] = [cells along y, cells along x]")
     data: bytes = Field(description="rows*cols elements, little-endian, C order (msgpack bin)")
 
