@@ -28,6 +28,8 @@ def test_defaults_follow_the_contract():
         "latest": "robot/slope_map/latest",
         "costmap": "robot/slope_map/costmap",
         "grid_map": "robot/slope_map/grid_map",
+        "speed_mask": "robot/slope_map/speed_mask",
+        "speed_filter_info": "robot/slope_map/speed_filter_info",
         "status": "robot/slope_map/status",
         "alive": "robot/slope_map/alive",
     }
@@ -62,6 +64,16 @@ def test_misspelt_key_is_unknown_with_its_full_path(tmp_path):
         ({"zenoh.connect": ["127.0.0.1:7447"]}, "zenoh.connect: "),
         ({"core.grid.tile_size": "big"}, "core.grid.tile_size: "),
         ({"input.map_frame": "base_link"}, "input: map_frame and vehicle_frame must differ"),
+        ({"core.traverse.speed_table": [[0, 5.0], [10, 2.5], [10, 1.0]]}, "core.traverse.speed_table: "),
+        ({"core.traverse.speed_table": [[0, 5.0], [-1, 2.5]]}, "core.traverse.speed_table: "),
+        ({"core.traverse.heading_bins": 17}, "core.traverse.heading_bins: "),
+        ({"core.traverse.heading_bins": 0}, "core.traverse.heading_bins: "),
+        ({"core.traverse.max_roll_deg": -5}, "core.traverse.max_roll_deg: "),
+        ({"core.traverse.max_pitch_up_deg": 90}, "core.traverse.max_pitch_up_deg: "),
+        ({"core.traverse.roughness_speed_gain": -0.1}, "core.traverse.roughness_speed_gain: "),
+        ({"publish.speed_mask_topic": "slope_map/speed_mask"}, "publish.speed_mask_topic: must be a ROS 2 topic"),
+        ({"core.traverse.enabled": False, "publish.tile_layers": ["slope", "speed_limit"]},
+         "publish.tile_layers: speed_limit needs core.traverse.enabled = true"),
     ],
 )
 def test_bad_values_name_their_key(flags, prefix):

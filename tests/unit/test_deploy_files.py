@@ -13,8 +13,10 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from ruamel.yaml import YAML
 
 from slopemap.config import KeysSection, load
+from slopemap.service.publisher import speed_mask_topic
 
 REPO = Path(__file__).resolve().parents[2]
 DEPLOY = REPO / "deploy"
@@ -213,10 +215,41 @@ def test_vehicle_bridge_carries_exactly_the_service_topics(rel):
 
     allow = ros2["allow"]
     assert allow["publishers"] == [topic(resolved["cloud"]), topic(resolved["pose"])]
-    assert allow["subscribers"] == [topic(resolved["costmap"]), topic(resolved["grid_map"])]
+    assert allow["subscribers"] == [topic(resolved[k]) for k in ("costmap", "grid_map", "speed_mask", "speed_filter_info")]
     for kind in ("service_servers", "service_clients", "action_servers", "action_clients"):
         assert allow[kind] == []
     assert "deny" not in ros2
+
+
+def _nav2_params() -> dict:
+    text = (DEPLOY / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Nav2"):]
+    block = section[section.index("```yaml\n") + len("```yaml\n"):]
+    return YAML(typ="safe").load(block[:block.index("```")])
+
+
+def test_nav2_params_read_the_service_topics_as_the_vehicle_bridge_names_them():
+    cfg = load(file=str(DEPLOY / "slopemap.toml"), environ={}).config
+    resolved = cfg.keys.resolved()
+
+    def topic(key: str) -> str:  # the vehicle bridge's namespace is keys.ns
+        return key[len(cfg.keys.ns):]
+
+    params = _nav2_params()
+    costmap = params["global_costmap"]["global_costmap"]["ros__parameters"]
+    layer = costmap[costmap["plugins"][0]]
+    assert layer["plugin"] == "nav2_costmap_2d::StaticLayer"
+    assert layer["map_topic"] == topic(resolved["costmap"])
+    assert costmap["global_frame"] == cfg.input.map_frame
+    assert costmap["robot_base_frame"] == cfg.input.vehicle_frame
+    assert costmap["resolution"] == cfg.core.grid.resolution_m
+    assert costmap["width"] <= cfg.core.grid.size_m and costmap["track_unknown_space"] is True
+    speed = costmap[costmap["filters"][0]]
+    assert speed["plugin"] == "nav2_costmap_2d::SpeedFilter"
+    assert speed["filter_info_topic"] == topic(resolved["speed_filter_info"])
+    # the mask topic is not in Nav2's params: the filter info names it
+    assert speed_mask_topic(cfg) == topic(resolved["speed_mask"])
+    assert params["controller_server"]["ros__parameters"]["speed_limit_topic"] == speed["speed_limit_topic"]
 
 
 def test_operator_bridge_shows_every_vehicle_read_only():
@@ -224,7 +257,8 @@ def test_operator_bridge_shows_every_vehicle_read_only():
     assert ros2["namespace"] == "/"
     assert ros2["allow"]["publishers"] == []
     subs = [re.compile(p) for p in ros2["allow"]["subscribers"]]
-    for t in ("/robot/slope_map/costmap", "/truck2/slope_map/grid_map"):
+    for t in ("/robot/slope_map/costmap", "/truck2/slope_map/grid_map", "/robot/slope_map/speed_mask",
+              "/truck2/slope_map/speed_filter_info"):
         assert any(p.fullmatch(t) for p in subs), t
     assert not any(p.fullmatch("/robot/ground_cloud") for p in subs)
 

@@ -124,9 +124,13 @@ def _format_error(err: Mapping[str, Any]) -> str:
             msg = match.group(2)
         else:
             match = re.match(r"^([a-z_][a-z0-9_]*): (.*)$", msg, re.S)
+            dotted = re.match(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)+): (.*)$", msg, re.S)
             if match and match.group(1) in (*KEY_NAMES, "extrinsics"):
                 loc.append(match.group(1))
                 msg = match.group(2)
+            elif dotted and not loc:  # a check across sections names its key in full
+                loc = [dotted.group(1)]
+                msg = dotted.group(2)
     elif "input" in err and kind not in ("missing",):
         msg = f"{msg}, got {err['input']!r}"
     return f"{'.'.join(loc) or '(top level)'}: {msg}"

@@ -22,7 +22,8 @@ from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
 _KEY_CHUNK = re.compile(r"^[^/*$#?\s]+$")
 #: the configurable keys of section ``keys``, besides ``ns``
-KEY_NAMES = ("cloud", "pose", "tile_prefix", "latest", "costmap", "grid_map", "status", "alive")
+KEY_NAMES = ("cloud", "pose", "tile_prefix", "latest", "costmap", "grid_map", "speed_mask", "speed_filter_info",
+             "status", "alive")
 
 
 def _split_list(value: Any) -> Any:
@@ -80,6 +81,8 @@ class KeysSection(BaseModel):
     latest: str = "{ns}/slope_map/latest"
     costmap: str = "{ns}/slope_map/costmap"
     grid_map: str = "{ns}/slope_map/grid_map"
+    speed_mask: str = "{ns}/slope_map/speed_mask"
+    speed_filter_info: str = "{ns}/slope_map/speed_filter_info"
     status: str = "{ns}/slope_map/status"
     alive: str = "{ns}/slope_map/alive"
 
@@ -182,15 +185,29 @@ class PublishSection(BaseModel):
     costmap: bool = True
     grid_map: bool = True
     grid_map_layers: list[str] = Field(default_factory=lambda: ["slope", "slope_dir", "lethal", "cost"])
+    #: the Nav2 SpeedFilter mask on ``keys.speed_mask`` with every map, and its CostmapFilterInfo on
+    #: ``keys.speed_filter_info`` every ``speed_filter_info_period_s`` (only with core.traverse.enabled)
+    speed_mask: bool = True
+    speed_filter_info_period_s: float = Field(1.0, gt=0.0, le=3600.0)
+    #: the ROS 2 topic the bridge gives the mask, named in the filter info (default: keys.speed_mask
+    #: without its "{ns}", as the vehicle's zenoh-bridge-ros2dds with namespace = keys.ns names it)
+    speed_mask_topic: str | None = None
     status_period_s: float = Field(1.0, gt=0.0, le=3600.0)
-    #: a map whose newest cloud arrived longer ago than this, s, is stale: its ``cost`` and ``lethal``
-    #: are published (once) and returned by ``latest`` as unknown (-1, 255), never as old free cells;
-    #: 0 = never stale
+    #: a map whose newest cloud arrived longer ago than this, s, is stale: what a planner acts on
+    #: (``cost``, ``lethal``, ``headings_blocked``, ``speed_limit``) is published (once) and returned by
+    #: ``latest`` as unknown, never as old free cells; 0 = never stale
     stale_after_s: float = Field(2.0, ge=0.0, le=3600.0)
     #: send map samples without batching (lower latency, more packets)
     express: bool = True
 
     split_lists = field_validator("tile_layers", "grid_map_layers", mode="before")(_split_list)
+
+    @field_validator("speed_mask_topic")
+    @classmethod
+    def _topic(cls, value: str | None) -> str | None:
+        if value is not None and (not value.startswith("/") or any(c.isspace() for c in value) or len(value) < 2):
+            raise ValueError(f"must be a ROS 2 topic name like /robot/slope_map/speed_mask, got {value!r}")
+        return value
 
     @field_validator("tile_layers", "grid_map_layers")
     @classmethod
@@ -251,3 +268,12 @@ class ServiceConfig(BaseModel):
     reset: ResetSection = Field(default_factory=ResetSection)
     compute: ComputeSection = Field(default_factory=ComputeSection)
     log: LogSection = Field(default_factory=LogSection)
+
+    @model_validator(mode="after")
+    def _traverse_layers(self) -> ServiceConfig:
+        if not self.core.traverse.enabled:
+            for key in ("tile_layers", "grid_map_layers"):
+                wanted = [n for n in getattr(self.publish, key) if n in layers.TRAVERSE]
+                if wanted:
+                    raise ValueError(f"publish.{key}: {wanted[0]} needs core.traverse.enabled = true")
+        return self

@@ -9,13 +9,30 @@ import zenoh
 
 from slopemap import wire
 from slopemap.config import ServiceConfig
+from slopemap.core.layers import SPEED_LIMIT
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import Counters
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
 
 
+def speed_mask_enabled(cfg: ServiceConfig) -> bool:
+    """The Nav2 speed mask and its filter info go out: asked for, and the speed limit is computed."""
+    return cfg.publish.speed_mask and cfg.core.traverse.enabled
+
+
+def speed_mask_topic(cfg: ServiceConfig) -> str:
+    """The ROS 2 topic of the mask, for the filter info: ``publish.speed_mask_topic``, else the key as
+    the vehicle's bridge names it (its namespace is ``keys.ns``: key ``robot/slope_map/speed_mask`` is
+    topic ``/slope_map/speed_mask``)."""
+    if cfg.publish.speed_mask_topic:
+        return cfg.publish.speed_mask_topic
+    key, ns = cfg.keys.resolved()["speed_mask"], cfg.keys.ns
+    return key[len(ns):] if key.startswith(ns + "/") else "/" + key
+
+
 class MapPublisher:
-    """Publishes one snapshot: tiles of every configured layer, then the CDR costmap and GridMap."""
+    """Publishes one snapshot: tiles of every configured layer, then the CDR costmap, the Nav2 speed
+    mask (with the traverse layers) and the GridMap."""
 
     def __init__(self, session: zenoh.Session, cfg: ServiceConfig, counters: Counters, logger: logging.Logger) -> None:
         self.session = session
@@ -29,6 +46,9 @@ class MapPublisher:
         cdr = {"encoding": CDR_ENCODING, **opts}
         self.costmap = session.declare_publisher(keys["costmap"], **cdr) if pub.costmap else None
         self.grid_map = session.declare_publisher(keys["grid_map"], **cdr) if pub.grid_map else None
+        self.speed_mask = (session.declare_publisher(keys["speed_mask"], **cdr)
+                           if speed_mask_enabled(cfg) else None)
+        self._max_speed_mps = cfg.core.traverse.max_speed()
         self._opts = opts
         self._last_publish: float | None = None
 
@@ -52,6 +72,8 @@ class MapPublisher:
                     self.session.put(f"{self.tile_prefix}/{suffix}", payload, encoding=MSGPACK_ENCODING, **self._opts)
             if self.costmap is not None:
                 self.costmap.put(wire.encode_occupancy_grid_cdr(snapshot, frame))
+            if self.speed_mask is not None and SPEED_LIMIT in snapshot.layers:
+                self.speed_mask.put(wire.encode_speed_mask_cdr(snapshot, frame, self._max_speed_mps))
             if self.grid_map is not None:
                 self.grid_map.put(wire.encode_grid_map_cdr(snapshot, pub.grid_map_layers, frame))
         except zenoh.ZError as exc:

@@ -8,7 +8,8 @@ Threads:
   (:class:`~slopemap.service.publisher.MapPublisher`). When the map goes stale (no cloud made it
   for ``publish.stale_after_s``) it publishes it once more with cost and lethal unknown.
 - queries: answers ``{ns}/slope_map/latest`` (:class:`~slopemap.service.queries.LatestQueries`).
-- status: publishes Status every ``publish.status_period_s``.
+- status: publishes Status every ``publish.status_period_s``; filter-info: the Nav2
+  CostmapFilterInfo of the speed mask every ``publish.speed_filter_info_period_s``.
 - the caller's: :meth:`Service.start` declares everything, then the liveliness token (ready);
   :meth:`Service.close` undeclares the token first, then stops the threads and the session.
 """
@@ -19,6 +20,7 @@ import logging
 import os
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import cv2
@@ -29,8 +31,8 @@ from slopemap import __version__, wire
 from slopemap.config import ServiceConfig
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import Counters, LatestSlot, Pipeline, RawSample, UpdateTimes, stale_view
-from slopemap.service.encodings import MSGPACK_ENCODING
-from slopemap.service.publisher import MapPublisher
+from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
+from slopemap.service.publisher import MapPublisher, speed_mask_enabled, speed_mask_topic
 from slopemap.service.queries import LatestQueries
 from slopemap.service.session import build_zenoh_config
 
@@ -119,19 +121,24 @@ class Service:
         self._stale_published = snapshot
         self.counters.add("map_stale_events")
         self.log.warning("map seq %d is stale: its cloud arrived %.1f s ago (publish.stale_after_s = %g); "
-                         "publishing cost and lethal as unknown", snapshot.seq, current[1],
+                         "publishing what planners act on as unknown", snapshot.seq, current[1],
                          self.cfg.publish.stale_after_s)
         publisher.publish(current[0])
 
-    def _status_loop(self, publisher: zenoh.Publisher) -> None:
-        period = self.cfg.publish.status_period_s
-        while not self.stop.wait(period):
+    def _periodic(self, publisher: zenoh.Publisher, period_s: float, payload: Callable[[], bytes], what: str) -> None:
+        """Put ``payload()`` every ``period_s`` until stopped (the status, the speed filter info)."""
+        while not self.stop.wait(period_s):
             try:
-                publisher.put(self.status_payload())
+                publisher.put(payload())
             except zenoh.ZError as exc:
-                self.log.debug("status publication failed: %s", exc)
+                self.log.debug("%s publication failed: %s", what, exc)
             except Exception:
-                self.log.exception("status encoding failed")
+                self.log.exception("%s encoding failed", what)
+
+    def filter_info_payload(self) -> bytes:
+        """nav2_msgs/CostmapFilterInfo naming the speed mask's topic (percent, base 0, multiplier 1)."""
+        return wire.encode_costmap_filter_info_cdr(time.time_ns(), self.cfg.input.map_frame,
+                                                   speed_mask_topic(self.cfg))
 
     def status_payload(self) -> bytes:
         counters = self.counters.snapshot()
@@ -174,9 +181,19 @@ class Service:
         status_pub = session.declare_publisher(keys["status"], encoding=MSGPACK_ENCODING)
         self._declared.append(status_pub)
         publisher = MapPublisher(session, self.cfg, self.counters, self.log)
-        for name, target, args in (("worker", self._worker, (publisher,)),
-                                   ("queries", self.queries.run, (self.stop,)),
-                                   ("status", self._status_loop, (status_pub,))):
+        threads = [("worker", self._worker, (publisher,)),
+                   ("queries", self.queries.run, (self.stop,)),
+                   ("status", self._periodic, (status_pub, self.cfg.publish.status_period_s, self.status_payload,
+                                               "status"))]
+        if speed_mask_enabled(self.cfg):
+            info_pub = session.declare_publisher(keys["speed_filter_info"], encoding=CDR_ENCODING)
+            self._declared.append(info_pub)
+            info_pub.put(self.filter_info_payload())  # at once, so Nav2 need not wait a period
+            threads.append(("filter-info", self._periodic, (info_pub, self.cfg.publish.speed_filter_info_period_s,
+                                                             self.filter_info_payload, "speed filter info")))
+        elif self.cfg.publish.speed_mask:
+            self.log.info("no Nav2 speed mask: core.traverse.enabled = false")
+        for name, target, args in threads:
             thread = threading.Thread(target=target, args=args, name=f"slopemap-{name}", daemon=True)
             thread.start()
             self._threads.append(thread)

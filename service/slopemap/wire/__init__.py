@@ -24,6 +24,7 @@ from slopemap.wire.decode import (
 )
 from slopemap.wire.errors import DecodeLimits, WireError
 from slopemap.wire.messages import GridMap, GroundCloud, PoseMessage, Status, Tile
+from slopemap.wire.nav2 import encode_costmap_filter_info_cdr, encode_speed_mask_cdr, speed_mask
 from slopemap.wire.msgpack_codec import (
     decode_gridmap,
     decode_status,
@@ -61,6 +62,7 @@ __all__ = [
     "detect_format",
     "encode_cloud_cdr",
     "encode_cloud_msgpack",
+    "encode_costmap_filter_info_cdr",
     "encode_grid_map_cdr",
     "encode_gridmap",
     "encode_message",
@@ -68,11 +70,13 @@ __all__ = [
     "encode_odometry_cdr",
     "encode_pose_cdr",
     "encode_pose_msgpack",
+    "encode_speed_mask_cdr",
     "encode_status",
     "encode_tile",
     "encode_tiles",
     "gridmap_arrays",
     "pack_points",
     "read_points",
+    "speed_mask",
     "warm_up_cdr",
 ]

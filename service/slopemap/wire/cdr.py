@@ -35,6 +35,7 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 GRID_MAP = "grid_map_msgs/msg/GridMap"
 GRID_MAP_INFO = "grid_map_msgs/msg/GridMapInfo"
+COSTMAP_FILTER_INFO = "nav2_msgs/msg/CostmapFilterInfo"
 
 # ROS 2 branch of ANYbotics/grid_map, grid_map_msgs/msg/*.msg (comments dropped).
 GRID_MAP_INFO_MSG = """\
@@ -53,6 +54,15 @@ uint16 outer_start_index
 uint16 inner_start_index
 """
 
+# ros-navigation/navigation2, nav2_msgs/msg/CostmapFilterInfo.msg (comments dropped).
+COSTMAP_FILTER_INFO_MSG = """\
+std_msgs/Header header
+uint8 type
+string filter_mask_topic
+float32 base
+float32 multiplier
+"""
+
 #: Header of a little-endian CDR payload.
 CDR_LE = b"\x00\x01\x00\x00"
 CDR_BE = b"\x00\x00\x00\x00"
@@ -63,6 +73,7 @@ def _make_typestore() -> Any:
     types = {}
     types.update(get_types_from_msg(GRID_MAP_INFO_MSG, GRID_MAP_INFO))
     types.update(get_types_from_msg(GRID_MAP_MSG, GRID_MAP))
+    types.update(get_types_from_msg(COSTMAP_FILTER_INFO_MSG, COSTMAP_FILTER_INFO))
     store.register(types)
     return store
 
@@ -96,7 +107,8 @@ def _time(stamp_ns: int) -> Any:
     return _T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
 
-def _header(stamp_ns: int, frame_id: str) -> Any:
+def header_cdr(stamp_ns: int, frame_id: str) -> Any:
+    """A std_msgs/Header message object."""
     return _T["std_msgs/msg/Header"](stamp=_time(stamp_ns), frame_id=frame_id)
 
 
@@ -131,7 +143,7 @@ def encode_cloud_cdr(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: in
     n = len(xyz)
     pf = _T["sensor_msgs/msg/PointField"]
     msg = _T[POINTCLOUD2](
-        header=_header(stamp_ns, frame_id), height=1, width=n,
+        header=header_cdr(stamp_ns, frame_id), height=1, width=n,
         fields=[pf(name=f["name"], offset=f["offset"], datatype=f["datatype"], count=f["count"]) for f in fields],
         is_bigendian=False, point_step=point_step, row_step=point_step * n,
         data=np.frombuffer(data, dtype=np.uint8), is_dense=bool(np.isfinite(np.asarray(xyz)).all()),
@@ -141,7 +153,7 @@ def encode_cloud_cdr(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: in
 
 def encode_pose_cdr(pose: Pose, frame_id: str, *, little_endian: bool = True) -> bytes:
     """geometry_msgs/PoseStamped."""
-    msg = _T[POSE_STAMPED](header=_header(pose.stamp_ns, frame_id), pose=_pose(pose.position, pose.orientation))
+    msg = _T[POSE_STAMPED](header=header_cdr(pose.stamp_ns, frame_id), pose=_pose(pose.position, pose.orientation))
     return serialize(msg, POSE_STAMPED, little_endian=little_endian)
 
 
@@ -151,7 +163,7 @@ def encode_odometry_cdr(pose: Pose, frame_id: str, child_frame_id: str = "base_l
     zeros36 = np.zeros(36, dtype=np.float64)
     vec = _T["geometry_msgs/msg/Vector3"]
     msg = _T[ODOMETRY](
-        header=_header(pose.stamp_ns, frame_id), child_frame_id=child_frame_id,
+        header=header_cdr(pose.stamp_ns, frame_id), child_frame_id=child_frame_id,
         pose=_T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(pose.position, pose.orientation),
                                                          covariance=zeros36),
         twist=_T["geometry_msgs/msg/TwistWithCovariance"](
@@ -207,20 +219,22 @@ def decode_pose_cdr(payload: bytes | memoryview, ros_type: str = "auto") -> tupl
 # Outputs
 
 
-def encode_occupancy_grid_cdr(snapshot: MapSnapshot, frame_id: str) -> bytes:
-    """nav_msgs/OccupancyGrid of the ``cost`` layer.
+def encode_occupancy_grid_cdr(snapshot: MapSnapshot, frame_id: str, data: np.ndarray | None = None) -> bytes:
+    """nav_msgs/OccupancyGrid of the ``cost`` layer (or of ``data``, int8 on the snapshot's window).
 
     ``info.width`` = cols (x), ``info.height`` = rows (y), ``info.origin`` = min corner of cell
     ``[0, 0]`` with identity orientation, ``data`` = cost row-major with row 0 at min y: our
     layout is the OccupancyGrid layout, so the bytes go out unchanged (-1 unknown, 0..100).
     """
-    cost = np.ascontiguousarray(snapshot.layers[COST], dtype=np.int8)
+    cost = np.ascontiguousarray(snapshot.layers[COST] if data is None else data, dtype=np.int8)
     rows, cols = cost.shape
+    if (rows, cols) != snapshot.shape:
+        raise ValueError(f"data must be {snapshot.shape} like the snapshot, got {cost.shape}")
     ox, oy = snapshot.origin_m
     info = _T["nav_msgs/msg/MapMetaData"](
         map_load_time=_time(snapshot.stamp_ns), resolution=float(snapshot.resolution_m), width=cols, height=rows,
         origin=_pose((ox, oy, 0.0), (0.0, 0.0, 0.0, 1.0)))
-    msg = _T[OCCUPANCY_GRID](header=_header(snapshot.stamp_ns, frame_id), info=info, data=cost.reshape(-1))
+    msg = _T[OCCUPANCY_GRID](header=header_cdr(snapshot.stamp_ns, frame_id), info=info, data=cost.reshape(-1))
     return serialize(msg, OCCUPANCY_GRID)
 
 
@@ -252,7 +266,7 @@ def encode_grid_map_cdr(snapshot: MapSnapshot, layers: list[str] | tuple[str, ..
     f32 = _T["std_msgs/msg/Float32MultiArray"]
     data = [f32(layout=layout, data=np.ascontiguousarray(layer_as_float32(n, snapshot.layers[n])[::-1, ::-1]).reshape(-1))
             for n in names]
-    msg = _T[GRID_MAP](header=_header(snapshot.stamp_ns, frame_id), info=info, layers=names, basic_layers=[],
+    msg = _T[GRID_MAP](header=header_cdr(snapshot.stamp_ns, frame_id), info=info, layers=names, basic_layers=[],
                        data=data, outer_start_index=0, inner_start_index=0)
     return serialize(msg, GRID_MAP)
 
