@@ -5,7 +5,7 @@ lazy import cannot slip past. The direction of the data path, bottom up:
 
     core <- wire <- config <- pipeline <- service <- demo, bench <- cli
     core <- wire <- bag <- recording (offline replay also runs the pipeline)
-    core <- render;  core, wire, bag <- sim
+    core <- render;  core, wire, bag <- sim;  core, wire <- client (what users' code reads the map with)
 
 Nothing imports ``cli`` but the entry points (``python -m slopemap``); Zenoh stays in the shell.
 """
@@ -27,15 +27,16 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "wire": frozenset({"core"}),
     "config": frozenset({"core"}),
     "render": frozenset({"core"}),
+    "client": frozenset({"core", "wire"}),
     "bag": frozenset({"core", "wire"}),
     "sim": frozenset({"core", "wire", "bag"}),
     "pipeline": frozenset({"core", "wire", "config"}),
     "service": frozenset({"core", "wire", "config", "pipeline"}),
     "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render"}),
-    "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render"}),
+    "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client"}),
     "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "sim", "render", "recording", "demo",
-                      "bench"}),
+                      "bench", "client"}),
 }
 #: Packages that must work without a Zenoh session: the method, its codecs and everything offline.
 NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline")

@@ -82,3 +82,13 @@ def test_profiles():
     assert np.max(np.diff(r) / np.diff(d)) == pytest.approx(0.25, rel=0.02)
     s = smoothstep(d, 2.0)
     assert np.all(np.diff(s) >= 0) and np.max(np.diff(s) / np.diff(d)) == pytest.approx(0.75, rel=0.01)
+
+
+def test_the_hillside_has_its_slopes_where_it_says():
+    t = get_scene("hillside").truth(-50, -60, (120, 100), 0.3)
+    y = (-60 + np.arange(120) + 0.5) * 0.3
+    slope = np.degrees(t["slope"][:, 50])
+    np.testing.assert_allclose(slope[np.abs(y) < 1.0], 0.0, atol=0.5)
+    np.testing.assert_allclose(slope[(y > 5.5) & (y < 20)], 22.0, atol=0.2)
+    np.testing.assert_allclose(slope[(y < -5) & (y > -15)], 12.0, atol=0.2)
+    assert np.all(np.abs(np.degrees(t["slope_dir"][(y > 5) & (y < 20), 50]) - 90.0) < 0.5)

@@ -23,6 +23,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--raw", metavar="FILE", help="write the GridMap reply as received (msgpack)")
     parser.add_argument("--layers", metavar="A,B", help="layers to fetch (default: all)")
     parser.add_argument("--scale", type=int, default=4, help="pixels per cell in the PNG (default 4)")
+    parser.add_argument("--roses", type=int, nargs="?", const=8, default=None, metavar="CELLS",
+                        help="draw the allowed headings (headings_blocked) as a rose every CELLS cells (default 8)")
     parser.add_argument("--timeout", type=float, default=5.0, metavar="S", help="query timeout, s (default 5)")
 
 
@@ -31,23 +33,20 @@ def run(args: argparse.Namespace) -> int:
         cfg, conf = load_client_config(args)
     except ValueError as exc:
         return fail(PROG, str(exc))
+    from slopemap.client import ClientError
+    from slopemap.client.query import latest_reply
+
     key = cfg.keys.resolved()["latest"]
-    params = "format=msgpack" + (f";layers={args.layers}" if args.layers else "")
+    layer_names = [n.strip() for n in args.layers.split(",") if n.strip()] if args.layers else None
     session = open_client_session(PROG, conf)
     if session is None:
         return EXIT_FAILURE
     try:
-        replies = list(session.get(f"{key}?{params}", timeout=args.timeout))
+        payload, meta = latest_reply(session, key, layers=layer_names, timeout_s=args.timeout)
+    except ClientError as exc:
+        return fail(PROG, str(exc), EXIT_FAILURE)
     finally:
         session.close()
-    payload = None
-    for reply in replies:
-        if reply.ok is not None:
-            payload = reply.ok.payload.to_bytes()
-            break
-        return fail(PROG, f"the service refused: {reply.err.payload.to_string()}", EXIT_FAILURE)
-    if payload is None:
-        return fail(PROG, f"no reply on {key} within {args.timeout:g} s", EXIT_FAILURE)
     try:
         gridmap = wire.decode_gridmap(payload)
     except wire.WireError as exc:
@@ -78,9 +77,21 @@ def run(args: argparse.Namespace) -> int:
         vehicle_rc = render.vehicle_cell((v.position.x, v.position.y), (gridmap.origin.x, gridmap.origin.y), r)
         q = v.orientation
         yaw = quaternion_yaw((q.x, q.y, q.z, q.w))
-        image = render.render_map(layers, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=args.scale,
-                                  vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=f"{key} seq {gridmap.seq}",
-                                  legend=True)
+        if args.roses is not None:
+            bins = meta.get("heading_bins")
+            if "headings_blocked" not in layers or not isinstance(bins, int):
+                return fail(PROG, "--roses needs the headings_blocked layer of a service with core.traverse on",
+                            EXIT_USAGE)
+            try:
+                image = render.render_heading_roses(layers, bins, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg,
+                                                    scale=args.scale, every_cells=args.roses,
+                                                    title=f"{key} seq {gridmap.seq}: allowed headings (green)")
+            except ValueError as exc:
+                return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
+        else:
+            image = render.render_map(layers, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=args.scale,
+                                      vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=f"{key} seq {gridmap.seq}",
+                                      legend=True)
         render.write_png(args.out, image)
         print(f"wrote {args.out}")
     return 0

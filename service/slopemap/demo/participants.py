@@ -16,6 +16,8 @@ from typing import Any
 import zenoh
 
 from slopemap import wire
+from slopemap.client import ClientError
+from slopemap.client.query import latest_reply
 from slopemap.service.process import ServiceProcess
 from slopemap.service.session import endpoints_config, loopback_endpoint
 
@@ -154,14 +156,10 @@ class Vehicle:
     def get_latest(self, timeout: float = 10.0) -> tuple[bytes | None, str | None]:
         """``(payload, None)`` of the ``latest`` reply, or ``(None, reason)``."""
         try:
-            replies = list(self.session.get(f"{self.keys['latest']}?format=msgpack", timeout=timeout))
-        except zenoh.ZError as exc:
-            return None, f"the query failed: {exc}"
-        for reply in replies:
-            if reply.ok is not None:
-                return reply.ok.payload.to_bytes(), None
-            return None, f"the service refused: {reply.err.payload.to_string()}"
-        return None, f"no reply on {self.keys['latest']} within {timeout:g} s"
+            payload, _ = latest_reply(self.session, self.keys["latest"], timeout_s=timeout)
+        except ClientError as exc:
+            return None, str(exc)
+        return payload, None
 
     def close(self) -> None:
         try:

@@ -1,6 +1,7 @@
 """The whole demo: every scene in turn (:class:`~slopemap.demo.scene_run.SceneRun`), then the report.
 
 Outputs in ``opts.out``: ``<scene>.png`` (service map | filter off | truth, the paper's colours),
+``<scene>-headings.png`` (the allowed headings as roses, with ``core.traverse`` on),
 ``report.json``, ``report.txt`` (the table and acceptance lines), ``config.toml`` (the service's
 configuration) and ``logs/<scene>-service.log``.
 """
@@ -11,6 +12,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from slopemap.config import to_toml
@@ -93,7 +95,8 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
     text.append(f"clouds at {opts.rate_hz:g} Hz, poses at {opts.pose_rate_hz:g} Hz, {opts.lidar.rings} rings at "
                 f"{opts.lidar.azimuth_step_deg:g} deg azimuth step, {opts.speed_mps:g} m/s; scored within "
                 f"{opts.radius_m:g} m of the final position; wall time {doc['wall_s']:.1f} s")
-    text.append(f"wrote {opts.out}/: " + ", ".join(f"{n}.png" for n in results) + ", report.json, report.txt, "
+    pngs = [Path(p).name for m in results.values() for p in (m.get("png"), m.get("headings_png")) if p]
+    text.append(f"wrote {opts.out}/: " + ", ".join(pngs) + ", report.json, report.txt, "
                 "config.toml, logs/")
     body = "\n".join(text)
     (opts.out / "report.txt").write_text(body + "\n\nAcceptance: " + report.ACCEPTANCE_TEXT + "\n")

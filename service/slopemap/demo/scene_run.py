@@ -343,3 +343,10 @@ class SceneRun:
         path = self.opts.out / f"{self.name}.png"
         render.write_png(str(path), image)
         result["png"] = str(path)
+        if "headings_blocked" in self._layers:  # what a vehicle may do, with core.traverse on
+            roses = render.render_heading_roses(
+                self._layers, self.loaded.config.core.traverse.heading_bins, lethal_slope_deg=lp.lethal_slope_deg,
+                scale=scale, every_cells=6, title=f"{self.name}: allowed headings (green), blocked (red)")
+            path = self.opts.out / f"{self.name}-headings.png"
+            render.write_png(str(path), roses)
+            result["headings_png"] = str(path)

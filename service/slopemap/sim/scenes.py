@@ -364,6 +364,22 @@ def vegetation() -> Scene:
 
 
 #: Scene name -> factory (no arguments needed).
+def hillside() -> Scene:
+    """A track along x across a hillside: flat for |y| < 3 m, a 22 deg slope rising north for 8 m
+    (steep enough to roll a vehicle crossing it, not to stop one climbing it: the heading-aware
+    case), and a 12 deg slope falling south for 3 m; no vegetation."""
+    north_h, north_deg, south_h, south_deg = 8.0, 22.0, 3.0, 12.0
+
+    def ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        y = y + 0.0 * x
+        north = north_h * ramp(y - 3.0, north_h / math.tan(math.radians(north_deg)), 0.5)
+        south = -south_h * ramp(-y - 3.0, south_h / math.tan(math.radians(south_deg)), 0.5)
+        return north + south
+
+    return Scene("hillside", ground, _zero, ((-20.0, 0.0), (20.0, 0.0)),
+                 description="a track across a 22 deg hillside (north) and a 12 deg slope (south)")
+
+
 SCENES: dict[str, Callable[[], Scene]] = {
     "street": street,
     "slopes": slopes,
@@ -371,6 +387,7 @@ SCENES: dict[str, Callable[[], Scene]] = {
     "cluttered": cluttered,
     "ridge": ridge,
     "vegetation": vegetation,
+    "hillside": hillside,
     "plane": plane,
 }
 

@@ -1,0 +1,60 @@
+"""``headings_blocked`` as a picture: on the slope map, a rose of the allowed headings every few cells."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import cv2
+import numpy as np
+
+from slopemap.core.layers import HEADINGS_BLOCKED, UNKNOWN_U16
+from slopemap.render.maps import _text_strip, render_map
+
+ALLOWED_BGR = (60, 150, 20)
+BLOCKED_BGR = (40, 30, 210)
+
+
+def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *, lethal_slope_deg: float = 16.7,
+                         scale: int = 4, every_cells: int = 8, title: str | None = None) -> np.ndarray:
+    """The slope map (:func:`render_map`) with, every ``every_cells`` cells, a rose of spokes: a long
+    green spoke along each allowed heading, a short red one along each blocked heading.
+
+    Args:
+        layers: layer name -> ``(rows, cols)`` array; needs ``headings_blocked`` (uint16, bit k =
+            heading 2 pi k / ``heading_bins`` blocked, 0xFFFF unknown) and the slope layers
+            :func:`render_map` uses.
+        heading_bins: N, the number of heading bins (<= 16).
+        lethal_slope_deg: slope drawn darkest, deg.
+        scale: pixels per cell side.
+        every_cells: distance between two roses, cells; unknown cells get none.
+        title: text in a strip above the map.
+
+    Returns:
+        A BGR uint8 image, north up (headings from +x, east, counter-clockwise).
+    """
+    if not 1 <= heading_bins <= 16:
+        raise ValueError(f"heading_bins must be in [1, 16], got {heading_bins}")
+    if every_cells < 1:
+        raise ValueError(f"every_cells must be >= 1, got {every_cells}")
+    blocked = np.asarray(layers[HEADINGS_BLOCKED])
+    img = render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=scale)
+    rows, _ = blocked.shape
+    length = 0.45 * every_cells * scale
+    half = every_cells // 2
+    psi = 2.0 * np.pi * np.arange(heading_bins) / heading_bins
+    for row in range(half, rows, every_cells):
+        for col in range(half, blocked.shape[1], every_cells):  # a few hundred roses: a loop for drawing only
+            bits = int(blocked[row, col])
+            if bits == UNKNOWN_U16:
+                continue
+            cx, cy = (col + 0.5) * scale, (rows - 1 - row + 0.5) * scale
+            for k in range(heading_bins):
+                is_blocked = bits >> k & 1
+                reach = length * (0.35 if is_blocked else 1.0)
+                tip = (int(round(cx + reach * math.cos(psi[k]))), int(round(cy - reach * math.sin(psi[k]))))
+                cv2.line(img, (int(round(cx)), int(round(cy))), tip, BLOCKED_BGR if is_blocked else ALLOWED_BGR,
+                         1, cv2.LINE_AA)
+    if title:
+        img = np.vstack([_text_strip(title, img.shape[1]), img])
+    return img
