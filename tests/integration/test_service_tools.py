@@ -52,4 +52,11 @@ def test_health_and_snapshot(service, tmp_path):
     assert set(wire.decode_gridmap(raw.read_bytes()).layers) == {"cost", "slope"}
     bad = _tool("snapshot", "--connect", listen, "--layers", "nope")
     assert bad.returncode == 1 and "unknown layer 'nope'" in bad.stderr
+
+    roses = tmp_path / "roses.png"
+    drawn = _tool("snapshot", "--connect", listen, "--out", str(roses), "--roses", "6")
+    assert drawn.returncode == 0, drawn.stderr
+    assert cv2.imread(str(roses)) is not None
+    no_headings = _tool("snapshot", "--connect", listen, "--layers", "slope", "--out", str(roses), "--roses")
+    assert no_headings.returncode == 2 and "--roses needs the headings_blocked layer" in no_headings.stderr
     assert proc.stop() == 0

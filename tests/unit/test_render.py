@@ -88,3 +88,32 @@ def test_write_png_round_trip(tmp_path):
     np.testing.assert_array_equal(cv2.imread(str(path)), img)
     with pytest.raises(ValueError):
         render.write_png(str(path), img.astype(np.float32))
+
+
+def test_heading_roses_draw_allowed_spokes_long_and_green_blocked_short_and_red():
+    rows = cols = 9
+    layers = _layers(rows, cols)
+    layers["headings_blocked"] = np.zeros((rows, cols), np.uint16)
+    layers["headings_blocked"][4, 4] = 0b0000_0001  # heading 0 (east) blocked, 4 bins
+    scale, every = 8, 9  # one rose, at cell (4, 4)
+    img = render.render_heading_roses(layers, 4, scale=scale, every_cells=every)
+    cx, cy = int(4.5 * scale), int((rows - 1 - 4 + 0.5) * scale)
+    reach = int(0.45 * every * scale)
+    north = img[cy - reach + 2, cx].astype(int)  # heading 1 (north, up in the image): allowed, long
+    east_near = img[cy, cx + reach // 4].astype(int)  # heading 0: blocked, a short spoke
+    east_far = img[cy, cx + reach - 2].astype(int)
+    assert north[1] > north[2] and north[1] > 100  # green
+    assert east_near[2] > east_near[1] and east_near[2] > 150  # red
+    assert abs(int(east_far[0]) - int(east_far[1])) < 20  # nothing drawn that far east: grey ground
+
+
+def test_heading_roses_leave_unknown_cells_bare_and_refuse_bad_bins():
+    layers = _layers(9, 9)
+    layers["slope"][:] = np.nan
+    layers["headings_blocked"] = np.full((9, 9), 0xFFFF, np.uint16)
+    plain = render.render_map(layers, scale=4)
+    assert np.array_equal(render.render_heading_roses(layers, 16, scale=4, every_cells=3), plain)
+    with pytest.raises(ValueError, match="heading_bins"):
+        render.render_heading_roses(layers, 17)
+    with pytest.raises(ValueError, match="every_cells"):
+        render.render_heading_roses(layers, 16, every_cells=0)
