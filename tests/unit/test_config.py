@@ -9,6 +9,7 @@ import tomllib
 import pytest
 
 from slopemap.config import ConfigError, load, parse_scalar, to_toml
+from slopemap.config import loading
 from slopemap.cli.flags import add_config_flags, flags_from_args
 
 
@@ -47,9 +48,112 @@ def test_out_of_range_core_value_names_the_full_key():
 def test_misspelt_key_is_unknown_with_its_full_path(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text("[core.lethal]\nletal_slope_deg = 20\n")
-    assert _error(file=str(path)) == "unknown key: core.lethal.letal_slope_deg"
-    assert _error(flags={"publish.tile_layer": ["slope"]}) == "unknown key: publish.tile_layer"
-    assert _error(environ={"SLOPEMAP_NOPE": "1"}) == "unknown key: nope"
+    assert _error(file=str(path)).startswith("unknown key: core.lethal.letal_slope_deg")
+    assert _error(flags={"publish.tile_layer": ["slope"]}).startswith("unknown key: publish.tile_layer")
+    assert _error(flags={"nope": 1}) == "unknown key: nope"
+
+
+def test_a_misspelt_key_in_a_file_gets_the_closest_known_key(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[core.lethal]\nletal_slope_deg = 20\n")
+    assert _error(file=str(path)) == ("unknown key: core.lethal.letal_slope_deg "
+                                      "(did you mean core.lethal.lethal_slope_deg?)")
+
+
+def test_a_misspelt_key_in_a_flag_gets_the_closest_known_key():
+    assert _error(flags={"core.lethal.letal_slope_deg": 20}) == ("unknown key: core.lethal.letal_slope_deg "
+                                                                 "(did you mean core.lethal.lethal_slope_deg?)")
+
+
+def test_a_misspelt_environment_variable_gets_the_closest_key_and_its_variable():
+    assert _error(environ={"SLOPEMAP_CORE__LETHAL__LETAL_SLOPE_DEG": "20"}) == (
+        "environment variable SLOPEMAP_CORE__LETHAL__LETAL_SLOPE_DEG: unknown key core.lethal.letal_slope_deg "
+        "(did you mean core.lethal.lethal_slope_deg, SLOPEMAP_CORE__LETHAL__LETHAL_SLOPE_DEG?)")
+
+
+@pytest.mark.parametrize(
+    ("key", "meant"),
+    [
+        ("core.lethl", "core.lethal"),  # a misspelt table
+        ("core.lethl.lethal_slope_deg", "core.lethal.lethal_slope_deg"),
+        ("lethal_slope_deg", "core.lethal.lethal_slope_deg"),  # the right name in the wrong table
+        ("publish.tile_size", "core.grid.tile_size"),
+        ("publish.expres", "publish.express"),
+        ("input.extrinsics.lidar.translaton", "input.extrinsics.lidar.translation"),  # below a frame of the user's
+    ],
+)
+def test_did_you_mean_finds_the_key_meant(key, meant):
+    assert loading.suggest_key(key) == meant
+
+
+@pytest.mark.parametrize("key", ["nope", "foo", "input.extrinsics.lidar.x", "keys.ns.x"])
+def test_did_you_mean_suggests_nothing_for_a_key_like_no_other(key):
+    assert loading.suggest_key(key) is None
+
+
+def test_an_unknown_environment_variable_is_named():
+    assert _error(environ={"SLOPEMAP_FOO": "1"}) == "environment variable SLOPEMAP_FOO: unknown key foo"
+
+
+def test_lower_case_environment_variables_are_read():
+    loaded = load(environ={"slopemap_keys__ns": "lower", "Slopemap_Core__Grid__Size_M": "30"})
+    assert loaded.config.keys.ns == "lower"
+    assert loaded.config.core.grid.size_m == 30.0
+    assert loaded.source_of("keys.ns") == "env"
+
+
+def test_a_lower_case_variable_that_names_no_key_is_an_error_naming_it():
+    assert _error(environ={"slopemap_foo": "1"}) == "environment variable slopemap_foo: unknown key foo"
+
+
+def test_a_lower_case_variable_names_the_config_file(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[reset]\npose_jump_m = 9.0\n")
+    assert load(environ={"slopemap_config": str(path)}).config.reset.pose_jump_m == 9.0
+
+
+def test_two_variables_for_one_key_are_an_error_naming_both():
+    msg = _error(environ={"SLOPEMAP_KEYS__NS": "a", "slopemap_keys__ns": "b"})
+    assert msg == "environment variables SLOPEMAP_KEYS__NS and slopemap_keys__ns both set keys.ns: keep one"
+
+
+def test_environment_variables_below_free_form_tables_are_accepted():
+    loaded = load(environ={"SLOPEMAP_INPUT__EXTRINSICS__LIDAR__TRANSLATION": "[1.0, 0.0, 2.0]",
+                           "SLOPEMAP_ZENOH__OVERRIDES__TIMESTAMPING": "{}"})
+    assert loaded.config.input.extrinsics["lidar"].translation == (1.0, 0.0, 2.0)
+    assert loaded.config.zenoh.overrides == {"timestamping": {}}
+
+
+def test_a_missing_config_file_from_the_environment_names_the_variable(tmp_path):
+    msg = _error(environ={"SLOPEMAP_CONFIG": str(tmp_path / "none.toml")})
+    assert msg == f"config file not found: {tmp_path / 'none.toml'} (from environment variable SLOPEMAP_CONFIG)"
+
+
+@pytest.mark.parametrize(
+    ("endpoint", "reason"),
+    [
+        ("tcp/127.0.0.1:99999", "the port must be in 1..65535, got '99999'"),
+        ("tcp/127.0.0.1:0", "the port must be in 1..65535, got '0'"),
+        ("udp/127.0.0.1:x", "the port must be in 1..65535, got 'x'"),
+        ("tls/router.example", "tls needs host:port"),
+        ("quic/:7447", "quic needs host:port"),
+        ("tcp/::1:7447", "an IPv6 address goes in brackets, tcp/[addr]:port"),
+        ("ws/[::1]", "ws needs host:port"),
+    ],
+)
+def test_an_endpoint_with_a_bad_port_names_its_key(endpoint, reason):
+    msg = _error(flags={"zenoh.listen": [endpoint]})
+    assert msg == f"zenoh.listen: endpoint {endpoint!r}: {reason}"
+
+
+@pytest.mark.parametrize(
+    "endpoint",
+    ["tcp/127.0.0.1:7447", "tcp/router.local:7447", "udp/224.0.0.224:7447#iface=eth0", "tls/[::1]:7447",
+     "quic/[fe80::1%eth0]:7447?prio=1", "ws/localhost:65535", "unixsock-stream//tmp/zenoh.sock",
+     "serial//dev/ttyUSB0#baudrate=115200"],
+)
+def test_endpoints_zenoh_accepts_are_accepted(endpoint):
+    assert load(environ={}, flags={"zenoh.connect": [endpoint]}).config.zenoh.connect == [endpoint]
 
 
 @pytest.mark.parametrize(
@@ -110,6 +214,40 @@ def test_missing_or_broken_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[core\n")
     assert "not valid TOML" in _error(file=str(bad))
+
+
+def test_a_file_that_is_not_utf8_is_a_config_error_naming_the_file_and_line(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('[keys]\nns = "café"\n'.encode("latin-1"))
+    assert _error(file=str(path)) == (f"config file {path}: not UTF-8 text (byte 0xe9 on line 2); "
+                                      "TOML files are UTF-8")
+
+
+def test_a_directory_as_config_file_names_the_file(tmp_path):
+    assert _error(file=str(tmp_path)) == f"config file {tmp_path}: Is a directory"
+
+
+def test_an_unreadable_config_file_names_the_file(tmp_path, monkeypatch):
+    path = tmp_path / "secret.toml"
+    path.write_text("")
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    # root reads any file, so the refusal is the operating system's as a user meets it
+    monkeypatch.setattr(loading, "open", refuse, raising=False)
+    assert _error(file=str(path)) == f"config file {path}: Permission denied"
+
+
+@pytest.mark.parametrize("command", ["config", "serve"])
+def test_a_non_utf8_config_file_exits_2_with_one_line_and_no_traceback(tmp_path, command):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('[keys]\nns = "café"\n'.encode("latin-1"))
+    proc = subprocess.run([sys.executable, "-m", "slopemap", command, "--config", str(path)], capture_output=True,
+                          text=True, timeout=60, env={"PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [f"slopemap {command}: config file {path}: not UTF-8 text (byte 0xe9 on "
+                                        "line 2); TOML files are UTF-8"]
 
 
 def test_model_is_frozen():

@@ -48,8 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from slopemap.cli.errors import ToolExit
+
     args = build_parser().parse_args(argv)
     try:
         return int(args._run(args) or 0)
+    except ToolExit as exc:
+        return exc.code
     except KeyboardInterrupt:
         return 130

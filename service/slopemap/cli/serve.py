@@ -1,6 +1,8 @@
 """`slopemap serve`: run the service until SIGTERM or SIGINT.
 
-Exit codes: 0 stopped cleanly, 1 the Zenoh session could not be opened, 2 a bad configuration.
+Exit codes: 0 stopped cleanly, 1 the Zenoh session could not be opened at run time (a port in use,
+a router unreachable), 2 a bad configuration, zenoh's refusals included
+(:func:`slopemap.cli.session.open_failure_code` tells the two apart).
 """
 
 from __future__ import annotations
@@ -12,9 +14,11 @@ import zenoh
 from slopemap.cli.errors import EXIT_FAILURE, EXIT_USAGE, fail
 from slopemap.cli.flags import add_config_flags, load_from_args
 from slopemap.cli.logs import setup_logging
+from slopemap.cli.session import open_failure_code
 from slopemap.cli.signals import stop_on_signals
 from slopemap.config import ConfigError
 from slopemap.service.service import Service
+from slopemap.service.session import zenoh_error_text
 
 PROG = "slopemap serve"
 
@@ -37,11 +41,17 @@ def run(args: argparse.Namespace) -> int:
             except ValueError as exc:  # a zenoh override zenoh refused
                 return fail(PROG, str(exc), EXIT_USAGE)
             except zenoh.ZError as exc:
-                logger.error("cannot open the Zenoh session: %s", exc)
+                text = zenoh_error_text(exc)
+                if open_failure_code(exc) == EXIT_USAGE:  # zenoh refused a value: an edit cures it
+                    return fail(PROG, f"zenoh refused the configuration: {text}", EXIT_USAGE)
+                logger.error("cannot open the Zenoh session: %s", text)
                 return EXIT_FAILURE
             while not stop.wait(0.5):  # a timed wait lets the handler run promptly
                 pass
             logger.info("%s received, stopping", stop.signal_name)
         finally:
-            service.close()
+            # No session: start() stopped before zenoh.open returned, so nothing runs, and a
+            # "stopped" line would follow the one line that says why it never ran.
+            if service.session is not None:
+                service.close()
     return 0

@@ -3,21 +3,26 @@
 - :mod:`~slopemap.config.schema`: the frozen pydantic sections (``zenoh``, ``keys``, ``input``,
   ``publish``, ``reset``, ``compute``, ``log``) around the core's :class:`CoreParams`;
 - :mod:`~slopemap.config.loading`: defaults, file, ``SLOPEMAP_*`` environment and flags merged, with
-  the source of every value;
-- :mod:`~slopemap.config.writer`: the effective configuration as annotated TOML.
+  the source of every value; the model tree's keys (:func:`key_patterns`), for "did you mean";
+- :mod:`~slopemap.config.writer`: the effective configuration as TOML, annotated with each key's
+  description (:func:`describe`) and source.
 """
 
 from slopemap.config.errors import ConfigError
 from slopemap.config.loading import (
     ENV_CONFIG_FILE,
     ENV_PREFIX,
+    KeyPattern,
     Loaded,
     Source,
     env_overrides,
+    find_key,
+    key_patterns,
     load,
     parse_scalar,
     parse_set,
     read_toml,
+    suggest_key,
     validate,
 )
 from slopemap.config.schema import (
@@ -32,7 +37,7 @@ from slopemap.config.schema import (
     ServiceConfig,
     ZenohSection,
 )
-from slopemap.config.writer import to_toml
+from slopemap.config.writer import describe, to_toml
 
 __all__ = [
     "ENV_CONFIG_FILE",
@@ -42,6 +47,7 @@ __all__ = [
     "ConfigError",
     "Extrinsic",
     "InputSection",
+    "KeyPattern",
     "KeysSection",
     "Loaded",
     "LogSection",
@@ -50,11 +56,15 @@ __all__ = [
     "ServiceConfig",
     "Source",
     "ZenohSection",
+    "describe",
     "env_overrides",
+    "find_key",
+    "key_patterns",
     "load",
     "parse_scalar",
     "parse_set",
     "read_toml",
+    "suggest_key",
     "to_toml",
     "validate",
 ]

@@ -2,7 +2,9 @@
 
 Each section is a model with ``extra="forbid"``, so an unknown key is an error; validators raise
 ``ValueError`` with a sentence, which :func:`slopemap.config.loading.validate` turns into a
-:class:`~slopemap.config.errors.ConfigError` naming the full dotted key.
+:class:`~slopemap.config.errors.ConfigError` naming the full dotted key. Every field has a
+one-line ``description``, which ``slopemap config`` prints above the key (an optional field's says
+what unset means, as ``(unset: ...)``).
 
 The method's parameters (``core``) are :class:`slopemap.core.params.CoreParams`, embedded as is.
 """
@@ -41,6 +43,37 @@ def _check_key_expr(value: str, *, what: str) -> str:
     return value
 
 
+#: Zenoh's link protocols whose address is ``host:port``; the others (``unixsock-stream/<path>``,
+#: ``serial/<device>``, ``vsock/...``) are left for zenoh to judge.
+PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def _check_endpoint(ep: str) -> None:
+    """Raise ``ValueError`` unless ``ep`` is ``proto/address[?metadata][#config]`` with, for the
+    protocols of :data:`PORT_PROTOCOLS`, an address ``host:port`` (``[v6]:port``), port in 1..65535.
+
+    Zenoh accepts a port out of range until the session opens, and then fails at run time as if
+    the network were at fault; checked here, it is a configuration error naming its key.
+    """
+    proto, _, rest = ep.partition("/")
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]
+    if not proto or not address:
+        raise ValueError(f"endpoints look like 'tcp/host:port', got {ep!r}")
+    if proto.lower() not in PORT_PROTOCOLS:
+        return
+    if address.startswith("["):
+        host, _, port = address[1:].partition("]")
+        port = port[1:] if port.startswith(":") else ""
+    else:
+        host, _, port = address.rpartition(":")
+        if ":" in host:
+            raise ValueError(f"endpoint {ep!r}: an IPv6 address goes in brackets, {proto}/[addr]:port")
+    if not host or not port:
+        raise ValueError(f"endpoint {ep!r}: {proto} needs host:port")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"endpoint {ep!r}: the port must be in 1..65535, got {port!r}")
+
+
 class ZenohSection(BaseModel):
     """How to reach the Zenoh network.
 
@@ -51,12 +84,15 @@ class ZenohSection(BaseModel):
 
     model_config = _FROZEN
 
-    config_file: str | None = None
-    mode: Literal["peer", "client", "router"] | None = None
-    connect: list[str] = Field(default_factory=list)
-    listen: list[str] = Field(default_factory=list)
-    #: extra zenoh config values by JSON5 path, e.g. ``{"scouting/multicast/enabled" = false}``
-    overrides: dict[str, Any] = Field(default_factory=dict)
+    config_file: str | None = Field(None, description="a zenoh JSON5 config file (TLS, access control, "
+                                    "endpoints), the keys below applied on top (unset: Zenoh's embedded defaults)")
+    mode: Literal["peer", "client", "router"] | None = Field(None, description="zenoh mode: peer, client or router "
+                                                             "(unset: Zenoh's default, peer)")
+    connect: list[str] = Field(default_factory=list,
+                               description="zenoh endpoints to connect to, e.g. tcp/10.0.0.1:7447")
+    listen: list[str] = Field(default_factory=list, description="zenoh endpoints to listen on, e.g. tcp/0.0.0.0:7447")
+    overrides: dict[str, Any] = Field(default_factory=dict, description="extra zenoh config values by JSON5 path, "
+                                      'e.g. {"scouting/multicast/enabled" = false}')
 
     split_lists = field_validator("connect", "listen", mode="before")(_split_list)
 
@@ -64,8 +100,7 @@ class ZenohSection(BaseModel):
     @classmethod
     def _endpoints(cls, value: list[str]) -> list[str]:
         for ep in value:
-            if "/" not in ep:
-                raise ValueError(f"endpoints look like 'tcp/host:port', got {ep!r}")
+            _check_endpoint(ep)
         return value
 
 
@@ -74,17 +109,18 @@ class KeysSection(BaseModel):
 
     model_config = _FROZEN
 
-    ns: str = "robot"
-    cloud: str = "{ns}/ground_cloud"
-    pose: str = "{ns}/pose"
-    tile_prefix: str = "{ns}/slope_map/tile"
-    latest: str = "{ns}/slope_map/latest"
-    costmap: str = "{ns}/slope_map/costmap"
-    grid_map: str = "{ns}/slope_map/grid_map"
-    speed_mask: str = "{ns}/slope_map/speed_mask"
-    speed_filter_info: str = "{ns}/slope_map/speed_filter_info"
-    status: str = "{ns}/slope_map/status"
-    alive: str = "{ns}/slope_map/alive"
+    ns: str = Field("robot", description="the namespace, put for {ns} in the keys below")
+    cloud: str = Field("{ns}/ground_cloud", description="in: ground clouds, msgpack GroundCloud or CDR PointCloud2")
+    pose: str = Field("{ns}/pose", description="in: vehicle poses, msgpack Pose or CDR PoseStamped / Odometry")
+    tile_prefix: str = Field("{ns}/slope_map/tile", description="out: map tiles on {tile_prefix}/{layer}/{tx}/{ty}")
+    latest: str = Field("{ns}/slope_map/latest", description="queryable: the whole window as a GridMap")
+    costmap: str = Field("{ns}/slope_map/costmap", description="out: CDR nav_msgs/OccupancyGrid of the cost layer")
+    grid_map: str = Field("{ns}/slope_map/grid_map", description="out: CDR grid_map_msgs/GridMap")
+    speed_mask: str = Field("{ns}/slope_map/speed_mask", description="out: Nav2 SpeedFilter mask, CDR OccupancyGrid")
+    speed_filter_info: str = Field("{ns}/slope_map/speed_filter_info",
+                                   description="out: CDR nav2_msgs/CostmapFilterInfo naming the speed mask")
+    status: str = Field("{ns}/slope_map/status", description="out: msgpack Status every publish.status_period_s")
+    alive: str = Field("{ns}/slope_map/alive", description="liveliness token, declared while the service runs")
 
     @field_validator("ns")
     @classmethod
@@ -116,8 +152,10 @@ class Extrinsic(BaseModel):
 
     model_config = _FROZEN
 
-    translation: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rotation: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    translation: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
+                                                   description="the sensor's origin in the vehicle frame (x, y, z), m")
+    rotation: tuple[float, float, float, float] = Field(
+        (0.0, 0.0, 0.0, 1.0), description="the sensor's orientation in the vehicle frame, quaternion (x, y, z, w)")
 
     @field_validator("translation")
     @classmethod
@@ -141,20 +179,38 @@ class InputSection(BaseModel):
     model_config = _FROZEN
 
     #: ROS 2 CDR pose type on the pose key; msgpack poses are always PoseStamped
-    pose_type: Literal["auto", "PoseStamped", "Odometry"] = "auto"
-    map_frame: str = "odom"
-    vehicle_frame: str = "base_link"
+    pose_type: Literal["auto", "PoseStamped", "Odometry"] = Field(
+        "auto", description="ROS 2 CDR pose type on the pose key (auto, PoseStamped or Odometry); msgpack: PoseStamped")
+    map_frame: str = Field("odom", description="frame of the poses and the map; clouds in it are used as is")
+    vehicle_frame: str = Field("base_link", description="frame the poses place; clouds in it are moved by the pose "
+                               "at their stamp")
     #: static sensor poses in the vehicle frame, by the cloud's frame_id
-    extrinsics: dict[str, Extrinsic] = Field(default_factory=dict)
-    pose_buffer_len: int = Field(400, ge=2, le=100_000)
-    #: how far in time a cloud may be from the nearest pose (or bridge a pose gap), ms
-    pose_tolerance_ms: float = Field(100.0, ge=0.0, le=60_000.0)
-    #: a cloud newer than every pose waits this long for a pose at or after its stamp, so it is
-    #: placed by interpolation rather than by the last pose (0: never wait), ms
-    pose_wait_ms: float = Field(20.0, ge=0.0, le=1_000.0)
-    roughness_field: str = "roughness"
-    max_points: int = Field(2_000_000, ge=1)
-    max_payload_bytes: int = Field(256 * 1024 * 1024, ge=1024)
+    extrinsics: dict[str, Extrinsic] = Field(default_factory=dict, description="static sensor poses in the "
+                                             "vehicle frame, by the cloud's frame_id")
+    pose_buffer_len: int = Field(400, ge=2, le=100_000, description="poses kept to place clouds by interpolation")
+    #: how far in time a cloud that no two poses bracket (before the first, after the last, or in a
+    #: gap wider than pose_max_gap_ms) may be from the nearest pose, ms
+    pose_tolerance_ms: float = Field(100.0, ge=0.0, le=60_000.0, description="how far in time a cloud that no two "
+                                     "poses bracket (before the first, after the last, in a gap wider than "
+                                     "pose_max_gap_ms) may be from the nearest pose, ms")
+    #: the widest gap between two poses that a cloud between them is interpolated across, ms; unset:
+    #: derived from the observed pose period p (the median gap between the newest pose stamps) as
+    #: max(2 x pose_tolerance_ms, 3 p), so 5 Hz odometry bridges 600 ms and two lost poses in a row
+    #: (2 x pose_tolerance_ms until p is observed: 4 poses buffered)
+    pose_max_gap_ms: float | None = Field(None, ge=0.0, le=60_000.0, description="the widest gap between two poses "
+                                          "that a cloud between them is interpolated across, ms (unset: max(2 x "
+                                          "pose_tolerance_ms, 3 x the observed pose period))")
+    #: a cloud newer than every pose waits, while poses keep arriving, for a pose at or after its
+    #: stamp, so it is interpolated rather than placed at the last pose: at most 1.5 pose periods
+    #: (the observed gap between pose stamps, the max gap until observed, or between pose arrivals
+    #: when longer) plus this margin for delivery jitter, ms; 0: never wait
+    pose_wait_ms: float = Field(20.0, ge=0.0, le=1_000.0, description="the most a cloud newer than every pose waits "
+                                "for a later pose beyond 1.5 observed pose periods, so it is interpolated "
+                                "(0: never wait), ms")
+    roughness_field: str = Field("roughness",
+                                 description="the cloud field read as per-point roughness, if the cloud has it")
+    max_points: int = Field(2_000_000, ge=1, description="most points a cloud may carry")
+    max_payload_bytes: int = Field(256 * 1024 * 1024, ge=1024, description="longest input payload accepted, bytes")
 
     @field_validator("map_frame", "vehicle_frame")
     @classmethod
@@ -178,27 +234,28 @@ class PublishSection(BaseModel):
 
     model_config = _FROZEN
 
-    #: layers published as msgpack tiles on ``{tile_prefix}/{layer}/{tx}/{ty}``
-    tile_layers: list[str] = Field(default_factory=lambda: ["slope", "lethal", "cost"])
-    #: minimum time between two map publications (tiles, costmap, grid_map), s; 0 = every update
-    min_period_s: float = Field(0.0, ge=0.0, le=3600.0)
-    costmap: bool = True
-    grid_map: bool = True
-    grid_map_layers: list[str] = Field(default_factory=lambda: ["slope", "slope_dir", "lethal", "cost"])
-    #: the Nav2 SpeedFilter mask on ``keys.speed_mask`` with every map, and its CostmapFilterInfo on
-    #: ``keys.speed_filter_info`` every ``speed_filter_info_period_s`` (only with core.traverse.enabled)
-    speed_mask: bool = True
-    speed_filter_info_period_s: float = Field(1.0, gt=0.0, le=3600.0)
-    #: the ROS 2 topic the bridge gives the mask, named in the filter info (default: keys.speed_mask
-    #: without its "{ns}", as the vehicle's zenoh-bridge-ros2dds with namespace = keys.ns names it)
-    speed_mask_topic: str | None = None
-    status_period_s: float = Field(1.0, gt=0.0, le=3600.0)
-    #: a map whose newest cloud arrived longer ago than this, s, is stale: what a planner acts on
-    #: (``cost``, ``lethal``, ``headings_blocked``, ``speed_limit``) is published (once) and returned by
-    #: ``latest`` as unknown, never as old free cells; 0 = never stale
-    stale_after_s: float = Field(2.0, ge=0.0, le=3600.0)
-    #: send map samples without batching (lower latency, more packets)
-    express: bool = True
+    tile_layers: list[str] = Field(default_factory=lambda: ["slope", "lethal", "cost"],
+                                   description="layers published as msgpack tiles on {tile_prefix}/{layer}/{tx}/{ty}")
+    min_period_s: float = Field(0.0, ge=0.0, le=3600.0, description="minimum time between two map publications "
+                                "(tiles, costmap, grid_map), s; 0 = every update")
+    costmap: bool = Field(True, description="publish the cost layer as a CDR OccupancyGrid on keys.costmap")
+    grid_map: bool = Field(True, description="publish a CDR GridMap of grid_map_layers on keys.grid_map")
+    grid_map_layers: list[str] = Field(default_factory=lambda: ["slope", "slope_dir", "lethal", "cost"],
+                                       description="layers of the GridMap published on keys.grid_map")
+    speed_mask: bool = Field(True, description="the Nav2 SpeedFilter mask on keys.speed_mask with every map, and "
+                             "its CostmapFilterInfo on keys.speed_filter_info every speed_filter_info_period_s "
+                             "(only with core.traverse.enabled)")
+    speed_filter_info_period_s: float = Field(1.0, gt=0.0, le=3600.0,
+                                              description="how often the speed filter info is republished, s")
+    speed_mask_topic: str | None = Field(None, description="the ROS 2 topic the bridge gives the mask, named in "
+                                         "the filter info (unset: keys.speed_mask without its {ns}, as the "
+                                         "vehicle's zenoh-bridge-ros2dds with namespace = keys.ns names it)")
+    status_period_s: float = Field(1.0, gt=0.0, le=3600.0, description="how often the Status is published, s")
+    stale_after_s: float = Field(2.0, ge=0.0, le=3600.0, description="a map whose newest cloud arrived longer "
+                                 "ago than this, s, is stale: cost, lethal, headings_blocked and speed_limit are "
+                                 "published (once) and returned by latest as unknown, never as old free cells; "
+                                 "0 = never stale")
+    express: bool = Field(True, description="send map samples without batching (lower latency, more packets)")
 
     split_lists = field_validator("tile_layers", "grid_map_layers", mode="before")(_split_list)
 
@@ -225,10 +282,10 @@ class ResetSection(BaseModel):
 
     model_config = _FROZEN
 
-    #: consecutive poses (or a cloud's pose and the map's last) farther apart than this, m
-    pose_jump_m: float = Field(5.0, gt=0.0)
-    #: a pose or cloud stamp this much older than the newest seen, s (a replay restarted)
-    time_backwards_s: float = Field(1.0, ge=0.0)
+    pose_jump_m: float = Field(5.0, gt=0.0, description="reset when consecutive poses (or a cloud's pose and "
+                               "the map's last) are farther apart than this, m")
+    time_backwards_s: float = Field(1.0, ge=0.0, description="reset when a pose or cloud stamp is this much older "
+                                    "than the newest seen, s (a replay restarted)")
 
 
 class ComputeSection(BaseModel):
@@ -236,18 +293,21 @@ class ComputeSection(BaseModel):
 
     model_config = _FROZEN
 
-    #: OpenCV threads for the core's image and elementwise kernels: 1 keeps an update on the
-    #: worker thread alone (measured: about 10 % slower at 1M points than on two cores, the same at
-    #: 100k), 0 leaves OpenCV's default of one per core
-    threads: int = Field(1, ge=0, le=256)
+    # 1 measured: about 10 % slower at 1M points than on two cores, the same at 100k.
+    threads: int = Field(1, ge=0, le=256, description="OpenCV threads for the core's image and elementwise "
+                         "kernels: 1 keeps an update on the worker thread alone, 0 leaves OpenCV's default of "
+                         "one per core")
 
 
 class LogSection(BaseModel):
+    """What the service logs."""
+
     model_config = _FROZEN
 
-    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
-    #: the same warning (e.g. one bad input reason) at most once per this many seconds
-    rate_limit_s: float = Field(5.0, ge=0.0)
+    level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="log level: DEBUG, INFO, "
+                                                                "WARNING or ERROR")
+    rate_limit_s: float = Field(5.0, ge=0.0, description="the same warning (e.g. one bad input reason) at most "
+                                "once per this many seconds")
 
     @field_validator("level", mode="before")
     @classmethod

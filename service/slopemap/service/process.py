@@ -16,9 +16,10 @@ from pathlib import Path
 
 
 def child_env(base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """``base`` (default: this process's environment) without ``SLOPEMAP_*`` variables, so only the
-    flags configure the child, and with Zenoh's own log kept to errors unless set."""
-    env = {k: v for k, v in (os.environ if base is None else base).items() if not k.startswith("SLOPEMAP_")}
+    """``base`` (default: this process's environment) without ``SLOPEMAP_*`` variables (in any case,
+    as the config reads them), so only the flags configure the child, and with Zenoh's own log kept
+    to errors unless set."""
+    env = {k: v for k, v in (os.environ if base is None else base).items() if not k.upper().startswith("SLOPEMAP_")}
     env.setdefault("RUST_LOG", "error")
     return env
 
