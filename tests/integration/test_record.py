@@ -175,3 +175,48 @@ def test_record_refuses_an_existing_bag(tmp_path, capsys):
     code = cli.main(["record", str(tmp_path / "old"), "--duration", "1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "exists already" in err[0]
+
+
+def _record(out, port, *extra):
+    cmd = [sys.executable, "-m", "slopemap.cli", "record", str(out), "--mode", "peer", "--connect",
+           svc.endpoint(port), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra]
+    return subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=svc.service_env(), cwd=str(svc.REPO))
+
+
+def test_record_of_nothing_fails_and_names_the_keys_that_saw_no_sample(tmp_path):
+    port = svc.free_port()
+    quiet = svc.peer_session(listen=[svc.endpoint(port)])  # reachable, but publishing nothing
+    out = tmp_path / "empty"
+    try:
+        proc = _record(out, port, "--duration", "1")
+        _, err = proc.communicate(timeout=30)
+    finally:
+        quiet.close()
+    assert proc.returncode == 1, err
+    assert err.strip().splitlines()[-1] == (
+        f"slopemap record: nothing recorded: no sample on robot/ground_cloud, robot/pose (wrong --ns or "
+        f"--connect?); {out} is an empty bag")
+    assert "Traceback" not in err
+
+
+def test_record_warns_about_a_key_that_saw_no_sample_and_keeps_what_it_got(tmp_path, frames):
+    port = svc.free_port()
+    pub_session = svc.peer_session(listen=[svc.endpoint(port)])
+    out = tmp_path / "poses-only"
+    proc = _record(out, port, "--duration", "4")
+    try:
+        pose_pub = pub_session.declare_publisher(f"{NS}/pose")
+        assert _wait_matching([pose_pub], timeout=10.0)
+        for f in frames:
+            pose_pub.put(wire.encode_odometry_cdr(f.pose, "odom"))
+            time.sleep(0.01)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        pub_session.close()
+    assert proc.returncode == 0, err
+    lines = err.strip().splitlines()
+    assert f"/robot/ground_cloud 0, /robot/pose {len(frames)}" in lines[-2]
+    assert lines[-1] == "slopemap record: warning: no sample on robot/ground_cloud"

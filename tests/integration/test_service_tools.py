@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
+import time
 
 import cv2
+import numpy as np
 
 import svc
-from slopemap import wire
+from slopemap import render, wire
 
 
 def _tool(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
@@ -60,3 +63,91 @@ def test_health_and_snapshot(service, tmp_path):
     no_headings = _tool("snapshot", "--connect", listen, "--layers", "slope", "--out", str(roses), "--roses")
     assert no_headings.returncode == 2 and "--roses needs the headings_blocked layer" in no_headings.stderr
     assert proc.stop() == 0
+
+
+def _mapped_service(service, *extra: str):
+    """A service that has mapped one ramp scan, and its listen endpoint."""
+    proc, session = service(*extra)
+    listen = [a for a in proc.proc.args if a.startswith("tcp/")][0]
+    svc.put_scan(session, "robot", svc.ramp_cloud(step_m=0.15))
+    assert svc.wait_for(lambda: any(r.ok for r in svc.get_latest(session, "robot/slope_map/latest", "layers=cost")),
+                        timeout=10)
+    return proc, listen
+
+
+def _black_run(row: np.ndarray) -> int:
+    """Length of the longest run of black pixels in one image row."""
+    black = np.all(row == 0, axis=1).astype(int)
+    edges = np.diff(np.concatenate([[0], black, [0]]))
+    starts, ends = np.nonzero(edges == 1)[0], np.nonzero(edges == -1)[0]
+    return int((ends - starts).max()) if starts.size else 0
+
+
+def test_snapshot_says_the_maps_age_and_that_it_is_fresh(service):
+    _, listen = _mapped_service(service, "--set", "publish.stale_after_s=30")
+    snap = _tool("snapshot", "--connect", listen, "--layers", "slope")
+    assert snap.returncode == 0, snap.stderr
+    age = re.search(r"; age (\d+\.\d) s \(fresh\);", snap.stdout)
+    assert age and 0.0 <= float(age.group(1)) < 30.0, snap.stdout
+
+
+def test_snapshot_says_when_the_map_is_stale(service):
+    _, listen = _mapped_service(service, "--set", "publish.stale_after_s=0.5")
+    time.sleep(0.8)  # no more clouds: past the limit
+    snap = _tool("snapshot", "--connect", listen, "--layers", "cost")
+    assert snap.returncode == 0, snap.stderr
+    assert "(stale: cost and lethal read as unknown)" in snap.stdout
+
+
+def test_snapshot_png_has_a_metre_scale_bar_below_the_map(service, tmp_path):
+    _, listen = _mapped_service(service)
+    png = tmp_path / "map.png"
+    snap = _tool("snapshot", "--connect", listen, "--out", str(png), "--scale", "2")
+    assert snap.returncode == 0, snap.stderr
+    rows, cols = (int(n) for n in re.search(r"(\d+)x(\d+) cells of", snap.stdout).groups())
+    resolution = float(re.search(r"cells of ([\d.]+) m", snap.stdout).group(1))
+    image = cv2.imread(str(png))
+    assert image.shape == (22 + rows * 2 + 22 + 22, cols * 2, 3)  # title, map, scale bar, legend
+    bar_m = render.scale_bar_length_m(cols * resolution)
+    assert _black_run(image[22 + rows * 2 + 11]) == round(bar_m / resolution * 2)
+
+
+def test_snapshot_draws_the_cost_layer_alone(service, tmp_path):
+    _, listen = _mapped_service(service)
+    png = tmp_path / "cost.png"
+    snap = _tool("snapshot", "--connect", listen, "--layers", "cost", "--out", str(png))
+    assert snap.returncode == 0, snap.stderr
+    image = cv2.imread(str(png))
+    colours = {tuple(int(v) for v in p) for p in image.reshape(-1, 3)}
+    assert {(render.FLAT_GREY,) * 3, render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR} <= colours
+
+
+def test_snapshot_draws_any_other_single_layer_as_a_grey_ramp(service, tmp_path):
+    _, listen = _mapped_service(service)
+    png = tmp_path / "height.png"
+    snap = _tool("snapshot", "--connect", listen, "--layers", "height", "--out", str(png), "--scale", "1")
+    assert snap.returncode == 0, snap.stderr
+    image = cv2.imread(str(png))
+    m = image[22:-44]  # between the title and the scale bar and legend
+    grey = (m[..., 0] == m[..., 1]) & (m[..., 1] == m[..., 2]) & (m[..., 0] < 255)
+    assert len(np.unique(m[grey][:, 0])) > 10  # a ramp of heights along the slope, not one level
+
+
+def test_snapshot_with_no_service_waits_the_timeout_it_names(service):
+    proc, _ = service()
+    listen = [a for a in proc.proc.args if a.startswith("tcp/")][0]
+    t0 = time.monotonic()
+    snap = _tool("snapshot", "--connect", listen, "--ns", "nobody", "--timeout", "2")
+    assert snap.returncode == 1
+    assert time.monotonic() - t0 >= 2.0
+    assert snap.stderr.strip() == ("slopemap snapshot: no reply on nobody/slope_map/latest within 2 s "
+                                   "(no queryable on it was reachable)")
+
+
+def test_health_with_no_service_says_the_timeout_it_waited(service):
+    proc, _ = service()
+    listen = [a for a in proc.proc.args if a.startswith("tcp/")][0]
+    t0 = time.monotonic()
+    missing = _tool("health", "--connect", listen, "--ns", "nobody", "--timeout", "1.5")
+    assert missing.returncode == 1 and time.monotonic() - t0 >= 1.5
+    assert missing.stderr.strip() == "slopemap health: no service alive on nobody/slope_map/alive within 1.5 s"

@@ -128,3 +128,23 @@ def test_status_watch_counts_every_way_a_cloud_is_handled():
     assert watch.wait_handled(6, 0.01, poses=40) is status
     assert watch.wait_handled(7, 0.01) is None
     assert watch.wait_handled(6, 0.01, poses=41) is None
+
+
+def test_the_demo_bag_holds_sensor_frame_clouds_odometry_and_the_sensor_mounting(tmp_path):
+    from slopemap import wire
+    from slopemap.bag import ODOMETRY, POINTCLOUD2, TF_MESSAGE, messages, open_bag
+    from slopemap.demo.bag import SENSOR_FRAME, START_NS, write_scene_bag
+
+    lidar = LidarOptions(rings=4, azimuth_step_deg=10.0)
+    counts = write_scene_bag(tmp_path / "drive", "berms", seconds=0.4, rate_hz=5.0, lidar=lidar)
+    assert counts == {"/tf_static": 1, "/odom": 3, "/points_ground": 3}
+    reader = open_bag(tmp_path / "drive")
+    try:
+        got = [(conn.topic, conn.msgtype, raw) for conn, _, raw in messages(reader, reader.connections)]
+    finally:
+        reader.close()
+    assert {(t, m) for t, m, _ in got} == {("/tf_static", TF_MESSAGE), ("/odom", ODOMETRY),
+                                           ("/points_ground", POINTCLOUD2)}
+    clouds = [wire.decode_cloud(raw, "application/cdr") for t, _, raw in got if t == "/points_ground"]
+    assert {c.frame_id for c in clouds} == {SENSOR_FRAME}
+    assert [c.stamp_ns for c in clouds] == [START_NS, START_NS + 200_000_000, START_NS + 400_000_000]

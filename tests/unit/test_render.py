@@ -117,3 +117,79 @@ def test_heading_roses_leave_unknown_cells_bare_and_refuse_bad_bins():
         render.render_heading_roses(layers, 17)
     with pytest.raises(ValueError, match="every_cells"):
         render.render_heading_roses(layers, 16, every_cells=0)
+
+
+def _bar_run(strip):
+    """``(first x, length)`` of the black run along row 11 of a scale bar strip."""
+    xs = np.nonzero(np.all(strip[11] == 0, axis=1))[0]
+    assert xs.size and np.all(np.diff(xs) == 1)
+    return int(xs[0]), int(xs.size)
+
+
+def test_a_resolution_adds_a_scale_bar_of_a_round_length_below_the_map():
+    L = _layers(20, 40)  # 40 cells of 0.5 m = 20 m wide: a third is 6.7 m, so the bar is 5 m
+    img = render.render_map(L, scale=4, resolution_m=0.5)
+    assert img.shape == (20 * 4 + 22, 40 * 4, 3)
+    assert np.array_equal(img[:80], render.render_map(L, scale=4))  # the map itself is untouched
+    x0, length = _bar_run(img[80:])
+    assert (x0, length) == (8, 5 / 0.5 * 4)
+
+
+def test_without_a_resolution_there_is_no_scale_bar():
+    L = _layers(20, 40)
+    assert render.render_map(L, scale=4, title="t", legend=True).shape[0] == 80 + 22 + 22
+
+
+def test_the_scale_bar_sits_between_the_map_and_the_legend():
+    L = _layers(20, 40)
+    img = render.render_map(L, scale=2, title="t", legend=True, resolution_m=0.25)
+    bar = img[22 + 40: 22 + 40 + 22]
+    assert _bar_run(bar)[1] == 2 / 0.25 * 2  # 10 m wide: the bar is 2 m
+    assert np.array_equal(img[-22:], render.legend_strip(80))
+
+
+@pytest.mark.parametrize(("width_m", "bar_m"), [(50.0, 10.0), (20.0, 5.0), (6.0, 2.0), (2.9, 0.5), (3.0, 1.0)])
+def test_the_scale_bar_is_the_largest_1_2_5_step_within_a_third_of_the_width(width_m, bar_m):
+    assert render.scale_bar_length_m(width_m) == pytest.approx(bar_m)
+
+
+def test_cost_is_unknown_checker_free_light_graded_grey_and_lethal_red():
+    cost = np.array([[-1, 0, 1, 50, 99, 100]], np.int8)
+    img = render.render_layer("cost", cost, scale=1)
+    assert tuple(img[0, 0]) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR)
+    assert tuple(img[0, 1]) == (render.FLAT_GREY,) * 3
+    graded = img[0, 2:5].astype(int)
+    assert np.all(graded[:, 0] == graded[:, 1]) and np.all(graded[:, 1] == graded[:, 2])  # greys
+    assert render.FLAT_GREY > graded[0, 0] > graded[1, 0] > graded[2, 0] == render.LETHAL_GREY
+    assert tuple(img[0, 5]) == render.LETHAL_BGR
+
+
+def test_a_cost_no_occupancy_grid_can_hold_is_drawn_unknown_not_free():
+    img = render.colour_cost(np.array([[-5, 101, 127]], np.int8))
+    assert all(tuple(p) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR) for p in img[0])
+
+
+def test_any_other_layer_is_a_grey_ramp_of_its_finite_values_light_to_dark():
+    rough = np.array([[0.2, np.nan, 0.6, 1.0]], np.float32)
+    cells, span = render.colour_values("roughness", rough)
+    assert span == pytest.approx((0.2, 1.0))
+    assert tuple(cells[0, 0]) == (render.FLAT_GREY,) * 3 and tuple(cells[0, 3]) == (render.LETHAL_GREY,) * 3
+    assert tuple(cells[0, 1]) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR)
+    assert render.FLAT_GREY > cells[0, 2, 0] > render.LETHAL_GREY
+
+
+def test_an_integer_layer_reads_its_own_unknown_value_as_unknown():
+    blocked = np.array([[0, 0xFFFF, 3]], np.uint16)
+    cells, span = render.colour_values("headings_blocked", blocked)
+    assert span == (0.0, 3.0)
+    assert tuple(cells[0, 1]) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR)
+
+
+def test_a_generic_layer_puts_its_value_range_in_the_title():
+    from slopemap.render.maps import _text_strip
+
+    height = np.array([[1.5, 2.25], [np.nan, 3.0]], np.float32)
+    img = render.render_layer("height", height, scale=8, title="robot seq 3")
+    assert np.array_equal(img[:22], _text_strip("height 1.5 (light) .. 3 (dark); robot seq 3", 16))
+    empty = render.render_layer("height", np.full((2, 2), np.nan, np.float32), scale=8, title="t")
+    assert np.array_equal(empty[:22], _text_strip("height no known cells; t", 16))

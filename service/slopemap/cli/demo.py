@@ -1,6 +1,9 @@
 """`slopemap demo`: drive the simulated scenes through the running service and report how good the
 maps are (:mod:`slopemap.demo`).
 
+With ``--bag OUT`` it instead writes one scene's simulated drive as a rosbag2 bag (no service, no
+scoring; :mod:`slopemap.demo.bag`) for ``slopemap replay OUT``.
+
 Exit codes: 0 all acceptance checks passed (or were skipped), 1 a check failed, 2 bad arguments,
 3 the service failed to start or died, or a scene produced no map.
 """
@@ -8,20 +11,28 @@ Exit codes: 0 all acceptance checks passed (or were skipped), 1 a check failed, 
 from __future__ import annotations
 
 import argparse
-import math
+import shlex
 import sys
 from pathlib import Path
 
-from slopemap.cli.errors import fail
+from slopemap.cli.errors import EXIT_FAILURE, fail
+from slopemap.cli.numbers import at_least, positive
 from slopemap.cli.progress import Progress
 
 PROG = "slopemap demo"
+#: The scene ``--bag`` writes when ``--scenes`` is not given: lethal berms either side of the path,
+#: so the replayed map shows lethal cells, and 16 s of drive that ray-casts in about ten seconds.
+BAG_SCENE = "berms"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenes", default="all", metavar="A,B",
+    parser.add_argument("--scenes", default=None, metavar="A,B",
                         help="scenes to drive, comma-separated: street, slopes, berms, cluttered, ridge, vegetation "
-                             "(default: all, in the paper's order)")
+                             f"(default: all, in the paper's order; with --bag, the first only, default {BAG_SCENE})")
+    parser.add_argument("--bag", metavar="OUT",
+                        help="only write one scene's simulated drive as a rosbag2 bag OUT (PointCloud2 clouds in "
+                             "a sensor frame, Odometry poses, /tf_static), to try `slopemap replay OUT`; "
+                             "--seconds, --speed, --rate, --azimuth-step, --rings and --seed apply")
     parser.add_argument("--seconds", type=float, default=None, metavar="S",
                         help="drive at most this long per scene, simulated s (default: the whole path)")
     parser.add_argument("--speed", type=float, default=3.0, metavar="M/S", help="vehicle speed, m/s (default 3)")
@@ -54,19 +65,23 @@ def run(args: argparse.Namespace) -> int:
     from slopemap.sim.lidar import LidarOptions
 
     try:
-        scenes = parse_scenes(args.scenes)
+        default = BAG_SCENE if args.bag else "all"
+        scenes = parse_scenes(default if args.scenes is None else args.scenes)
         check_user_sets(args.set_values)
-        for name, value in (("--speed", args.speed), ("--rate", args.rate), ("--pose-rate", args.pose_rate),
-                            ("--radius", args.radius)):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be > 0, got {value:g}")
-        if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 0):
-            raise ValueError(f"--seconds must be >= 0, got {args.seconds:g}")
-        if args.scale < 1:
-            raise ValueError(f"--scale must be >= 1, got {args.scale}")
+        for flag, value, unit in (("--speed", args.speed, "m/s"), ("--rate", args.rate, "Hz"),
+                                  ("--pose-rate", args.pose_rate, "Hz"), ("--radius", args.radius, "m"),
+                                  ("--azimuth-step", args.azimuth_step, "deg"),
+                                  ("--startup-timeout", args.startup_timeout, "s")):
+            positive(flag, value, unit)
+        at_least("--seconds", args.seconds, 0, "s")
+        at_least("--rings", args.rings, 1)
+        at_least("--seed", args.seed, 0)
+        at_least("--scale", args.scale, 1)
         lidar = LidarOptions(rings=args.rings, azimuth_step_deg=args.azimuth_step)
     except ValueError as exc:
         return fail(PROG, str(exc), EXIT_USAGE)
+    if args.bag:
+        return _write_bag(args, scenes, lidar)
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -81,3 +96,25 @@ def run(args: argparse.Namespace) -> int:
         return fail(PROG, outcome.error, outcome.code)
     print(outcome.text)
     return outcome.code
+
+
+def _write_bag(args: argparse.Namespace, scenes: list[str], lidar: object) -> int:
+    from slopemap.bag import BagError
+    from slopemap.demo.bag import write_scene_bag
+
+    if Path(args.bag).exists():  # said before the ray-cast starts, not after
+        return fail(PROG, f"--bag: {args.bag} exists already; rosbag2 bags are never overwritten")
+    if len(scenes) > 1:
+        print(f"{PROG}: --bag writes one scene: {scenes[0]} (not {', '.join(scenes[1:])})", file=sys.stderr)
+    try:
+        counts = write_scene_bag(args.bag, scenes[0], seconds=args.seconds, speed_mps=args.speed,
+                                 rate_hz=args.rate, lidar=lidar, seed=args.seed, progress=Progress(sys.stderr),
+                                 label=scenes[0])
+    except BagError as exc:  # OUT exists, or cannot be created: the user's choice of OUT
+        return fail(PROG, f"--bag: {exc}")
+    except OSError as exc:  # the disk, mid-way
+        return fail(PROG, f"--bag {args.bag}: {exc.strerror or exc}", EXIT_FAILURE)
+    topics = ", ".join(f"{topic} {n}" for topic, n in sorted(counts.items()))
+    print(f"wrote {args.bag} (scene {scenes[0]}: {topics})")
+    print(f"try: slopemap replay {shlex.quote(str(args.bag))}")
+    return 0

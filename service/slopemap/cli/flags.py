@@ -2,7 +2,7 @@
 
 ``--config``, ``--zenoh-config``, ``--mode``, ``--connect``, ``--listen``, ``--ns`` and the general
 ``--set KEY=VALUE``, merged over the file and the ``SLOPEMAP_*`` environment by
-:func:`slopemap.config.load`.
+:func:`slopemap.config.load`. Client tools get them without ``--listen`` and ``--mode router``.
 """
 
 from __future__ import annotations
@@ -16,16 +16,28 @@ from slopemap.config import Loaded, ServiceConfig, load, parse_set
 from slopemap.service.session import build_zenoh_config, client_section
 
 
-def add_config_flags(parser: argparse.ArgumentParser) -> None:
-    """The configuration flags; read them back with :func:`load_from_args`."""
+def add_config_flags(parser: argparse.ArgumentParser, client: bool = False) -> None:
+    """The configuration flags; read them back with :func:`load_from_args`.
+
+    ``client``: the command is a short-lived tool that talks to a running service (health,
+    snapshot, record, replay --publish). Such a tool never listens and is never a router
+    (:func:`~slopemap.service.session.client_section` drops both from the configuration), so it
+    offers no ``--listen`` and only ``peer`` or ``client`` as ``--mode``: a flag it would ignore
+    is not offered.
+    """
     g = parser.add_argument_group("configuration (file, then SLOPEMAP_* environment, then these flags)")
     g.add_argument("--config", metavar="FILE", help="TOML configuration file (default: $SLOPEMAP_CONFIG)")
     g.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config file (zenoh.config_file)")
-    g.add_argument("--mode", choices=("peer", "client", "router"), help="zenoh mode (zenoh.mode)")
+    if client:
+        g.add_argument("--mode", choices=("peer", "client"),
+                       help="zenoh mode (zenoh.mode; a router mode in the configuration runs as peer here)")
+    else:
+        g.add_argument("--mode", choices=("peer", "client", "router"), help="zenoh mode (zenoh.mode)")
     g.add_argument("--connect", metavar="EP", action="append",
                    help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447; repeatable (zenoh.connect)")
-    g.add_argument("--listen", metavar="EP", action="append",
-                   help="zenoh endpoint to listen on; repeatable (zenoh.listen)")
+    if not client:
+        g.add_argument("--listen", metavar="EP", action="append",
+                       help="zenoh endpoint to listen on; repeatable (zenoh.listen)")
     g.add_argument("--ns", metavar="NS", help="key namespace (keys.ns)")
     g.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="set_values",
                    help="any dotted key, e.g. core.lethal.lethal_slope_deg=20; repeatable")

@@ -17,6 +17,7 @@ import zenoh
 from slopemap import wire
 from slopemap.cli.errors import EXIT_FAILURE, fail
 from slopemap.cli.flags import add_config_flags, load_client_config
+from slopemap.cli.numbers import positive
 from slopemap.cli.session import open_client_session
 
 
@@ -24,7 +25,7 @@ PROG = "slopemap health"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    add_config_flags(parser)
+    add_config_flags(parser, client=True)
     parser.add_argument("--timeout", type=float, default=5.0, metavar="S",
                         help="how long to look for the service, s (default 5)")
     parser.add_argument("--status", action="store_true",
@@ -33,14 +34,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
+        positive("--timeout", args.timeout, "s")
         cfg, conf = load_client_config(args)
     except ValueError as exc:
         return fail(PROG, str(exc))
     keys = cfg.keys.resolved()
     deadline = time.monotonic() + args.timeout
     session = open_client_session(PROG, conf)
-    if session is None:
-        return EXIT_FAILURE
     try:
         alive = False
         while not alive and time.monotonic() < deadline:

@@ -4,6 +4,9 @@ Subscribes to the cloud and pose keys (and with ``--outputs`` the CDR costmap an
 writes every sample to ``OUT`` on the topic the ROS 2 bridge would use
 (:mod:`slopemap.recording.record`). Stops after ``--duration`` s, or on SIGINT/SIGTERM; the bag is
 closed properly either way.
+
+Exit codes: 0 recorded (a key that saw no sample is warned about on stderr), 1 nothing was
+recorded at all or the bag could not be written, 2 a bad option or configuration.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from pathlib import Path
 from slopemap.cli.errors import EXIT_FAILURE, EXIT_USAGE, fail
 from slopemap.cli.flags import add_config_flags, load_client_config
 from slopemap.cli.logs import setup_logging
+from slopemap.cli.numbers import positive
 from slopemap.cli.session import open_client_session
 from slopemap.cli.signals import stop_on_signals
 
@@ -29,7 +33,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (default: SIGINT/SIGTERM)")
     parser.add_argument("--outputs", action="store_true",
                         help="also record the service's CDR costmap and grid_map outputs")
-    add_config_flags(parser)
+    add_config_flags(parser, client=True)
 
 
 def _fail(text: str) -> int:
@@ -41,11 +45,10 @@ def run(args: argparse.Namespace) -> int:
     from slopemap.recording.record import Recorder
 
     try:
+        positive("--duration", args.duration, "s")
         cfg, conf = load_client_config(args)
     except ValueError as exc:
         return _fail(str(exc))
-    if args.duration is not None and not args.duration > 0:
-        return _fail(f"--duration must be > 0 s, got {args.duration}")
     logger = setup_logging(cfg.log.level)
     with stop_on_signals() as stop:
         if Path(args.out).exists():
@@ -55,8 +58,6 @@ def run(args: argparse.Namespace) -> int:
         except BagError as exc:
             return _fail(str(exc))
         session = open_client_session(PROG, conf)
-        if session is None:
-            return EXIT_FAILURE
         recorder = Recorder(session, cfg, args.out, args.storage, outputs=args.outputs, logger=logger)
         try:
             try:
@@ -80,4 +81,19 @@ def run(args: argparse.Namespace) -> int:
     if recorder.dropped:
         extra += f"; dropped {recorder.dropped} (queue full)"
     print(f"{PROG}: wrote {args.out}: {counts}{extra}", file=sys.stderr)
-    return EXIT_FAILURE if recorder.error is not None else 0
+    if recorder.error is not None:
+        return EXIT_FAILURE
+    silent = [key for kind, key in recorder.keys.items()
+              if not recorder.written[kind] and not recorder.skipped.get(kind)]
+    if not any(recorder.written.values()):
+        # A bag of nothing is almost always a wrong --ns or endpoint, not a quiet robot: fail, so a
+        # script that records notices, and name the keys to check.
+        why = [f"no sample on {', '.join(silent)}"] if silent else []
+        if recorder.skipped:
+            why.append(f"{sum(recorder.skipped.values())} undecodable samples skipped")
+        return fail(PROG, f"nothing recorded: {'; '.join(why) or 'no sample arrived'} (wrong --ns or --connect?); "
+                          f"{args.out} is an empty bag", EXIT_FAILURE)
+    if silent:
+        # Some data is worth keeping (a bag without poses still holds the clouds), but say what is missing.
+        print(f"{PROG}: warning: no sample on {', '.join(silent)}", file=sys.stderr)
+    return 0

@@ -1,5 +1,8 @@
-"""`slopemap snapshot`: fetch the latest map from a running service (one ``get``), then summarise it,
-save the raw GridMap (``--raw``) and/or render it to a PNG (``--out``)."""
+"""`slopemap snapshot`: fetch the latest map from a running service (one ``get``, repeated until the
+service answers or ``--timeout``), then summarise it (with its age and whether it is stale), save
+the raw GridMap (``--raw``) and/or render it to a PNG with a metre scale bar (``--out``): the
+paper's colours with ``slope`` or ``lethal``, else ``cost``'s colours, else a grey ramp of the one
+layer fetched."""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import numpy as np
 from slopemap import wire
 from slopemap.cli.errors import EXIT_FAILURE, EXIT_USAGE, fail
 from slopemap.cli.flags import add_config_flags, load_client_config
+from slopemap.cli.numbers import at_least, positive
 from slopemap.cli.session import open_client_session
 from slopemap.core.pose import quaternion_yaw
 
@@ -18,7 +22,7 @@ PROG = "slopemap snapshot"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    add_config_flags(parser)
+    add_config_flags(parser, client=True)
     parser.add_argument("--out", metavar="PNG", help="render the map to this PNG file")
     parser.add_argument("--raw", metavar="FILE", help="write the GridMap reply as received (msgpack)")
     parser.add_argument("--layers", metavar="A,B", help="layers to fetch (default: all)")
@@ -28,8 +32,30 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=5.0, metavar="S", help="query timeout, s (default 5)")
 
 
+def _drawn_as(names: list[str]) -> str | None:
+    """How ``--out`` draws these layers: ``"map"`` (paper colours), ``"cost"``, ``"layer"`` (the one
+    layer as a grey ramp), or None when there is no one picture of them."""
+    if "slope" in names or "lethal" in names:
+        return "map"
+    if "cost" in names:
+        return "cost"
+    return "layer" if len(names) == 1 else None
+
+
+def _age(meta: dict, gridmap: object) -> tuple[str, bool | None]:
+    """``("age 0.4 s", stale)`` from the reply's attachment, else from the GridMap's own fields
+    (stale None: neither says)."""
+    age = meta.get("age_s", getattr(gridmap, "age_s", None))
+    stale = meta.get("stale", getattr(gridmap, "stale", None))
+    text = f"age {age:.1f} s" if isinstance(age, (int, float)) and math.isfinite(age) else "age unknown"
+    return text, None if stale is None else bool(stale)
+
+
 def run(args: argparse.Namespace) -> int:
     try:
+        positive("--timeout", args.timeout, "s")
+        at_least("--scale", args.scale, 1)
+        at_least("--roses", args.roses, 1)
         cfg, conf = load_client_config(args)
     except ValueError as exc:
         return fail(PROG, str(exc))
@@ -38,9 +64,10 @@ def run(args: argparse.Namespace) -> int:
 
     key = cfg.keys.resolved()["latest"]
     layer_names = [n.strip() for n in args.layers.split(",") if n.strip()] if args.layers else None
+    if args.out and layer_names and args.roses is None and _drawn_as(layer_names) is None:
+        # Said before the query: no reply could make a picture of these.
+        return fail(PROG, f"--out draws slope or lethal, or cost, or any one layer; got {', '.join(layer_names)}")
     session = open_client_session(PROG, conf)
-    if session is None:
-        return EXIT_FAILURE
     try:
         payload, meta = latest_reply(session, key, layers=layer_names, timeout_s=args.timeout)
     except ClientError as exc:
@@ -54,7 +81,10 @@ def run(args: argparse.Namespace) -> int:
     layers = wire.gridmap_arrays(gridmap)
     rows, cols = gridmap.shape
     r = gridmap.resolution
-    summary = [f"seq {gridmap.seq}", f"{rows}x{cols} cells of {r:g} m",
+    age_text, stale = _age(meta, gridmap)
+    freshness = {True: " (stale: cost and lethal read as unknown)", False: " (fresh)", None: ""}[stale]
+    summary = [f"seq {gridmap.seq}", age_text + freshness,
+               f"{rows}x{cols} cells of {r:g} m",
                f"origin ({gridmap.origin.x:.2f}, {gridmap.origin.y:.2f}) m"]
     if "slope" in layers:
         known = np.isfinite(layers["slope"])
@@ -65,14 +95,19 @@ def run(args: argparse.Namespace) -> int:
         summary.append(f"lethal cells {int((layers['lethal'] == 1).sum())}")
     print("; ".join(summary))
     if args.raw:
-        with open(args.raw, "wb") as fh:
-            fh.write(payload)
+        try:
+            with open(args.raw, "wb") as fh:
+                fh.write(payload)
+        except OSError as exc:
+            return fail(PROG, f"--raw {args.raw}: {exc.strerror or exc}", EXIT_FAILURE)
         print(f"wrote {args.raw}")
     if args.out:
         from slopemap import render
 
-        if "slope" not in layers and "lethal" not in layers:
-            return fail(PROG, "--out needs the slope or lethal layer", EXIT_USAGE)
+        drawn_as = _drawn_as(list(layers))
+        if drawn_as is None and args.roses is None:
+            return fail(PROG, f"--out draws slope or lethal, or cost, or any one layer; got {', '.join(layers)}")
+        title = f"{key} seq {gridmap.seq}, {age_text}" + (", STALE" if stale else "")
         v = gridmap.vehicle
         vehicle_rc = render.vehicle_cell((v.position.x, v.position.y), (gridmap.origin.x, gridmap.origin.y), r)
         q = v.orientation
@@ -85,13 +120,21 @@ def run(args: argparse.Namespace) -> int:
             try:
                 image = render.render_heading_roses(layers, bins, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg,
                                                     scale=args.scale, every_cells=args.roses,
-                                                    title=f"{key} seq {gridmap.seq}: allowed headings (green)")
+                                                    title=f"{title}: allowed headings (green)")
             except ValueError as exc:
                 return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
-        else:
+            image = np.vstack([image, render.scale_bar_strip(image.shape[1], r, args.scale)])
+        elif drawn_as == "map":
             image = render.render_map(layers, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=args.scale,
-                                      vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=f"{key} seq {gridmap.seq}",
-                                      legend=True)
-        render.write_png(args.out, image)
+                                      vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=title, legend=True,
+                                      resolution_m=r)
+        else:
+            name = "cost" if drawn_as == "cost" else next(iter(layers))
+            image = render.render_layer(name, layers[name], scale=args.scale, vehicle_rc=vehicle_rc,
+                                        vehicle_yaw_rad=yaw, title=title, legend=True, resolution_m=r)
+        try:
+            render.write_png(args.out, image)
+        except OSError as exc:
+            return fail(PROG, f"--out: {exc}", EXIT_FAILURE)
         print(f"wrote {args.out}")
     return 0

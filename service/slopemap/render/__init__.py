@@ -1,5 +1,6 @@
-"""Slope maps as images in the paper's colours (numpy and OpenCV only): :mod:`~slopemap.render.maps`,
-and the allowed headings as roses on them, :mod:`~slopemap.render.headings`."""
+"""Slope maps as images in the paper's colours (numpy and OpenCV only): :mod:`~slopemap.render.maps`
+(also any single layer, and a metre scale bar), and the allowed headings as roses on them,
+:mod:`~slopemap.render.headings`."""
 
 from slopemap.render.headings import render_heading_roses
 from slopemap.render.maps import (
@@ -12,13 +13,19 @@ from slopemap.render.maps import (
     VEGETATION_BGR,
     VEHICLE_BGR,
     colour_cells,
+    colour_cost,
+    colour_values,
     legend_strip,
+    render_layer,
     render_map,
+    scale_bar_length_m,
+    scale_bar_strip,
     side_by_side,
     vehicle_cell,
     write_png,
 )
 
 __all__ = ["CANOPY_BGR", "FLAT_GREY", "LETHAL_BGR", "LETHAL_GREY", "UNKNOWN_ALT_BGR", "UNKNOWN_BGR", "VEGETATION_BGR",
-           "VEHICLE_BGR", "colour_cells", "legend_strip", "render_heading_roses", "render_map", "side_by_side",
-           "vehicle_cell", "write_png"]
+           "VEHICLE_BGR", "colour_cells", "colour_cost", "colour_values", "legend_strip", "render_heading_roses",
+           "render_layer", "render_map", "scale_bar_length_m", "scale_bar_strip", "side_by_side", "vehicle_cell",
+           "write_png"]

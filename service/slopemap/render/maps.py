@@ -4,6 +4,10 @@ Traversable slope is grey, light for flat to dark at the lethal threshold; letha
 candidate slopes removed as vegetation are light pink; unknown cells are a dark blue-grey
 checker, so they can never be read as flat. Images are BGR uint8 (OpenCV's order), north up: the
 map's row 0 (smallest y) is the image's bottom row.
+
+Any other single layer has :func:`render_layer`: ``cost`` in the same colours (free light, graded
+grey, lethal red), the rest as a grey ramp of their finite values. Given the cell size, a map
+gets a metre scale bar below it.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from collections.abc import Mapping
 
 import cv2
 import numpy as np
+
+from slopemap.core.layers import COST_FREE, COST_GRADED_MAX, COST_LETHAL, DTYPE, UNKNOWN_COST, is_known
 
 #: BGR colours.
 LETHAL_BGR = (40, 30, 210)
@@ -64,16 +70,62 @@ def colour_cells(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 
             img[v & ~unknown] = VEGETATION_BGR
     if lethal is not None:
         img[(np.asarray(lethal) == 1) & ~unknown] = LETHAL_BGR
+    _paint_unknown(img, unknown)
+    return img
+
+
+def _paint_unknown(img: np.ndarray, unknown: np.ndarray) -> None:
+    """The unknown cells of ``img`` (one pixel per cell) as the checker."""
+    rows, cols = unknown.shape
     yy, xx = np.mgrid[0:rows, 0:cols]
     checker = ((yy // 2 + xx // 2) % 2).astype(bool)
     img[unknown & ~checker] = UNKNOWN_BGR
     img[unknown & checker] = UNKNOWN_ALT_BGR
+
+
+def _ramp(frac: np.ndarray) -> np.ndarray:
+    """Grey from :data:`FLAT_GREY` (0) to :data:`LETHAL_GREY` (1), ``(..., 3)`` uint8."""
+    grey = np.rint(FLAT_GREY - (FLAT_GREY - LETHAL_GREY) * np.clip(frac, 0.0, 1.0)).astype(np.uint8)
+    return np.repeat(grey[..., None], 3, axis=-1)
+
+
+def colour_cost(cost: np.ndarray) -> np.ndarray:
+    """One BGR pixel per cell of a ``cost`` layer (int8 OccupancyGrid), in array orientation.
+
+    0 free is light grey, graded 1..99 darken towards :data:`LETHAL_GREY`, 100 lethal is red;
+    -1 unknown, and any value a cost cannot take, is the unknown checker (unknown is never free).
+    """
+    c = np.asarray(cost).astype(np.int16)
+    img = _ramp((c - COST_FREE) / COST_GRADED_MAX)
+    img[c == COST_LETHAL] = LETHAL_BGR
+    _paint_unknown(img, (c == UNKNOWN_COST) | (c < COST_FREE) | (c > COST_LETHAL))
     return img
+
+
+def colour_values(name: str, values: np.ndarray) -> tuple[np.ndarray, tuple[float, float] | None]:
+    """``(BGR cells, (lo, hi))`` of any layer as a grey ramp: its smallest known value light, its
+    largest dark; unknown cells (NaN, or the layer's unknown value) as the checker. ``(lo, hi)``
+    is None when no cell is known."""
+    v = np.asarray(values)
+    known = is_known(name, v) if name in DTYPE else np.isfinite(v.astype(np.float64))
+    known &= np.isfinite(v.astype(np.float64))
+    f = np.where(known, v.astype(np.float64), 0.0)
+    span = None
+    if known.any():
+        lo, hi = float(f[known].min()), float(f[known].max())
+        span = (lo, hi)
+        frac = (f - lo) / (hi - lo) if hi > lo else np.zeros_like(f)
+    else:
+        frac = np.zeros_like(f)
+    img = _ramp(frac)
+    _paint_unknown(img, ~known)
+    return img, span
 
 
 def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16.7, scale: int = 4,
                vehicle_rc: tuple[float, float] | None = None, vehicle_yaw_rad: float | None = None,
-               title: str | None = None, legend: bool = False, canopy_tint: bool = False) -> np.ndarray:
+               title: str | None = None, legend: bool = False, canopy_tint: bool = False,
+               resolution_m: float | None = None) -> np.ndarray:
     """Render a map window as a BGR image ``(rows * scale [+ strips], cols * scale, 3)`` uint8.
 
     Args:
@@ -85,10 +137,51 @@ def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16
         title: text in a strip above the map.
         legend: add a colour key strip below the map.
         canopy_tint: read ``vegetation`` as canopy presence (for truth layers).
+        resolution_m: the cell size, m; when given, a metre scale bar strip goes below the map.
     """
+    _check_scale(scale)
+    cells = colour_cells(layers, lethal_slope_deg=lethal_slope_deg, canopy_tint=canopy_tint)
+    key = legend_strip(cells.shape[1] * scale, canopy_tint=canopy_tint) if legend else None
+    return _compose(cells, scale=scale, vehicle_rc=vehicle_rc, vehicle_yaw_rad=vehicle_yaw_rad, title=title,
+                    key=key, resolution_m=resolution_m)
+
+
+def render_layer(name: str, values: np.ndarray, *, scale: int = 4, vehicle_rc: tuple[float, float] | None = None,
+                 vehicle_yaw_rad: float | None = None, title: str | None = None, legend: bool = False,
+                 resolution_m: float | None = None) -> np.ndarray:
+    """Render one layer that :func:`render_map` cannot (it needs ``slope`` or ``lethal``).
+
+    ``cost`` in :func:`colour_cost`'s colours; any other layer as :func:`colour_values`' grey
+    ramp, its value range appended to the title (a grey alone does not say what it measures).
+    The other arguments are :func:`render_map`'s.
+    """
+    _check_scale(scale)
+    if name == "cost":
+        cells = colour_cost(values)
+        items = [("free", (FLAT_GREY,) * 3), ("graded", ((FLAT_GREY + LETHAL_GREY) // 2,) * 3),
+                 ("lethal", LETHAL_BGR), ("unknown", UNKNOWN_BGR)]
+    else:
+        cells, span = colour_values(name, values)
+        lo, hi = span if span is not None else (math.nan, math.nan)
+        rng = "no known cells" if span is None else f"{lo:.4g} (light) .. {hi:.4g} (dark)"
+        # The range first: it is what says what the greys mean.
+        title = f"{name} {rng}; {title}" if title else f"{name} {rng}"
+        items = ([(f"{lo:.4g}", (FLAT_GREY,) * 3), (f"{hi:.4g}", (LETHAL_GREY,) * 3)] if span is not None
+                 else []) + [("unknown", UNKNOWN_BGR)]
+    key = _key_strip(items, cells.shape[1] * scale) if legend else None
+    return _compose(cells, scale=scale, vehicle_rc=vehicle_rc, vehicle_yaw_rad=vehicle_yaw_rad, title=title,
+                    key=key, resolution_m=resolution_m)
+
+
+def _check_scale(scale: int) -> None:
     if not (isinstance(scale, (int, np.integer)) and scale >= 1):
         raise ValueError(f"scale must be an integer >= 1, got {scale!r}")
-    cells = colour_cells(layers, lethal_slope_deg=lethal_slope_deg, canopy_tint=canopy_tint)
+
+
+def _compose(cells: np.ndarray, *, scale: int, vehicle_rc: tuple[float, float] | None,
+             vehicle_yaw_rad: float | None, title: str | None, key: np.ndarray | None,
+             resolution_m: float | None) -> np.ndarray:
+    """Cells (array orientation) to the image: north up, scaled, the vehicle, then the strips."""
     rows, cols = cells.shape[:2]
     img = np.ascontiguousarray(np.flipud(cells))  # row 0 (min y) at the bottom: north up
     if scale > 1:
@@ -107,24 +200,67 @@ def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16
     if title:
         parts.append(_text_strip(title, img.shape[1]))
     parts.append(img)
-    if legend:
-        parts.append(legend_strip(img.shape[1], canopy_tint=canopy_tint))
+    if resolution_m is not None:
+        parts.append(scale_bar_strip(img.shape[1], resolution_m, scale))
+    if key is not None:
+        parts.append(key)
     return np.vstack(parts) if len(parts) > 1 else img
+
+
+def scale_bar_length_m(width_m: float) -> float:
+    """The scale bar's length for a map ``width_m`` wide: the largest 1, 2 or 5 x 10^k m that is
+    at most a third of the width (a round number reads at a glance; a third leaves room for its label)."""
+    if not (math.isfinite(width_m) and width_m > 0):
+        raise ValueError(f"width_m must be a finite number > 0, got {width_m!r}")
+    limit = width_m / 3
+    k = math.floor(math.log10(limit))
+    for m in (5, 2, 1):
+        if m * 10.0 ** k <= limit * (1 + 1e-9):
+            return m * 10.0 ** k
+    return 10.0 ** k  # reached only through rounding: 1 x 10^k <= limit by the choice of k
+
+
+def scale_bar_strip(width: int, resolution_m: float, scale: int, height: int = 22) -> np.ndarray:
+    """A strip ``width`` px wide with a black bar of :func:`scale_bar_length_m` and its label, for a
+    map of cells ``resolution_m`` m drawn ``scale`` px each. The bar starts at x = 8 and is exactly
+    ``length / resolution_m * scale`` px long (rounded), rows 9..13, with end ticks over rows 5..16."""
+    if not (math.isfinite(resolution_m) and resolution_m > 0):
+        raise ValueError(f"resolution_m must be a finite number > 0, got {resolution_m!r}")
+    strip = np.full((height, width, 3), 255, dtype=np.uint8)
+    length_m = scale_bar_length_m(width / scale * resolution_m)
+    px = max(1, int(round(length_m / resolution_m * scale)))
+    x0, x1 = 8, 8 + px - 1
+    strip[9:14, x0:x1 + 1] = 0
+    strip[5:17, x0] = 0
+    strip[5:17, x1] = 0
+    label = f"{length_m:g} m"
+    cv2.putText(strip, label, (x1 + 6, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return strip
 
 
 def _text_strip(text: str, width: int, height: int = 22) -> np.ndarray:
     strip = np.full((height, width, 3), 255, dtype=np.uint8)
-    cv2.putText(strip, text, (4, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    # A long title on a narrow map (a value range, a key, an age) shrinks to fit rather than lose
+    # its end, down to the smallest size that still reads; past that its end is cut.
+    size = 0.45
+    while size > 0.3 and cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, size, 1)[0][0] > width - 8:
+        size = round(size - 0.025, 3)
+    cv2.putText(strip, text, (4, height - 7), cv2.FONT_HERSHEY_SIMPLEX, size, (0, 0, 0), 1, cv2.LINE_AA)
     return strip
 
 
 def legend_strip(width: int, *, canopy_tint: bool = False, height: int = 22) -> np.ndarray:
     """A colour key: flat, steep, lethal, vegetation (or canopy), unknown."""
-    strip = np.full((height, width, 3), 255, dtype=np.uint8)
     mid = (FLAT_GREY + LETHAL_GREY) // 2
     items = [("flat", (FLAT_GREY,) * 3), ("steep", (mid,) * 3), ("lethal", LETHAL_BGR),
              ("canopy" if canopy_tint else "vegetation", CANOPY_BGR if canopy_tint else VEGETATION_BGR),
              ("unknown", UNKNOWN_BGR)]
+    return _key_strip(items, width, height)
+
+
+def _key_strip(items: list[tuple[str, tuple[int, ...]]], width: int, height: int = 22) -> np.ndarray:
+    """Swatches with labels, left to right, as many as fit."""
+    strip = np.full((height, width, 3), 255, dtype=np.uint8)
     x = 4
     for label, colour in items:
         if x + 14 >= width:

@@ -1,0 +1,112 @@
+"""The tools' command lines, run as a user runs them (``python -m slopemap.cli ...``): numeric flags
+refused in one line, client tools offering only the flags they honour, and ``demo --bag``."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from slopemap.service.process import child_env
+
+REPO = Path(__file__).resolve().parents[2]
+#: A client tool that got past its checks must not go looking for a service on the LAN.
+NO_SCOUTING = ["--set", 'zenoh.overrides={"scouting/multicast/enabled"=false}']
+
+
+def _cli(*args: str, timeout: float = 120.0, cwd: Path = REPO) -> subprocess.CompletedProcess:
+    env = child_env()
+    env["PYTHONPATH"] = str(REPO / "service") + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.run([sys.executable, "-m", "slopemap.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=str(cwd))
+
+
+BAD_NUMBERS = [
+    ("health", "--timeout", "-1", NO_SCOUTING),
+    ("health", "--timeout", "nan", NO_SCOUTING),
+    ("health", "--timeout", "0", NO_SCOUTING),
+    ("snapshot", "--timeout", "-1", NO_SCOUTING),
+    ("snapshot", "--timeout", "nan", NO_SCOUTING),
+    ("snapshot", "--timeout", "inf", NO_SCOUTING),
+    ("snapshot", "--scale", "0", NO_SCOUTING),
+    ("snapshot", "--roses", "0", NO_SCOUTING),
+    ("record", "--duration", "-1", NO_SCOUTING),
+    ("record", "--duration", "nan", NO_SCOUTING),
+    ("demo", "--seconds", "-1", []),
+    ("demo", "--speed", "0", []),
+    ("demo", "--rate", "nan", []),
+    ("demo", "--pose-rate", "-5", []),
+    ("demo", "--azimuth-step", "inf", []),
+    ("demo", "--rings", "0", []),
+    ("demo", "--radius", "-1", []),
+    ("demo", "--seed", "-1", []),
+    ("demo", "--scale", "0", []),
+    ("demo", "--startup-timeout", "0", []),
+]
+
+
+@pytest.mark.parametrize(("cmd", "flag", "value", "extra"), BAD_NUMBERS,
+                         ids=[f"{c} {f} {v}" for c, f, v, _ in BAD_NUMBERS])
+def test_a_numeric_flag_out_of_range_is_refused_in_one_line_with_exit_2(tmp_path, cmd, flag, value, extra):
+    positional = [str(tmp_path / "bag")] if cmd == "record" else []
+    result = _cli(cmd, *positional, flag, value, *extra, cwd=tmp_path)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2, result.stderr
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert lines[0].startswith(f"slopemap {cmd}: {flag} must be ") and lines[0].endswith(f"got {value}")
+    assert not (tmp_path / "bag").exists()
+
+
+@pytest.mark.parametrize("cmd", ["health", "snapshot", "record", "replay"])
+def test_client_tools_offer_neither_listen_nor_router_mode(cmd):
+    result = _cli(cmd, "--help")
+    assert result.returncode == 0, result.stderr
+    assert "--listen" not in result.stdout
+    assert "{peer,client}" in result.stdout and "router" not in result.stdout.split("--mode", 1)[1].split("\n")[0]
+
+
+@pytest.mark.parametrize("cmd", ["health", "snapshot", "record"])
+def test_client_tools_refuse_listen_as_an_unknown_argument(cmd):
+    result = _cli(cmd, *(["out"] if cmd == "record" else []), "--listen", "tcp/127.0.0.1:7447")
+    assert result.returncode == 2
+    assert "unrecognized arguments: --listen" in result.stderr
+
+
+@pytest.mark.parametrize("cmd", ["serve", "config"])
+def test_serve_and_config_keep_listen_and_router_mode(cmd):
+    result = _cli(cmd, "--help")
+    assert result.returncode == 0, result.stderr
+    assert "--listen" in result.stdout and "{peer,client,router}" in result.stdout
+
+
+def test_demo_bag_writes_a_drive_that_replay_maps_without_options(tmp_path):
+    bag = tmp_path / "drive"
+    written = _cli("demo", "--bag", str(bag), "--seconds", "1", "--rings", "16", "--azimuth-step", "2",
+                   cwd=tmp_path)
+    assert written.returncode == 0, written.stderr
+    assert f"wrote {bag} (scene berms: /odom 6, /points_ground 6, /tf_static 1)" in written.stdout
+    assert f"try: slopemap replay {bag}" in written.stdout
+    out = tmp_path / "replayed"
+    replayed = _cli("replay", str(bag), "--out", str(out), "-q", cwd=tmp_path)
+    assert replayed.returncode == 0, replayed.stderr
+    clouds = json.loads((out / "metrics.json").read_text())["clouds"]
+    assert clouds == {"received": 6, "processed": 6, "rejected": {}, "dropped": 0}
+
+
+def test_demo_bag_refuses_an_existing_bag_before_casting(tmp_path):
+    (tmp_path / "old").mkdir()
+    result = _cli("demo", "--bag", str(tmp_path / "old"), cwd=tmp_path)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1
+    assert lines[0] == f"slopemap demo: --bag: {tmp_path / 'old'} exists already; rosbag2 bags are never overwritten"
+
+
+def test_snapshot_refuses_to_draw_several_layers_with_no_one_picture_before_querying():
+    result = _cli("snapshot", "--layers", "roughness,height", "--out", "x.png", "--timeout", "30", *NO_SCOUTING)
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("slopemap snapshot: --out draws slope or lethal, or cost, or any one layer; "
+                                     "got roughness, height")
