@@ -41,24 +41,13 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
     proc, session = service("--set", "publish.status_period_s=0.1")
     status = svc.Collector()
     sub = session.declare_subscriber(f"{NS}/slope_map/status", status)  # noqa: F841
-    # Warm the service up (its first update is slow) with a cloud 100 s later than the bag: the
-    # bag's first pose then goes back in time, which resets the map, as when a replay restarts.
-    f0 = frames[0]
-    later = dataclasses.replace(f0.pose, stamp_ns=f0.stamp_ns + 100 * 10**9)
-    for _ in range(20):  # until the service's subscriptions are known here
-        session.put(f"{NS}/pose", wire.encode_odometry_cdr(later, "odom"))
-        time.sleep(0.05)
-        session.put(f"{NS}/ground_cloud", wire.encode_cloud_cdr(f0.xyz, f0.roughness, later.stamp_ns, "odom"))
-        if svc.wait_for(lambda: (st := status.latest_status()) and st.counters["clouds_processed"] >= 1, 1.0):
-            break
-    warm = status.latest_status().counters["clouds_processed"]
-    assert warm >= 1, proc.log_text()
+    warm = warm_up(proc, session, status, frames[0])
 
     bag = tmp_path / "drive"
     write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.05)
     # Half real time: a loaded CI machine must still keep up, or drops would change the map.
     code = cli.main(["replay", str(bag), "--publish", "--rate", "0.5", "-q", "--mode", "peer",
-                     "--connect", _service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])
+                     "--connect", service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])
     err = capsys.readouterr().err
     assert code == 0, err
     assert f"published {len(frames)} clouds on {NS}/ground_cloud and {len(frames)} poses on {NS}/pose" in err
@@ -87,7 +76,23 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
         assert np.array_equal(got, array, equal_nan=array.dtype.kind == "f"), name
 
 
-def _service_endpoint(proc) -> str:
+def warm_up(proc, session, status: svc.Collector, f0) -> int:
+    """Warm the service up (its first update is slow) with frame ``f0``'s cloud 100 s later than the
+    bag: the bag's first pose then goes back in time, which resets the map, as when a replay
+    restarts. Returns the clouds the service has processed so far."""
+    later = dataclasses.replace(f0.pose, stamp_ns=f0.stamp_ns + 100 * 10**9)
+    for _ in range(20):  # until the service's subscriptions are known here
+        session.put(f"{NS}/pose", wire.encode_odometry_cdr(later, "odom"))
+        time.sleep(0.05)
+        session.put(f"{NS}/ground_cloud", wire.encode_cloud_cdr(f0.xyz, f0.roughness, later.stamp_ns, "odom"))
+        if svc.wait_for(lambda: (st := status.latest_status()) and st.counters["clouds_processed"] >= 1, 1.0):
+            break
+    warm = status.latest_status().counters["clouds_processed"]
+    assert warm >= 1, proc.log_text()
+    return warm
+
+
+def service_endpoint(proc) -> str:
     """The endpoint the fixture made the service listen on (its command line)."""
     args = proc.proc.args
     return args[args.index("--listen") + 1]

@@ -46,6 +46,7 @@ def test_buffer_interpolates_inside_and_refuses_beyond_the_tolerance():
 
 
 def test_buffer_refuses_to_bridge_a_long_gap_and_drops_the_oldest():
+    # Two poses: no period observed, so the max gap is twice the tolerance.
     buf = PoseBuffer(capacity=3, tolerance_ns=10)
     buf.add(Pose(0, (0.0, 0.0, 0.0)))
     buf.add(Pose(1000, (1.0, 0.0, 0.0)))
@@ -63,5 +64,39 @@ def test_brackets_says_when_lookup_interpolates():
     assert buf.brackets(100) and not buf.brackets(120)  # 120 is only "close to the newest"
     buf.add(Pose(200, (1.0, 0.0, 0.0)))
     assert buf.brackets(150) and not buf.brackets(99) and not buf.brackets(201)
-    buf.add(Pose(400, (3.0, 0.0, 0.0)))  # a gap wider than twice the tolerance
+    buf.add(Pose(400, (3.0, 0.0, 0.0)))  # wider than twice the tolerance, and no period observed yet
     assert not buf.brackets(300)
+
+
+def test_the_observed_period_is_the_median_gap_once_three_gaps_are_buffered():
+    buf = PoseBuffer(capacity=50, tolerance_ns=50)
+    for t in (0, 200, 400):
+        buf.add(Pose(t, (0.0, 0.0, 0.0)))
+    assert buf.period_ns is None  # two gaps: one odd gap could be the median
+    buf.add(Pose(600, (0.0, 0.0, 0.0)))
+    assert buf.period_ns == 200
+    buf.add(Pose(1600, (0.0, 0.0, 0.0)))  # a dropout does not lengthen it
+    assert buf.period_ns == 200
+
+
+def test_the_derived_max_gap_is_three_periods_but_never_below_twice_the_tolerance():
+    slow = PoseBuffer(capacity=50, tolerance_ns=50)
+    for t in range(0, 2001, 500):
+        slow.add(Pose(t, (float(t), 0.0, 0.0)))
+    assert slow.max_gap_ns == 1500
+    assert slow.brackets(1250) and slow.lookup(1250).position[0] == pytest.approx(1250.0)
+    fast = PoseBuffer(capacity=50, tolerance_ns=50)
+    for t in (0, 10, 20, 30, 230):
+        fast.add(Pose(t, (float(t), 0.0, 0.0)))
+    assert fast.max_gap_ns == 100  # 3 x 10 is less than 2 x 50
+    assert not fast.brackets(130) and fast.lookup(130) is None
+
+
+def test_an_explicit_max_gap_replaces_the_derived_one():
+    buf = PoseBuffer(capacity=50, tolerance_ns=50, max_gap_ns=1000)
+    for t in (0, 10, 20, 30, 930):
+        buf.add(Pose(t, (float(t), 0.0, 0.0)))
+    assert buf.max_gap_ns == 1000
+    assert buf.lookup(480).position[0] == pytest.approx(480.0)
+    with pytest.raises(ValueError, match="max_gap_ns"):
+        PoseBuffer(max_gap_ns=-1)

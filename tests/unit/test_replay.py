@@ -14,9 +14,9 @@ import pytest
 from slopemap import cli, wire
 from slopemap.bag import BagError, BagWriter, ODOMETRY, POINTCLOUD2, POSE_STAMPED, TF_MESSAGE, tf_message_cdr
 from slopemap.sim.bag import write_drive_bag
-from slopemap.config import ServiceConfig
+from slopemap.config import ServiceConfig, load
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.pose import Pose, compose, transform_points, yaw_quaternion
+from slopemap.core.pose import Pose, compose, interpolate, transform_points, yaw_quaternion
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.source import open_source
 from slopemap.sim import LidarOptions, get_scene
@@ -32,11 +32,17 @@ def frames():
     return list(drive(get_scene("slopes"), seconds=1.2, lidar=lidar, seed=3))
 
 
-def expected_map(frames, cloud_frame: str, sensor: Pose | None = None, cfg: ServiceConfig = ServiceConfig()):
-    """The same clouds and poses, handed to the core directly (clouds as the bag stores them)."""
+def expected_map(frames, cloud_frame: str, sensor: Pose | None = None, cfg: ServiceConfig = ServiceConfig(),
+                 vehicle_poses: list[Pose] | None = None):
+    """The same clouds and poses, handed to the core directly (clouds as the bag stores them).
+
+    ``vehicle_poses``: the pose the replay should place each frame's cloud with (default: the
+    frame's own), for vehicle-frame clouds.
+    """
     mapper = SlopeMapper(cfg.core)
     snap = None
-    for f in frames:
+    for k, f in enumerate(frames):
+        vehicle = f.pose if vehicle_poses is None else vehicle_poses[k]
         if cloud_frame == "odom":
             place = None
         elif cloud_frame == "base_link":
@@ -45,9 +51,11 @@ def expected_map(frames, cloud_frame: str, sensor: Pose | None = None, cfg: Serv
             place = compose(f.pose, sensor)
         xyz = np.asarray(f.xyz) if place is None else to_frame(f.xyz, place)
         xyz = np.asarray(xyz, dtype=np.float32)  # the bag's FLOAT32 fields
+        if cloud_frame == "base_link":
+            place = vehicle
         if place is not None:
             xyz = transform_points(xyz, place)
-        snap = mapper.update(xyz, f.roughness, f.pose)
+        snap = mapper.update(xyz, f.roughness, vehicle)
     return snap
 
 
@@ -61,8 +69,8 @@ def assert_same_map(a, b):
         assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name
 
 
-def replay(path, **kwargs):
-    source = open_source(path, ServiceConfig(), **kwargs)
+def replay(path, cfg: ServiceConfig = ServiceConfig(), **kwargs):
+    source = open_source(path, cfg, **kwargs)
     try:
         return source, replay_offline(source)
     finally:
@@ -255,11 +263,64 @@ def test_bad_bags_end_in_one_line_and_exit_2(tmp_path, frames, capsys):
 
 
 def test_clouds_without_a_close_pose_are_counted_not_guessed(tmp_path, frames):
-    """Poses on every 5th frame only (0.5 s apart, tolerance 0.1 s): clouds far from both are rejected."""
+    """Poses on every 5th frame only (0.5 s apart) with a max gap of 0.2 s, tolerance 0.1 s: clouds
+    far from both are rejected. (The derived max gap, 3 periods once observed, would bridge them.)"""
     bag = tmp_path / "sparse"
     write_drive_bag(bag, frames, pose_rate_div=5)
-    _, result = replay(bag)
+    _, result = replay(bag, load(environ={}, flags={"input.pose_max_gap_ms": 200.0}).config)
     clouds = result.metrics["clouds"]
     assert clouds["processed"] >= 3  # frames 0, 5, 10 have their own pose
     assert set(clouds["rejected"]) == {"no_pose"}
     assert clouds["processed"] + clouds["rejected"]["no_pose"] == len(frames)
+
+
+def test_clouds_between_5_hz_poses_are_interpolated_like_the_service_would(tmp_path, frames):
+    """Poses on every 2nd frame (5 Hz): each cloud between two is held until the next pose is read,
+    then placed by interpolation, as the service does when it waits for that pose."""
+    bag = tmp_path / "slow-poses"
+    write_drive_bag(bag, frames, pose_rate_div=2)
+    _, result = replay(bag)
+    clouds = result.metrics["clouds"]
+    assert clouds == {"received": len(frames), "processed": len(frames), "rejected": {}, "dropped": 0}
+    places = [f.pose if k % 2 == 0 else interpolate(frames[k - 1].pose, frames[k + 1].pose, f.stamp_ns)
+              for k, f in enumerate(frames)]
+    assert len(frames) % 2 == 1  # the last cloud has its own pose
+    assert_same_map(result.snapshot, expected_map(frames, "base_link", vehicle_poses=places))
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--wait", "-1"), ("--wait", "inf"), ("--rate", "nan"),
+                                             ("--rate", "-0.5"), ("--png-every", "nan"), ("--scale", "0")])
+def test_out_of_range_numbers_end_in_one_line_and_exit_2(tmp_path, frames, capsys, flag, value):
+    bag = tmp_path / "drive"
+    write_drive_bag(bag, frames[:2])
+    line = _bad(capsys, bag, flag, value, "--out", tmp_path / "out")
+    assert line.startswith(f"slopemap replay: {flag} must be ") and line.endswith(f"got {value}")
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_out_folder_with_other_files_is_refused_without_force(tmp_path, frames, capsys):
+    bag = tmp_path / "drive"
+    write_drive_bag(bag, frames[:3])
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "map_00009.5s.png").write_bytes(b"an earlier run's")
+    line = _bad(capsys, bag, "--out", out)
+    assert f"--out {out} holds files replay did not write (notes.txt)" in line and "--force" in line
+    assert sorted(p.name for p in out.iterdir()) == ["map_00009.5s.png", "notes.txt"]  # untouched
+    code, err = _run_cli(capsys, bag, "--out", out, "--force", "-q")
+    assert code == 0, err
+    # replay's old PNG is gone, the other file is kept
+    assert sorted(p.name for p in out.iterdir()) == ["map.msgpack", "map.png", "metrics.json", "notes.txt"]
+
+
+def test_an_earlier_runs_files_are_replaced_without_force(tmp_path, frames, capsys):
+    bag = tmp_path / "drive"
+    write_drive_bag(bag, frames)
+    out = tmp_path / "out"
+    code, err = _run_cli(capsys, bag, "--out", out, "--png-every", "0.5", "-q")
+    assert code == 0, err
+    assert "map_00001.0s.png" in {p.name for p in out.iterdir()}
+    code, err = _run_cli(capsys, bag, "--out", out, "-q")  # no PNGs along the way this time
+    assert code == 0, err
+    assert sorted(p.name for p in out.iterdir()) == ["map.msgpack", "map.png", "metrics.json"]

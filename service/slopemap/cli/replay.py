@@ -4,9 +4,10 @@ Two modes:
 
 - default: in this process, as fast as possible, through the service's own pipeline
   (:mod:`slopemap.recording.replay`); writes the final map (GridMap msgpack and PNG), a PNG every
-  ``--png-every`` s of bag time and the run's metrics (JSON) into ``--out``.
+  ``--png-every`` s of bag time and the run's metrics (JSON) into ``--out``, after deleting an
+  earlier run's files there (a folder holding other files needs ``--force``).
 - ``--publish``: into Zenoh at ``--rate`` times real time, for a running service
-  (:mod:`slopemap.recording.publish`).
+  (:mod:`slopemap.recording.publish`); ``--rate 0`` paces each cloud to the service's Status.
 
 Poses come from ``--pose-topic`` (PoseStamped or Odometry) or ``--tf PARENT CHILD``; with neither,
 from the bag's one Odometry/PoseStamped topic, else from /tf (:mod:`slopemap.recording.source`).
@@ -18,14 +19,14 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-from slopemap.cli.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, fail
+from slopemap.cli.errors import EXIT_INTERRUPTED, EXIT_USAGE, fail
 from slopemap.cli.flags import add_config_flags, client_zenoh_config, load_from_args
 from slopemap.cli.logs import setup_logging
+from slopemap.cli.numbers import at_least
 from slopemap.cli.progress import Progress
 from slopemap.cli.session import open_client_session
 from slopemap.cli.signals import stop_on_signals
@@ -43,20 +44,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--tf", nargs=2, metavar=("PARENT", "CHILD"),
                    help="take vehicle poses from /tf, the transform of CHILD (vehicle) in PARENT (map)")
     o = parser.add_argument_group("offline (default)")
-    o.add_argument("--out", metavar="DIR", help="write map.msgpack, map.png, metrics.json (and PNGs) here "
-                                                "(default: replay-<bag name>)")
+    o.add_argument("--out", metavar="DIR", help="write map.msgpack, map.png, metrics.json (and map_*.png) here "
+                                                "(default: replay-<bag name>); an earlier run's files there are "
+                                                "deleted first, and a folder holding other files is refused "
+                                                "without --force")
+    o.add_argument("--force", action="store_true",
+                   help="write into an --out folder that holds other files too (replay's own old files are "
+                        "still deleted; the others are kept)")
     o.add_argument("--png-every", type=float, default=0.0, metavar="S",
                    help="also render the map every S seconds of bag time (default: only the final map)")
     o.add_argument("--scale", type=int, default=3, help="pixels per cell in the PNGs (default 3)")
     p = parser.add_argument_group("publishing into a running service")
     p.add_argument("--publish", action="store_true", help="publish into Zenoh in real time instead")
-    p.add_argument("--rate", type=float, default=1.0, help="times real time (default 1; 0 = as fast as possible)")
+    p.add_argument("--rate", type=float, default=1.0,
+                   help="times real time (default 1); 0 = as fast as the service takes them: each cloud goes "
+                        "out once the service's Status shows the one before it handled (at most 10 s each), "
+                        "so none is dropped, at one cloud per publish.status_period_s of the service at best")
     p.add_argument("--tf-format", choices=("msgpack", "cdr"), default="msgpack",
                    help="poses from /tf as msgpack Pose or CDR PoseStamped (default msgpack)")
     p.add_argument("--wait", type=float, default=5.0, metavar="S",
                    help="wait up to S seconds for the service's subscribers (default 5)")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
-    add_config_flags(parser)
+    add_config_flags(parser, client=True)
 
 
 def _fail(text: str) -> int:
@@ -72,12 +81,13 @@ def run(args: argparse.Namespace) -> int:
         cfg = load_from_args(args).config
     except ConfigError as exc:
         return _fail(str(exc))
-    if args.rate < 0 or not math.isfinite(args.rate):
-        return _fail(f"--rate must be >= 0, got {args.rate}")
-    if args.png_every < 0:
-        return _fail(f"--png-every must be >= 0 s, got {args.png_every}")
-    if args.scale < 1:
-        return _fail(f"--scale must be >= 1, got {args.scale}")
+    try:
+        at_least("--rate", args.rate, 0)
+        at_least("--wait", args.wait, 0, "s")
+        at_least("--png-every", args.png_every, 0, "s")
+        at_least("--scale", args.scale, 1)
+    except ValueError as exc:
+        return _fail(str(exc))
     logger = setup_logging("WARNING" if args.quiet else cfg.log.level)
     try:
         source = open_source(args.bag, cfg, cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, tf=args.tf)
@@ -93,10 +103,9 @@ def run(args: argparse.Namespace) -> int:
         if args.publish:
             return _run_publish(args, cfg, source, progress, logger)
         out = Path(args.out or f"replay-{Path(args.bag).resolve().name}")
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            return _fail(f"--out {out}: {exc.strerror or exc}")
+        problem = _prepare_out(out, force=args.force)
+        if problem is not None:
+            return _fail(problem)
         try:
             result = replay_offline(source, out_dir=out, png_every_s=args.png_every, png_scale=args.scale,
                                     progress=progress, logger=logger)
@@ -115,6 +124,30 @@ def run(args: argparse.Namespace) -> int:
         source.close()
 
 
+def _prepare_out(out: Path, *, force: bool) -> str | None:
+    """Make ``out`` a folder holding none of an earlier replay's files; the reason it cannot be, or None.
+
+    An earlier run's ``map_*.png`` left beside this run's would read as part of it, so they go;
+    a folder with anything else in it is someone else's, written into only with ``force``.
+    """
+    from slopemap.recording.replay import is_replay_output
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        entries = sorted(out.iterdir())
+        others = [e.name for e in entries if not (e.is_file() and is_replay_output(e.name))]
+        if others and not force:
+            shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+            return (f"--out {out} holds files replay did not write ({shown}); choose an empty folder, or give "
+                    f"--force to write there anyway")
+        for entry in entries:
+            if entry.is_file() and is_replay_output(entry.name):
+                entry.unlink()
+    except OSError as exc:
+        return f"--out {out}: {exc.strerror or exc}"
+    return None
+
+
 def _ms(value: float | None) -> str:
     return "-" if value is None else f"{value:.1f}"
 
@@ -122,7 +155,7 @@ def _ms(value: float | None) -> str:
 def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, progress: Progress,
                  logger: logging.Logger) -> int:
     from slopemap.bag import BagError
-    from slopemap.recording.publish import publish
+    from slopemap.recording.publish import HANDLED_TIMEOUT_S, publish
 
     try:
         conf = client_zenoh_config(cfg)
@@ -130,8 +163,6 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
         return _fail(str(exc))
     with stop_on_signals() as stop:
         session = open_client_session(PROG, conf)
-        if session is None:
-            return EXIT_FAILURE
         try:
             counts = publish(source, session, cfg.keys.resolved(), rate=args.rate, tf_format=args.tf_format,
                              wait_s=args.wait, stop=stop, progress=progress, logger=logger)
@@ -140,6 +171,12 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
         finally:
             session.close()
     keys = cfg.keys.resolved()
+    paced = ""
+    if args.rate == 0:
+        unconfirmed = counts.get("unconfirmed", 0)
+        paced = f", paced to the service's Status on {keys['status']}" + \
+            (f" ({unconfirmed} clouds not shown handled within {HANDLED_TIMEOUT_S:g} s)" if unconfirmed
+             else " (each cloud handled before the next)")
     print(f"{PROG}: published {counts['clouds']} clouds on {keys['cloud']} and {counts['poses']} poses on "
-          f"{keys['pose']}" + (" (interrupted)" if stop.is_set() else ""), file=sys.stderr)
+          f"{keys['pose']}{paced}" + (" (interrupted)" if stop.is_set() else ""), file=sys.stderr)
     return EXIT_INTERRUPTED if stop.is_set() else 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 import bisect
 import dataclasses
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -112,22 +113,52 @@ def transform_points(points: np.ndarray, pose: Pose) -> np.ndarray:
     return np.asarray(points, dtype=np.float64) @ r.T + np.asarray(pose.position)
 
 
+#: How many of the newest gaps (between pose stamps, or pose arrivals) an observed pose period is the
+#: median of: enough that one dropout does not move it, few enough to follow a change of rate in seconds.
+PERIOD_GAPS = 15
+#: Gaps needed before the period counts as observed: with fewer, one odd gap would be the median.
+PERIOD_MIN_GAPS = 3
+#: A derived max gap bridges this many observed periods (two poses lost in a row still interpolate).
+GAP_PERIODS = 3
+
+
+def median_gap_ns(times_ns: Sequence[int]) -> int | None:
+    """The lower median of the gaps between consecutive ``times_ns`` (ascending, ns) among the
+    newest :data:`PERIOD_GAPS`, so a dropout does not lengthen it; None with fewer than
+    :data:`PERIOD_MIN_GAPS` gaps."""
+    recent = times_ns[-(PERIOD_GAPS + 1):]
+    if len(recent) <= PERIOD_MIN_GAPS:
+        return None
+    gaps = sorted(b - a for a, b in zip(recent, recent[1:]))
+    return gaps[(len(gaps) - 1) // 2]
+
+
 class PoseBuffer:
     """Time-ordered poses with interpolation at a stamp. Not thread-safe; the shell locks.
 
+    A stamp between two poses is interpolated when their gap is at most :attr:`max_gap_ns`; a
+    stamp outside the buffered span (or in a wider gap) takes the nearest pose within
+    ``tolerance_ns`` of it; anything else is None (reject the cloud, do not guess).
+
     Args:
         capacity: how many poses to keep (oldest dropped).
-        tolerance_ns: how far outside the buffered span, or how wide a gap, a lookup may
-            bridge; beyond it :meth:`lookup` returns None (reject the cloud, do not guess).
+        tolerance_ns: how far before the first or after the last pose (or from either end of a
+            gap too wide to interpolate) a lookup may reach, ns.
+        max_gap_ns: the widest gap between two poses a lookup interpolates across, ns; None:
+            derived from the observed period, ``max(2 x tolerance_ns, 3 x period_ns)`` (just
+            ``2 x tolerance_ns`` until a period is observed).
     """
 
-    def __init__(self, capacity: int = 400, tolerance_ns: int = 100_000_000) -> None:
+    def __init__(self, capacity: int = 400, tolerance_ns: int = 100_000_000, max_gap_ns: int | None = None) -> None:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         if tolerance_ns < 0:
             raise ValueError(f"tolerance_ns must be >= 0, got {tolerance_ns}")
+        if max_gap_ns is not None and max_gap_ns < 0:
+            raise ValueError(f"max_gap_ns must be >= 0 or None, got {max_gap_ns}")
         self.capacity = capacity
         self.tolerance_ns = tolerance_ns
+        self._max_gap_ns = max_gap_ns
         self._stamps: list[int] = []
         self._poses: list[Pose] = []
 
@@ -141,6 +172,20 @@ class PoseBuffer:
     @property
     def latest(self) -> Pose | None:
         return self._poses[-1] if self._poses else None
+
+    @property
+    def period_ns(self) -> int | None:
+        """The observed pose period: :func:`median_gap_ns` of the buffered stamps, ns; None until
+        :data:`PERIOD_MIN_GAPS` gaps are buffered."""
+        return median_gap_ns(self._stamps)
+
+    @property
+    def max_gap_ns(self) -> int:
+        """The widest gap between two poses that :meth:`lookup` interpolates across now, ns."""
+        if self._max_gap_ns is not None:
+            return self._max_gap_ns
+        period = self.period_ns
+        return 2 * self.tolerance_ns if period is None else max(2 * self.tolerance_ns, GAP_PERIODS * period)
 
     def add(self, pose: Pose) -> None:
         """Insert in stamp order (out-of-order arrivals are placed, a repeated stamp replaces)."""
@@ -160,10 +205,11 @@ class PoseBuffer:
         i = bisect.bisect_left(self._stamps, stamp_ns)
         if self._stamps[i] == stamp_ns:
             return True
-        return self._stamps[i] - self._stamps[i - 1] <= 2 * self.tolerance_ns
+        return self._stamps[i] - self._stamps[i - 1] <= self.max_gap_ns
 
     def lookup(self, stamp_ns: int) -> Pose | None:
-        """The pose at ``stamp_ns``, or None when no pose is within the tolerance."""
+        """The pose at ``stamp_ns``: interpolated between two poses at most :attr:`max_gap_ns`
+        apart, else the nearest pose within the tolerance, else None."""
         if not self._poses:
             return None
         i = bisect.bisect_left(self._stamps, stamp_ns)
@@ -176,8 +222,8 @@ class PoseBuffer:
             last = self._poses[-1]
             return _restamp(last, stamp_ns) if stamp_ns - last.stamp_ns <= self.tolerance_ns else None
         p0, p1 = self._poses[i - 1], self._poses[i]
-        if p1.stamp_ns - p0.stamp_ns > 2 * self.tolerance_ns:
-            # A long gap: interpolate only if one end is close enough on its own.
+        if p1.stamp_ns - p0.stamp_ns > self.max_gap_ns:
+            # A long gap (poses lost, or the stream paused): use an end only if it is close on its own.
             if stamp_ns - p0.stamp_ns <= self.tolerance_ns:
                 return _restamp(p0, stamp_ns)
             if p1.stamp_ns - stamp_ns <= self.tolerance_ns:

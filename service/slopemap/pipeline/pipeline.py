@@ -11,6 +11,7 @@ import logging
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -19,15 +20,21 @@ import numpy as np
 from slopemap import wire
 from slopemap.config import ServiceConfig
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.pose import Pose, PoseBuffer, compose, transform_points
+from slopemap.core.pose import PERIOD_GAPS, Pose, PoseBuffer, compose, median_gap_ns, transform_points
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline.counters import Counters, UpdateTimes
 from slopemap.pipeline.errors import Rejected
 from slopemap.pipeline.ratelimit import RateLimiter
 
 
-#: Poses count as flowing (worth waiting for) if one arrived this recently.
+#: Poses count as still arriving (worth waiting for) if one arrived this recently, or within
+#: _FLOWING_PERIODS observed pose periods when that is longer (a slow stream).
 _POSES_FLOWING_NS = 1_000_000_000
+_FLOWING_PERIODS = 2
+#: A cloud newer than every pose waits at most this many observed pose periods (plus
+#: ``input.pose_wait_ms``) for the next: the next pose is due within one period of the newest, and
+#: the half period is slack for a stream whose gaps vary.
+WAIT_PERIODS = 1.5
 
 
 def _encoding_text(encoding: Any) -> str | None:
@@ -45,7 +52,9 @@ class Pipeline:
         counters, times: where counts and update times go (read by the status publisher).
         logger: the service logger; bad-input warnings go through a rate limiter.
         mapper: the core (default: a :class:`SlopeMapper` of ``cfg.core``).
-        wall_ns: wall clock, ns (ages in Status).
+        wall_ns: wall clock, ns (ages in Status; whether poses are still arriving).
+        block_for_poses: let :meth:`lookup_pose` block for a late pose (see :meth:`pose_wait_ns`);
+            False for the offline replay, which holds each cloud in bag time by the same rule instead.
     """
 
     def __init__(
@@ -57,6 +66,7 @@ class Pipeline:
         *,
         mapper: SlopeMapper | None = None,
         wall_ns: Callable[[], int] = time.time_ns,
+        block_for_poses: bool = True,
     ) -> None:
         self.cfg = cfg
         self.counters = counters
@@ -67,10 +77,15 @@ class Pipeline:
         self._wall_ns = wall_ns
         inp = cfg.input
         self.limits = wire.DecodeLimits(max_points=inp.max_points, max_payload_bytes=inp.max_payload_bytes)
-        self._poses = PoseBuffer(inp.pose_buffer_len, int(round(inp.pose_tolerance_ms * 1e6)))
+        max_gap_ns = None if inp.pose_max_gap_ms is None else int(round(inp.pose_max_gap_ms * 1e6))
+        self._poses = PoseBuffer(inp.pose_buffer_len, int(round(inp.pose_tolerance_ms * 1e6)), max_gap_ns)
         self._pose_lock = threading.Lock()
         self._pose_arrived = threading.Condition(self._pose_lock)
-        self._pose_wait_s = inp.pose_wait_ms / 1e3
+        self._pose_wait_margin_ns = int(round(inp.pose_wait_ms * 1e6))
+        #: wall-clock arrivals of the newest poses, ns: a stream can arrive slower than its stamps say
+        #: (a replay below real time), and the wait must cover the gap between arrivals
+        self._pose_arrivals_ns: deque[int] = deque(maxlen=PERIOD_GAPS + 1)
+        self._block_for_poses = block_for_poses
         self._extrinsics = {
             frame: Pose(0, tuple(e.translation), tuple(e.rotation))  # type: ignore[arg-type]
             for frame, e in inp.extrinsics.items()
@@ -121,35 +136,72 @@ class Pipeline:
                 self._reset_pending = reason
             self._poses.add(pose)
             self.last_pose_stamp_ns = self._poses.latest.stamp_ns  # type: ignore[union-attr]
+            self.last_pose_wall_ns = self._wall_ns()
+            self._pose_arrivals_ns.append(self.last_pose_wall_ns)
             self._pose_arrived.notify_all()
-        self.last_pose_wall_ns = self._wall_ns()
         if reason is not None:
             self.log.warning("map reset requested (%s): %s", reason, detail)
         return True
 
-    def lookup_pose(self, stamp_ns: int) -> Pose | None:
-        """The vehicle pose at ``stamp_ns``.
+    def pose_wait_ns(self, stamp_ns: int) -> int:
+        """How long a cloud stamped ``stamp_ns`` would wait now for a pose at or after its stamp, ns
+        (0: it would not wait).
 
-        A cloud can overtake the poses published just before it (a large sample is delivered
-        ahead of small ones). When the buffer cannot interpolate at the stamp yet, wait up to
-        ``input.pose_wait_ms`` for poses that bracket it; then interpolate, or fall back to the
-        best lookup seen (the nearest pose within the tolerance, or None).
+        A cloud can overtake the pose published after it: a large sample is delivered ahead of
+        small ones, and a slow pose stream (5 Hz odometry) publishes the next pose up to a period
+        after the cloud. So a cloud newer than every buffered pose (or any cloud, once a reset has
+        emptied the buffer) waits while poses are still arriving (one arrived, wall clock, within
+        ``max(1 s, 2 periods)``) and the next pose could still bracket it (the cloud is at most the
+        max gap past the newest pose), for at most
+        ``1.5 x the pose period + input.pose_wait_ms``. The period is the observed gap between
+        pose stamps (:func:`median_gap_ns`; the max gap until it is observed), or between their
+        arrivals when that is longer. ``input.pose_wait_ms`` 0 turns waiting off.
         """
         with self._pose_lock:
-            latest = self._poses.latest
-            # Worth waiting only for a cloud just ahead of the newest pose, while poses flow.
-            overtook = latest is not None and 0 < stamp_ns - latest.stamp_ns <= self._poses.tolerance_ns \
-                and self.last_pose_wall_ns is not None \
-                and self._wall_ns() - self.last_pose_wall_ns < _POSES_FLOWING_NS
-            if not overtook or self._pose_wait_s <= 0 or self._poses.brackets(stamp_ns):
+            return self._pose_wait_ns(stamp_ns)
+
+    def _pose_wait_ns(self, stamp_ns: int) -> int:
+        """:meth:`pose_wait_ns`, with the pose lock held."""
+        latest = self._poses.latest
+        if self._pose_wait_margin_ns <= 0 or (latest is not None and stamp_ns <= latest.stamp_ns):
+            return 0
+        max_gap_ns = self._poses.max_gap_ns
+        if latest is not None and stamp_ns - latest.stamp_ns > max_gap_ns:
+            return 0  # no next pose could bracket it; waiting would only hold up the clouds behind it
+        period_ns = max(self._poses.period_ns or max_gap_ns, median_gap_ns(list(self._pose_arrivals_ns)) or 0)
+        arrived_ns = self.last_pose_wall_ns
+        if arrived_ns is None or self._wall_ns() - arrived_ns >= max(_POSES_FLOWING_NS, _FLOWING_PERIODS * period_ns):
+            return 0  # the pose stream has stopped: nothing to wait for
+        return int(WAIT_PERIODS * period_ns) + self._pose_wait_margin_ns
+
+    def lookup_pose(self, stamp_ns: int) -> Pose | None:
+        """The vehicle pose at ``stamp_ns``, or None (refuse the cloud).
+
+        Interpolated between two poses that bracket the stamp at most the max gap apart
+        (``input.pose_max_gap_ms``, derived from the pose period if unset), else the nearest pose
+        within ``input.pose_tolerance_ms``. A cloud newer than every pose first waits for the next
+        pose (:meth:`pose_wait_ns`); after the wait it takes what the buffer then gives.
+        """
+        with self._pose_lock:
+            wait_ns = self._pose_wait_ns(stamp_ns) if self._block_for_poses else 0
+            if wait_ns <= 0:
                 return self._poses.lookup(stamp_ns)
             fallback = self._poses.lookup(stamp_ns)
-            bracketed = self._pose_arrived.wait_for(lambda: self._poses.brackets(stamp_ns), self._pose_wait_s)
-            self.counters.add("clouds_waited_for_pose" if bracketed else "clouds_pose_wait_timeouts")
+            arrived = self._pose_arrived.wait_for(lambda: self._has_pose_at_or_after(stamp_ns), wait_ns / 1e9)
+            self.counters.add("clouds_waited_for_pose" if arrived else "clouds_pose_wait_timeouts")
             found = self._poses.lookup(stamp_ns)
             # A pose or time jump may have cleared the buffer meanwhile: keep what the cloud
             # arrived with rather than refusing it.
             return found if found is not None else fallback
+
+    def has_pose_at_or_after(self, stamp_ns: int) -> bool:
+        """True once a buffered pose is at or after ``stamp_ns``: what a waiting cloud waits for."""
+        with self._pose_lock:
+            return self._has_pose_at_or_after(stamp_ns)
+
+    def _has_pose_at_or_after(self, stamp_ns: int) -> bool:
+        latest = self._poses.latest
+        return latest is not None and latest.stamp_ns >= stamp_ns
 
     # ---------------------------------------------------------------- clouds (callback thread)
 
@@ -210,7 +262,8 @@ class Pipeline:
         vehicle = self.lookup_pose(cloud.stamp_ns)
         if vehicle is None:
             raise Rejected("no_pose", f"no pose within {inp.pose_tolerance_ms:g} ms of the cloud stamp "
-                                      f"{cloud.stamp_ns} ns")
+                                      f"{cloud.stamp_ns} ns, and no two poses bracket it within "
+                                      f"{self._poses.max_gap_ns / 1e6:g} ms (input.pose_max_gap_ms)")
         xyz = cloud.xyz
         if frame == inp.vehicle_frame:
             xyz = transform_points(xyz, vehicle)

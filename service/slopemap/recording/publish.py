@@ -3,6 +3,10 @@
 Clouds and poses go out as the bag holds them, raw CDR with no encoding, exactly as
 zenoh-bridge-ros2dds carries them; poses taken from /tf go out as msgpack Pose (or CDR
 PoseStamped, ``tf_format="cdr"``).
+
+At ``rate`` 0 the bag goes out as fast as the service takes it: the service keeps only the newest
+cloud while it works on one, so each cloud waits for the service's Status to show it handled
+before the next goes out.
 """
 
 from __future__ import annotations
@@ -15,17 +19,60 @@ from typing import Any
 import zenoh
 
 from slopemap import wire
-from slopemap.bag import messages
-from slopemap.recording.replay import tf_transforms
+from slopemap.bag import cdr_stamp_ns, messages
+from slopemap.pipeline import Counters, Pipeline, UpdateTimes
+from slopemap.recording.replay import BagClock, CloudHold, tf_transforms
 from slopemap.recording.source import Source, bag_span
+
+#: At ``rate`` 0, how long to wait for the service's Status to show a cloud handled, s, before
+#: warning and going on (the service stopped, or publishes Status rarely).
+HANDLED_TIMEOUT_S = 10.0
+
+
+class HandledWatch:
+    """Status subscriber callback: how many clouds the service has handled (processed, rejected
+    for any reason, or dropped), from its newest Status. Only stores."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self.handled: int | None = None  # None until a Status arrives
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        try:
+            counters = wire.decode_status(sample.payload.to_bytes()).counters
+        except wire.WireError:
+            return
+        handled = counters.get("clouds_processed", 0) + counters.get("clouds_dropped_overload", 0) \
+            + sum(v for k, v in counters.items() if k.startswith("clouds_rejected_"))
+        with self._cond:
+            self.handled = handled
+            self._cond.notify_all()
+
+    def wait(self, at_least: int, timeout_s: float, stop: threading.Event) -> int | None:
+        """The handled count once it is ``at_least`` (any count for ``at_least`` < 0), or None
+        after ``timeout_s`` s or on ``stop``."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self.handled is None or self.handled < at_least:
+                left = deadline - time.monotonic()
+                if left <= 0 or stop.is_set():
+                    return None
+                self._cond.wait(min(left, 0.1))
+            return self.handled
 
 
 def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rate: float = 1.0,
             tf_format: str = "msgpack", wait_s: float = 5.0, stop: threading.Event | None = None,
             progress: Any = None, logger: logging.Logger | None = None) -> dict[str, int]:
-    """Put the bag's clouds and poses on ``keys["cloud"]`` / ``keys["pose"]`` at ``rate`` x real time
-    (``rate`` 0: as fast as possible). Returns the number of samples put per kind.
+    """Put the bag's clouds and poses on ``keys["cloud"]`` / ``keys["pose"]`` at ``rate`` x real time.
 
+    ``rate`` 0: as fast as the service takes them. After each cloud, wait (at most
+    :data:`HANDLED_TIMEOUT_S`) until the service's Status on ``keys["status"]`` shows it handled;
+    and hold each cloud back, as the offline replay does (:class:`CloudHold`), until the pose
+    after it has gone out, since no pose goes out while a cloud is waited on.
+
+    Returns the number of samples put per kind (``clouds``, ``poses``) and, at ``rate`` 0,
+    ``unconfirmed``: clouds whose handling no Status showed in time.
     ``progress``, if given, is told ``update(bag_s, note)`` and ``finish(note)``.
     """
     log = logger or logging.getLogger("slopemap.replay")
@@ -33,6 +80,8 @@ def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rat
     opts = {"congestion_control": zenoh.CongestionControl.BLOCK}
     cloud_pub = session.declare_publisher(keys["cloud"], **opts)
     pose_pub = session.declare_publisher(keys["pose"], **opts)
+    watch = HandledWatch() if rate == 0 else None
+    status_sub = session.declare_subscriber(keys["status"], watch) if watch is not None else None
     try:
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline and not stop.is_set():
@@ -50,6 +99,57 @@ def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rat
         wall0 = time.monotonic()
         msgpack_enc = zenoh.Encoding(wire.ENCODING_MSGPACK)
         first_cloud = True
+        pace: dict[str, int | None] = {"target": None}  # the handled count that shows the last cloud
+        if watch is not None:
+            counts["unconfirmed"] = 0
+            pace["target"] = watch.wait(-1, HANDLED_TIMEOUT_S, stop)
+            if pace["target"] is None and not stop.is_set():
+                log.warning("no Status on %s after %.0f s; publishing as fast as possible, so clouds may be "
+                            "dropped", keys["status"], HANDLED_TIMEOUT_S)
+
+        def put_cloud(raw: bytes) -> None:
+            nonlocal first_cloud
+            if first_cloud:
+                first_cloud = False
+                _note_cloud_frame(raw, source, log)
+            cloud_pub.put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
+            counts["clouds"] += 1
+            if watch is None:
+                return
+            if pace["target"] is None:  # no Status to pace to
+                counts["unconfirmed"] += 1
+                return
+            pace["target"] += 1
+            if watch.wait(pace["target"], HANDLED_TIMEOUT_S, stop) is None and not stop.is_set():
+                counts["unconfirmed"] += 1
+                log.warning("the service's Status did not show cloud %d handled within %.0f s; going on",
+                            counts["clouds"], HANDLED_TIMEOUT_S)
+                pace["target"] = watch.handled if watch.handled is not None else pace["target"]
+
+        def put_poses(conn: Any, raw: bytes) -> list[bytes]:
+            """Put one pose message's poses; returns them as the pipeline takes them."""
+            if source.tf_poser is None:
+                pose_pub.put(raw)
+                counts["poses"] += 1
+                return [raw]
+            out = []
+            for pose in source.tf_poser.poses(tf_transforms(raw, conn.topic)):
+                msgpack_pose = wire.encode_pose_msgpack(pose, source.tf_poser.parent)
+                if tf_format == "cdr":
+                    pose_pub.put(wire.encode_pose_cdr(pose, source.tf_poser.parent))
+                else:
+                    pose_pub.put(msgpack_pose, encoding=msgpack_enc)
+                counts["poses"] += 1
+                out.append(msgpack_pose)
+            return out
+
+        # At rate 0, the poses put so far, in a pipeline of their own, decide how long each cloud is
+        # held: as long as the service would wait for the pose after it, in bag time. Its warnings
+        # (a pose refused, a reset) are the service's to give, so it logs nowhere.
+        clock = BagClock()
+        shadow = Pipeline(source.cfg, Counters(), UpdateTimes(), _silent_logger(), wall_ns=clock,
+                          block_for_poses=False) if rate == 0 else None
+        hold = CloudHold(shadow, clock, put_cloud) if shadow is not None else None
         for conn, log_ns, raw in messages(source.reader, list(sel.cloud) + list(sel.pose)):
             if stop.is_set():
                 break
@@ -58,30 +158,40 @@ def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rat
                 delay = wall0 + bag_s / rate - time.monotonic()
                 if delay > 0 and stop.wait(delay):
                     break
+            clock.now = log_ns
+            if hold is not None:
+                hold.flush(log_ns)
             if conn.id in cloud_ids:
-                if first_cloud:
-                    first_cloud = False
-                    _note_cloud_frame(raw, source, log)
-                cloud_pub.put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
-                counts["clouds"] += 1
-            elif source.tf_poser is not None:
-                for pose in source.tf_poser.poses(tf_transforms(raw, conn.topic)):
-                    if tf_format == "cdr":
-                        pose_pub.put(wire.encode_pose_cdr(pose, source.tf_poser.parent))
-                    else:
-                        pose_pub.put(wire.encode_pose_msgpack(pose, source.tf_poser.parent), encoding=msgpack_enc)
-                    counts["poses"] += 1
+                if hold is None:
+                    put_cloud(raw)
+                else:
+                    hold.add(log_ns, cdr_stamp_ns(raw), raw)
             else:
-                pose_pub.put(raw)
-                counts["poses"] += 1
+                for pose in put_poses(conn, raw):
+                    if shadow is not None:
+                        shadow.on_pose(pose)
+            if hold is not None:
+                hold.flush(log_ns)
             if progress is not None:
                 progress.update(bag_s, f"{counts['clouds']} clouds")
+        if hold is not None and not stop.is_set():
+            hold.flush(None)
         if progress is not None:
             progress.finish(f"{counts['clouds']} clouds" + (" (interrupted)" if stop.is_set() else ""))
         return counts
     finally:
+        if status_sub is not None:
+            status_sub.undeclare()
         cloud_pub.undeclare()
         pose_pub.undeclare()
+
+
+def _silent_logger() -> logging.Logger:
+    log = logging.getLogger("slopemap.replay.pose-hold")
+    log.propagate = False
+    if not log.handlers:
+        log.addHandler(logging.NullHandler())
+    return log
 
 
 def _note_cloud_frame(raw: bytes, source: Source, log: logging.Logger) -> None:

@@ -9,12 +9,14 @@ metrics (JSON).
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import json
 import logging
 import math
 import os
 import time
 from collections import deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +32,16 @@ from slopemap.pipeline import Counters, Pipeline, UpdateTimes
 from slopemap.recording.source import Source, bag_span
 
 
+#: What an offline replay writes into its folder (:func:`write_outputs`, and the PNGs along the way).
+OUTPUT_NAMES = ("map.msgpack", "map.png", "metrics.json")
+OUTPUT_PNG_PATTERN = "map_*.png"
+
+
+def is_replay_output(name: str) -> bool:
+    """True for a file name an offline replay writes (so an earlier run's, when found in ``--out``)."""
+    return name in OUTPUT_NAMES or fnmatch.fnmatchcase(name, OUTPUT_PNG_PATTERN)
+
+
 @dataclasses.dataclass
 class Result:
     """What an offline replay made: the final map (None if no cloud was placed), the run's
@@ -40,7 +52,7 @@ class Result:
     pngs: list[str]
 
 
-class _Clock:
+class BagClock:
     """Nanosecond wall clock the pipeline stamps with; replays read the bag's time instead."""
 
     def __init__(self) -> None:
@@ -50,12 +62,75 @@ class _Clock:
         return self.now
 
 
+class CloudHold:
+    """Clouds held in bag time until the running service would place them, in arrival order.
+
+    The service's worker takes one cloud at a time; a cloud newer than every pose waits (wall
+    clock) for the next pose, for :meth:`Pipeline.pose_wait_ns`. Read from a bag as fast as
+    possible, the same cloud is held here instead: from when the service would take it (its
+    arrival, or when the cloud before it was done) until a pose at or after its stamp has been
+    read, or until that wait would have run out. Released clouds go to ``release(raw)``, in order,
+    each before the next one's wait is judged.
+
+    Args:
+        pipeline: the pipeline the bag's poses are fed to (its pose buffer decides the waits).
+        clock: the pipeline's wall clock, set to the bag's log time by the caller.
+        release: called with each released cloud's raw CDR.
+    """
+
+    def __init__(self, pipeline: Pipeline, clock: BagClock, release: Callable[[bytes], None]) -> None:
+        self._pipeline = pipeline
+        self._clock = clock
+        self._release = release
+        self._pending: deque[tuple[int, int | None, bytes]] = deque()  # (log time, stamp, raw)
+        self._deadline_ns: int | None = None  # the head's, once its wait has been judged
+        self._waits = False  # the head's wait is longer than 0
+        self._free_ns = -1  # when the service's worker would be done with the last released cloud
+
+    def __len__(self) -> int:
+        return len(self._pending)
+
+    def add(self, log_ns: int, stamp_ns: int | None, raw: bytes) -> None:
+        self._pending.append((log_ns, stamp_ns, raw))
+
+    def flush(self, now_ns: int | None) -> None:
+        """Release every cloud the service would have placed by bag time ``now_ns`` (None: all,
+        at the end of the bag). Call it before and after feeding each message read at ``now_ns``."""
+        while self._pending:
+            log_ns, stamp, raw = self._pending[0]
+            if now_ns is None or stamp is None:
+                released_ns = now_ns
+            else:
+                start_ns = max(log_ns, self._free_ns)
+                if self._deadline_ns is None:
+                    self._clock.now = start_ns  # judged as the service's worker would, on taking it
+                    wait_ns = self._pipeline.pose_wait_ns(stamp)
+                    self._clock.now = now_ns
+                    self._deadline_ns, self._waits = start_ns + wait_ns, wait_ns > 0
+                if self._pipeline.has_pose_at_or_after(stamp):
+                    released_ns = max(start_ns, now_ns)
+                    if self._waits:
+                        self._pipeline.counters.add("clouds_waited_for_pose")
+                elif not self._waits or now_ns > self._deadline_ns:
+                    released_ns = self._deadline_ns
+                    if self._waits:
+                        self._pipeline.counters.add("clouds_pose_wait_timeouts")
+                else:
+                    return
+            self._pending.popleft()
+            self._deadline_ns, self._waits = None, False
+            if released_ns is not None:
+                self._free_ns = released_ns
+            self._release(raw)
+
+
 def replay_offline(source: Source, *, out_dir: str | Path | None = None, png_every_s: float = 0.0,
                    png_scale: int = 3, progress: Any = None, logger: logging.Logger | None = None) -> Result:
     """Every cloud of the bag through the service's pipeline, as fast as possible.
 
-    A cloud waits (in bag time, at most the pose tolerance) until a pose at or after its stamp
-    has been read, so it is placed by interpolation rather than by the newest pose alone.
+    A cloud newer than every pose is held (in bag time, :class:`CloudHold`) as long as the
+    service would wait for the next pose, so offline and a ``replay --publish`` at real time place
+    every cloud alike: by interpolation rather than by the newest pose alone.
     ``progress``, if given, is told ``update(bag_s, note)`` as the bag is read and ``finish(note)``
     (a started :class:`slopemap.cli.progress.Progress`, say).
     """
@@ -63,14 +138,13 @@ def replay_offline(source: Source, *, out_dir: str | Path | None = None, png_eve
     log = logger or logging.getLogger("slopemap.replay")
     counters = Counters()
     times = UpdateTimes(window=10_000_000)
-    clock = _Clock()
-    pipeline = Pipeline(cfg, counters, times, log, wall_ns=clock)
+    clock = BagClock()
+    # No blocking for poses in real time: the hold below waits for them in bag time.
+    pipeline = Pipeline(cfg, counters, times, log, wall_ns=clock, block_for_poses=False)
     sel = source.selection
     reader = source.reader
     start_ns, total_s = bag_span(reader)
     cloud_ids = {c.id for c in sel.cloud}
-    hold_ns = int(round(cfg.input.pose_tolerance_ms * 1e6))
-    pending: deque[tuple[int, int | None, bytes]] = deque()  # (log time, stamp, raw)
     out = Path(out_dir) if out_dir is not None else None
     pngs: list[str] = []
     next_png = png_every_s if png_every_s > 0 else math.inf
@@ -83,22 +157,14 @@ def replay_offline(source: Source, *, out_dir: str | Path | None = None, png_eve
             state["snapshot"] = snap
         state["processed"] += 1
 
-    def flush(now_ns: int | None) -> None:
-        while pending:
-            log_ns, stamp, raw = pending[0]
-            latest = pipeline.last_pose_stamp_ns
-            ready = now_ns is None or stamp is None or (latest is not None and latest >= stamp) \
-                or now_ns - log_ns > hold_ns
-            if not ready:
-                return
-            pending.popleft()
-            process(raw)
+    hold = CloudHold(pipeline, clock, process)
 
     for conn, log_ns, raw in messages(reader, list(sel.cloud) + list(sel.pose)):
         clock.now = log_ns
+        hold.flush(log_ns)  # the clouds whose wait ran out before this message
         if conn.id in cloud_ids:
             counters.add("clouds_received")
-            pending.append((log_ns, cdr_stamp_ns(raw), raw))
+            hold.add(log_ns, cdr_stamp_ns(raw), raw)
         elif source.tf_poser is not None:
             try:
                 poses = source.tf_poser.poses(tf_transforms(raw, conn.topic))
@@ -111,7 +177,7 @@ def replay_offline(source: Source, *, out_dir: str | Path | None = None, png_eve
                 pipeline.on_pose(wire.encode_pose_msgpack(pose, source.tf_poser.parent))
         else:
             pipeline.on_pose(raw)
-        flush(log_ns)
+        hold.flush(log_ns)
         bag_s = (log_ns - start_ns) / 1e9
         if out is not None and bag_s >= next_png and state["snapshot"] is not None:
             name = out / f"map_{bag_s:07.1f}s.png"
@@ -121,7 +187,7 @@ def replay_offline(source: Source, *, out_dir: str | Path | None = None, png_eve
                 next_png += png_every_s
         if progress is not None:
             progress.update(bag_s, _pace(bag_s, t_wall, state["processed"]))
-    flush(None)
+    hold.flush(None)
     wall_s = time.perf_counter() - t_wall
     if progress is not None:
         progress.finish(_pace(total_s, t_wall, state["processed"]))
