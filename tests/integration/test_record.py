@@ -27,6 +27,14 @@ from slopemap.sim.lidar import to_frame
 NS = "robot"
 
 
+def _end(proc, session) -> None:
+    """Kill the recorder if it is still running, and close the publishing session."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    session.close()
+
+
 @pytest.fixture(scope="module")
 def frames():
     lidar = LidarOptions(rings=12, azimuth_step_deg=3.0)
@@ -153,10 +161,7 @@ def test_record_command_stops_on_sigint_and_replays(tmp_path, frames):
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=10)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        pub_session.close()
+        _end(proc, pub_session)
     assert proc.returncode == 0, err
     assert f"/robot/ground_cloud {len(frames)}, /robot/pose {len(frames)}" in err
     source = open_source(out, ServiceConfig())
@@ -212,10 +217,7 @@ def test_record_warns_about_a_key_that_saw_no_sample_and_keeps_what_it_got(tmp_p
             time.sleep(0.01)
         _, err = proc.communicate(timeout=30)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        pub_session.close()
+        _end(proc, pub_session)
     assert proc.returncode == 0, err
     lines = err.strip().splitlines()
     assert f"/robot/ground_cloud 0, /robot/pose {len(frames)}" in lines[-2]

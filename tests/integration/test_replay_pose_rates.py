@@ -50,21 +50,27 @@ def offline_snapshot(bag):
         source.close()
 
 
-@pytest.mark.parametrize("pose_hz", sorted(POSE_STREAMS), ids=lambda hz: f"poses-{hz}hz")
-def test_every_published_cloud_is_placed_as_offline_whatever_the_pose_rate(service, tmp_path, pose_hz):
+def publish_bag(service, tmp_path, pose_hz: int, rate: str, status_period_s: float):
+    """A bag of the slopes drive with poses at ``pose_hz`` published at ``rate`` into a fresh
+    service; ``(proc, session, status collector, clouds handled before, frames, the run)``."""
     cloud_hz, pose_rate_div = POSE_STREAMS[pose_hz]
     frames = list(drive(get_scene("slopes"), seconds=DRIVE_S, lidar=LIDAR, lidar_rate_hz=cloud_hz, seed=11))
     bag = tmp_path / "drive"
     write_drive_bag(bag, frames, pose_rate_div=pose_rate_div)
     # Never stale: the cost layer is compared as mapped, not as the stale view of it.
-    proc, session = service("--set", "publish.status_period_s=0.1", "--set", "publish.stale_after_s=0")
+    proc, session = service("--set", f"publish.status_period_s={status_period_s}", "--set", "publish.stale_after_s=0")
     status = svc.Collector()
-    sub = session.declare_subscriber(f"{NS}/slope_map/status", status)  # noqa: F841
+    status.subscriber = session.declare_subscriber(f"{NS}/slope_map/status", status)  # kept alive with it
     warm = warm_up(proc, session, status, frames[0])
-
-    run = replay_cli(str(bag), "--publish", "--rate", "1", "-q", "--mode", "peer", "--connect",
+    run = replay_cli(str(bag), "--publish", "--rate", rate, "-q", "--mode", "peer", "--connect",
                      service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}")
     assert run.returncode == 0, run.stderr
+    return proc, session, status, warm, frames, bag, run
+
+
+@pytest.mark.parametrize("pose_hz", sorted(POSE_STREAMS), ids=lambda hz: f"poses-{hz}hz")
+def test_every_published_cloud_is_placed_as_offline_whatever_the_pose_rate(service, tmp_path, pose_hz):
+    proc, session, status, warm, frames, bag, run = publish_bag(service, tmp_path, pose_hz, "1", 0.1)
     st = svc.wait_for(lambda: (s := status.latest_status()) and handled(s) >= warm + len(frames) and s, timeout=5)
     assert st, (status.latest_status(), proc.log_text())
     counters = st.counters
@@ -91,18 +97,7 @@ def test_rate_0_paces_to_the_service_so_every_cloud_is_mapped(service, tmp_path)
     """As fast as possible through the latest-only slot would drop most clouds; paced to the
     service's Status, none is dropped and the map is the offline one (5 Hz poses: clouds held
     until the pose after them has gone out)."""
-    cloud_hz, pose_rate_div = POSE_STREAMS[5]
-    frames = list(drive(get_scene("slopes"), seconds=DRIVE_S, lidar=LIDAR, lidar_rate_hz=cloud_hz, seed=11))
-    bag = tmp_path / "drive"
-    write_drive_bag(bag, frames, pose_rate_div=pose_rate_div)
-    proc, session = service("--set", "publish.status_period_s=0.05", "--set", "publish.stale_after_s=0")
-    status = svc.Collector()
-    sub = session.declare_subscriber(f"{NS}/slope_map/status", status)  # noqa: F841
-    warm = warm_up(proc, session, status, frames[0])
-
-    run = replay_cli(str(bag), "--publish", "--rate", "0", "-q", "--mode", "peer", "--connect",
-                     service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}")
-    assert run.returncode == 0, run.stderr
+    proc, session, status, warm, frames, bag, run = publish_bag(service, tmp_path, 5, "0", 0.05)
     assert f"published {len(frames)} clouds" in run.stderr
     assert f"paced to the service's Status on {NS}/slope_map/status (each cloud handled before the next)" \
         in run.stderr
