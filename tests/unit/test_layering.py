@@ -28,18 +28,19 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "config": frozenset({"core"}),
     "render": frozenset({"core"}),
     "client": frozenset({"core", "wire"}),
+    "plan": frozenset({"core"}),
     "bag": frozenset({"core", "wire"}),
     "sim": frozenset({"core", "wire", "bag"}),
     "pipeline": frozenset({"core", "wire", "config"}),
     "service": frozenset({"core", "wire", "config", "pipeline"}),
     "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render"}),
-    "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client"}),
+    "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client", "plan"}),
     "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "sim", "render", "recording", "demo",
-                      "bench", "client"}),
+                      "bench", "client", "plan"}),
 }
 #: Packages that must work without a Zenoh session: the method, its codecs and everything offline.
-NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline")
+NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline", "plan")
 #: The entry points, which alone may import the CLI.
 ENTRY_POINTS = ("slopemap.__main__",)
 

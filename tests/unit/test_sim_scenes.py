@@ -92,3 +92,16 @@ def test_the_hillside_has_its_slopes_where_it_says():
     np.testing.assert_allclose(slope[(y > 5.5) & (y < 20)], 22.0, atol=0.2)
     np.testing.assert_allclose(slope[(y < -5) & (y > -15)], 12.0, atol=0.2)
     assert np.all(np.abs(np.degrees(t["slope_dir"][(y > 5) & (y < 20), 50]) - 90.0) < 0.5)
+
+
+def test_test6_puts_a_lethal_berm_across_the_straight_line_and_leaves_a_way_round():
+    scene = get_scene("test6")
+    t = scene.truth(-60, -80, (160, 120), 0.3)
+    x = (-60 + np.arange(120) + 0.5) * 0.3
+    y = (-80 + np.arange(160) + 0.5) * 0.3
+    row0 = int(np.argmin(np.abs(y)))
+    assert t["lethal"][row0][(x > -12) & (x < 12)].any(), "the straight line crosses lethal ground"
+    assert 2.4 < scene.ground(np.array([0.0]), np.array([0.0]))[0] <= 2.5
+    clear = np.abs(y) > 13.0
+    assert not t["lethal"][clear].any(), "beyond the berm's ends the ground is clear"
+    assert scene.path[0] == (-12.0, 0.0) and scene.path[-1] == (12.0, 0.0)

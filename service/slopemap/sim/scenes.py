@@ -10,6 +10,9 @@ Dense vegetation leaks into the ground cloud at canopy height, as an imperfect g
 segmentation does: the LiDAR sees ``ground + leak * canopy``. The truth is always the bare
 ground: vegetation of increasing height makes a false slope, never a true one.
 
+Every scene is kept in this one file, a little over 400 lines: each is a few dozen lines of terrain
+built from the shared profile helpers, and a reader compares them side by side.
+
 Real lethal features are several metres wide (wider than a 1.5 m morphology kernel) and rounded,
 so a 0.3 m lattice can map them. Curbs rise over a metre (a mountable curb) and stay below the
 lethal threshold, as the paper's street map shows them ("traversable grade").
@@ -380,6 +383,22 @@ def hillside() -> Scene:
                  description="a track across a 22 deg hillside (north) and a 12 deg slope (south)")
 
 
+def test6() -> Scene:
+    """The paper's Test 6: the goal behind a 2.5 m berm with 35 deg flanks, 20 m long across the
+    straight line from start (-12, 0) to goal (12, 0), with a way round its ends. ``path`` is the
+    way round (start first, goal last), which a planner must find; the straight line crosses it."""
+    height, crest_half, flank_deg, half_length = 2.5, 1.0, 35.0, 10.0
+    flank = height / math.tan(math.radians(flank_deg))
+
+    def ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        across = 1.0 - ramp(np.abs(x) - crest_half, flank, 0.3)
+        along = 1.0 - smoothstep(np.abs(y) - half_length, 2.0)
+        return height * across * along
+
+    return Scene("test6", ground, _zero, ((-12.0, 0.0), (-12.0, 16.0), (12.0, 16.0), (12.0, 0.0)),
+                 description="paper Test 6: a 2.5 m berm between start and goal, with a way round")
+
+
 SCENES: dict[str, Callable[[], Scene]] = {
     "street": street,
     "slopes": slopes,
@@ -388,6 +407,7 @@ SCENES: dict[str, Callable[[], Scene]] = {
     "ridge": ridge,
     "vegetation": vegetation,
     "hillside": hillside,
+    "test6": test6,
     "plane": plane,
 }
 
