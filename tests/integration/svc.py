@@ -76,7 +76,10 @@ def put_pose(session: zenoh.Session, key: str, pose: Pose, frame_id: str = "odom
 
 def put_cloud(session: zenoh.Session, key: str, xyz: np.ndarray, stamp_ns: int, frame_id: str = "odom",
               roughness: np.ndarray | None = None) -> None:
-    session.put(key, wire.encode_cloud_msgpack(xyz, roughness, stamp_ns, frame_id), encoding="application/msgpack")
+    # Blocking, as a driver's publisher would: under a burst the default (drop) may lose a cloud in
+    # this session's own queue, and the tests count what the service does with every cloud sent.
+    session.put(key, wire.encode_cloud_msgpack(xyz, roughness, stamp_ns, frame_id), encoding="application/msgpack",
+                congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 def put_scan(session: zenoh.Session, ns: str, xyz: np.ndarray, *, x: float = 0.0,

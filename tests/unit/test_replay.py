@@ -324,3 +324,22 @@ def test_an_earlier_runs_files_are_replaced_without_force(tmp_path, frames, caps
     code, err = _run_cli(capsys, bag, "--out", out, "-q")  # no PNGs along the way this time
     assert code == 0, err
     assert sorted(p.name for p in out.iterdir()) == ["map.msgpack", "map.png", "metrics.json"]
+
+
+def test_a_first_cloud_logged_just_before_the_first_pose_is_still_placed(tmp_path, frames):
+    """A recorder logs samples as they arrive, so the first cloud may come a moment before the
+    first pose: offline, it waits the pose tolerance for that pose instead of being refused."""
+    bag = tmp_path / "early-cloud"
+    with BagWriter(bag, "mcap") as w:
+        for k, f in enumerate(frames):
+            cloud = wire.encode_cloud_cdr(np.asarray(f.xyz, np.float32), f.roughness, f.stamp_ns, "odom")
+            pose = wire.encode_odometry_cdr(f.pose, "odom", "base_link")
+            pose_log = f.stamp_ns + (5_000_000 if k == 0 else 0)  # the first pose logged 5 ms late
+            w.write("/odom", ODOMETRY, pose_log, pose)
+            w.write("/points", POINTCLOUD2, f.stamp_ns + 1, cloud)
+    source = open_source(bag, ServiceConfig())
+    try:
+        result = replay_offline(source)
+    finally:
+        source.close()
+    assert result.metrics["clouds"]["processed"] == len(frames), result.metrics

@@ -86,6 +86,7 @@ class CloudHold:
         self._deadline_ns: int | None = None  # the head's, once its wait has been judged
         self._waits = False  # the head's wait is longer than 0
         self._free_ns = -1  # when the service's worker would be done with the last released cloud
+        self._pose_tolerance_ns = int(round(pipeline.cfg.input.pose_tolerance_ms * 1e6))
 
     def __len__(self) -> int:
         return len(self._pending)
@@ -106,6 +107,11 @@ class CloudHold:
                     self._clock.now = start_ns  # judged as the service's worker would, on taking it
                     wait_ns = self._pipeline.pose_wait_ns(stamp)
                     self._clock.now = now_ns
+                    if wait_ns == 0 and self._pipeline.last_pose_stamp_ns is None:
+                        # Before the bag's first pose the live service has nothing to wait on and
+                        # refuses; a recorder often logs the first cloud a moment before the first
+                        # pose, so offline it waits the pose tolerance for it (the one difference).
+                        wait_ns = self._pose_tolerance_ns
                     self._deadline_ns, self._waits = start_ns + wait_ns, wait_ns > 0
                 if self._pipeline.has_pose_at_or_after(stamp):
                     released_ns = max(start_ns, now_ns)
