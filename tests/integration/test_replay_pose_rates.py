@@ -15,6 +15,7 @@ import pytest
 
 import svc
 from slopemap import wire
+from slopemap.client.status import StatusWatch
 from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.source import open_source
@@ -33,13 +34,6 @@ def replay_cli(*argv: str, timeout_s: float = 60.0) -> subprocess.CompletedProce
     """``slopemap replay ARGV`` as a child process of this checkout."""
     return subprocess.run([sys.executable, "-m", "slopemap", "replay", *argv], env=svc.service_env(), cwd=svc.REPO,
                           capture_output=True, text=True, timeout=timeout_s)
-
-
-def handled(status) -> int:
-    """Clouds the service is done with: processed, rejected for any reason, or dropped."""
-    c = status.counters
-    return c["clouds_processed"] + c["clouds_dropped_overload"] + \
-        sum(v for k, v in c.items() if k.startswith("clouds_rejected_"))
 
 
 def offline_snapshot(bag):
@@ -71,7 +65,8 @@ def publish_bag(service, tmp_path, pose_hz: int, rate: str, status_period_s: flo
 @pytest.mark.parametrize("pose_hz", sorted(POSE_STREAMS), ids=lambda hz: f"poses-{hz}hz")
 def test_every_published_cloud_is_placed_as_offline_whatever_the_pose_rate(service, tmp_path, pose_hz):
     proc, session, status, warm, frames, bag, run = publish_bag(service, tmp_path, pose_hz, "1", 0.1)
-    st = svc.wait_for(lambda: (s := status.latest_status()) and handled(s) >= warm + len(frames) and s, timeout=5)
+    st = svc.wait_for(lambda: (s := status.latest_status()) and StatusWatch.handled(s) >= warm + len(frames) and s,
+                      timeout=5)
     assert st, (status.latest_status(), proc.log_text())
     counters = st.counters
     refused = {k: v for k, v in counters.items() if k.startswith("clouds_rejected_") and v}
@@ -101,7 +96,8 @@ def test_rate_0_paces_to_the_service_so_every_cloud_is_mapped(service, tmp_path)
     assert f"published {len(frames)} clouds" in run.stderr
     assert f"paced to the service's Status on {NS}/slope_map/status (each cloud handled before the next)" \
         in run.stderr
-    st = svc.wait_for(lambda: (s := status.latest_status()) and handled(s) >= warm + len(frames) and s, timeout=5)
+    st = svc.wait_for(lambda: (s := status.latest_status()) and StatusWatch.handled(s) >= warm + len(frames) and s,
+                      timeout=5)
     assert st, (status.latest_status(), proc.log_text())
     counters = st.counters
     print(f"--rate 0: {counters['clouds_processed'] - warm} of {len(frames)} clouds mapped, "

@@ -10,7 +10,8 @@ import pytest
 from slopemap.cli import build_parser
 from slopemap.cli.flags import load_from_args
 from slopemap.demo import report
-from slopemap.demo.participants import StatusWatch, serve_flags
+from slopemap.client.status import StatusWatch
+from slopemap.demo.participants import serve_flags
 from slopemap.demo.scene_run import DEMO_SCENES, check_user_sets, frame_count, parse_scenes
 from slopemap.sim.drive import Drive
 from slopemap.sim.lidar import LidarOptions

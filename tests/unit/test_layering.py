@@ -33,7 +33,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "sim": frozenset({"core", "wire", "bag"}),
     "pipeline": frozenset({"core", "wire", "config"}),
     "service": frozenset({"core", "wire", "config", "pipeline"}),
-    "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render"}),
+    "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render", "client"}),
     "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client", "plan"}),
     "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "sim", "render", "recording", "demo",

@@ -120,10 +120,9 @@ def run(args: argparse.Namespace) -> int:
             try:
                 image = render.render_heading_roses(layers, bins, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg,
                                                     scale=args.scale, every_cells=args.roses,
-                                                    title=f"{title}: allowed headings (green)")
+                                                    title=f"{title}: allowed headings (green)", resolution_m=r)
             except ValueError as exc:
                 return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
-            image = np.vstack([image, render.scale_bar_strip(image.shape[1], r, args.scale)])
         elif drawn_as == "map":
             image = render.render_map(layers, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=args.scale,
                                       vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=title, legend=True,

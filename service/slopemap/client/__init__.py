@@ -8,7 +8,9 @@
 >>> m.allowed(cell, heading_rad=0.5), m.speed_limit(cell)
 
 - :class:`~slopemap.client.map.SlopeMap`: the map as numpy arrays, with cell look-ups;
-- :func:`~slopemap.client.query.latest`: the query, with :class:`ClientError` saying why it failed.
+- :func:`~slopemap.client.query.latest`: the query, with :class:`ClientError` saying why it failed;
+- :class:`~slopemap.client.status.StatusWatch`: the service's newest Status, and waiting until it
+  shows clouds handled (the demo's vehicle and ``replay --publish --rate 0`` pace on it).
 
 The demo's planner and the live view read the map through this package, as any user's code would.
 """

@@ -20,6 +20,7 @@ import zenoh
 
 from slopemap import wire
 from slopemap.bag import cdr_stamp_ns, messages
+from slopemap.client.status import StatusWatch
 from slopemap.pipeline import Counters, Pipeline, UpdateTimes
 from slopemap.recording.replay import BagClock, CloudHold, tf_transforms
 from slopemap.recording.source import Source, bag_span
@@ -27,38 +28,6 @@ from slopemap.recording.source import Source, bag_span
 #: At ``rate`` 0, how long to wait for the service's Status to show a cloud handled, s, before
 #: warning and going on (the service stopped, or publishes Status rarely).
 HANDLED_TIMEOUT_S = 10.0
-
-
-class HandledWatch:
-    """Status subscriber callback: how many clouds the service has handled (processed, rejected
-    for any reason, or dropped), from its newest Status. Only stores."""
-
-    def __init__(self) -> None:
-        self._cond = threading.Condition()
-        self.handled: int | None = None  # None until a Status arrives
-
-    def __call__(self, sample: zenoh.Sample) -> None:
-        try:
-            counters = wire.decode_status(sample.payload.to_bytes()).counters
-        except wire.WireError:
-            return
-        handled = counters.get("clouds_processed", 0) + counters.get("clouds_dropped_overload", 0) \
-            + sum(v for k, v in counters.items() if k.startswith("clouds_rejected_"))
-        with self._cond:
-            self.handled = handled
-            self._cond.notify_all()
-
-    def wait(self, at_least: int, timeout_s: float, stop: threading.Event) -> int | None:
-        """The handled count once it is ``at_least`` (any count for ``at_least`` < 0), or None
-        after ``timeout_s`` s or on ``stop``."""
-        deadline = time.monotonic() + timeout_s
-        with self._cond:
-            while self.handled is None or self.handled < at_least:
-                left = deadline - time.monotonic()
-                if left <= 0 or stop.is_set():
-                    return None
-                self._cond.wait(min(left, 0.1))
-            return self.handled
 
 
 def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rate: float = 1.0,
@@ -80,7 +49,8 @@ def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rat
     opts = {"congestion_control": zenoh.CongestionControl.BLOCK}
     cloud_pub = session.declare_publisher(keys["cloud"], **opts)
     pose_pub = session.declare_publisher(keys["pose"], **opts)
-    watch = HandledWatch() if rate == 0 else None
+    watch = StatusWatch() if rate == 0 else None
+    alive = lambda: not stop.is_set()  # noqa: E731
     status_sub = session.declare_subscriber(keys["status"], watch) if watch is not None else None
     try:
         deadline = time.monotonic() + wait_s
@@ -102,7 +72,8 @@ def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rat
         pace: dict[str, int | None] = {"target": None}  # the handled count that shows the last cloud
         if watch is not None:
             counts["unconfirmed"] = 0
-            pace["target"] = watch.wait(-1, HANDLED_TIMEOUT_S, stop)
+            first = watch.wait_first(HANDLED_TIMEOUT_S, alive)
+            pace["target"] = None if first is None else StatusWatch.handled(first)
             if pace["target"] is None and not stop.is_set():
                 log.warning("no Status on %s after %.0f s; publishing as fast as possible, so clouds may be "
                             "dropped", keys["status"], HANDLED_TIMEOUT_S)
@@ -120,11 +91,11 @@ def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rat
                 counts["unconfirmed"] += 1
                 return
             pace["target"] += 1
-            if watch.wait(pace["target"], HANDLED_TIMEOUT_S, stop) is None and not stop.is_set():
+            if watch.wait_handled(pace["target"], HANDLED_TIMEOUT_S, alive) is None and not stop.is_set():
                 counts["unconfirmed"] += 1
                 log.warning("the service's Status did not show cloud %d handled within %.0f s; going on",
                             counts["clouds"], HANDLED_TIMEOUT_S)
-                pace["target"] = watch.handled if watch.handled is not None else pace["target"]
+                pace["target"] = StatusWatch.handled(watch.latest) if watch.latest is not None else pace["target"]
 
         def put_poses(conn: Any, raw: bytes) -> list[bytes]:
             """Put one pose message's poses; returns them as the pipeline takes them."""

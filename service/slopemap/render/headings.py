@@ -16,7 +16,8 @@ BLOCKED_BGR = (40, 30, 210)
 
 
 def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *, lethal_slope_deg: float = 16.7,
-                         scale: int = 4, every_cells: int = 8, title: str | None = None) -> np.ndarray:
+                         scale: int = 4, every_cells: int = 8, title: str | None = None,
+                         resolution_m: float | None = None) -> np.ndarray:
     """The slope map (:func:`render_map`) with, every ``every_cells`` cells, a rose of spokes: a long
     green spoke along each allowed heading, a short red one along each blocked heading.
 
@@ -29,6 +30,7 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
         scale: pixels per cell side.
         every_cells: distance between two roses, cells; unknown cells get none.
         title: text in a strip above the map.
+        resolution_m: the cell size, m; when given, a metre scale bar goes below the map.
 
     Returns:
         A BGR uint8 image, north up (headings from +x, east, counter-clockwise).
@@ -38,7 +40,8 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
     if every_cells < 1:
         raise ValueError(f"every_cells must be >= 1, got {every_cells}")
     blocked = np.asarray(layers[HEADINGS_BLOCKED])
-    img = render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=scale)
+    # The strips of render_map go below the map, so the map's pixels start at row 0 for the roses.
+    img = render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=scale, resolution_m=resolution_m)
     rows, _ = blocked.shape
     length = 0.45 * every_cells * scale
     half = every_cells // 2

@@ -33,11 +33,6 @@ CANOPY_BGR = (90, 170, 60)
 _UNKNOWN_U8 = 255
 
 
-def _grey(slope: np.ndarray, lethal_slope_deg: float) -> np.ndarray:
-    frac = np.clip(np.nan_to_num(slope, nan=0.0) / math.radians(lethal_slope_deg), 0.0, 1.0)
-    return np.rint(FLAT_GREY - (FLAT_GREY - LETHAL_GREY) * frac).astype(np.uint8)
-
-
 def colour_cells(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16.7,
                  canopy_tint: bool = False) -> np.ndarray:
     """One BGR pixel per cell, ``(rows, cols, 3)``, in array orientation (row 0 first).
@@ -57,7 +52,7 @@ def colour_cells(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 
     rows, cols = ref.shape[:2]
     img = np.empty((rows, cols, 3), dtype=np.uint8)
     if slope is not None:
-        img[...] = _grey(np.asarray(slope, dtype=np.float32), lethal_slope_deg)[..., None]
+        img[...] = _ramp(np.nan_to_num(np.asarray(slope, dtype=np.float32), nan=0.0) / math.radians(lethal_slope_deg))
         unknown = ~np.isfinite(slope)
     else:
         img[...] = FLAT_GREY
