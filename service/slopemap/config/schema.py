@@ -178,32 +178,24 @@ class InputSection(BaseModel):
 
     model_config = _FROZEN
 
-    #: ROS 2 CDR pose type on the pose key; msgpack poses are always PoseStamped
     pose_type: Literal["auto", "PoseStamped", "Odometry"] = Field(
         "auto", description="ROS 2 CDR pose type on the pose key (auto, PoseStamped or Odometry); msgpack: PoseStamped")
     map_frame: str = Field("odom", description="frame of the poses and the map; clouds in it are used as is")
     vehicle_frame: str = Field("base_link", description="frame the poses place; clouds in it are moved by the pose "
                                "at their stamp")
-    #: static sensor poses in the vehicle frame, by the cloud's frame_id
     extrinsics: dict[str, Extrinsic] = Field(default_factory=dict, description="static sensor poses in the "
                                              "vehicle frame, by the cloud's frame_id")
     pose_buffer_len: int = Field(400, ge=2, le=100_000, description="poses kept to place clouds by interpolation")
-    #: how far in time a cloud that no two poses bracket (before the first, after the last, or in a
-    #: gap wider than pose_max_gap_ms) may be from the nearest pose, ms
     pose_tolerance_ms: float = Field(100.0, ge=0.0, le=60_000.0, description="how far in time a cloud that no two "
                                      "poses bracket (before the first, after the last, in a gap wider than "
                                      "pose_max_gap_ms) may be from the nearest pose, ms")
-    #: the widest gap between two poses that a cloud between them is interpolated across, ms; unset:
-    #: derived from the observed pose period p (the median gap between the newest pose stamps) as
-    #: max(2 x pose_tolerance_ms, 3 p), so 5 Hz odometry bridges 600 ms and two lost poses in a row
-    #: (2 x pose_tolerance_ms until p is observed: 4 poses buffered)
+    # Unset, 5 Hz odometry bridges 600 ms, two lost poses in a row; until the period is observed
+    # (4 poses buffered) the gap is 2 x pose_tolerance_ms.
     pose_max_gap_ms: float | None = Field(None, ge=0.0, le=60_000.0, description="the widest gap between two poses "
                                           "that a cloud between them is interpolated across, ms (unset: max(2 x "
                                           "pose_tolerance_ms, 3 x the observed pose period))")
-    #: a cloud newer than every pose waits, while poses keep arriving, for a pose at or after its
-    #: stamp, so it is interpolated rather than placed at the last pose: at most 1.5 pose periods
-    #: (the observed gap between pose stamps, the max gap until observed, or between pose arrivals
-    #: when longer) plus this margin for delivery jitter, ms; 0: never wait
+    # The pose period is the observed gap between pose stamps (the max gap until observed), or
+    # between pose arrivals when longer; this margin covers delivery jitter.
     pose_wait_ms: float = Field(20.0, ge=0.0, le=1_000.0, description="the most a cloud newer than every pose waits "
                                 "for a later pose beyond 1.5 observed pose periods, so it is interpolated "
                                 "(0: never wait), ms")
