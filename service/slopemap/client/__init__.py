@@ -15,7 +15,8 @@
 The demo's planner and the live view read the map through this package, as any user's code would.
 """
 
+from slopemap.client.costmap import Costmap
 from slopemap.client.map import ClientError, SlopeMap
 from slopemap.client.query import latest
 
-__all__ = ["ClientError", "SlopeMap", "latest"]
+__all__ = ["ClientError", "Costmap", "SlopeMap", "latest"]

@@ -5,6 +5,7 @@ See ``schemas/README.md`` for the messages, their units and conventions, and DES
 
 from slopemap.wire.cdr import (
     decode_grid_map_cdr,
+    decode_occupancy_grid_cdr,
     encode_cloud_cdr,
     encode_grid_map_cdr,
     encode_occupancy_grid_cdr,
@@ -55,6 +56,7 @@ __all__ = [
     "WireError",
     "decode_cloud",
     "decode_grid_map_cdr",
+    "decode_occupancy_grid_cdr",
     "decode_gridmap",
     "decode_pose",
     "decode_status",

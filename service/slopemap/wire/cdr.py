@@ -17,6 +17,7 @@ centre; uint8 and int8 layers are sent as float32 with their unknown value (255,
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -236,6 +237,25 @@ def encode_occupancy_grid_cdr(snapshot: MapSnapshot, frame_id: str, data: np.nda
         origin=_pose((ox, oy, 0.0), (0.0, 0.0, 0.0, 1.0)))
     msg = _T[OCCUPANCY_GRID](header=header_cdr(snapshot.stamp_ns, frame_id), info=info, data=cost.reshape(-1))
     return serialize(msg, OCCUPANCY_GRID)
+
+
+def decode_occupancy_grid_cdr(payload: bytes | memoryview) -> tuple[int, str, float, tuple[float, float], np.ndarray]:
+    """``(stamp_ns, frame_id, resolution_m, (origin_x, origin_y), data)`` of a nav_msgs/OccupancyGrid,
+    ``data`` int8 ``(height, width)`` with row 0 at the origin's y (the layout
+    :func:`encode_occupancy_grid_cdr` writes). Only unrotated grids are read: WireError otherwise."""
+    msg = deserialize(payload, OCCUPANCY_GRID)
+    info = msg.info
+    q = info.origin.orientation
+    if (q.x, q.y, q.z) != (0.0, 0.0, 0.0):
+        raise WireError("bad_field", "only grids with an unrotated origin are read", field="info.origin")
+    rows, cols = int(info.height), int(info.width)
+    if msg.data.size != rows * cols:
+        raise WireError("bad_data_length", f"{msg.data.size} cells for {rows}x{cols}", field="data")
+    if not (math.isfinite(info.resolution) and info.resolution > 0):
+        raise WireError("bad_field", f"resolution {info.resolution!r} is not > 0", field="info.resolution")
+    data = np.asarray(msg.data, np.int8).reshape(rows, cols)
+    return (stamp_of(msg.header, "costmap"), msg.header.frame_id, float(info.resolution),
+            (float(info.origin.position.x), float(info.origin.position.y)), data)
 
 
 def layer_as_float32(name: str, array: np.ndarray) -> np.ndarray:
