@@ -60,7 +60,8 @@ def test_every_scene_has_drivable_path_and_real_lethal_features(name):
     h = 0.15
     gx = (scene.ground(pts[:, 0] + h, pts[:, 1]) - scene.ground(pts[:, 0] - h, pts[:, 1])) / (2 * h)
     gy = (scene.ground(pts[:, 0], pts[:, 1] + h) - scene.ground(pts[:, 0], pts[:, 1] - h)) / (2 * h)
-    assert np.degrees(np.arctan(np.hypot(gx, gy))).max() < 16.7, "the path crosses lethal ground"
+    if name != "hillside":  # whose path is the straight line across its 22 deg flanks, for the planner to refuse
+        assert np.degrees(np.arctan(np.hypot(gx, gy))).max() < 16.7, "the path crosses lethal ground"
     # The sensor (2 m up) stays above the canopy it drives through.
     assert np.max(scene.canopy(pts[:, 0], pts[:, 1])) < 1.5
     t = scene.truth(-100, -100, (200, 200), 0.3)
@@ -84,14 +85,18 @@ def test_profiles():
     assert np.all(np.diff(s) >= 0) and np.max(np.diff(s) / np.diff(d)) == pytest.approx(0.75, rel=0.01)
 
 
-def test_the_hillside_has_its_slopes_where_it_says():
-    t = get_scene("hillside").truth(-50, -60, (120, 100), 0.3)
+def test_the_hillside_is_a_ridge_with_22_deg_flanks_between_start_and_goal():
+    scene = get_scene("hillside")
+    t = scene.truth(-50, -60, (120, 100), 0.3)
     y = (-60 + np.arange(120) + 0.5) * 0.3
     slope = np.degrees(t["slope"][:, 50])
-    np.testing.assert_allclose(slope[np.abs(y) < 1.0], 0.0, atol=0.5)
-    np.testing.assert_allclose(slope[(y > 5.5) & (y < 20)], 22.0, atol=0.2)
-    np.testing.assert_allclose(slope[(y < -5) & (y > -15)], 12.0, atol=0.2)
-    assert np.all(np.abs(np.degrees(t["slope_dir"][(y > 5) & (y < 20), 50]) - 90.0) < 0.5)
+    np.testing.assert_allclose(slope[np.abs(y) < 0.8], 0.0, atol=0.5)  # the flat top
+    np.testing.assert_allclose(slope[(np.abs(y) > 3.3) & (np.abs(y) < 8.1)], 22.0, atol=0.2)
+    np.testing.assert_allclose(slope[np.abs(y) > 10.5], 0.0, atol=0.5)
+    assert np.all(np.abs(np.degrees(t["slope_dir"][(y > 3.3) & (y < 8.1), 50]) + 90.0) < 0.5)  # falls north
+    (x0, y0), (x1, y1) = scene.path[0], scene.path[-1]
+    assert y0 < -9 and y1 > 9, "start and goal lie on either side of the ridge"
+    assert all(np.ptp(t["slope"][:, c]) == pytest.approx(np.ptp(t["slope"][:, 0]), abs=1e-6) for c in (20, 80))
 
 
 def test_test6_puts_a_lethal_berm_across_the_straight_line_and_leaves_a_way_round():

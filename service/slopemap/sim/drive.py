@@ -18,7 +18,7 @@ import numpy as np
 
 from slopemap.core.pose import Pose, quaternion_multiply
 from slopemap.sim.lidar import LidarOptions, scan
-from slopemap.sim.scenes import Scene
+from slopemap.sim.scenes import HeightFn, Scene
 
 _NS = 1_000_000_000
 
@@ -60,6 +60,23 @@ def ypr_quaternion(yaw: float, pitch: float, roll: float) -> tuple[float, float,
     qy = (0.0, math.sin(pitch / 2), 0.0, math.cos(pitch / 2))
     qx = (math.sin(roll / 2), 0.0, 0.0, math.cos(roll / 2))
     return quaternion_multiply(quaternion_multiply(qz, qy), qx)
+
+
+def ground_attitude(ground: HeightFn, x_m: float, y_m: float, yaw_rad: float,
+                    wheelbase_m: float = 2.0) -> tuple[float, float, float]:
+    """``(z, pitch, roll)`` of a vehicle standing on ``ground`` at ``(x_m, y_m)`` heading ``yaw_rad``:
+    z in m, pitch and roll in rad (the ROS convention: pitch < 0 nose up, roll > 0 left side up),
+    from the ground's grade over ``wheelbase_m`` along and across the heading."""
+    g = ground
+    z = float(g(np.array(x_m), np.array(y_m)))
+    h = wheelbase_m / 2
+    fx, fy = math.cos(yaw_rad), math.sin(yaw_rad)
+    lx, ly = -fy, fx
+    along = float(g(np.array(x_m + h * fx), np.array(y_m + h * fy))
+                  - g(np.array(x_m - h * fx), np.array(y_m - h * fy))) / (2 * h)
+    across = float(g(np.array(x_m + h * lx), np.array(y_m + h * ly))
+                   - g(np.array(x_m - h * lx), np.array(y_m - h * ly))) / (2 * h)
+    return z, -math.atan(along), math.atan(across)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -124,19 +141,9 @@ class Drive:
         x, y = self.point_at(s)
         a, b = self.point_at(max(0.0, s - 1.0)), self.point_at(min(length, s + 1.0))
         yaw = math.atan2(b[1] - a[1], b[0] - a[0])
-        g = self.scene.ground
-        z = float(g(np.array(x), np.array(y)))
-        pitch = roll = 0.0
-        if self.follow_terrain:
-            h = self.wheelbase_m / 2
-            fx, fy = math.cos(yaw), math.sin(yaw)
-            lx, ly = -fy, fx
-            along = float(g(np.array(x + h * fx), np.array(y + h * fy))
-                          - g(np.array(x - h * fx), np.array(y - h * fy))) / (2 * h)
-            across = float(g(np.array(x + h * lx), np.array(y + h * ly))
-                           - g(np.array(x - h * lx), np.array(y - h * ly))) / (2 * h)
-            pitch = -math.atan(along)  # nose up on an upgrade: negative rotation about +y
-            roll = math.atan(across)  # left side up: positive rotation about +x
+        z, pitch, roll = ground_attitude(self.scene.ground, float(x), float(y), yaw, self.wheelbase_m)
+        if not self.follow_terrain:
+            pitch = roll = 0.0
         return Pose(int(stamp_ns), (float(x), float(y), z), ypr_quaternion(yaw, pitch, roll))
 
     def reported_pose(self, stamp_ns: int, rng: np.random.Generator | None = None) -> Pose:

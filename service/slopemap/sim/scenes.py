@@ -368,19 +368,19 @@ def vegetation() -> Scene:
 
 #: Scene name -> factory (no arguments needed).
 def hillside() -> Scene:
-    """A track along x across a hillside: flat for |y| < 3 m, a 22 deg slope rising north for 8 m
-    (steep enough to roll a vehicle crossing it, not to stop one climbing it: the heading-aware
-    case), and a 12 deg slope falling south for 3 m; no vegetation."""
-    north_h, north_deg, south_h, south_deg = 8.0, 22.0, 3.0, 12.0
+    """A 3 m ridge along x, endless, with 22 deg flanks (from |y| = 2 m to 9.4 m) and a flat top,
+    between start (-10, -12) and goal (10, 12); no vegetation. The straight line crosses the
+    flanks 40 deg off their fall line, where a vehicle would roll 15 deg: steep enough to roll one
+    driving across, not to stop one climbing it (the heading-aware case). ``path`` is the straight line."""
+    height, top_half, flank_deg = 3.0, 2.0, 22.0
+    flank = height / math.tan(math.radians(flank_deg))
 
     def ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         y = y + 0.0 * x
-        north = north_h * ramp(y - 3.0, north_h / math.tan(math.radians(north_deg)), 0.5)
-        south = -south_h * ramp(-y - 3.0, south_h / math.tan(math.radians(south_deg)), 0.5)
-        return north + south
+        return height * (1.0 - ramp(np.abs(y) - top_half, flank, 0.3))
 
-    return Scene("hillside", ground, _zero, ((-20.0, 0.0), (20.0, 0.0)),
-                 description="a track across a 22 deg hillside (north) and a 12 deg slope (south)")
+    return Scene("hillside", ground, _zero, ((-10.0, -12.0), (10.0, 12.0)),
+                 description="a 3 m ridge with 22 deg flanks across the way from start to goal")
 
 
 def test6() -> Scene:
