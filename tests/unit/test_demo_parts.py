@@ -12,7 +12,7 @@ from slopemap.cli.flags import load_from_args
 from slopemap.demo import report
 from slopemap.client.status import StatusWatch
 from slopemap.demo.participants import serve_flags
-from slopemap.demo.scene_run import DEMO_SCENES, check_user_sets, frame_count, parse_scenes
+from slopemap.demo.scene_run import DEMO_SCENES, LOOP_SCENES, check_user_sets, frame_count, parse_scenes
 from slopemap.sim.drive import Drive
 from slopemap.sim.lidar import LidarOptions
 from slopemap.sim.scenes import plane
@@ -96,7 +96,8 @@ def test_frame_count_matches_the_drive():
 
 
 def test_scene_names():
-    assert parse_scenes("all") == list(DEMO_SCENES)
+    assert parse_scenes("all") == [*DEMO_SCENES, *LOOP_SCENES]
+    assert parse_scenes("test6,hillside") == ["test6", "hillside"]
     assert parse_scenes("ridge, berms,ridge") == ["ridge", "berms"]
     with pytest.raises(ValueError, match="unknown scene 'moon'"):
         parse_scenes("moon")

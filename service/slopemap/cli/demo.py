@@ -28,13 +28,16 @@ BAG_SCENE = "berms"
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", default=None, metavar="A,B",
                         help="scenes to drive, comma-separated: street, slopes, berms, cluttered, ridge, vegetation "
-                             f"(default: all, in the paper's order; with --bag, the first only, default {BAG_SCENE})")
+                             "(the paper's, scored maps) and test6, hillside (closed loops: a planner drives on the "
+                             "live map, one run per planner setting); default: all, in that order; with --bag, the "
+                             f"first only, default {BAG_SCENE}")
     parser.add_argument("--bag", metavar="OUT",
                         help="only write one scene's simulated drive as a rosbag2 bag OUT (PointCloud2 clouds in "
                              "a sensor frame, Odometry poses, /tf_static), to try `slopemap replay OUT`; "
                              "--seconds, --speed, --rate, --azimuth-step, --rings and --seed apply")
     parser.add_argument("--seconds", type=float, default=None, metavar="S",
-                        help="drive at most this long per scene, simulated s (default: the whole path)")
+                        help="drive at most this long per scene or closed-loop run, simulated s (default: the whole "
+                             "path; a closed loop until the goal, or 45 s)")
     parser.add_argument("--speed", type=float, default=3.0, metavar="M/S", help="vehicle speed, m/s (default 3)")
     parser.add_argument("--rate", type=float, default=5.0, metavar="HZ",
                         help="LiDAR revolutions (clouds) per simulated second (default 5)")

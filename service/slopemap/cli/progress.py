@@ -68,15 +68,17 @@ class Progress:
                               f"{elapsed:.1f} s{tail}\n")
             self.stream.flush()
 
-    def finish(self, note: str = "") -> None:
-        """The closing line: the whole total, the time it took and ``note``."""
+    def finish(self, note: str = "", done: float | None = None) -> None:
+        """The closing line: ``done`` (default: the whole total) of the total, the time it took and
+        ``note``; a task that ended early (a vehicle at its goal) says where it ended."""
         if not self.enabled:
             return
         elapsed = time.monotonic() - self._t0
         if self.tty:
             self.stream.write("\r\033[K")
         total = self._amount(self._total)
-        self.stream.write(f"{self._label}: {total}/{total} {self._unit} in {elapsed:.1f} s"
+        head = total if done is None else self._amount(done)
+        self.stream.write(f"{self._label}: {head}/{total} {self._unit} in {elapsed:.1f} s"
                           + (f"; {note}" if note else "") + "\n")
         self.stream.flush()
 

@@ -53,6 +53,7 @@ class Vehicle:
     def __init__(self, connect: str, keys: dict[str, str], *, cdr: bool = False) -> None:
         self.keys = keys
         self.cdr = cdr
+        self.endpoint = connect
         try:
             self.session = zenoh.open(endpoints_config(connect=[connect]))
         except zenoh.ZError as exc:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 #: The vegetation filter must remove at least this fraction of the false-lethal area...
@@ -165,7 +165,12 @@ def table(scenes: Mapping[str, Mapping[str, Any]]) -> str:
     rows = [[h for h, _, _ in COLUMNS]]
     for name, m in scenes.items():
         rows.append([name] + [_cell(m.get(key), fmt) for _, key, fmt in COLUMNS[1:]])
-    widths = [max(len(r[i]) for r in rows) for i in range(len(COLUMNS))]
+    return _fixed(rows)
+
+
+def _fixed(rows: list[list[str]]) -> str:
+    """Rows of cells as a text table: the first row a header, then a rule; the first column left-aligned."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     lines = []
     for k, r in enumerate(rows):
         cells = [r[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(r[1:], widths[1:])]
@@ -190,3 +195,113 @@ def json_safe(obj: Any) -> Any:
 
 def checks_json(checks: Sequence[Check]) -> list[dict[str, Any]]:
     return [json_safe(dataclasses.asdict(c)) for c in checks]
+
+
+# ---------------------------------------------------------------------------------------------
+# The closed loop (per-run metric dicts of :class:`slopemap.demo.loop_run.LoopRun`)
+
+#: Test 6 (a): the path over the berm climbs at least this share of its 2.5 m height.
+BERM_CROSS_HEIGHT_M = 1.25
+#: The hillside's vehicle may roll at most this much, deg.
+HILLSIDE_MAX_ROLL_DEG = 12.0
+#: Every run replans at least this often, per simulated second.
+MIN_REPLAN_HZ = 1.0
+
+LOOP_ACCEPTANCE_TEXT = (
+    "closed loop: test6 (a) slopes ignored: the driven path crosses the berm (it enters lethal-truth cells and "
+    f"climbs >= {BERM_CROSS_HEIGHT_M:g} m); test6 (b) the service's cost: the vehicle reaches the goal and enters "
+    "0 lethal-truth cells (slope > 16.7 deg, under the vehicle's centre); hillside heading-aware: reaches the goal "
+    f"with the largest roll felt <= {HILLSIDE_MAX_ROLL_DEG:g} deg, while the isotropic run with lethal raised to "
+    f"25 deg rolls more than that; every run replans >= {MIN_REPLAN_HZ:g} Hz of simulated time."
+)
+
+
+def _run_check(loops: Mapping[str, Mapping[str, Any]], run: str, name: str,
+               verdict: Callable[[Mapping[str, Any]], tuple[bool, str]]) -> Check:
+    """``verdict(metrics) -> (passed, detail)`` on run ``run``, SKIP when it was not run."""
+    m = loops.get(run)
+    if m is None:
+        return Check(name, "SKIP", f"run '{run}' not run")
+    passed, detail = verdict(m)
+    return Check(name, "PASS" if passed else "FAIL", detail)
+
+
+def _crossed(m: Mapping[str, Any]) -> tuple[bool, str]:
+    cells, height = _num(m.get("lethal_truth_cells_entered")), _num(m.get("max_height_m"))
+    return (cells > 0 and height >= BERM_CROSS_HEIGHT_M,
+            f"{cells:.0f} lethal-truth cells entered, climbed to {height:.2f} m, max slope under the footprint "
+            f"{_num(m.get('max_true_slope_under_footprint_deg')):.1f} deg")
+
+
+def _round_safely(m: Mapping[str, Any]) -> tuple[bool, str]:
+    cells = _num(m.get("lethal_truth_cells_entered"))
+    return (bool(m.get("reached")) and cells == 0,
+            f"{m.get('end')}, {cells:.0f} lethal-truth cells entered, {_num(m.get('path_length_m')):.1f} m driven")
+
+
+def _within_roll(m: Mapping[str, Any]) -> tuple[bool, str]:
+    roll = _num(m.get("max_roll_deg"))
+    return (bool(m.get("reached")) and roll <= HILLSIDE_MAX_ROLL_DEG,
+            f"{m.get('end')}, max roll {roll:.1f} deg, max pitch {_num(m.get('max_pitch_deg')):.1f} deg")
+
+
+def _past_roll(m: Mapping[str, Any]) -> tuple[bool, str]:
+    roll = _num(m.get("max_roll_deg"))
+    return roll > HILLSIDE_MAX_ROLL_DEG, f"{m.get('end')}, max roll {roll:.1f} deg"
+
+
+def loop_acceptance(loops: Mapping[str, Mapping[str, Any]]) -> list[Check]:
+    """The closed-loop checks over the runs that were made (``run -> metrics``); none when none ran."""
+    if not loops:
+        return []
+    checks = []
+    scenes = {m.get("scene") for m in loops.values()}
+    lim = HILLSIDE_MAX_ROLL_DEG
+    if "test6" in scenes:
+        checks.append(_run_check(loops, "test6-ignored", "test6 (a) slopes ignored: the path crosses the berm",
+                                 _crossed))
+        checks.append(_run_check(loops, "test6-cost", "test6 (b) the service's cost: round the berm to the goal",
+                                 _round_safely))
+    if "hillside" in scenes:
+        checks.append(_run_check(loops, "hillside-headings",
+                                 f"hillside heading-aware: goal reached, roll <= {lim:g} deg", _within_roll))
+        checks.append(_run_check(loops, "hillside-lethal25", f"hillside isotropic lethal 25: rolls > {lim:g} deg",
+                                 _past_roll))
+        m = loops.get("hillside-lethal16.7")
+        if m is not None:
+            checks.append(Check("hillside isotropic lethal 16.7: what the planner did", "INFO",
+                                f"{m.get('end')}, {_num(m.get('path_length_m')):.1f} m driven, "
+                                f"{_num(m.get('no_path_replans')):.0f} of {_num(m.get('replans')):.0f} replans "
+                                "found no path"))
+    rates = {n: _num(m.get("replan_rate_hz")) for n, m in loops.items()}
+    low = [n for n, v in rates.items() if not v >= MIN_REPLAN_HZ]
+    checks.append(Check(f"closed loop: every run replans >= {MIN_REPLAN_HZ:g} Hz", "FAIL" if low else "PASS",
+                        ", ".join(f"{n} {v:.1f} Hz" for n, v in rates.items())))
+    return checks
+
+
+#: (header, metric key, format) of the closed-loop table.
+LOOP_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("run", "", ""),
+    ("reached", "reached", "b"),
+    ("time s", "time_to_goal_s", ".1f"),
+    ("path m", "path_length_m", ".1f"),
+    ("lethal cells", "lethal_truth_cells_entered", "d"),
+    ("max slope deg", "max_true_slope_under_footprint_deg", ".1f"),
+    ("max roll", "max_roll_deg", ".1f"),
+    ("max pitch", "max_pitch_deg", ".1f"),
+    ("replans", "replans", "d"),
+    ("no path", "no_path_replans", "d"),
+    ("plan ms p50", "planning_ms_p50", ".0f"),
+)
+
+
+def loop_table(loops: Mapping[str, Mapping[str, Any]]) -> str:
+    """The closed-loop runs as a fixed-width table (``-`` for unknown values)."""
+    rows = [[h for h, _, _ in LOOP_COLUMNS]]
+    for name, m in loops.items():
+        row = [name]
+        for _, key, fmt in LOOP_COLUMNS[1:]:
+            row.append(("yes" if m.get(key) else "no") if fmt == "b" else _cell(m.get(key), fmt))
+        rows.append(row)
+    return _fixed(rows)

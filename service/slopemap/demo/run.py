@@ -2,8 +2,10 @@
 
 Outputs in ``opts.out``: ``<scene>.png`` (service map | filter off | truth, the paper's colours),
 ``<scene>-headings.png`` (the allowed headings as roses, with ``core.traverse`` on),
+``<scene>-loop.png`` for the closed-loop scenes (one panel per run: the map, the driven path, the
+roll and pitch felt along it; :class:`~slopemap.demo.loop_run.LoopRun`),
 ``report.json``, ``report.txt`` (the table and acceptance lines), ``config.toml`` (the service's
-configuration) and ``logs/<scene>-service.log``.
+configuration) and ``logs/<scene or run>-service.log``.
 """
 
 from __future__ import annotations
@@ -15,10 +17,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from slopemap import render
 from slopemap.config import to_toml
 from slopemap.demo import report
+from slopemap.demo.loop_run import LOOP_RUNS, LoopRun
 from slopemap.demo.participants import DemoError
-from slopemap.demo.scene_run import STATUS_PERIOD_S, Options, SceneRun
+from slopemap.demo.scene_run import LOOP_SCENES, STATUS_PERIOD_S, Options, SceneRun
 
 #: Exit codes of ``slopemap demo``: a check failed, bad arguments, the service failed to start or
 #: died (or a scene produced no map), interrupted.
@@ -41,6 +47,8 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
     """
     t0 = time.monotonic()
     results: dict[str, dict[str, Any]] = {}
+    loops: dict[str, dict[str, Any]] = {}
+    panels: dict[str, list[np.ndarray]] = {}  # scene -> one picture per closed-loop run so far
     settings: dict[str, Any] = {
         "scenes": scenes, "seconds": opts.seconds, "speed_mps": opts.speed_mps, "cloud_rate_hz": opts.rate_hz,
         "pose_rate_hz": opts.pose_rate_hz, "lidar": dataclasses.asdict(opts.lidar),
@@ -58,46 +66,78 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
                      "azimuth step costs 0.1-0.4 s here, so the demo casts 5 clouds per simulated second rather "
                      "than a real LiDAR's 10-20",
     }
-    doc: dict[str, Any] = {"settings": settings, "acceptance_definition": report.ACCEPTANCE_TEXT, "scenes": results}
+    doc: dict[str, Any] = {"settings": settings,
+                           "acceptance_definition": report.ACCEPTANCE_TEXT + " " + report.LOOP_ACCEPTANCE_TEXT,
+                           "scenes": results, "closed_loop": loops}
     error: str | None = None
     config_written = False
+    jobs = [(name, None) for name in scenes if name not in LOOP_SCENES]
+    jobs += [(name, spec) for name in scenes if name in LOOP_SCENES for spec in LOOP_RUNS[name]]
     try:
-        for k, name in enumerate(scenes):
-            label = f"[{k + 1}/{len(scenes)}] {name:<10}"
-            scene_run = SceneRun(name, opts, progress, label)
-            results[name] = scene_run.run()
+        for k, (name, spec) in enumerate(jobs):
+            label = f"[{k + 1}/{len(jobs)}] {name if spec is None else spec.name:<10}"
+            if spec is None:
+                job: SceneRun = SceneRun(name, opts, progress, label)
+                results[name] = job.run()
+            else:
+                job = LoopRun(spec, opts, progress, label)
+                loops[spec.name] = job.run()
+                panels.setdefault(name, []).append(job.image)
+                _write_loop_picture(opts.out, name, panels[name], [m for m in loops.values() if m["scene"] == name])
             if not config_written:
-                header = ("# The configuration of the demo's services (this one served the first scene, "
-                          f"{name}).\n# Every scene's service has the same, with its own keys.ns = "
-                          "\"demo/<scene>\" and zenoh.listen = [\"tcp/127.0.0.1:<free port>\"].\n"
+                header = ("# The configuration of the demo's services (this one served the first run, "
+                          f"{job.log_name}).\n# Every scene's service has the same, with its own keys.ns = "
+                          "\"demo/<scene or run>\" and zenoh.listen = [\"tcp/127.0.0.1:<free port>\"], and the "
+                          "closed-loop runs' own --set items (report.json).\n"
                           "# '# <source>' = default | file | env | flag\n")
-                (opts.out / "config.toml").write_text(header + to_toml(scene_run.loaded))
+                (opts.out / "config.toml").write_text(header + to_toml(job.loaded))
                 config_written = True
     except DemoError as exc:
         error = str(exc)
     except KeyboardInterrupt:
         error = "interrupted"
     doc["wall_s"] = time.monotonic() - t0
-    checks = report.acceptance(results) if error is None else []
+    checks = ((report.acceptance(results) if results else []) + report.loop_acceptance(loops)
+              if error is None else [])
     doc["acceptance"] = report.checks_json(checks)
     doc["error"] = error
     (opts.out / "report.json").write_text(json.dumps(report.json_safe(doc), indent=2) + "\n")
     if error is not None:
         return Outcome(EXIT_INTERRUPTED if error == "interrupted" else EXIT_SERVICE, None, error)
-    text = [report.table(results), ""]
+    text = [report.table(results), ""] if results else []
+    if loops:
+        text += ["closed loop (a planner drives on the live map):", report.loop_table(loops), ""]
     text += [c.line() for c in checks]
-    mismatched = [n for n, m in results.items() if m.get("twin_slope_max_diff_deg") not in (0.0, None)
-                  or m.get("twin_slope_unknown_mismatch_cells")]
-    text.append("")
-    text.append("filter off: in-process SlopeMapper (vegetation_filter = false) fed the same clouds and poses; "
-                + ("its slope layer equals the service's in every scene"
-                   if not mismatched else f"its slope layer differs from the service's in {', '.join(mismatched)}"))
+    if results:
+        mismatched = [n for n, m in results.items() if m.get("twin_slope_max_diff_deg") not in (0.0, None)
+                      or m.get("twin_slope_unknown_mismatch_cells")]
+        text.append("")
+        text.append("filter off: in-process SlopeMapper (vegetation_filter = false) fed the same clouds and poses; "
+                    + ("its slope layer equals the service's in every scene" if not mismatched
+                       else f"its slope layer differs from the service's in {', '.join(mismatched)}"))
+    else:
+        text.append("")
     text.append(f"clouds at {opts.rate_hz:g} Hz, poses at {opts.pose_rate_hz:g} Hz, {opts.lidar.rings} rings at "
                 f"{opts.lidar.azimuth_step_deg:g} deg azimuth step, {opts.speed_mps:g} m/s; scored within "
                 f"{opts.radius_m:g} m of the final position; wall time {doc['wall_s']:.1f} s")
     pngs = [Path(p).name for m in results.values() for p in (m.get("png"), m.get("headings_png")) if p]
+    pngs += list(dict.fromkeys(Path(m["png"]).name for m in loops.values() if m.get("png")))
     text.append(f"wrote {opts.out}/: " + ", ".join(pngs) + ", report.json, report.txt, "
                 "config.toml, logs/")
     body = "\n".join(text)
-    (opts.out / "report.txt").write_text(body + "\n\nAcceptance: " + report.ACCEPTANCE_TEXT + "\n")
+    (opts.out / "report.txt").write_text(body + "\n\nAcceptance: " + report.ACCEPTANCE_TEXT + "\n"
+                                         + report.LOOP_ACCEPTANCE_TEXT + "\n")
     return Outcome(EXIT_CHECK_FAILED if any(c.failed for c in checks) else 0, body, None)
+
+
+def _write_loop_picture(out: Path, scene: str, panels: list[np.ndarray], runs: list[dict[str, Any]]) -> None:
+    """``<scene>-loop.png``: the scene's closed-loop runs side by side (map, driven path, roll and pitch)."""
+    h = max(p.shape[0] for p in panels)
+    gap = np.full((h, 8, 3), 255, np.uint8)
+    row: list[np.ndarray] = []
+    for p in panels:
+        row += [np.vstack([p, np.full((h - p.shape[0], p.shape[1], 3), 255, np.uint8)]), gap]
+    path = out / f"{scene}-loop.png"
+    render.write_png(str(path), np.hstack(row[:-1]))
+    for m in runs:
+        m["png"] = str(path)

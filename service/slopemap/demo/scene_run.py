@@ -46,20 +46,23 @@ from slopemap.sim.scenes import SCENES, get_scene
 
 #: The paper's section 4 scenes, in its order.
 DEMO_SCENES = ("street", "slopes", "berms", "cluttered", "ridge", "vegetation")
+#: The closed-loop scenes (:mod:`slopemap.demo.loop_run`): a planner drives on the live map.
+LOOP_SCENES = ("test6", "hillside")
 #: How often the service publishes Status during the demo: the vehicle paces itself on it.
 STATUS_PERIOD_S = 0.05
 
 
 def parse_scenes(text: str) -> list[str]:
-    """Scene names from ``a,b`` (``all`` = every demo scene); ValueError naming a bad one."""
+    """Scene names from ``a,b`` (``all`` = the paper's scenes, then the closed loops); ValueError naming
+    a bad one."""
     names = [n.strip() for n in text.split(",") if n.strip()]
     if names == ["all"]:
-        return list(DEMO_SCENES)
+        return [*DEMO_SCENES, *LOOP_SCENES]
     if not names:
         raise ValueError("--scenes is empty")
     for n in names:
         if n not in SCENES or n == "plane":
-            raise ValueError(f"unknown scene {n!r}; choose from {', '.join(DEMO_SCENES)}")
+            raise ValueError(f"unknown scene {n!r}; choose from {', '.join((*DEMO_SCENES, *LOOP_SCENES))}")
     return list(dict.fromkeys(names))
 
 
@@ -113,6 +116,7 @@ class SceneRun:
         self.progress = progress
         self.label = label
         self.ns = f"demo/{name}"
+        self.log_name = name
         self.loaded: Loaded | None = None  # the configuration, as the service loads it
 
     def service_flags(self, port: int) -> list[str]:
@@ -128,7 +132,7 @@ class SceneRun:
     def run(self) -> dict[str, Any]:
         logs = self.opts.out / "logs"
         logs.mkdir(parents=True, exist_ok=True)
-        log_path = logs / f"{self.name}-service.log"
+        log_path = logs / f"{self.log_name}-service.log"
         t0 = time.monotonic()
         for attempt in range(3):  # the free port can be taken between our check and the service's bind
             port = free_loopback_port()
