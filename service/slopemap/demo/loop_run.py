@@ -275,3 +275,11 @@ class LoopRun(SceneRun):
                                     -np.degrees([p.pitch_rad for p in track]), width=panel.shape[1],
                                     roll_limit_deg=roll_limit, span_deg=40.0)
         self.image = np.vstack([panel, plot])
+        if self.spec.planner.mode == "headings" and "headings_blocked" in layers:  # what the planner read
+            roses = render.render_heading_roses(
+                layers, self.loaded.config.core.traverse.heading_bins, lethal_slope_deg=lp.lethal_slope_deg,
+                scale=self.opts.scale + 1, every_cells=6,
+                title=f"{self.spec.name}: allowed headings (green), blocked (red)")
+            path = self.opts.out / f"{self.spec.name}-roses.png"
+            render.write_png(str(path), roses)
+            result["roses_png"] = str(path)

@@ -3,7 +3,8 @@
 Outputs in ``opts.out``: ``<scene>.png`` (service map | filter off | truth, the paper's colours),
 ``<scene>-headings.png`` (the allowed headings as roses, with ``core.traverse`` on),
 ``<scene>-loop.png`` for the closed-loop scenes (one panel per run: the map, the driven path, the
-roll and pitch felt along it; :class:`~slopemap.demo.loop_run.LoopRun`),
+roll and pitch felt along it; :class:`~slopemap.demo.loop_run.LoopRun`) and ``<run>-roses.png``
+for the heading-aware run (the allowed headings it planned on),
 ``report.json``, ``report.txt`` (the table and acceptance lines), ``config.toml`` (the service's
 configuration) and ``logs/<scene or run>-service.log``.
 """
@@ -121,7 +122,7 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
                 f"{opts.lidar.azimuth_step_deg:g} deg azimuth step, {opts.speed_mps:g} m/s; scored within "
                 f"{opts.radius_m:g} m of the final position; wall time {doc['wall_s']:.1f} s")
     pngs = [Path(p).name for m in results.values() for p in (m.get("png"), m.get("headings_png")) if p]
-    pngs += list(dict.fromkeys(Path(m["png"]).name for m in loops.values() if m.get("png")))
+    pngs += list(dict.fromkeys(Path(p).name for m in loops.values() for p in (m.get("png"), m.get("roses_png")) if p))
     text.append(f"wrote {opts.out}/: " + ", ".join(pngs) + ", report.json, report.txt, "
                 "config.toml, logs/")
     body = "\n".join(text)
