@@ -6,6 +6,7 @@ lazy import cannot slip past. The direction of the data path, bottom up:
     core <- wire <- config <- pipeline <- service <- demo, bench <- cli
     core <- wire <- bag <- recording (offline replay also runs the pipeline)
     core <- render;  core, wire, bag <- sim;  core, wire <- client (what users' code reads the map with)
+    core, wire, config, render, client, service <- view (the live page, a client of the service) <- cli
 
 Nothing imports ``cli`` but the entry points (``python -m slopemap``); Zenoh stays in the shell.
 """
@@ -36,8 +37,9 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render", "client"}),
     "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client", "plan"}),
     "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim"}),
+    "view": frozenset({"core", "wire", "config", "render", "client", "service"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "sim", "render", "recording", "demo",
-                      "bench", "client", "plan"}),
+                      "bench", "client", "plan", "view"}),
 }
 #: Packages that must work without a Zenoh session: the method, its codecs and everything offline.
 NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline", "plan")

@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("slopemap.cli.record", "record the live input keys to a rosbag2 file"),
     "bench": ("slopemap.cli.bench", "benchmarks that print numbers"),
     "schemas": ("slopemap.cli.schemas", "write or check the JSON Schemas of the messages"),
+    "view": ("slopemap.cli.view", "watch a running service live in a browser (and Foxglove)"),
 }
 
 

@@ -307,6 +307,33 @@ class LogSection(BaseModel):
         return value.upper() if isinstance(value, str) else value
 
 
+class ViewSection(BaseModel):
+    """``slopemap view``: the live page (and optional Foxglove server); never read by the service."""
+
+    model_config = _FROZEN
+
+    host: str = Field("127.0.0.1", description="address the page is served on; 0.0.0.0 opens it to the "
+                      "vehicle network")
+    port: int = Field(8090, ge=1, le=65535, description="TCP port of the page and its WebSocket")
+    foxglove: bool = Field(False, description="also run a Foxglove WebSocket server with the map, the vehicle "
+                           "and the Status")
+    foxglove_port: int = Field(8765, ge=1, le=65535, description="TCP port of the Foxglove WebSocket server "
+                               "(on view.host)")
+    track_s: float = Field(60.0, gt=0.0, le=3600.0, description="how much of the vehicle's track is drawn, s")
+    max_rate_hz: float = Field(10.0, gt=0.0, le=60.0, description="most map updates a second sent to each "
+                               "page (and to Foxglove); newer tiles replace unsent ones")
+    refresh_s: float = Field(1.0, ge=0.0, le=3600.0, description="how often layers the service does not "
+                             "publish as tiles are fetched with one latest query, s; 0 = only on connect")
+    max_clients: int = Field(64, ge=1, le=10_000, description="most pages connected at once; more are refused")
+
+    @field_validator("host")
+    @classmethod
+    def _host(cls, value: str) -> str:
+        if not value or any(c.isspace() for c in value) or "/" in value:
+            raise ValueError(f"must be a host name or address like 127.0.0.1, got {value!r}")
+        return value
+
+
 class ServiceConfig(BaseModel):
     """The whole configuration of ``slopemap serve``."""
 
@@ -320,6 +347,7 @@ class ServiceConfig(BaseModel):
     reset: ResetSection = Field(default_factory=ResetSection)
     compute: ComputeSection = Field(default_factory=ComputeSection)
     log: LogSection = Field(default_factory=LogSection)
+    view: ViewSection = Field(default_factory=ViewSection)
 
     @model_validator(mode="after")
     def _traverse_layers(self) -> ServiceConfig:
