@@ -61,3 +61,13 @@ def test_disabled_progress_writes_nothing():
     p.update(5.0)
     p.finish("done")
     assert out.getvalue() == ""
+
+
+def test_a_note_gets_a_line_of_its_own_and_the_bar_is_drawn_again():
+    stream = _Tty()
+    p = Progress(stream, redraw_s=3600.0)  # no redraw but the forced one after the note
+    p.start("[1/1] x", 10)
+    p.note("watch it live")
+    p.update(5)
+    before, after = stream.getvalue().split("\r\033[Kwatch it live\n")
+    assert "0/10" in before and "5/10" in after

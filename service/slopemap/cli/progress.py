@@ -40,6 +40,14 @@ class Progress:
         self._t0, self._last_draw, self._quarter = time.monotonic(), -float("inf"), -1
         self.update(0)
 
+    def note(self, text: str) -> None:
+        """A line of its own above the bar (a hint, such as how to watch the task live)."""
+        if not self.enabled:
+            return
+        self.stream.write(("\r\033[K" if self.tty else "") + text + "\n")
+        self._last_draw = -float("inf")  # the bar was wiped: draw it again at the next update
+        self.stream.flush()
+
     def _amount(self, value: float) -> str:
         return f"{value:.1f}" if isinstance(self._total, float) else f"{int(value)}"
 

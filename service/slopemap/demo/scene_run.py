@@ -162,6 +162,9 @@ class SceneRun:
                     continue
                 raise
         startup_s = time.monotonic() - t0
+        if hasattr(self.progress, "note"):
+            self.progress.note(f"{self.label}: watch it live with `slopemap view --connect {loopback_endpoint(port)} "
+                               f"--ns {self.ns}`, then open http://127.0.0.1:8090/")
         try:
             if local_error is not None:
                 raise DemoError(f"the service accepted a configuration the demo cannot load: {local_error}")
