@@ -7,6 +7,7 @@ lazy import cannot slip past. The direction of the data path, bottom up:
     core <- wire <- bag <- recording (offline replay also runs the pipeline)
     core <- render;  core, wire, bag <- sim;  core, wire <- client (what users' code reads the map with)
     core, wire, config, render, client, service <- view (the live page, a client of the service) <- cli
+    core <- compiled (numba twins of the core's loops, same bits) <- pipeline, service, bench
 
 Nothing imports ``cli`` but the entry points (``python -m slopemap``); Zenoh stays in the shell.
 """
@@ -25,6 +26,7 @@ PACKAGE_DIR = Path(slopemap.__file__).parent
 #: package -> the other packages of slopemap it may import (the root module, ``slopemap``, is open to all).
 MAY_IMPORT: dict[str, frozenset[str]] = {
     "core": frozenset(),
+    "compiled": frozenset({"core"}),
     "wire": frozenset({"core"}),
     "config": frozenset({"core"}),
     "render": frozenset({"core"}),
@@ -32,17 +34,17 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "plan": frozenset({"core"}),
     "bag": frozenset({"core", "wire"}),
     "sim": frozenset({"core", "wire", "bag"}),
-    "pipeline": frozenset({"core", "wire", "config"}),
-    "service": frozenset({"core", "wire", "config", "pipeline"}),
+    "pipeline": frozenset({"core", "wire", "config", "compiled"}),
+    "service": frozenset({"core", "wire", "config", "pipeline", "compiled"}),
     "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render", "client"}),
     "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client", "plan"}),
-    "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim"}),
+    "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "compiled"}),
     "view": frozenset({"core", "wire", "config", "render", "client", "service"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "sim", "render", "recording", "demo",
-                      "bench", "client", "plan", "view"}),
+                      "bench", "client", "plan", "view", "compiled"}),
 }
 #: Packages that must work without a Zenoh session: the method, its codecs and everything offline.
-NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline", "plan")
+NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline", "plan", "compiled")
 #: The entry points, which alone may import the CLI.
 ENTRY_POINTS = ("slopemap.__main__",)
 
@@ -175,4 +177,4 @@ def test_the_rules_see_a_lazy_import_inside_a_function(tmp_path):
     module = tmp_path / "probe.py"
     module.write_text("def f():\n    from slopemap.service import session\n    import zenoh\n")
     assert _imports("slopemap.pipeline.probe", module) == [(2, "slopemap.service"), (3, "zenoh")]
-    assert "pipeline may import only config, core, wire" in _layer_rule("slopemap.pipeline.probe", "slopemap.service")
+    assert "pipeline may import only compiled, config, core, wire" in _layer_rule("slopemap.pipeline.probe", "slopemap.service")

@@ -1,9 +1,11 @@
-"""Benchmarks of the numeric core: every stage, the whole update, a binning floor, and the cost of
-the traverse layers (the update with them on versus off, and on a steep worst case).
+"""Benchmarks of the numeric core: every stage, the whole update with the compiled loops (the
+service's default, ``compute.kernels = "compiled"``) and with the numpy reference, a binning
+floor, and the cost of the traverse layers (on versus off, and on a steep worst case).
 
-The floor is the least any implementation must do with the points: cell indices and a
+The floor is the least any numpy implementation must do with the points: cell indices and a
 ``np.bincount`` of heights. Ratios to it are stable across machines and load; the absolute
-milliseconds are not.
+milliseconds are not. ``core.rest`` is the update less its timed stages: the lethal and cost
+layers, the roughness gradient, the traverse layers and the snapshot.
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ import statistics
 import cv2
 import numpy as np
 
+from slopemap import compiled
 from slopemap.bench.common import Result, summarise, time_interleaved, timed
 from slopemap.core import fusion, grid, layers, lethal, stages
+from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, GridParams, TraverseParams
 from slopemap.core.pose import Pose
@@ -61,20 +65,24 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     tag = f"{n_points // 1000}k pts, {cells}x{cells}"
     xyz, rough = ring_cloud(n_points, size_m, rings=rings)
     pose = Pose(0, (0.0, 0.0, 2.0))
-    mapper = SlopeMapper(params)
-    for _ in range(5):  # a map with history, as in steady state
-        mapper.update(xyz, rough, pose)
+    compiled.warm_up()
+    mappers = {"compiled": SlopeMapper(params, compiled.KERNELS), "numpy": SlopeMapper(params, NUMPY)}
+    for m in mappers.values():
+        for _ in range(5):  # a map with history, as in steady state
+            m.update(xyz, rough, pose)
+    mapper = mappers["compiled"]
     ix0, iy0 = grid.centred_origin(0.0, 0.0, resolution_m, cells)
     shape = (cells, cells)
 
-    # The floor and the whole update are timed in turn, so their ratio sees one load.
+    # The floor and both updates are timed in turn, so their ratios see one load.
     paired = time_interleaved({"floor": lambda: floor_binning(xyz, resolution_m, cells),
-                               "update": lambda: mapper.update(xyz, rough, pose)}, repeats=repeats)
+                               **{k: (lambda m=m: m.update(xyz, rough, pose)) for k, m in mappers.items()}},
+                              repeats=repeats)
     floor = summarise(f"core.floor_bincount[{tag}]", paired["floor"])
     out = [floor]
 
-    def bin_():
-        return stages.bin_points(xyz, rough, origin_ix=ix0, origin_iy=iy0, shape=shape, resolution_m=resolution_m)
+    def bin_(kernels=NUMPY):
+        return kernels.bin_points(xyz, rough, origin_ix=ix0, origin_iy=iy0, shape=shape, resolution_m=resolution_m)
 
     binned = bin_()
     channels = np.stack([binned.height, binned.roughness])
@@ -87,29 +95,56 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     v_new = fusion.measurement_variance(dist, params.fusion)
     state = mapper.state
     cand = slope > math.radians(16.7)
+    k = compiled.KERNELS
 
+    def fuse(kernels):
+        return kernels.update_vector(state["grad_x"], state["grad_y"], state["grad_var"], state["grad_known"],
+                                     gx, gy, v_new, ok, params.fusion)
+
+    def fuse_roughness(kernels):
+        return kernels.update_scalar(state["roughness"], state["roughness_var"], state["roughness_known"],
+                                     binned.roughness, v_new, binned.valid, params.fusion)
+
+    # (name, numpy reference, compiled twin or None); the compiled column is what the service runs.
     stage_fns = {
-        "bin": bin_,
-        "fill_holes": lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
-        "smooth": lambda: stages.smooth_masked(filled[0], valid),
-        "sobel": lambda: stages.gradient(height, valid, resolution_m),
-        "fuse_vector": lambda: fusion.update_vector(state["grad_x"], state["grad_y"], state["grad_var"],
-                                                    state["grad_known"], gx, gy, v_new, ok, params.fusion),
-        "fuse_angle(paper)": lambda: fusion.update_angle(state["grad_x"], state["grad_var"], state["grad_known"],
-                                                         direction, v_new, ok, params.fusion),
-        "morphology": lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)),
-        "move_window": lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2),
+        "bin": (bin_, lambda: bin_(k)),
+        "fill_holes": (lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
+                       lambda: k.fill_holes(channels, binned.valid, max_cells=max_cells)),
+        "smooth": (lambda: stages.smooth_masked(filled[0], valid), None),
+        "sobel": (lambda: stages.gradient(height, valid, resolution_m), None),
+        "fuse_vector": (lambda: fuse(NUMPY), lambda: fuse(k)),
+        "fuse_roughness": (lambda: fuse_roughness(NUMPY), lambda: fuse_roughness(k)),
+        "fuse_angle(paper)": (lambda: fusion.update_angle(state["grad_x"], state["grad_var"], state["grad_known"],
+                                                          direction, v_new, ok, params.fusion), None),
+        "morphology": (lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)), None),
+        "move_window": (lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2), None),
     }
-    for name, fn in stage_fns.items():
-        out.append(timed(f"core.{name}[{tag}]", fn, repeats=repeats, baseline=floor))
+    in_update = ("bin", "fill_holes", "smooth", "sobel", "fuse_vector", "fuse_roughness", "morphology")
+    stage_ms = 0.0
+    for name, (ref, twin) in stage_fns.items():
+        ref_result = timed(f"core.{name}[{tag}]", ref, repeats=repeats, baseline=floor)
+        out.append(ref_result)
+        if twin is not None:
+            twin_result = timed(f"core.{name}[{tag}, compiled]", twin, repeats=repeats, baseline=floor)
+            twin_result = dataclasses.replace(twin_result, extra={
+                "x_numpy": round(twin_result.median_ms / ref_result.median_ms, 2)})
+            out.append(twin_result)
+        if name in in_update:
+            stage_ms += (twin_result if twin is not None else ref_result).median_ms
     target = " ".join(filter(None, [f"<= {target_ratio} x floor" if target_ratio else "",
                                     f"<= {target_ms} ms" if target_ms else ""]))
     state_bytes = mapper.state.nbytes
     snap_bytes = sum(a.nbytes for a in mapper.snapshot.layers.values())
     threads = cv2.getNumThreads()
-    out.append(summarise(f"core.update[{tag}]", paired["update"], baseline=floor, target=target,
-                         state_mb=round(state_bytes / 2**20, 1), snapshot_mb=round(snap_bytes / 2**20, 1),
-                         opencv_threads=threads))
+    update = summarise(f"core.update[{tag}]", paired["compiled"], baseline=floor, target=target,
+                       kernels="compiled", state_mb=round(state_bytes / 2**20, 1),
+                       snapshot_mb=round(snap_bytes / 2**20, 1), opencv_threads=threads)
+    out.append(update)
+    out.append(summarise(f"core.update[{tag}, numpy kernels]", paired["numpy"], baseline=floor, kernels="numpy"))
+    rest_ms = update.median_ms - stage_ms
+    out.append(Result(f"core.rest[{tag}]", rest_ms, None, floor.name, rest_ms / floor.median_ms, "",
+                      {"what": "the update less its timed stages (compiled where the service runs them): lethal, "
+                               "cost, roughness gradient, traverse, snapshot"}))
     # The same update with OpenCV's default of one thread per core (``compute.threads = 0``).
     cv2.setNumThreads(-1)
     try:

@@ -289,6 +289,10 @@ class ComputeSection(BaseModel):
     threads: int = Field(1, ge=0, le=256, description="OpenCV threads for the core's image and elementwise "
                          "kernels: 1 keeps an update on the worker thread alone, 0 leaves OpenCV's default of "
                          "one per core")
+    kernels: Literal["compiled", "numpy"] = Field("compiled", description="the core's binning, hole fill and "
+                                                  "fusion loops: compiled (numba, compiled or loaded from its disk "
+                                                  "cache before the service is ready) or numpy (the reference); "
+                                                  "both give the same map to the bit")
 
 
 class LogSection(BaseModel):

@@ -11,6 +11,7 @@ import numpy as np
 
 from slopemap.core import fusion, grid, lethal, ops, stages, traverse
 from slopemap.core import layers
+from slopemap.core.kernels import NUMPY, Kernels
 from slopemap.core.params import CoreParams, FusionParams, LethalParams, TraverseParams
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot, UpdateStats
@@ -163,14 +164,14 @@ def _within_range(mask: np.ndarray, distance_m: np.ndarray, max_range_m: float) 
 
 
 def _instant(xyz_map: np.ndarray, roughness: np.ndarray | None, origin_ix: int, origin_iy: int,
-             p: CoreParams) -> _Instant:
+             p: CoreParams, kernels: Kernels) -> _Instant:
     """Step 1: bin, fill holes along rows and columns, smooth, Sobel gradient (eqs. 1-3)."""
     r, n = p.grid.resolution_m, p.grid.cells
-    binned = stages.bin_points(xyz_map, roughness, origin_ix=origin_ix, origin_iy=origin_iy, shape=(n, n),
-                               resolution_m=r, min_points=p.instant.min_points_per_cell)
+    binned = kernels.bin_points(xyz_map, roughness, origin_ix=origin_ix, origin_iy=origin_iy, shape=(n, n),
+                                resolution_m=r, min_points=p.instant.min_points_per_cell)
     max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
-    filled, valid = stages.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
-                                      passes=p.instant.hole_fill_passes)
+    filled, valid = kernels.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
+                                       passes=p.instant.hole_fill_passes)
     # The fill leaves its unfilled cells at 0.
     smoothed = stages.smooth_masked(filled, valid, invalid_is_zero=True)
     support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
@@ -179,9 +180,9 @@ def _instant(xyz_map: np.ndarray, roughness: np.ndarray | None, origin_ix: int, 
 
 
 def _fuse_gradient_vector(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
-                          fp: FusionParams) -> tuple[FusedState, _Slope]:
+                          fp: FusionParams, kernels: Kernels) -> tuple[FusedState, _Slope]:
     """Step 2, ``slope_fusion = "vector"``: fuse (dh/dx, dh/dy), then take slope and azimuth."""
-    fx, fy, g_var, g_known = fusion.update_vector(
+    fx, fy, g_var, g_known = kernels.update_vector(
         state["grad_x"], state["grad_y"], fusion.predict(state["grad_var"], state["grad_known"], fp),
         state["grad_known"], instant.grad_x, instant.grad_y, v_new, observed, fp)
     state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
@@ -196,10 +197,10 @@ def _fuse_gradient_vector(state: FusedState, instant: _Instant, v_new: np.ndarra
 
 
 def _fuse_slope_and_direction(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
-                              fp: FusionParams) -> tuple[FusedState, _Slope]:
+                              fp: FusionParams, kernels: Kernels) -> tuple[FusedState, _Slope]:
     """Step 2, ``slope_fusion = "paper"``: fuse slope as a scalar and direction as an angle (eqs. 7-8)."""
     slope_new, dir_new = stages.slope_and_direction(instant.grad_x, instant.grad_y)
-    slope_rad, slope_var, slope_known = fusion.update_scalar(
+    slope_rad, slope_var, slope_known = kernels.update_scalar(
         state["slope"], fusion.predict(state["slope_var"], state["slope_known"], fp),
         state["slope_known"], slope_new, v_new, observed, fp)
     dir_observed = observed
@@ -217,18 +218,18 @@ def _fuse_slope_and_direction(state: FusedState, instant: _Instant, v_new: np.nd
 
 
 def _fuse_slope(state: FusedState, instant: _Instant, v_new: np.ndarray, observed: np.ndarray,
-                fp: FusionParams) -> tuple[FusedState, _Slope]:
+                fp: FusionParams, kernels: Kernels) -> tuple[FusedState, _Slope]:
     """Step 2: the distance-weighted Kalman update of slope and direction (eqs. 4-10)."""
     fuse = _fuse_gradient_vector if fp.slope_fusion == "vector" else _fuse_slope_and_direction
-    return fuse(state, instant, v_new, observed, fp)
+    return fuse(state, instant, v_new, observed, fp, kernels)
 
 
 def _fuse_roughness(state: FusedState, instant: _Instant, distance_m: np.ndarray, v_new: np.ndarray,
-                    fp: FusionParams, resolution_m: float) -> tuple[FusedState, _Roughness]:
+                    fp: FusionParams, resolution_m: float, kernels: Kernels) -> tuple[FusedState, _Roughness]:
     """Step 3: fuse roughness directly (when the cloud has it), then take its gradient."""
     rough, rough_var, rough_known = state["roughness"], state["roughness_var"], state["roughness_known"]
     if instant.roughness is not None:
-        rough, rough_var, rough_known = fusion.update_scalar(
+        rough, rough_var, rough_known = kernels.update_scalar(
             rough, fusion.predict(rough_var, rough_known, fp), rough_known, instant.roughness, v_new,
             _within_range(instant.valid, distance_m, fp.max_range_m), fp)
         state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
@@ -310,10 +311,13 @@ class SlopeMapper:
 
     Args:
         params: the method's parameters (defaults reproduce the paper).
+        kernels: the binning and hole-fill loops (:mod:`slopemap.core.kernels`); every pair gives
+            the same map, bit for bit.
     """
 
-    def __init__(self, params: CoreParams | None = None) -> None:
+    def __init__(self, params: CoreParams | None = None, kernels: Kernels = NUMPY) -> None:
         self.params = params or CoreParams()
+        self.kernels = kernels
         self._state: FusedState | None = None
         self._seq = 0
         self._snapshot: MapSnapshot | None = None
@@ -353,12 +357,12 @@ class SlopeMapper:
         ix0, iy0 = grid.centred_origin(vx_m, vy_m, r, n)
         state, moved = self._state_at(ix0, iy0)
 
-        instant = _instant(xyz_map, roughness, ix0, iy0, p)
+        instant = _instant(xyz_map, roughness, ix0, iy0, p, self.kernels)
         distance_m = grid.cell_distances(ix0, iy0, (n, n), r, vx_m, vy_m)
         v_new = fusion.measurement_variance(distance_m, p.fusion)
         observed = _within_range(instant.grad_ok, distance_m, p.fusion.max_range_m)
-        state, slope = _fuse_slope(state, instant, v_new, observed, p.fusion)
-        state, rough = _fuse_roughness(state, instant, distance_m, v_new, p.fusion, r)
+        state, slope = _fuse_slope(state, instant, v_new, observed, p.fusion, self.kernels)
+        state, rough = _fuse_roughness(state, instant, distance_m, v_new, p.fusion, r, self.kernels)
         lethal_map = _lethal_layers(slope, rough, p.lethal, r)
         # What a vehicle may do there: not a step of the paper; no layers when disabled.
         traverse_layers = (_traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r))

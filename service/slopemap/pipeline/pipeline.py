@@ -19,6 +19,7 @@ import numpy as np
 
 from slopemap import wire
 from slopemap.config import ServiceConfig
+from slopemap.core.kernels import NUMPY, Kernels
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import PERIOD_GAPS, Pose, PoseBuffer, compose, median_gap_ns, transform_points
 from slopemap.core.snapshot import MapSnapshot
@@ -42,6 +43,18 @@ def _encoding_text(encoding: Any) -> str | None:
         return None
     text = str(encoding)
     return text or None
+
+
+def kernels_named(name: str) -> Kernels:
+    """The core's loops by their ``compute.kernels`` name; ``"compiled"`` imports numba (and builds
+    nothing yet: :func:`slopemap.compiled.warm_up` compiles)."""
+    if name == "numpy":
+        return NUMPY
+    if name == "compiled":
+        from slopemap import compiled
+
+        return compiled.KERNELS
+    raise ValueError(f"compute.kernels must be 'compiled' or 'numpy', got {name!r}")
 
 
 class Pipeline:
@@ -73,7 +86,7 @@ class Pipeline:
         self.times = times
         self.log = logger
         self.limited = RateLimiter(logger, cfg.log.rate_limit_s)
-        self.mapper = mapper if mapper is not None else SlopeMapper(cfg.core)
+        self.mapper = mapper if mapper is not None else SlopeMapper(cfg.core, kernels_named(cfg.compute.kernels))
         self._wall_ns = wall_ns
         inp = cfg.input
         self.limits = wire.DecodeLimits(max_points=inp.max_points, max_payload_bytes=inp.max_payload_bytes)

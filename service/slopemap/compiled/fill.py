@@ -1,0 +1,112 @@
+"""The paper's line hole fill as one compiled sweep over the grid (numba), bit for bit the numpy
+path's (:func:`slopemap.core.stages.fill_holes`).
+
+The numpy path finds each hole's nearest filled cells along its row and column with OpenCV's
+one-sided min and max filters, then gathers and interpolates with fancy indexing; at 1M cells the
+gathers and the temporaries dominate. Here a sweep keeps the last filled index seen along each
+row and each column, and the interpolation runs in the same loop, in float32 and in the numpy
+path's order of operations, so the two agree to the bit (``tests/unit/test_compiled_fill.py``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numba
+import numpy as np
+
+#: Distance that stands for "no filled cell in reach": beyond any window side the fill accepts.
+_FAR = 1 << 30
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_row,
+              last_row):  # pragma: no cover - compiled
+    """One pass, in place: holes of ``valid`` with a pair get their value in ``values`` and True in
+    ``new_valid``; returns how many. Only cells valid before the pass are read and only holes are
+    written, so the pass sees the previous pass's fills and none of its own, as the numpy path."""
+    channels, rows, cols = values.shape
+    for j in range(cols):  # distance to the nearest filled cell at or after each cell, down its column
+        after_c[rows - 1, j] = 0 if valid[rows - 1, j] else _FAR
+    for i in range(rows - 2, -1, -1):
+        for j in range(cols):
+            after_c[i, j] = 0 if valid[i, j] else min(after_c[i + 1, j] + 1, _FAR)
+    for j in range(cols):
+        last_row[j] = -_FAR
+    filled = 0
+    for i in range(rows):
+        last = -_FAR
+        for j in range(cols):
+            if valid[i, j]:
+                last = j
+                last_row[j] = i
+            before_row[j] = j - last
+        nxt = _FAR + cols
+        for j in range(cols - 1, -1, -1):
+            if valid[i, j]:
+                nxt = j
+            after_row[j] = nxt - j
+        for j in range(cols):
+            if valid[i, j]:
+                continue
+            br, ar = before_row[j], after_row[j]
+            bc, ac = i - last_row[j], after_c[i, j]
+            row_ok = br <= max_cells and ar <= max_cells
+            col_ok = bc <= max_cells and ac <= max_cells
+            if not (row_ok or col_ok):
+                continue
+            filled += 1
+            new_valid[i, j] = True
+            span_r = np.float32(br + ar)
+            span_c = np.float32(bc + ac)
+            t_r = np.float32(br) / span_r
+            t_c = np.float32(bc) / span_c
+            for c in range(channels):
+                v_row = np.float32(0.0)
+                v_col = np.float32(0.0)
+                if row_ok:
+                    vb = values[c, i, j - br]
+                    v_row = (values[c, i, j + ar] - vb) * t_r + vb
+                if col_ok:
+                    vb = values[c, i - bc, j]
+                    v_col = (values[c, i + ac, j] - vb) * t_c + vb
+                if row_ok and col_ok:  # weights 1 / span, as (v_r s_c + v_c s_r) / (s_r + s_c)
+                    values[c, i, j] = (v_row * span_c + v_col * span_r) / (span_r + span_c)
+                elif row_ok:
+                    values[c, i, j] = v_row
+                else:
+                    values[c, i, j] = v_col
+    return filled
+
+
+def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes: int = 2):
+    """:func:`slopemap.core.stages.fill_holes`, compiled: same arguments, same result to the bit."""
+    single = values.ndim == 2
+    stack = values[None] if single else values
+    channels, rows, cols = stack.shape
+    if max(rows, cols) > 2**14 - 1:
+        raise ValueError(f"fill_holes takes at most {2**14 - 1} cells a side, got {rows} x {cols}")
+    max_cells = min(max_cells, max(rows, cols))
+    mask = np.ascontiguousarray(valid, bool).copy()
+    # Only valid cells are ever read; holes start at 0, so that those left unfilled are 0.
+    out = np.zeros((channels, rows, cols), np.float32)
+    for c in range(channels):
+        cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), mask.view(np.uint8), out[c])
+    after_c = np.empty((rows, cols), np.int32)
+    row_bufs = (np.empty(cols, np.int32), np.empty(cols, np.int32), np.empty(cols, np.int32))
+    for _ in range(passes if max_cells >= 1 else 0):
+        if mask.all() or not mask.any():
+            break
+        new_mask = mask.copy()
+        if _one_pass(out, mask, max_cells, new_mask, after_c, *row_bufs) == 0:
+            break
+        mask = new_mask
+    return (out[0] if single else out), mask
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) before the first real cloud needs it."""
+    grid = np.zeros((2, 4, 4), np.float32)
+    known = np.zeros((4, 4), bool)
+    known[0, 0] = known[3, 3] = True
+    fill_holes(grid, known, max_cells=3)
+    fill_holes(grid[0], known, max_cells=3)

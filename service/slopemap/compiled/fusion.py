@@ -1,0 +1,104 @@
+"""The fusion step as one compiled loop over the cells (numba), bit for bit the numpy and OpenCV
+path's (:func:`slopemap.core.fusion.update_vector` and ``update_scalar``).
+
+The reference makes a dozen full-grid passes (gain, variance, two lerps, the masked selections),
+each rounding to float32 as it goes; this loop does the same float32 operations in the same order
+per cell, in one pass.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from slopemap.core.params import FusionParams
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var,
+            out_known):  # pragma: no cover - compiled
+    n = vx.shape[0]
+    for k in range(n):
+        obs, kn = observed[k], known[k]
+        out_known[k] = kn or obs
+        if obs and kn:  # the Kalman step: k = v / (v + v_new), v' = k v_new, x' = x + k (m - x)
+            var = variance[k]
+            vn = v_new[k]
+            gain = var / (var + vn)
+            new_var = gain * vn
+            out_x[k] = (mx[k] - vx[k]) * gain + vx[k]
+            out_y[k] = (my[k] - vy[k]) * gain + vy[k]
+        elif obs:  # a first observation takes the measurement
+            new_var = v_new[k]
+            out_x[k] = mx[k]
+            out_y[k] = my[k]
+        else:
+            out_var[k] = variance[k]
+            out_x[k] = vx[k]
+            out_y[k] = vy[k]
+            continue
+        if floor > 0 and new_var < floor:
+            new_var = floor
+        out_var[k] = new_var
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known):  # pragma: no cover
+    n = v.shape[0]
+    for k in range(n):
+        obs, kn = observed[k], known[k]
+        out_known[k] = kn or obs
+        if obs and kn:
+            var = variance[k]
+            vn = v_new[k]
+            gain = var / (var + vn)
+            new_var = gain * vn
+            out_v[k] = (m[k] - v[k]) * gain + v[k]
+        elif obs:
+            new_var = v_new[k]
+            out_v[k] = m[k]
+        else:
+            out_var[k] = variance[k]
+            out_v[k] = v[k]
+            continue
+        if floor > 0 and new_var < floor:
+            new_var = floor
+        out_var[k] = new_var
+
+
+def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
+                  v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
+    """:func:`slopemap.core.fusion.update_scalar`, compiled: same arguments, same result to the bit."""
+    shape = np.shape(value)
+    f_v, f_var, f_m, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
+                             for a in (value, variance, measured, v_new))
+    kn = np.ascontiguousarray(known, bool).reshape(-1)
+    obs = np.ascontiguousarray(observed, bool).reshape(-1)
+    out_v, out_var = np.empty(kn.shape, np.float32), np.empty(kn.shape, np.float32)
+    out_known = np.empty(kn.shape, bool)
+    _update1(f_v, f_var, kn, f_m, f_vn, obs, np.float32(params.variance_floor), out_v, out_var, out_known)
+    return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
+
+
+def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
+                  mx: np.ndarray, my: np.ndarray, v_new: np.ndarray, observed: np.ndarray,
+                  params: FusionParams):
+    """:func:`slopemap.core.fusion.update_vector`, compiled: same arguments, same result to the bit."""
+    shape = np.shape(vx)
+    flat = [np.ascontiguousarray(a, np.float32).reshape(-1) for a in (vx, vy, variance, mx, my, v_new)]
+    kn = np.ascontiguousarray(known, bool).reshape(-1)
+    obs = np.ascontiguousarray(observed, bool).reshape(-1)
+    out_x, out_y, out_var = (np.empty(kn.shape, np.float32) for _ in range(3))
+    out_known = np.empty(kn.shape, bool)
+    f_vx, f_vy, f_var, f_mx, f_my, f_vn = flat
+    _update(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, np.float32(params.variance_floor), out_x, out_y,
+            out_var, out_known)
+    return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) before the first real cloud needs it."""
+    a = np.zeros((2, 2), np.float32)
+    m = np.ones((2, 2), bool)
+    update_vector(a, a, a + 1, m, a, a, a + 1, m, FusionParams())
+    update_scalar(a, a + 1, m, a, a + 1, m, FusionParams())

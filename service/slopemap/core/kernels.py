@@ -1,0 +1,30 @@
+"""The loops that touch every point or every cell, as one swappable set: binning and the hole
+fill (step 1) and the fusion steps (steps 2 and 3).
+
+:data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
+:mod:`slopemap.core.fusion`). A faster set may replace it (``slopemap.compiled`` holds one built
+with numba) only if it gives the same bits for the same input, so the map never depends on which
+ran; the tests hold each set to that.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+from slopemap.core import fusion, stages
+
+
+@dataclasses.dataclass(frozen=True)
+class Kernels:
+    """``bin_points`` and ``fill_holes`` with :mod:`slopemap.core.stages`' signatures,
+    ``update_vector`` and ``update_scalar`` with :mod:`slopemap.core.fusion`'s."""
+
+    name: str
+    bin_points: Callable[..., stages.Binned]
+    fill_holes: Callable[..., tuple]
+    update_vector: Callable[..., tuple]
+    update_scalar: Callable[..., tuple]
+
+
+NUMPY = Kernels("numpy", stages.bin_points, stages.fill_holes, fusion.update_vector, fusion.update_scalar)

@@ -1,0 +1,97 @@
+"""The compiled kernels (numba) against the numpy reference, bit for bit: on random clouds and
+grids (NaNs, points outside, empty windows, every pass count), and a whole mapper on a simulated
+drive, in both fusion modes, whose every layer of every snapshot must be identical."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from slopemap import compiled
+from slopemap.core import fusion, stages
+from slopemap.core.kernels import NUMPY
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.params import CoreParams, FusionParams, GridParams
+from slopemap.sim.drive import drive
+from slopemap.sim.lidar import LidarOptions
+from slopemap.sim.scenes import get_scene
+
+compiled.warm_up()
+# Infinite heights make inf - inf in the interpolation, in both paths alike.
+pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal to the bit (NaN payloads included) and of one dtype and shape."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+_values = st.floats(-50, 50, width=32) | st.sampled_from([np.nan, np.inf, -np.inf])
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), dtype=st.sampled_from([np.float32, np.float64]), with_rough=st.booleans(),
+       min_points=st.integers(1, 3), resolution=st.sampled_from([0.1, 0.25, 0.3, 1.0]))
+def test_binning_agrees_to_the_bit(data, dtype, with_rough, min_points, resolution):
+    n = data.draw(st.integers(0, 300))
+    xyz = data.draw(hnp.arrays(dtype, (n, 3), elements=_values))
+    rough = data.draw(hnp.arrays(dtype, (n,), elements=_values)) if with_rough else None
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    kw = dict(origin_ix=data.draw(st.integers(-60, 10)), origin_iy=data.draw(st.integers(-60, 10)), shape=shape,
+              resolution_m=resolution, min_points=min_points)
+    a, b = stages.bin_points(xyz, rough, **kw), compiled.KERNELS.bin_points(xyz, rough, **kw)
+    for name in ("height", "valid", "count", "channels"):
+        assert _same(getattr(a, name), getattr(b, name)), name
+    assert (a.roughness is None) == (b.roughness is None)
+    assert (a.points_nonfinite, a.points_outside) == (b.points_nonfinite, b.points_outside)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), channels=st.integers(1, 2), max_cells=st.integers(0, 12), passes=st.integers(0, 3))
+def test_hole_fill_agrees_to_the_bit(data, channels, max_cells, passes):
+    rows, cols = data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40))
+    values = data.draw(hnp.arrays(np.float32, (channels, rows, cols), elements=_values))
+    valid = data.draw(hnp.arrays(bool, (rows, cols)))
+    if channels == 1 and data.draw(st.booleans()):
+        values = values[0]  # the 2-D form
+    a, av = stages.fill_holes(values, valid, max_cells=max_cells, passes=passes)
+    b, bv = compiled.KERNELS.fill_holes(values, valid, max_cells=max_cells, passes=passes)
+    assert _same(av, bv) and _same(a, b)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), floor=st.sampled_from([0.0, 0.01, 0.5]))
+def test_fusion_steps_agree_to_the_bit(data, floor):
+    shape = (data.draw(st.integers(1, 20)), data.draw(st.integers(1, 20)))
+    grid = lambda lo, hi: data.draw(hnp.arrays(np.float32, shape, elements=st.floats(float(lo), hi, width=32)))  # noqa: E731
+    known, observed = data.draw(hnp.arrays(bool, shape)), data.draw(hnp.arrays(bool, shape))
+    vx, vy, mx, my = grid(-3, 3), grid(-3, 3), grid(-3, 3), grid(-3, 3)
+    var, v_new = grid(np.float32(1e-6), 5), grid(np.float32(1e-4), 5)
+    var[~known] = np.nan  # as the state holds unknown cells
+    p = FusionParams(variance_floor=floor)
+    for x, y in zip(fusion.update_vector(vx, vy, var, known, mx, my, v_new, observed, p),
+                    compiled.KERNELS.update_vector(vx, vy, var, known, mx, my, v_new, observed, p)):
+        assert _same(x, y)
+    for x, y in zip(fusion.update_scalar(vx, var, known, mx, v_new, observed, p),
+                    compiled.KERNELS.update_scalar(vx, var, known, mx, v_new, observed, p)):
+        assert _same(x, y)
+
+
+@pytest.mark.parametrize("slope_fusion", ["vector", "paper"])
+def test_a_whole_drive_maps_the_same_with_either_kernels(slope_fusion):
+    params = CoreParams(grid=GridParams(resolution_m=0.2, size_m=30.0))
+    params = dataclasses.replace(params, fusion=dataclasses.replace(params.fusion, slope_fusion=slope_fusion))
+    ref, fast = SlopeMapper(params, NUMPY), SlopeMapper(params, compiled.KERNELS)
+    frames = drive(get_scene("cluttered"), seconds=1.0, lidar=LidarOptions(rings=16, azimuth_step_deg=2.0),
+                   lidar_rate_hz=5.0)
+    for frame in frames:
+        a, b = ref.update(frame.xyz, frame.roughness, frame.pose), fast.update(frame.xyz, frame.roughness, frame.pose)
+        assert a.layers.keys() == b.layers.keys()
+        for name in a.layers:
+            assert _same(a.layers[name], b.layers[name]), name
