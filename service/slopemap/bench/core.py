@@ -167,9 +167,10 @@ def traverse_cost(tag: str, xyz: np.ndarray, rough: np.ndarray, params: CorePara
     one load per pair.
     """
     pose = Pose(0, (0.0, 0.0, 2.0))
-    mappers = {"off": SlopeMapper(dataclasses.replace(params, traverse=TraverseParams(enabled=False))),
+    k = compiled.KERNELS  # as the service runs
+    mappers = {"off": SlopeMapper(dataclasses.replace(params, traverse=TraverseParams(enabled=False)), k),
                "on": SlopeMapper(dataclasses.replace(params, traverse=dataclasses.replace(params.traverse,
-                                                                                          enabled=True)))}
+                                                                                          enabled=True)), k)}
     for mapper in mappers.values():
         for _ in range(5):  # a map with history, as in steady state
             mapper.update(xyz, rough, pose)
