@@ -72,6 +72,28 @@ def test_closing_fills_gaps_narrower_than_the_kernel():
     assert out[5:25, 14:16].all()
 
 
+def test_a_lethal_strip_against_unseen_ground_keeps_its_cells_when_unknown_counts_as_lethal():
+    mask = np.zeros((30, 30), bool)
+    mask[5:25, 10:13] = True  # a 3-cell strip of crest, narrower than the 5 x 5 kernel...
+    unknown = np.zeros((30, 30), bool)
+    unknown[:, 13:] = True  # ...whose far side the sensor has not seen
+    assert not lethal.open_close(mask, 5)[5:25, 10:13].any()  # the paper's opening erodes it all
+    out = lethal.open_close(mask, 5, unknown)
+    assert out[5:25, 10:13].all()
+    assert not out[unknown].any()  # and it never spreads into the unseen cells
+
+
+def test_counting_unknown_as_lethal_still_removes_specks_in_the_open_and_against_unseen_ground():
+    mask = np.zeros((30, 30), bool)
+    mask[5, 5] = True  # in the open
+    mask[15:17, 26:28] = True  # 2 x 2 against the unseen cells: shorter along them than the kernel
+    mask[2:8, 26:28] = True  # 6 x 2 along them: the edge of something the sensor has not seen whole
+    unknown = np.zeros((30, 30), bool)
+    unknown[:, 28:] = True
+    out = lethal.open_close(mask, 5, unknown)
+    assert not out[5, 5] and not out[15:17, 26:28].any() and out[2:8, 26:28].all()
+
+
 def test_kernel_is_about_the_vehicle_size_and_odd():
     assert LethalParams(vehicle_size_m=1.5).kernel_cells(0.3) == 5
     assert LethalParams(vehicle_size_m=1.2).kernel_cells(0.3) == 5  # 4 rounded up to odd

@@ -48,17 +48,25 @@ def vegetation_mask(candidate: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarra
     return out
 
 
-def open_close(mask: np.ndarray, kernel_cells: int) -> np.ndarray:
+def open_close(mask: np.ndarray, kernel_cells: int, unknown: np.ndarray | None = None) -> np.ndarray:
     """Morphological opening then closing with a square ``kernel_cells`` kernel; bool ``(H, W)``.
 
     Opening removes specks smaller than the kernel; closing then fills gaps narrower than it.
     Pixels beyond the array edge do not erode or dilate (OpenCV's default border).
+
+    With ``unknown`` (bool ``(H, W)``, cells without a slope), the opening counts unknown cells as
+    lethal and keeps only what ``mask`` had: a lethal edge against cells the sensor has not seen
+    (the crest of a berm whose far side is hidden) is then not eaten away, as the paper's opening
+    eats it, while a speck in the open is still removed. The result never adds a cell to ``mask``
+    but through the closing.
     """
     if kernel_cells <= 1:
         return mask
     kernel = np.ones((kernel_cells, kernel_cells), np.uint8)
-    m = mask.astype(np.uint8)
+    m = (mask if unknown is None else mask | unknown).astype(np.uint8)
     m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
+    if unknown is not None:
+        cv2.bitwise_and(m, mask.view(np.uint8), dst=m)
     m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, kernel)
     return m.view(bool)
 

@@ -248,7 +248,8 @@ def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolutio
         candidate = slope.known & (slope.slope_rad > math.radians(lp.lethal_slope_deg))
     vegetation = lethal.vegetation_mask(candidate, slope.grad_x, slope.grad_y, rough.grad_x, rough.grad_y,
                                         rough.grad_ok, lp)
-    mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m)) & slope.known
+    mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m),
+                             ~slope.known if lp.open_unknown_as_lethal else None) & slope.known
     return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp))
 
 

@@ -159,6 +159,9 @@ class LethalParams:
         vegetation_filter: switch for the vegetation heuristic.
         vehicle_size_m: side, m, of the square opening/closing kernel (about the vehicle).
         graded_cost: grade non-lethal known cells 1..99 by slope / lethal_slope_deg instead of 0.
+        open_unknown_as_lethal: the opening counts cells without a slope as lethal, so a lethal
+            edge against unseen ground (a crest whose far side is hidden) keeps its cells
+            (extension; False: the paper's opening, which erodes them).
     """
 
     __pydantic_config__ = _FORBID
@@ -169,6 +172,7 @@ class LethalParams:
     vegetation_filter: bool = True
     vehicle_size_m: float = 1.5
     graded_cost: bool = False
+    open_unknown_as_lethal: bool = True
 
     def __post_init__(self) -> None:
         _check("lethal_slope_deg", _finite(self.lethal_slope_deg)
