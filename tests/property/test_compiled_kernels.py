@@ -22,8 +22,6 @@ from slopemap.sim.lidar import LidarOptions
 from slopemap.sim.scenes import get_scene
 
 compiled.warm_up()
-# Infinite heights make inf - inf in the interpolation, in both paths alike.
-pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
@@ -56,8 +54,12 @@ def test_binning_agrees_to_the_bit(data, dtype, with_rough, min_points, resoluti
 @given(data=st.data(), channels=st.integers(1, 2), max_cells=st.integers(0, 12), passes=st.integers(0, 3))
 def test_hole_fill_agrees_to_the_bit(data, channels, max_cells, passes):
     rows, cols = data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40))
+    # Finite under valid cells, as binning leaves them (it drops non-finite points); anything, NaN
+    # and infinities included, under the holes, which neither path may read.
     values = data.draw(hnp.arrays(np.float32, (channels, rows, cols), elements=_values))
     valid = data.draw(hnp.arrays(bool, (rows, cols)))
+    finite = data.draw(hnp.arrays(np.float32, (channels, rows, cols), elements=st.floats(-50, 50, width=32)))
+    values = np.where(valid, finite, values)
     if channels == 1 and data.draw(st.booleans()):
         values = values[0]  # the 2-D form
     a, av = stages.fill_holes(values, valid, max_cells=max_cells, passes=passes)
