@@ -3,12 +3,13 @@
 import math
 
 import numpy as np
+import pytest
 
 from slopemap.core import layers
 from slopemap.core import lethal
 from slopemap.core.params import LethalParams
 
-P = LethalParams()
+P = LethalParams(vegetation_rule="paper")  # the paper's rule; the residual rule has its own tests below
 
 
 def _vec(n, magnitude, azimuth_deg):
@@ -51,6 +52,46 @@ def test_alignment_is_measured_across_plus_minus_pi():
     assert lethal.vegetation_mask(ok, gx, gy, rgx, rgy, ok, P).all()
     rgx, rgy = _vec(4, 0.5, P.alignment_max_deg + 179.0 - 1.0)  # just inside the limit
     assert lethal.vegetation_mask(ok, gx, gy, rgx, rgy, ok, P).all()
+
+
+R = LethalParams()  # the default: the residual rule, k = 1 m of vegetation per unit of roughness
+
+
+def test_the_residual_rule_keeps_vegetation_growing_up_a_real_lethal_slope():
+    # Ground at 25 deg, canopy rising 0.3 m per m up it: the roughness climbs 0.3 per m with it.
+    ground = math.tan(math.radians(25.0))
+    apparent = _vec(N, ground + 0.3, 0.0)
+    rgx, rgy = _vec(N, 0.3, 0.0)
+    assert lethal.vegetation_mask(CANDIDATE, *apparent, rgx, rgy, OK, P).all()  # the paper frees it
+    assert not lethal.vegetation_mask(CANDIDATE, *apparent, rgx, rgy, OK, R).any()  # 25 deg stays
+
+
+def test_the_residual_rule_still_removes_vegetation_on_flat_ground():
+    apparent = _vec(N, 0.45, 30.0)  # a 24 deg false slope, all of it canopy
+    rgx, rgy = _vec(N, 0.45, 35.0)
+    assert lethal.vegetation_mask(CANDIDATE, *apparent, rgx, rgy, OK, R).all()
+    # ...but with k too small to explain the rise, the slope left is lethal and the cell is kept
+    small_k = LethalParams(vegetation_height_per_roughness_m=0.2)
+    assert not lethal.vegetation_mask(CANDIDATE, *apparent, rgx, rgy, OK, small_k).any()
+
+
+def test_a_slope_removed_as_vegetation_costs_the_vegetation_cost_never_free():
+    slope = np.radians(np.array([[20.0, 20.0, 5.0]], np.float32))
+    known = np.ones(slope.shape, bool)
+    vegetation = np.array([[True, False, False]])
+    cost = lethal.cost_layer(slope, known, np.zeros(slope.shape, bool), R, vegetation)
+    assert cost.tolist() == [[R.vegetation_cost, layers.COST_FREE, layers.COST_FREE]]
+    paper = LethalParams(vegetation_cost=0)
+    assert lethal.cost_layer(slope, known, np.zeros(slope.shape, bool), paper, vegetation)[0, 0] == layers.COST_FREE
+    graded = LethalParams(graded_cost=True, vegetation_cost=10)  # graded slope cost above 10 wins
+    assert lethal.cost_layer(slope, known, np.zeros(slope.shape, bool), graded, vegetation)[0, 0] > 10
+
+
+def test_bad_vegetation_settings_name_the_field():
+    for kw, field in (({"vegetation_rule": "guess"}, "vegetation_rule"), ({"vegetation_cost": 100}, "vegetation_cost"),
+                      ({"vegetation_height_per_roughness_m": -1.0}, "vegetation_height_per_roughness_m")):
+        with pytest.raises(ValueError, match=field):
+            LethalParams(**kw)
 
 
 def test_opening_removes_specks_smaller_than_the_kernel_and_keeps_large_areas():

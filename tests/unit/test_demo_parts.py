@@ -19,7 +19,7 @@ from slopemap.sim.scenes import plane
 
 
 def scene(**kw):
-    base = {"true_lethal_m2": 100.0, "canopy_m2": 50.0, "lethal_recall": 0.95, "lethal_recall_filter_off": 0.96,
+    base = {"true_lethal_m2": 100.0, "canopy_m2": 50.0, "lethal_recall": 0.955, "lethal_recall_filter_off": 0.96,
             "lethal_iou": 0.9, "false_lethal_veg_m2": 0.0, "false_lethal_veg_off_m2": 0.0}
     base.update(kw)
     return base
@@ -42,8 +42,8 @@ def test_all_checks_pass_on_good_figures():
 
 
 def test_each_limit_fails_just_past_it():
-    checks = report.acceptance({"vegetation": veg(false_lethal_veg_m2=21.0, false_lethal_veg_off_m2=100.0),
-                           "slopes": scene(lethal_recall=0.90, lethal_recall_filter_off=0.95),  # 5.3 % lost
+    checks = report.acceptance({"vegetation": veg(false_lethal_veg_m2=5.1, false_lethal_veg_off_m2=100.0),
+                           "slopes": scene(lethal_recall=0.9395, lethal_recall_filter_off=0.95),  # 1.1 % lost
                            "berms": scene(lethal_iou=0.849)})
     assert by_status(checks) == {"vegetation": "FAIL", "slopes": "FAIL", "berms": "FAIL"}
 
@@ -57,13 +57,19 @@ def test_recall_loss_is_relative_and_a_gain_is_no_loss():
 
 
 def test_scenes_not_run_are_skipped_and_others_are_only_reported():
-    checks = report.acceptance({"ridge": scene(canopy_m2=0.0),
-                           "cluttered": scene(lethal_recall=0.5, lethal_recall_filter_off=1.0)})
+    checks = report.acceptance({"street": scene(canopy_m2=0.0),
+                           "ridge": scene(lethal_recall=0.5, lethal_recall_filter_off=1.0)})
     status = by_status(checks)
     assert status["vegetation"] == "SKIP" and status["berms"] == "SKIP"
     assert status["recall"] == "SKIP"
-    assert status["cluttered"] == "INFO"  # the filter's documented limit: reported, never failing
+    assert status["ridge"] == "INFO"  # a scene without the checked vegetation: reported, never failing
     assert not any(c.failed for c in checks)
+
+
+def test_the_papers_rule_is_reported_beside_the_services():
+    checks = report.acceptance({"cluttered": scene(lethal_recall_paper_filter=0.912)})
+    line = next(c.line() for c in checks if c.name.startswith("cluttered"))
+    assert "PASS" in line and "the paper's rule 0.912 (loss 5.0%)" in line
 
 
 def test_a_vegetation_scene_with_nothing_to_remove_fails():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import inspect
 import json
 import sys
 
@@ -14,6 +15,7 @@ SUITES = {
     "wire": "slopemap.bench.wire",
     "service": "slopemap.bench.service",
     "accuracy": "slopemap.bench.accuracy",
+    "vegetation": "slopemap.bench.vegetation",
 }
 
 
@@ -22,6 +24,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"suites to run (default: all of {', '.join(SUITES)})")
     parser.add_argument("--json", metavar="PATH", help="also write the results as JSON ('-' for stdout only)")
     parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller loads (smoke run)")
+    parser.add_argument("--plots", metavar="DIR", help="write the suites' plots into DIR (vegetation: "
+                                                      "vegetation-tradeoff.png)")
 
 
 def _fmt(value: float | None, spec: str = ".3f") -> str:
@@ -43,7 +47,10 @@ def run(args: argparse.Namespace) -> int:
             print(f"[bench] suite {suite!r} not available in this build", file=sys.stderr)
             continue
         print(f"[bench] running {suite} ...", file=sys.stderr, flush=True)
-        results.extend(module.run(quick=args.quick))
+        if args.plots and "plots" in inspect.signature(module.run).parameters:
+            results.extend(module.run(quick=args.quick, plots=args.plots))
+        else:
+            results.extend(module.run(quick=args.quick))
     if args.json != "-":
         print(f"{'benchmark':<52} {'median ms':>10} {'p95 ms':>9} {'ratio':>7}  baseline / target / extra")
         for r in results:

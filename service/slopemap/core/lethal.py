@@ -23,9 +23,14 @@ def vegetation_mask(candidate: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarra
     direction, so a steep-looking patch whose roughness climbs with it is vegetation. The angle
     test is on the dot product (cos angle > cos max), so no trigonometry per cell.
 
+    With ``params.vegetation_rule == "residual"`` such a candidate is vegetation only if the slope
+    left once the vegetation's own rise is taken out, |grad h - k grad r| with k =
+    ``vegetation_height_per_roughness_m``, is no longer lethal: vegetation growing up a real
+    lethal slope leaves the slope under it, and that stays lethal (the paper's rule frees it).
+
     Args:
         candidate: bool ``(H, W)``, lethal candidates (known slope above the threshold).
-        grad_x, grad_y: float32 ``(H, W)``, the fused height gradient (any positive scale of it).
+        grad_x, grad_y: float32 ``(H, W)``, the fused height gradient, m/m.
         roughness_grad_x, roughness_grad_y: float32 ``(H, W)``, grad roughness, 1/m.
         roughness_grad_valid: bool ``(H, W)``.
 
@@ -44,7 +49,12 @@ def vegetation_mask(candidate: np.ndarray, grad_x: np.ndarray, grad_y: np.ndarra
     strong = r_sq > np.float32(params.roughness_grad_min_per_m) ** 2
     norm = np.sqrt((gx * gx + gy * gy) * r_sq)
     aligned = gx * rx + gy * ry > np.float32(math.cos(math.radians(params.alignment_max_deg))) * norm
-    out.ravel()[cells[strong & aligned]] = True
+    false_slope = strong & aligned
+    if params.vegetation_rule == "residual":
+        k = np.float32(params.vegetation_height_per_roughness_m)
+        ux, uy = gx - k * rx, gy - k * ry
+        false_slope &= ux * ux + uy * uy <= np.float32(math.tan(math.radians(params.lethal_slope_deg))) ** 2
+    out.ravel()[cells[false_slope]] = True
     return out
 
 
@@ -78,8 +88,10 @@ def mask_layer(mask: np.ndarray, known: np.ndarray) -> np.ndarray:
     return np.uint8(layers.UNKNOWN_U8) - k * (np.uint8(layers.UNKNOWN_U8) - mask.view(np.uint8))
 
 
-def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams) -> np.ndarray:
-    """int8 cost: -1 unknown (never free), 100 lethal, else 0, or 1..99 by slope when graded."""
+def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams,
+               vegetation: np.ndarray | None = None) -> np.ndarray:
+    """int8 cost: -1 unknown (never free), 100 lethal, else 0, or 1..99 by slope when graded; a
+    slope removed as ``vegetation`` costs at least ``params.vegetation_cost`` (never silently free)."""
     if params.graded_cost:
         threshold = math.radians(params.lethal_slope_deg)
         with np.errstate(invalid="ignore"):
@@ -87,6 +99,8 @@ def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, par
         free = np.nan_to_num(graded, nan=layers.COST_FREE).astype(np.int16)
     else:
         free = np.int16(layers.COST_FREE)
+    if vegetation is not None and params.vegetation_cost > 0:
+        free = np.maximum(free, vegetation.view(np.uint8).astype(np.int16) * np.int16(params.vegetation_cost))
     # Branch-free: value = lethal ? 100 : free; cost = known ? value : -1.
     value = free + lethal.view(np.uint8) * (np.int16(layers.COST_LETHAL) - free)
     cost = known.view(np.uint8) * (value - np.int16(layers.UNKNOWN_COST)) + np.int16(layers.UNKNOWN_COST)

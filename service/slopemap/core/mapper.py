@@ -250,7 +250,7 @@ def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolutio
                                         rough.grad_ok, lp)
     mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m),
                              ~slope.known if lp.open_unknown_as_lethal else None) & slope.known
-    return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp))
+    return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
 
 
 def _traverse_layers(slope: _Slope, rough: _Roughness, lethal_map: _Lethal, tp: TraverseParams,

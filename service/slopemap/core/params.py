@@ -162,6 +162,13 @@ class LethalParams:
         open_unknown_as_lethal: the opening counts cells without a slope as lethal, so a lethal
             edge against unseen ground (a crest whose far side is hidden) keeps its cells
             (extension; False: the paper's opening, which erodes them).
+        vegetation_rule: ``"paper"``: a candidate with a strong roughness gradient aligned with
+            its ascent is vegetation; ``"residual"`` (extension): only if, besides, the slope
+            left after taking out the vegetation's rise, |grad h - k grad r|, is not lethal.
+        vegetation_height_per_roughness_m: k, the height of vegetation per unit of roughness, m
+            (the ``residual`` rule; calibrate it to the ground segmentation's roughness).
+        vegetation_cost: the cost, 1..99, of a candidate removed as vegetation, so a planner
+            prefers firm ground but may still cross grass; 0: free, as in the paper.
     """
 
     __pydantic_config__ = _FORBID
@@ -173,6 +180,9 @@ class LethalParams:
     vehicle_size_m: float = 1.5
     graded_cost: bool = False
     open_unknown_as_lethal: bool = True
+    vegetation_rule: str = "residual"
+    vegetation_height_per_roughness_m: float = 1.0
+    vegetation_cost: int = 50
 
     def __post_init__(self) -> None:
         _check("lethal_slope_deg", _finite(self.lethal_slope_deg)
@@ -183,6 +193,12 @@ class LethalParams:
                and 0 <= self.alignment_max_deg <= 180, self.alignment_max_deg, "in [0, 180] deg")
         _check("vehicle_size_m", _finite(self.vehicle_size_m) and self.vehicle_size_m >= 0,
                self.vehicle_size_m, ">= 0 m")
+        _check("vegetation_rule", self.vegetation_rule in ("paper", "residual"), self.vegetation_rule,
+               "'paper' or 'residual'")
+        _check("vegetation_height_per_roughness_m", _finite(self.vegetation_height_per_roughness_m)
+               and self.vegetation_height_per_roughness_m >= 0, self.vegetation_height_per_roughness_m, ">= 0 m")
+        _check("vegetation_cost", isinstance(self.vegetation_cost, int) and 0 <= self.vegetation_cost <= 99,
+               self.vegetation_cost, "an integer in [0, 99]")
 
     def kernel_cells(self, resolution_m: float) -> int:
         """Side of the morphology kernel in cells, odd, >= 1."""

@@ -16,15 +16,14 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 #: The vegetation filter must remove at least this fraction of the false-lethal area...
-MIN_REMOVED_FRACTION = 0.80
+MIN_REMOVED_FRACTION = 0.95
 #: ... on this scene (flat ground, every slope in its cloud is vegetation).
 REMOVAL_SCENE = "vegetation"
 #: ... while losing at most this fraction of true-lethal recall (relative: 1 - on / off) ...
-MAX_RECALL_LOSS = 0.05
-#: ... on these scenes: real lethal slopes with vegetation, where the paper (tests 2 and 3) reports the
-#: filter keeping the true slopes. The cluttered scene (test 4) has vegetation growing up a real lethal
-#: flank on purpose, the filter's documented limit; its recall loss is reported, not checked.
-RECALL_SCENES = ("slopes", "berms")
+MAX_RECALL_LOSS = 0.01
+#: ... on these scenes: real lethal slopes with vegetation (the paper's tests 2 to 4; the cluttered
+#: scene grows vegetation up a real lethal flank, where the paper's rule loses 5 %).
+RECALL_SCENES = ("slopes", "berms", "cluttered")
 #: A scene's recall is checked only if its scored disc holds this much true-lethal and canopy area, m^2.
 MIN_AREA_FOR_RECALL_M2 = 10.0
 #: Lethal IoU the berm scene must reach.
@@ -37,11 +36,11 @@ ACCEPTANCE_TEXT = (
     "and no lethal slope, within the scoring radius of the vehicle's final position; with the filter = the "
     "service's map, without = the in-process twin (vegetation_filter = false) fed the same clouds and poses. "
     f"recall: on each of the scenes {', '.join(RECALL_SCENES)} (real lethal slopes with vegetation, the paper's "
-    f"tests 2 and 3) that was run and whose scored disc holds >= {MIN_AREA_FOR_RECALL_M2:g} m^2 of known "
+    f"tests 2 to 4) that was run and whose scored disc holds >= {MIN_AREA_FOR_RECALL_M2:g} m^2 of known "
     f"true-lethal cells and >= {MIN_AREA_FOR_RECALL_M2:g} m^2 of canopy, the relative loss of lethal recall "
     f"1 - recall(filter on) / recall(filter off) <= {MAX_RECALL_LOSS:.0%}, recall over the known cells of the "
-    "disc; other scenes' recall loss is reported as INFO (the cluttered scene grows vegetation up a real lethal "
-    "flank, the filter's documented limit, paper test 4). "
+    "disc; other scenes' recall loss is reported as INFO, and so is the paper's vegetation rule's (a third "
+    "in-process twin, core.lethal.vegetation_rule = \"paper\"). "
     f"berms: lethal IoU of the service's map on the '{BERM_SCENE}' scene >= {MIN_BERM_IOU:g}."
 )
 
@@ -122,8 +121,11 @@ def acceptance(scenes: Mapping[str, Mapping[str, Any]]) -> list[Check]:
                                 None, MAX_RECALL_LOSS if checked else None))
             continue
         status = ("PASS" if loss <= MAX_RECALL_LOSS else "FAIL") if checked else "INFO"
+        paper = _num(m.get("lethal_recall_paper_filter"))
+        paper_text = (f"; the paper's rule {paper:.3f} (loss {max(recall_loss(paper, off), 0.0):.1%})"
+                      if math.isfinite(paper) else "")
         checks.append(Check(name, status, f"recall {off:.3f} without the filter -> {on:.3f} with it "
-                                          f"(loss {max(loss, 0.0):.1%})", loss,
+                                          f"(loss {max(loss, 0.0):.1%}){paper_text}", loss,
                             MAX_RECALL_LOSS if checked else None))
     m = scenes.get(BERM_SCENE)
     name = f"{BERM_SCENE}: lethal IoU >= {MIN_BERM_IOU:g}"
@@ -146,6 +148,7 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("lethal R", "lethal_recall", ".3f"),
     ("lethal IoU", "lethal_iou", ".3f"),
     ("R filter off", "lethal_recall_filter_off", ".3f"),
+    ("R paper rule", "lethal_recall_paper_filter", ".3f"),
     ("false lethal veg m2 on", "false_lethal_veg_m2", ".2f"),
     ("off", "false_lethal_veg_off_m2", ".2f"),
     ("update p50 ms", "update_ms_p50", ".1f"),

@@ -16,7 +16,8 @@ counters and update times its own, with nothing to reset and no stale map to rea
 The vehicle waits, before each cloud, until the service's Status shows the previous one handled,
 so no cloud is dropped for overload and the service maps exactly the clouds the in-process
 twin (a :class:`SlopeMapper` with ``vegetation_filter = false``, fed the same decoded clouds and
-poses) maps; the twin gives the "without the filter" figures, and since the filter does not touch
+poses) maps; the twin gives the "without the filter" figures (a second twin, the same with the
+paper's vegetation rule, gives the paper's), and since the filter does not touch
 the slope layer, its slope layer must equal the service's, which the report checks.
 """
 
@@ -190,6 +191,10 @@ class SceneRun:
         off_params = dataclasses.replace(core, lethal=dataclasses.replace(core.lethal, vegetation_filter=False))
         twin = SlopeMapper(off_params)
         twin_snap = None
+        # The paper's vegetation rule beside the service's, on the same clouds (the demo reports both).
+        paper_params = dataclasses.replace(core, lethal=dataclasses.replace(core.lethal, vegetation_rule="paper"))
+        paper_twin = SlopeMapper(paper_params)
+        paper_snap = None
         map_frame, vehicle_frame = cfg.input.map_frame, cfg.input.vehicle_frame
         pose_period = int(round(1e9 / opts.pose_rate_hz))
         next_pose_ns = start_ns
@@ -228,7 +233,9 @@ class SceneRun:
                 cloud = wire.decode_cloud(payload, "application/cdr" if opts.cdr else "application/msgpack",
                                           roughness_field=cfg.input.roughness_field)
                 reported = drive.reported_pose(frame.stamp_ns)
-                twin_snap = twin.update(transform_points(cloud.xyz, reported), cloud.roughness, reported)
+                placed = transform_points(cloud.xyz, reported)
+                twin_snap = twin.update(placed, cloud.roughness, reported)
+                paper_snap = paper_twin.update(placed, cloud.roughness, reported)
                 self.progress.update(sent)
             status = vehicle.status.wait_handled(sent, 30.0, alive, poses=poses_sent)
             if status is None:
@@ -247,6 +254,9 @@ class SceneRun:
         counters = dict(status.counters)
         processed = counters.get("clouds_processed", 0)
         result = self._score(scene, gridmap, twin_snap, off_params)
+        paper = score(paper_snap, scene, paper_params, radius_m=self.opts.radius_m)
+        result["lethal_recall_paper_filter"] = paper["lethal_recall"]
+        result["false_lethal_veg_paper_m2"] = paper["false_lethal_veg_m2"]
         result.update({
             "frames": sent, "poses": poses_sent, "drive_s": seconds,
             "clouds_processed": processed,
