@@ -55,7 +55,9 @@ def expected_map(frames, cloud_frame: str, sensor: Pose | None = None, cfg: Serv
             place = vehicle
         if place is not None:
             xyz = transform_points(xyz, place)
-        snap = mapper.update(xyz, f.roughness, vehicle)
+        # A sensor-frame cloud's variance grows with the distance from that sensor.
+        sensor_xy = tuple(place.position[:2]) if cloud_frame not in ("odom", "base_link") else None
+        snap = mapper.update(xyz, f.roughness, vehicle, sensor_xy_m=sensor_xy)
     return snap
 
 

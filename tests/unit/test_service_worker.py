@@ -24,11 +24,13 @@ class RecordingMapper(SlopeMapper):
     def __init__(self, params) -> None:
         super().__init__(params)
         self.calls: list[tuple[np.ndarray, np.ndarray | None, Pose]] = []
+        self.sensors: list[tuple[float, float] | None] = []
         self.resets = 0
 
-    def update(self, xyz, roughness, vehicle):
+    def update(self, xyz, roughness, vehicle, sensor_xy_m=None):
         self.calls.append((np.array(xyz, dtype=np.float64), roughness, vehicle))
-        return super().update(xyz, roughness, vehicle)
+        self.sensors.append(sensor_xy_m)
+        return super().update(xyz, roughness, vehicle, sensor_xy_m=sensor_xy_m)
 
     def reset(self):
         self.resets += 1
@@ -175,7 +177,7 @@ def test_cloud_time_backwards_alone_resets_too():
 def test_core_failure_is_counted_not_raised():
     p, mapper, counters = _pipeline()
 
-    def boom(*_a):
+    def boom(*_a, **_kw):
         raise RuntimeError("bug")
 
     mapper.update = boom  # type: ignore[method-assign]

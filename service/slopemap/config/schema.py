@@ -173,6 +173,40 @@ class Extrinsic(BaseModel):
         return tuple(v / norm for v in value)  # type: ignore[return-value]
 
 
+class CloudSource(BaseModel):
+    """One cloud input: a key (or a key expression, each distinct key then a source of its own)."""
+
+    model_config = _FROZEN
+
+    key: str = Field("{ns}/ground_cloud", description="Zenoh key or key expression the clouds arrive on; "
+                     "{ns} is keys.ns; with a wildcard (robot/lidar/*) every distinct key is a source")
+    name: str | None = Field(None, max_length=64, description="the source's name in Status (default: its key)")
+    frame: str | None = Field(None, description="frame_id to read the clouds in, whatever they say (a sensor "
+                              "that stamps a wrong or empty frame); default: the cloud's own")
+    extrinsic: Extrinsic | None = Field(None, description="the sensor's pose in the vehicle frame, for clouds in "
+                                        "its frame (default: input.extrinsics by frame_id)")
+    kind: Literal["ground", "raw"] = Field("ground", description="ground: the cloud is ground points already; "
+                                           "raw: a whole LiDAR scan, ground segmented by the service")
+
+    @field_validator("key")
+    @classmethod
+    def _key(cls, value: str) -> str:
+        if not value.strip() or value != value.strip() or value.startswith("/") or value.endswith("/"):
+            raise ValueError(f"must be a Zenoh key expression like {{ns}}/lidar/front, got {value!r}")
+        return value
+
+    @field_validator("name")
+    @classmethod
+    def _name(cls, value: str | None) -> str | None:
+        if value is not None and not re.fullmatch(r"[A-Za-z0-9_.\-]+", value):
+            raise ValueError(f"must be letters, digits, '_', '-' or '.', got {value!r}")
+        return value
+
+    @property
+    def wildcard(self) -> bool:
+        return "*" in self.key
+
+
 class InputSection(BaseModel):
     """How input clouds and poses are read."""
 
@@ -203,6 +237,8 @@ class InputSection(BaseModel):
                                  description="the cloud field read as per-point roughness, if the cloud has it")
     max_points: int = Field(2_000_000, ge=1, description="most points a cloud may carry")
     max_payload_bytes: int = Field(256 * 1024 * 1024, ge=1024, description="longest input payload accepted, bytes")
+    clouds: list[CloudSource] = Field(default_factory=list, description="the cloud sources, each with a "
+                                      "latest-only slot of its own (empty: one source on keys.cloud)")
 
     @field_validator("map_frame", "vehicle_frame")
     @classmethod
@@ -218,6 +254,10 @@ class InputSection(BaseModel):
         for frame in (self.map_frame, self.vehicle_frame):
             if frame in self.extrinsics:
                 raise ValueError(f"extrinsics: {frame!r} is the map or vehicle frame, it has no extrinsic")
+        names = [c.name or c.key for c in self.clouds]
+        dup = next((n for n in names if names.count(n) > 1), None)
+        if dup is not None:
+            raise ValueError(f"clouds: two sources are named {dup!r}; give them distinct keys or names")
         return self
 
 

@@ -339,13 +339,18 @@ class SlopeMapper:
         self._seq = 0
         self._snapshot = None
 
-    def update(self, xyz_map: np.ndarray, roughness: np.ndarray | None, vehicle: Pose) -> MapSnapshot:
+    def update(self, xyz_map: np.ndarray, roughness: np.ndarray | None, vehicle: Pose,
+               sensor_xy_m: tuple[float, float] | None = None) -> MapSnapshot:
         """Fuse one ground cloud.
 
         Args:
             xyz_map: ``(N, 3)`` float32/float64 points in the map frame, m.
             roughness: ``(N,)`` per-point roughness in [0, 1], or None when the cloud has none.
             vehicle: the vehicle pose in the map frame at the cloud's stamp.
+            sensor_xy_m: where the sensor that took the cloud was, map frame, m: the measurement
+                variance v_new(d) (eq. 4) grows with the distance from it (default: the vehicle,
+                the paper's; with sensors far apart each cell is weighted by the one that saw it).
+                The window stays centred on the vehicle.
 
         Returns:
             The snapshot of every layer after this update.
@@ -359,7 +364,10 @@ class SlopeMapper:
         state, moved = self._state_at(ix0, iy0)
 
         instant = _instant(xyz_map, roughness, ix0, iy0, p, self.kernels)
-        distance_m = grid.cell_distances(ix0, iy0, (n, n), r, vx_m, vy_m)
+        sx_m, sy_m = (vx_m, vy_m) if sensor_xy_m is None else (float(sensor_xy_m[0]), float(sensor_xy_m[1]))
+        if not (math.isfinite(sx_m) and math.isfinite(sy_m)):
+            raise ValueError(f"sensor position must be finite, got {sensor_xy_m}")
+        distance_m = grid.cell_distances(ix0, iy0, (n, n), r, sx_m, sy_m)
         v_new = fusion.measurement_variance(distance_m, p.fusion)
         observed = _within_range(instant.grad_ok, distance_m, p.fusion.max_range_m)
         state, slope = _fuse_slope(state, instant, v_new, observed, p.fusion, self.kernels)

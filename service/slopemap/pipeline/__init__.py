@@ -13,8 +13,10 @@ from slopemap.pipeline.counters import Counters, UpdateTimes
 from slopemap.pipeline.errors import Rejected
 from slopemap.pipeline.pipeline import Pipeline
 from slopemap.pipeline.ratelimit import RateLimiter
-from slopemap.pipeline.slot import LatestSlot, RawSample
+from slopemap.pipeline.slot import LatestSlot, RawSample, SourceSlots
+from slopemap.pipeline.sources import Source, SourceStats, sources_of
 from slopemap.pipeline.stale import STALE_UNKNOWN_LAYERS, stale_view
 
 __all__ = ["STALE_UNKNOWN_LAYERS", "Counters", "LatestSlot", "Pipeline", "RawSample", "RateLimiter", "Rejected",
+           "Source", "SourceSlots", "SourceStats", "sources_of",
            "UpdateTimes", "stale_view"]

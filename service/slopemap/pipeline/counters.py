@@ -28,10 +28,20 @@ class Counters:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._counts: dict[str, int] = dict.fromkeys(self.BASE, 0)
+        self._by_source: dict[str, dict[str, int]] = {}
 
-    def add(self, name: str, n: int = 1) -> None:
+    def add(self, name: str, n: int = 1, source: str | None = None) -> None:
+        """Count ``name``; with ``source``, in that cloud source's counts too."""
         with self._lock:
             self._counts[name] = self._counts.get(name, 0) + n
+            if source is not None:
+                counts = self._by_source.setdefault(source, {})
+                counts[name] = counts.get(name, 0) + n
+
+    def by_source(self) -> dict[str, dict[str, int]]:
+        """source -> its counts (``clouds_processed``, ``clouds_rejected_<reason>``)."""
+        with self._lock:
+            return {s: dict(c) for s, c in self._by_source.items()}
 
     def get(self, name: str) -> int:
         with self._lock:

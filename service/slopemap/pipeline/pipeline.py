@@ -26,6 +26,7 @@ from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline.counters import Counters, UpdateTimes
 from slopemap.pipeline.errors import Rejected
 from slopemap.pipeline.ratelimit import RateLimiter
+from slopemap.pipeline.sources import Source
 
 
 #: Poses count as still arriving (worth waiting for) if one arrived this recently, or within
@@ -43,6 +44,10 @@ def _encoding_text(encoding: Any) -> str | None:
         return None
     text = str(encoding)
     return text or None
+
+
+def _from(source: Source | None) -> str:
+    return "" if source is None else f" from {source.name}"
 
 
 def kernels_named(name: str) -> Kernels:
@@ -218,58 +223,63 @@ class Pipeline:
 
     # ---------------------------------------------------------------- clouds (callback thread)
 
-    def screen_cloud(self, payload: bytes, encoding: Any = None) -> bool:
+    def screen_cloud(self, payload: bytes, encoding: Any = None, source: Source | None = None) -> bool:
         """Cheap checks before the latest-only slot (size, format bytes); False if refused.
 
         Run in the subscriber callback, so a flood of junk cannot push valid clouds out of the
-        one-item slot. Counted and logged like any rejection. Never raises.
+        one-item slot. Counted (in total and for ``source``) and logged like any rejection. Never
+        raises.
         """
         try:
             self.limits.check_payload(payload)
             wire.detect_format(payload, _encoding_text(encoding))
         except wire.WireError as exc:
-            self.counters.add(f"clouds_rejected_{exc.reason}")
-            self._error(f"cloud_{exc.reason}", f"cloud rejected: {exc}")
+            self.counters.add(f"clouds_rejected_{exc.reason}", source=None if source is None else source.name)
+            self._error(f"cloud_{exc.reason}", f"cloud rejected{_from(source)}: {exc}")
             return False
         return True
 
     # ---------------------------------------------------------------- clouds (worker thread)
 
-    def process_cloud(self, payload: bytes, encoding: Any = None, *,
-                      received_ns: int | None = None) -> MapSnapshot | None:
+    def process_cloud(self, payload: bytes, encoding: Any = None, *, received_ns: int | None = None,
+                      source: Source | None = None) -> MapSnapshot | None:
         """Decode, place and fuse one cloud; the new snapshot, or None if rejected. Never raises.
 
         ``received_ns``: arrival of the cloud, ``time.perf_counter_ns()`` (default: now); the age
-        of the map is counted from it.
+        of the map is counted from it. ``source``: the cloud source it came from (its frame and
+        extrinsic overrides apply, and it is counted for it too).
         """
         t0 = time.perf_counter()
         if received_ns is None:
             received_ns = time.perf_counter_ns()
+        name = None if source is None else source.name
         try:
-            snapshot = self._process(payload, encoding)
+            snapshot = self._process(payload, encoding, source)
         except wire.WireError as exc:  # Rejected included
-            self.counters.add(f"clouds_rejected_{exc.reason}")
-            self._error(f"cloud_{exc.reason}", f"cloud rejected: {exc}")
+            self.counters.add(f"clouds_rejected_{exc.reason}", source=name)
+            self._error(f"cloud_{exc.reason}", f"cloud rejected{_from(source)}: {exc}")
             return None
         except Exception as exc:  # a bug in the core must not end the service
-            self.counters.add("clouds_rejected_internal_error")
+            self.counters.add("clouds_rejected_internal_error", source=name)
             self.last_error = f"internal_error: {type(exc).__name__}: {exc}"
             self.log.exception("cloud processing failed")
             return None
         self.times.add((time.perf_counter() - t0) * 1e3)
-        self.counters.add("clouds_processed")
+        self.counters.add("clouds_processed", source=name)
         self.latest_timed = (snapshot, received_ns)
         self.latest = snapshot
         return snapshot
 
-    def _process(self, payload: bytes, encoding: Any) -> MapSnapshot:
+    def _process(self, payload: bytes, encoding: Any, source: Source | None = None) -> MapSnapshot:
         inp = self.cfg.input
         cloud = wire.decode_cloud(payload, _encoding_text(encoding), limits=self.limits,
                                   roughness_field=inp.roughness_field)
         self.last_cloud_wall_ns = self._wall_ns()
         self._apply_resets(cloud.stamp_ns)
-        frame = cloud.frame_id
-        if frame != inp.map_frame and frame != inp.vehicle_frame and frame not in self._extrinsics:
+        frame = cloud.frame_id if source is None or source.frame is None else source.frame
+        extrinsic = source.extrinsic if source is not None and source.extrinsic is not None \
+            else self._extrinsics.get(frame)
+        if frame != inp.map_frame and frame != inp.vehicle_frame and extrinsic is None:
             raise Rejected("unknown_frame", f"cloud frame_id {frame!r} is neither the map frame {inp.map_frame!r}, "
                                             f"the vehicle frame {inp.vehicle_frame!r} nor a frame with an extrinsic")
         vehicle = self.lookup_pose(cloud.stamp_ns)
@@ -278,14 +288,17 @@ class Pipeline:
                                       f"{cloud.stamp_ns} ns, and no two poses bracket it within "
                                       f"{self._poses.max_gap_ns / 1e6:g} ms (input.pose_max_gap_ms)")
         xyz = cloud.xyz
+        sensor_xy = None  # the measurement variance grows with distance from the sensor, where known
         if frame == inp.vehicle_frame:
             xyz = transform_points(xyz, vehicle)
         elif frame != inp.map_frame:
-            xyz = transform_points(xyz, compose(vehicle, self._extrinsics[frame]))
+            sensor = compose(vehicle, extrinsic)
+            xyz = transform_points(xyz, sensor)
+            sensor_xy = (sensor.position[0], sensor.position[1])
         self._last_cloud_stamp = cloud.stamp_ns if self._last_cloud_stamp is None \
             else max(self._last_cloud_stamp, cloud.stamp_ns)
         self.last_cloud_stamp_ns = cloud.stamp_ns
-        return self.mapper.update(np.asarray(xyz), cloud.roughness, vehicle)
+        return self.mapper.update(np.asarray(xyz), cloud.roughness, vehicle, sensor_xy_m=sensor_xy)
 
     def _apply_resets(self, stamp_ns: int) -> None:
         with self._pose_lock:

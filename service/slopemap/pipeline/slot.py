@@ -58,3 +58,63 @@ class RawSample:
     payload: bytes
     encoding: str | None
     received_ns: int  # time.perf_counter_ns() at arrival
+
+
+class SourceSlots:
+    """One latest-only slot per cloud source; :meth:`take` hands out the oldest-stamped waiting cloud.
+
+    With several sensors on one slot, whichever published last would win and the others starve;
+    with a slot each, a sensor's newer cloud replaces only its own older one (counted as dropped
+    for that source), and taking the oldest stamp first serves every source in turn. Thread-safe:
+    ``put`` runs in Zenoh callbacks, ``take`` in the worker.
+    """
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition(threading.Lock())
+        self._waiting: dict[str, tuple[int, Any]] = {}  # source -> (stamp_ns, item)
+        self.received: dict[str, int] = {}
+        self.dropped: dict[str, int] = {}
+
+    def _count(self, table: dict[str, int], source: str) -> None:
+        table[source] = table.get(source, 0) + 1
+
+    def put(self, source: str, item: Any, stamp_ns: int) -> bool:
+        """Store ``item`` for ``source``; True when that source's earlier, untaken item was dropped."""
+        with self._cond:
+            dropped = source in self._waiting
+            self._waiting[source] = (stamp_ns, item)
+            self._count(self.received, source)
+            self.dropped.setdefault(source, 0)
+            if dropped:
+                self._count(self.dropped, source)
+            self._cond.notify()
+        return dropped
+
+    def refuse(self, source: str) -> None:
+        """Count an item of ``source`` that was received but refused before it reached its slot."""
+        with self._cond:
+            self._count(self.received, source)
+            self.dropped.setdefault(source, 0)
+
+    def take(self, timeout: float | None = None) -> tuple[str, Any] | None:
+        """``(source, item)`` of the oldest-stamped waiting item, waiting up to ``timeout`` s; None if none."""
+        with self._cond:
+            if not self._waiting and not self._cond.wait_for(lambda: bool(self._waiting), timeout):
+                return None
+            source = min(self._waiting, key=lambda s: (self._waiting[s][0], s))
+            _, item = self._waiting.pop(source)
+            return source, item
+
+    def totals(self) -> tuple[int, int]:
+        """``(received, dropped)`` over every source."""
+        with self._cond:
+            return sum(self.received.values()), sum(self.dropped.values())
+
+    def counts(self) -> dict[str, tuple[int, int]]:
+        """source -> ``(received, dropped)``."""
+        with self._cond:
+            return {s: (n, self.dropped.get(s, 0)) for s, n in self.received.items()}
+
+    def wake(self) -> None:
+        with self._cond:
+            self._cond.notify_all()

@@ -30,7 +30,8 @@ import zenoh
 from slopemap import __version__, wire
 from slopemap.config import ServiceConfig
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.pipeline import Counters, LatestSlot, Pipeline, RawSample, UpdateTimes, stale_view
+from slopemap.pipeline import (Counters, Pipeline, RawSample, Source, SourceSlots, SourceStats, UpdateTimes, sources_of,
+                               stale_view)
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
 from slopemap.service.publisher import MapPublisher, speed_mask_enabled, speed_mask_topic
 from slopemap.service.queries import LatestQueries
@@ -52,7 +53,10 @@ class Service:
         self.counters = Counters()
         self.times = UpdateTimes()
         self.pipeline = Pipeline(cfg, self.counters, self.times, logger)
-        self.clouds = LatestSlot()
+        self.sources = sources_of(cfg)  # as configured; a wildcard source stands for each key it matches
+        self._concrete: dict[str, Source] = {}  # concrete source by name, as their clouds arrive
+        self.clouds = SourceSlots()
+        self.source_stats = SourceStats()
         self.queries = LatestQueries(cfg, self.counters, self.current_map, logger)
         self.stop = threading.Event()
         self.started_ns = time.monotonic_ns()
@@ -66,13 +70,23 @@ class Service:
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
 
-    def _on_cloud(self, sample: zenoh.Sample) -> None:
+    def _cloud_callback(self, source: Source) -> Callable[[zenoh.Sample], None]:
+        def on_cloud(sample: zenoh.Sample) -> None:
+            self._on_cloud(source.for_key(str(sample.key_expr)) if source.wildcard else source, sample)
+
+        return on_cloud
+
+    def _on_cloud(self, source: Source, sample: zenoh.Sample) -> None:
         t = time.perf_counter_ns()
+        self._concrete.setdefault(source.name, source)
         payload, encoding = sample.payload.to_bytes(), str(sample.encoding)
-        if not self.pipeline.screen_cloud(payload, encoding):
-            self.clouds.refuse()
+        stamp = wire.peek_stamp_ns(payload, encoding)
+        self.source_stats.arrived(source.name, time.monotonic_ns(), stamp)
+        if not self.pipeline.screen_cloud(payload, encoding, source):
+            self.clouds.refuse(source.name)
             return
-        self.clouds.put(RawSample(payload, encoding, t))
+        # Unreadable stamps sort by arrival; the full decode will say what is wrong with them.
+        self.clouds.put(source.name, RawSample(payload, encoding, t), stamp if stamp is not None else t)
 
     def _on_pose(self, sample: zenoh.Sample) -> None:
         self.pipeline.on_pose(sample.payload.to_bytes(), str(sample.encoding))
@@ -81,10 +95,12 @@ class Service:
 
     def _worker(self, publisher: MapPublisher) -> None:
         while not self.stop.is_set():
-            raw = self.clouds.take(timeout=0.25)
+            taken = self.clouds.take(timeout=0.25)
             snapshot = None
-            if raw is not None:
-                snapshot = self.pipeline.process_cloud(raw.payload, raw.encoding, received_ns=raw.received_ns)
+            if taken is not None:
+                name, raw = taken
+                snapshot = self.pipeline.process_cloud(raw.payload, raw.encoding, received_ns=raw.received_ns,
+                                                       source=self._concrete.get(name))
             if self.stop.is_set():
                 break
             if snapshot is not None:
@@ -142,8 +158,7 @@ class Service:
 
     def status_payload(self) -> bytes:
         counters = self.counters.snapshot()
-        counters["clouds_received"] = self.clouds.received
-        counters["clouds_dropped_overload"] = self.clouds.dropped
+        counters["clouds_received"], counters["clouds_dropped_overload"] = self.clouds.totals()
         snap = self.pipeline.latest
         cloud_age, pose_age = self.pipeline.ages_s()
         current = self.current_map()
@@ -164,7 +179,31 @@ class Service:
             rss_bytes=self._proc.memory_info().rss,
             map_age_s=map_age,
             map_stale=map_stale,
+            sources=self.sources_status(),
         )
+
+    def sources_status(self) -> dict[str, dict[str, Any]]:
+        """Per cloud source: its counts (received = processed + dropped + rejected), newest stamp,
+        age, arrival rate and whether it is stale. Configured sources that sent nothing yet are
+        listed (stale); a wildcard source is listed by each key it has heard from."""
+        counts = self.clouds.counts()
+        by_source = self.counters.by_source()
+        limit = self.cfg.publish.stale_after_s
+        now = time.monotonic_ns()
+        names = {s.name: s.kind for s in self.sources if not s.wildcard}
+        names.update({s.name: s.kind for s in list(self._concrete.values())})
+        out = {}
+        for name, kind in names.items():
+            received, dropped = counts.get(name, (0, 0))
+            c = by_source.get(name, {})
+            stamp, age, rate = self.source_stats.summary(name, now)
+            out[name] = {"kind": kind, "received": received, "processed": c.get("clouds_processed", 0),
+                         "dropped": dropped,
+                         "rejected": {k[len("clouds_rejected_"):]: v for k, v in c.items()
+                                      if k.startswith("clouds_rejected_")},
+                         "last_stamp_ns": stamp, "age_s": age, "rate_hz": rate,
+                         "stale": age is None or (limit > 0 and age > limit)}
+        return out
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -179,7 +218,8 @@ class Service:
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys
-        self._declared.append(session.declare_subscriber(keys["cloud"], self._on_cloud))
+        for source in self.sources:
+            self._declared.append(session.declare_subscriber(source.key, self._cloud_callback(source)))
         self._declared.append(session.declare_subscriber(keys["pose"], self._on_pose))
         self._declared.append(session.declare_queryable(keys["latest"], self.queries.on_query))
         status_pub = session.declare_publisher(keys["status"], encoding=MSGPACK_ENCODING)
@@ -204,7 +244,8 @@ class Service:
         self._token = session.liveliness().declare_token(keys["alive"])
         self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s, "
                       "%d OpenCV threads", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
-                      keys["cloud"], keys["pose"], keys["tile_prefix"], keys["alive"], cv2.getNumThreads())
+                      ", ".join(s.key for s in self.sources), keys["pose"], keys["tile_prefix"], keys["alive"],
+                      cv2.getNumThreads())
 
     def close(self) -> None:
         self.stop.set()

@@ -20,6 +20,7 @@ from slopemap.wire.decode import (
     FORMAT_MSGPACK,
     Cloud,
     decode_cloud,
+    peek_stamp_ns,
     decode_pose,
     detect_format,
 )
@@ -55,6 +56,7 @@ __all__ = [
     "Tile",
     "WireError",
     "decode_cloud",
+    "peek_stamp_ns",
     "decode_grid_map_cdr",
     "decode_occupancy_grid_cdr",
     "decode_gridmap",

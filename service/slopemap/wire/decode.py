@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import struct
 from typing import Any
 
+import msgpack
 import numpy as np
 
 from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE, Pose
@@ -72,6 +74,35 @@ def detect_format(payload: bytes | memoryview, encoding: str | None = None) -> s
         return FORMAT_MSGPACK
     raise WireError("unknown_format", f"payload starts with {head.hex(' ')}: neither a CDR header nor a msgpack map"
                     + (f" (encoding {encoding!r})" if encoding else ""))
+
+
+def peek_stamp_ns(payload: bytes | memoryview, encoding: str | None = None) -> int | None:
+    """The header stamp of a cloud without decoding its points, ns; None when it cannot be read
+    (the full decode then says why). Cheap enough for a subscriber callback: a CDR header's
+    stamp sits at a fixed offset; a msgpack message is read only up to its header."""
+    try:
+        fmt = detect_format(payload, encoding)
+        if fmt == FORMAT_CDR:
+            head = bytes(payload[:12])
+            if len(head) < 12:
+                return None
+            order = "<" if head[1] == 1 else ">"
+            sec, nanosec = struct.unpack(order + "iI", head[4:12])
+        else:
+            unpacker = msgpack.Unpacker(raw=False, max_buffer_size=len(payload))
+            unpacker.feed(payload)
+            n = unpacker.read_map_header()
+            for _ in range(n):
+                if unpacker.unpack() == "header":
+                    stamp = unpacker.unpack()["stamp"]
+                    sec, nanosec = int(stamp["sec"]), int(stamp["nanosec"])
+                    break
+                unpacker.skip()
+            else:
+                return None
+        return sec * 1_000_000_000 + nanosec
+    except (WireError, ValueError, TypeError, KeyError, struct.error, msgpack.UnpackException):
+        return None
 
 
 def decode_cloud(payload: bytes | memoryview, encoding: str | None = None, *,

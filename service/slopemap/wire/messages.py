@@ -241,6 +241,22 @@ class MapSummary(_Model):
     seq: int = Field(ge=0, description="update counter")
 
 
+class SourceStatus(_Model):
+    """One cloud source's counts: received = processed + dropped + the rejected, exactly."""
+
+    kind: Literal["ground", "raw"] = Field(description="ground: ground clouds; raw: scans the service segments")
+    received: int = Field(ge=0, description="clouds that arrived on the source's key")
+    processed: int = Field(ge=0, description="clouds fused into the map")
+    dropped: int = Field(ge=0, description="clouds replaced in the source's latest-only slot before the worker "
+                                           "took them")
+    rejected: dict[Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$", max_length=64)],
+                   Annotated[int, Field(ge=0)]] = Field(description="refused clouds by reason")
+    last_stamp_ns: int | None = Field(ge=0, description="the newest cloud's header stamp, ns; None before one")
+    age_s: float | None = Field(ge=0, description="time since the newest cloud arrived, s; None before one")
+    rate_hz: float | None = Field(ge=0, description="arrival rate over the recent clouds, Hz; None before two")
+    stale: bool = Field(description="true when age_s is past publish.stale_after_s, or nothing arrived yet")
+
+
 class Status(_Model):
     """Health of the service, published at 1 Hz on ``{ns}/slope_map/status``."""
 
@@ -263,6 +279,8 @@ class Status(_Model):
     map_age_s: float | None = Field(default=None, ge=0,
                                     description="optional: time since the cloud behind the current map arrived, s")
     map_stale: bool | None = Field(default=None, description="optional: true when map_age_s is past the stale limit")
+    sources: dict[Annotated[str, Field(min_length=1, max_length=256)], SourceStatus] | None = Field(
+        default=None, description="optional: per cloud source (input.clouds), by name")
 
 
 #: Top-level messages, in the order of the contract.

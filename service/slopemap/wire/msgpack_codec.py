@@ -250,6 +250,7 @@ def encode_status(
     rss_bytes: int | None = None,
     map_age_s: float | None = None,
     map_stale: bool | None = None,
+    sources: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> bytes:
     """A Status message, validated against the model (1 Hz: cost does not matter).
 
@@ -268,6 +269,8 @@ def encode_status(
         "update_ms": times, "map": m, "last_error": last_error, "cloud_age_s": cloud_age_s,
         "pose_age_s": pose_age_s, "rss_bytes": rss_bytes, "map_age_s": map_age_s, "map_stale": map_stale,
     }
+    if sources is not None:
+        obj["sources"] = {str(k): dict(v) for k, v in sources.items()}
     return _dump(messages.validate(messages.Status, obj))  # type: ignore[arg-type]
 
 
