@@ -122,3 +122,19 @@ def test_the_palette_is_renders():
     page = np.round(p["flat_grey"] - (p["flat_grey"] - p["lethal_grey"]) * np.clip(frac.astype(float), 0, 1))
     assert np.abs(page - want).max() <= 1
     assert {row["name"] for row in palette.layer_table()} == set(L.ALL)
+
+
+def test_the_status_panel_carries_each_cloud_sources_counts_and_staleness():
+    from slopemap import wire
+    from slopemap.view.model import status_json
+
+    sources = {"front": {"kind": "ground", "received": 12, "processed": 10, "dropped": 1, "rejected": {"no_pose": 1},
+                         "last_stamp_ns": 5, "age_s": 0.1, "rate_hz": 10.0, "stale": False},
+               "rear": {"kind": "ground", "received": 0, "processed": 0, "dropped": 0, "rejected": {},
+                        "last_stamp_ns": None, "age_s": None, "rate_hz": None, "stale": True}}
+    status = wire.decode_status(wire.encode_status(stamp_ns=1, frame_id="odom", uptime_s=1.0, counters={},
+                                                   update_ms={}, sources=sources))
+    out = status_json(status, 0.0)["sources"]
+    assert out["front"] == {"received": 12, "processed": 10, "dropped": 1, "rejected": 1, "rate_hz": 10.0,
+                            "stale": False}
+    assert out["rear"]["stale"] and out["rear"]["rate_hz"] is None
