@@ -8,6 +8,7 @@ lazy import cannot slip past. The direction of the data path, bottom up:
     core <- render;  core, wire, bag <- sim;  core, wire <- client (what users' code reads the map with)
     core, wire, config, render, client, service <- view (the live page, a client of the service) <- cli
     core <- compiled (numba twins of the core's loops, same bits) <- pipeline, service, bench
+    core <- segment (ground segmentation of raw clouds) <- pipeline, bench
 
 Nothing imports ``cli`` but the entry points (``python -m slopemap``); Zenoh stays in the shell.
 """
@@ -32,19 +33,20 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "render": frozenset({"core"}),
     "client": frozenset({"core", "wire"}),
     "plan": frozenset({"core"}),
+    "segment": frozenset({"core"}),
     "bag": frozenset({"core", "wire"}),
     "sim": frozenset({"core", "wire", "bag"}),
-    "pipeline": frozenset({"core", "wire", "config", "compiled"}),
+    "pipeline": frozenset({"core", "wire", "config", "compiled", "segment"}),
     "service": frozenset({"core", "wire", "config", "pipeline", "compiled"}),
     "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render", "client"}),
     "demo": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "render", "client", "plan"}),
-    "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "compiled"}),
+    "bench": frozenset({"core", "wire", "config", "pipeline", "service", "sim", "compiled", "segment"}),
     "view": frozenset({"core", "wire", "config", "render", "client", "service"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "sim", "render", "recording", "demo",
-                      "bench", "client", "plan", "view", "compiled"}),
+                      "bench", "client", "plan", "view", "compiled", "segment"}),
 }
 #: Packages that must work without a Zenoh session: the method, its codecs and everything offline.
-NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline", "plan", "compiled")
+NO_ZENOH = ("core", "wire", "config", "render", "bag", "sim", "pipeline", "plan", "compiled", "segment")
 #: The entry points, which alone may import the CLI.
 ENTRY_POINTS = ("slopemap.__main__",)
 
@@ -177,4 +179,5 @@ def test_the_rules_see_a_lazy_import_inside_a_function(tmp_path):
     module = tmp_path / "probe.py"
     module.write_text("def f():\n    from slopemap.service import session\n    import zenoh\n")
     assert _imports("slopemap.pipeline.probe", module) == [(2, "slopemap.service"), (3, "zenoh")]
-    assert "pipeline may import only compiled, config, core, wire" in _layer_rule("slopemap.pipeline.probe", "slopemap.service")
+    assert "pipeline may import only compiled, config, core, segment, wire" in _layer_rule("slopemap.pipeline.probe",
+                                                                                         "slopemap.service")

@@ -16,6 +16,7 @@ SUITES = {
     "service": "slopemap.bench.service",
     "accuracy": "slopemap.bench.accuracy",
     "vegetation": "slopemap.bench.vegetation",
+    "segmentation": "slopemap.bench.segmentation",
 }
 
 

@@ -1,0 +1,175 @@
+"""Ground segmentation of raw clouds (Patchwork++) on the simulator's scenes with objects.
+
+Three sets of figures, printed and never asserted:
+
+- ``segment.labels[scene]``: ground precision and recall against the ray cast's truth labels,
+  pooled over a drive's clouds (each segmented in its sensor's frame, from the sensor's height).
+- ``segment.map[scene]``: two maps of the same drive, fed the same frames and poses: one with the
+  truth-labelled ground points (the reference, what a perfect segmentation gives), one with the
+  points Patchwork++ calls ground. Slope RMSE (deg) and lethal IoU of the raw-cloud map against the
+  reference over the cells known in both, pooled over snapshots every few frames; and the object
+  footprint cells (truth: an object 0.3 m or taller at the cell centre) the raw-cloud map ever
+  marks lethal or known free. Also the RMSE beyond 1.5 m of every object, the share of the
+  reference's known cells the raw-cloud map knows, and the reference's lethal cells it does not
+  know (counts pooled over the compared snapshots). The issue's goals: RMSE within 0.2 deg, IoU within 0.03 of 1, no
+  object mapped lethal or free. Objects narrower than the hole fill's reach come back as free
+  ground: their points are gone and the fill bridges the gap, which is what an obstacle layer
+  from the heights above ground is for.
+- ``segment.time[N pts]``: the segmentation's time per cloud at about 100k and 250k points, as a
+  ratio to the core update (compiled kernels, as the service runs) of the same cloud's ground
+  points, timed in turn in the same run; ``height_ms`` is the heights-above-ground estimate alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from slopemap import compiled
+from slopemap.bench.common import Result, summarise, time_interleaved
+from slopemap.core import layers
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.params import CoreParams
+from slopemap.segment import SegmentationParams, height_above_ground, make_segmenter
+from slopemap.sim.drive import Drive
+from slopemap.sim.lidar import LidarOptions, sensor_pose, to_frame
+from slopemap.sim.objects import OBJECT_SCENES, ObjectScene, raw_frames, raw_scan
+
+#: Every how many frames the two maps are compared.
+COMPARE_EVERY = 3
+#: Cells round an object's footprint left out of the ``beyond 1.5 m`` slope error (0.3 m cells).
+_NEAR_CELLS = 5
+
+
+def _sensor_cloud(xyz_map: np.ndarray, true_pose, mount_height_m: float) -> np.ndarray:
+    """Map-frame points in the sensor's frame (z up along the vehicle, sensor at the origin), float32."""
+    return to_frame(xyz_map, sensor_pose(true_pose, mount_height_m)).astype(np.float32)
+
+
+def _world_keys(mask: np.ndarray, origin_ix: int, origin_iy: int) -> np.ndarray:
+    """World lattice keys of the ``mask`` cells, int64, to count distinct cells over snapshots."""
+    rows, cols = np.nonzero(mask)
+    return (rows.astype(np.int64) + origin_iy) * (1 << 32) + (cols.astype(np.int64) + origin_ix)
+
+
+def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | None = None
+                ) -> tuple[Result, Result]:
+    """Segment a drive's raw clouds and map them beside the truth-labelled ground; two Results."""
+    lidar = LidarOptions()
+    drive = Drive(scene, lidar=lidar, lidar_rate_hz=lidar_rate_hz)
+    segmenter = make_segmenter(SegmentationParams())
+    params = CoreParams()
+    kernels = compiled.KERNELS
+    compiled.warm_up()
+    truth_map, raw_map = SlopeMapper(params, kernels), SlopeMapper(params, kernels)
+    tp = fp = fn = 0
+    sq_err, both_known, l_tp, l_fp, l_fn = 0.0, 0, 0, 0, 0
+    sq_far, far_known, ref_known, ref_lethal_lost = 0.0, 0, 0, 0
+    footprint_seen, footprint_lethal, footprint_free = [], [], []
+    frames = 0
+    for k, f in enumerate(raw_frames(drive, seconds)):
+        seg = segmenter.segment(_sensor_cloud(f.xyz, f.true_pose, lidar.mount_height_m), lidar.mount_height_m)
+        truth, found = f.is_ground, seg.ground
+        tp += int(np.count_nonzero(truth & found))
+        fp += int(np.count_nonzero(~truth & found))
+        fn += int(np.count_nonzero(truth & ~found))
+        ref = truth_map.update(f.xyz[truth], f.roughness[truth], f.pose)
+        raw = raw_map.update(f.xyz[found], f.roughness[found], f.pose)
+        frames += 1
+        if k % COMPARE_EVERY:
+            continue
+        assert (ref.origin_ix, ref.origin_iy) == (raw.origin_ix, raw.origin_iy)  # same poses, same window
+        s_ref, s_raw = ref.layers[layers.SLOPE], raw.layers[layers.SLOPE]
+        both = np.isfinite(s_ref) & np.isfinite(s_raw)
+        err = np.degrees(s_raw[both].astype(np.float64) - s_ref[both])
+        sq_err += float(np.sum(err * err))
+        both_known += int(both.sum())
+        foot = scene.object_footprint(raw.origin_ix, raw.origin_iy, raw.shape, raw.resolution_m)
+        # Cells farther than 1.5 m from any object: what the slope error is once objects' edges are left out.
+        near = cv2.dilate(foot.astype(np.uint8), np.ones((2 * _NEAR_CELLS + 1,) * 2, np.uint8)).astype(bool)
+        far = ~near[both]
+        sq_far += float(np.sum(err[far] * err[far]))
+        far_known += int(far.sum())
+        le_ref, le_raw = ref.layers[layers.LETHAL] == 1, raw.layers[layers.LETHAL] == 1
+        ref_known += int(np.count_nonzero(np.isfinite(s_ref)))
+        ref_lethal_lost += int(np.count_nonzero(le_ref & ~np.isfinite(s_raw)))
+        l_tp += int(np.count_nonzero(both & le_ref & le_raw))
+        l_fp += int(np.count_nonzero(both & ~le_ref & le_raw))
+        l_fn += int(np.count_nonzero(both & le_ref & ~le_raw))
+        cost = raw.layers[layers.COST]
+        footprint_seen.append(_world_keys(foot & (cost != layers.UNKNOWN_COST), raw.origin_ix, raw.origin_iy))
+        footprint_lethal.append(_world_keys(foot & le_raw, raw.origin_ix, raw.origin_iy))
+        footprint_free.append(_world_keys(foot & (cost == layers.COST_FREE), raw.origin_ix, raw.origin_iy))
+    div = lambda a, b: a / b if b else math.nan  # noqa: E731
+    n_unique = lambda keys: int(np.unique(np.concatenate(keys)).size) if keys else 0  # noqa: E731
+    labels = Result(f"segment.labels[{scene.name}]", target="precision and recall near 1", extra={
+        "precision": round(div(tp, tp + fp), 4), "recall": round(div(tp, tp + fn), 4),
+        "frames": frames, "points": tp + fp + fn, "object_points_as_ground": fp})
+    mapped = Result(f"segment.map[{scene.name}]",
+                    target="RMSE <= 0.2 deg, IoU >= 0.97, 0 objects lethal or free", extra={
+                        "slope_rmse_deg_vs_truth_labels": round(math.sqrt(div(sq_err, both_known)), 3),
+                        "lethal_iou_vs_truth_labels": round(div(l_tp, l_tp + l_fp + l_fn), 4),
+                        "slope_rmse_deg_beyond_1.5m_of_objects": round(math.sqrt(div(sq_far, far_known)), 3),
+                        "lethal_cells_ref": l_tp + l_fn, "cells_compared": both_known,
+                        "ref_cells_known_in_raw": round(div(both_known, ref_known), 4),
+                        "ref_lethal_cells_unknown_in_raw": ref_lethal_lost,
+                        "object_cells_known": n_unique(footprint_seen),
+                        "object_cells_lethal": n_unique(footprint_lethal),
+                        "object_cells_free": n_unique(footprint_free), "frames": frames})
+    return labels, mapped
+
+
+def time_segmentation(n_rays: tuple[int, float], repeats: int) -> list[Result]:
+    """The segmentation against the core update of one raw cloud of ``street_objects``, timed in turn.
+
+    ``n_rays`` is ``(rings, azimuth_step_deg)`` of the LiDAR that casts it.
+    """
+    from slopemap.core.pose import Pose
+
+    rings, az = n_rays
+    lidar = LidarOptions(rings=rings, azimuth_step_deg=az)
+    scene = OBJECT_SCENES["street_objects"]()
+    pose = Pose(0, (0.0, -1.75, 0.0))
+    rs = raw_scan(scene, pose, lidar)
+    xyz_s = _sensor_cloud(rs.scan.xyz, pose, lidar.mount_height_m)
+    segmenter = make_segmenter(SegmentationParams())
+    seg = segmenter.segment(xyz_s, lidar.mount_height_m)
+    ground_xyz, ground_rough = rs.scan.xyz[seg.ground], rs.scan.roughness[seg.ground]
+    compiled.warm_up()
+    mapper = SlopeMapper(CoreParams(), compiled.KERNELS)
+    for _ in range(5):  # a map with history, as in steady state
+        mapper.update(ground_xyz, ground_rough, pose)
+    sp = segmenter.params
+    paired = time_interleaved({
+        "update": lambda: mapper.update(ground_xyz, ground_rough, pose),
+        "segment": lambda: segmenter.segment(xyz_s, lidar.mount_height_m),
+        "height": lambda: height_above_ground(xyz_s, seg.ground, cell_m=sp.height_cell_m, fill_m=sp.height_fill_m),
+    }, repeats=repeats)
+    tag = f"{round(len(xyz_s) / 1000)}k pts"
+    update = summarise(f"core.update[{tag} raw, its {len(ground_xyz) // 1000}k ground pts]", paired["update"],
+                       kernels="compiled")
+    height = summarise(f"segment.height[{tag}]", paired["height"])
+    return [update, summarise(f"segment.time[{tag}]", paired["segment"], baseline=update,
+                              points=len(xyz_s),
+                              height_ms=round(height.median_ms, 2))]
+
+
+def run(*, quick: bool = False) -> list[Result]:
+    """Every figure, with OpenCV's threads as the service sets them by default."""
+    from slopemap.config import ComputeSection
+
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(ComputeSection().threads or -1)
+    try:
+        results: list[Result] = []
+        for factory in OBJECT_SCENES.values():
+            results += drive_scene(factory(), lidar_rate_hz=1.0 if quick else 2.0,
+                                   seconds=6.0 if quick else None)
+        repeats = 5 if quick else 20
+        for n_rays in ((64, 0.18), (128, 0.15)):
+            results += time_segmentation(n_rays, repeats)
+        return results
+    finally:
+        cv2.setNumThreads(previous)

@@ -1,0 +1,25 @@
+"""Ground segmentation of raw LiDAR clouds, behind one small interface.
+
+A :class:`GroundSegmenter` takes a cloud in its sensor's frame (z up, the sensor at the origin)
+and the sensor's height, and returns a :class:`Segmentation`: a ground mask and every point's
+height above the ground. :func:`make_segmenter` builds the one ``SegmentationParams.method``
+names; Patchwork++ (``pypatchworkpp``, imported only when built) is the one there is. numpy and
+the core only; no transport here.
+"""
+
+from slopemap.segment.base import GroundSegmenter, Segmentation, check_cloud
+from slopemap.segment.height import height_above_ground
+from slopemap.segment.params import METHODS, SegmentationParams
+
+
+def make_segmenter(params: SegmentationParams = SegmentationParams()) -> GroundSegmenter:
+    """The segmenter ``params.method`` names; ``ValueError`` for a method there is none of."""
+    if params.method == "patchworkpp":
+        from slopemap.segment.patchwork import PatchworkSegmenter
+
+        return PatchworkSegmenter(params)
+    raise ValueError(f"unknown ground segmentation method {params.method!r}; choose one of {', '.join(METHODS)}")
+
+
+__all__ = ["METHODS", "GroundSegmenter", "Segmentation", "SegmentationParams", "check_cloud",
+           "height_above_ground", "make_segmenter"]

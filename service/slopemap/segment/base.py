@@ -1,0 +1,60 @@
+"""The one interface every ground segmentation implements, and its result."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class Segmentation:
+    """One cloud split into ground and non-ground.
+
+    Attributes:
+        ground: bool ``(N,)``, True for ground points, in the order of the input cloud.
+        height_above_ground_m: float32 ``(N,)``, m: 0 on ground points, the point's height above
+            the estimated ground under it on the others, NaN where no ground is known near it.
+        method: the segmenter that made it (e.g. ``"patchworkpp"``).
+    """
+
+    ground: np.ndarray
+    height_above_ground_m: np.ndarray
+    method: str
+
+    def __len__(self) -> int:
+        return len(self.ground)
+
+
+@runtime_checkable
+class GroundSegmenter(Protocol):
+    """Splits a raw cloud into ground and non-ground."""
+
+    def segment(self, xyz_sensor: np.ndarray, sensor_height_m: float) -> Segmentation:
+        """Segment one cloud.
+
+        Args:
+            xyz_sensor: float32 ``(N, 3)``, m, in the sensor frame (z up, the sensor at the origin).
+            sensor_height_m: the sensor's height above the ground under it, m (> 0).
+
+        Returns:
+            A :class:`Segmentation` of the N points, in their order.
+        """
+        ...
+
+
+def check_cloud(xyz_sensor: np.ndarray, sensor_height_m: float) -> np.ndarray:
+    """``xyz_sensor`` as a C-contiguous float32 ``(N, 3)`` array; ``ValueError`` on a bad shape or
+    sensor height. Non-finite points are allowed (no-returns of an organised cloud); segmenters
+    leave them non-ground with an unknown height."""
+    xyz = np.asarray(xyz_sensor)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"xyz_sensor must be an (N, 3) array of points, got shape {xyz.shape}")
+    if not np.issubdtype(xyz.dtype, np.number) or np.issubdtype(xyz.dtype, np.complexfloating):
+        raise ValueError(f"xyz_sensor must hold real numbers, got dtype {xyz.dtype}")
+    if not (isinstance(sensor_height_m, (int, float)) and math.isfinite(sensor_height_m)
+            and sensor_height_m > 0):
+        raise ValueError(f"sensor_height_m must be a finite height > 0 m, got {sensor_height_m!r}")
+    return np.ascontiguousarray(xyz, dtype=np.float32)

@@ -1,0 +1,105 @@
+"""Heights above the ground of non-ground points, from the ground points of the same cloud.
+
+The ground height is estimated on a coarse square grid (``cell_m``, about 1 m): the mean z of
+the ground points in each cell (they lie within ``th_dist`` of the segmentation's planes). Cells without ground (under
+a parked car, behind a wall) take the mean of their known 8-neighbours, one ring of cells per
+pass, out to ``fill_m``. A point's height above ground is its z less its cell's ground height.
+On a grade g the estimate is off by up to ``g * cell_m / 2`` (15 cm on a lethal 16.7 deg slope
+with 1 m cells): enough to tell a 0.3 m obstacle from the ground, not to measure a curb.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Largest ground-height grid, cells (32 MB of float64).
+MAX_CELLS = 4_000_000
+
+
+def ground_height_grid(xy_ground: np.ndarray, z_ground: np.ndarray, cell_m: float, pad_cells: int
+                       ) -> tuple[np.ndarray, int, int]:
+    """Mean ground height per cell over the ground points' bounding box, padded by ``pad_cells``.
+
+    Args:
+        xy_ground: float ``(G, 2)``, m; z_ground: float ``(G,)``, m (G >= 1).
+        cell_m: cell side, m. pad_cells: cells added round the box (for the fill).
+
+    Returns:
+        ``(height (rows, cols) float64 m, NaN where no ground point falls, ix0, iy0)``: cell
+        ``[r, c]`` covers ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``.
+    """
+    ij = np.floor(xy_ground / cell_m).astype(np.int64)
+    ix0, iy0 = int(ij[:, 0].min()) - pad_cells, int(ij[:, 1].min()) - pad_cells
+    cols = int(ij[:, 0].max()) + pad_cells + 1 - ix0
+    rows = int(ij[:, 1].max()) + pad_cells + 1 - iy0
+    if rows * cols > MAX_CELLS:
+        raise ValueError(f"the ground points span {cols} x {rows} cells of {cell_m} m, more than "
+                         f"{MAX_CELLS}; use a coarser height cell or a shorter range")
+    key = (ij[:, 1] - iy0) * cols + (ij[:, 0] - ix0)
+    # A mean, not a median: the segmentation's ground points already lie within a few cm of a
+    # plane, and a sort-based median costs as much as the segmentation itself.
+    count = np.bincount(key, minlength=rows * cols)
+    total = np.bincount(key, weights=z_ground, minlength=rows * cols)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        height = np.where(count > 0, total / count, np.nan)
+    return height.reshape(rows, cols), ix0, iy0
+
+
+def fill_from_neighbours(height: np.ndarray, passes: int) -> np.ndarray:
+    """``height`` (rows, cols) with NaN cells given the mean of their known 8-neighbours, ``passes``
+    times (each pass sees the fills of the one before); cells still without a neighbour stay NaN."""
+    h = height.copy()
+    for _ in range(passes):
+        empty = np.isnan(h)
+        if not empty.any():
+            break
+        known = ~empty
+        padded = np.pad(np.where(known, h, 0.0), 1)
+        weight = np.pad(known.astype(np.float64), 1)
+        rows, cols = h.shape
+        total = np.zeros_like(h)
+        n = np.zeros_like(h)
+        for dr in (0, 1, 2):
+            for dc in (0, 1, 2):
+                if dr == 1 and dc == 1:
+                    continue
+                total += padded[dr : dr + rows, dc : dc + cols]
+                n += weight[dr : dr + rows, dc : dc + cols]
+        take = empty & (n > 0)
+        if not take.any():
+            break
+        h[take] = total[take] / n[take]
+    return h
+
+
+def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 1.0,
+                        fill_m: float = 4.0) -> np.ndarray:
+    """Height above the local ground of every point, m.
+
+    Args:
+        xyz: float ``(N, 3)``, m, z up (any frame in which the ground is roughly level).
+        ground: bool ``(N,)``, True for ground points.
+        cell_m: side of the ground-height grid, m. fill_m: how far empty cells borrow, m.
+
+    Returns:
+        float32 ``(N,)``: 0 on ground points, z less the ground height of the point's cell on the
+        others, NaN for non-finite points and where no ground is known within ``fill_m``.
+    """
+    out = np.full(len(xyz), np.nan, dtype=np.float32)
+    out[ground] = 0.0
+    if not ground.any():
+        return out
+    passes = int(math.ceil(fill_m / cell_m))
+    g = xyz[ground]
+    grid, ix0, iy0 = ground_height_grid(g[:, :2], g[:, 2], cell_m, passes)
+    grid = fill_from_neighbours(grid, passes)
+    rows, cols = grid.shape
+    other = np.flatnonzero(~ground & np.isfinite(xyz).all(axis=1))
+    p = xyz[other]
+    c = np.floor(p[:, 0] / cell_m).astype(np.int64) - ix0
+    r = np.floor(p[:, 1] / cell_m).astype(np.int64) - iy0
+    inside = (c >= 0) & (c < cols) & (r >= 0) & (r < rows)
+    out[other[inside]] = (p[inside, 2] - grid[r[inside], c[inside]]).astype(np.float32)
+    return out

@@ -1,0 +1,95 @@
+"""Patchwork++ (Lee, Lim, Myung, RA-L 2022) through its authors' binding, ``pypatchworkpp``.
+
+The binding returns the indices of the ground and non-ground points into the array it was given
+(``getGroundIndices`` / ``getNongroundIndices``), so the per-point mask needs no coordinate
+matching and duplicates are no problem. Points outside ``[min_range_m, max_range_m]`` come back
+as non-ground. Non-finite points are kept from the binding and left non-ground.
+
+Patchwork++ keeps state between clouds (its temporal ground revert and adaptive thresholds), so
+one estimator is kept per sensor height (to the millimetre): clouds of sensors mounted at the same
+height share one. ``segment`` holds a lock, so a segmenter may be shared by threads; the binding
+prints a line on standard output when an estimator is built.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from slopemap.segment.base import Segmentation, check_cloud
+from slopemap.segment.height import height_above_ground
+from slopemap.segment.params import SegmentationParams
+
+#: Estimators kept per segmenter (one per distinct sensor height); the oldest goes first.
+MAX_ESTIMATORS = 8
+
+
+class PatchworkSegmenter:
+    """:class:`~slopemap.segment.base.GroundSegmenter` with Patchwork++.
+
+    Args:
+        params: the parameters (``method`` must be ``"patchworkpp"``).
+    """
+
+    method = "patchworkpp"
+
+    def __init__(self, params: SegmentationParams = SegmentationParams()) -> None:
+        if params.method != self.method:
+            raise ValueError(f"method must be {self.method!r} for a PatchworkSegmenter, got {params.method!r}")
+        import pypatchworkpp  # lazily: only a service with a raw source needs it
+
+        self._module = pypatchworkpp
+        self.params = params
+        self._estimators: dict[int, object] = {}
+        self._lock = threading.Lock()
+
+    def _estimator(self, sensor_height_m: float):
+        key = round(sensor_height_m * 1000.0)
+        est = self._estimators.get(key)
+        if est is None:
+            p = self.params
+            pp = self._module.Parameters()
+            pp.sensor_height = float(sensor_height_m)
+            pp.max_range = float(p.max_range_m)
+            pp.min_range = float(p.min_range_m)
+            pp.th_seeds = float(p.th_seeds_m)
+            pp.th_dist = float(p.th_dist_m)
+            pp.uprightness_thr = float(p.uprightness_thr)
+            pp.num_iter = int(p.num_iter)
+            pp.num_lpr = int(p.num_lpr)
+            pp.num_min_pts = int(p.num_min_pts)
+            pp.adaptive_seed_selection_margin = float(p.adaptive_seed_selection_margin)
+            pp.enable_RVPF = bool(p.enable_rvpf)
+            pp.enable_TGR = bool(p.enable_tgr)
+            pp.enable_RNR = False  # needs intensities, which a cloud of xyz does not carry
+            pp.verbose = False
+            if len(self._estimators) >= MAX_ESTIMATORS:
+                self._estimators.pop(next(iter(self._estimators)))
+            est = self._estimators[key] = self._module.patchworkpp(pp)
+        return est
+
+    def segment(self, xyz_sensor: np.ndarray, sensor_height_m: float) -> Segmentation:
+        """Split ``xyz_sensor`` (float32 ``(N, 3)``, m, sensor frame, z up) into ground and non-ground.
+
+        ``sensor_height_m`` (m, > 0) is the sensor's height above the ground; it overrides
+        ``params.sensor_height_m`` only when that is None.
+        """
+        height = self.params.sensor_height_m if self.params.sensor_height_m is not None else sensor_height_m
+        xyz = check_cloud(xyz_sensor, height)
+        n = len(xyz)
+        ground = np.zeros(n, dtype=bool)
+        finite = np.isfinite(xyz).all(axis=1)
+        rows = np.flatnonzero(finite)
+        if len(rows) >= 3:
+            cloud = xyz if len(rows) == n else np.ascontiguousarray(xyz[rows])
+            with self._lock:
+                est = self._estimator(float(height))
+                est.estimateGround(cloud)
+                idx = np.asarray(est.getGroundIndices(), dtype=np.int64).ravel()
+            if idx.size and (idx.min() < 0 or idx.max() >= len(rows)):
+                raise RuntimeError(f"pypatchworkpp returned ground indices outside [0, {len(rows)})")
+            ground[rows[idx]] = True
+        hag = height_above_ground(xyz, ground, cell_m=self.params.height_cell_m,
+                                  fill_m=self.params.height_fill_m)
+        return Segmentation(ground, hag, self.method)
