@@ -8,7 +8,7 @@ lazy import cannot slip past. The direction of the data path, bottom up:
     core <- render;  core, wire, bag <- sim;  core, wire <- client (what users' code reads the map with)
     core, wire, config, render, client, service <- view (the live page, a client of the service) <- cli
     core <- compiled (numba twins of the core's loops, same bits) <- pipeline, service, bench
-    core <- segment (ground segmentation of raw clouds) <- pipeline, bench
+    core <- segment (ground segmentation of raw clouds) <- config, pipeline, bench
 
 Nothing imports ``cli`` but the entry points (``python -m slopemap``); Zenoh stays in the shell.
 """
@@ -29,7 +29,7 @@ MAY_IMPORT: dict[str, frozenset[str]] = {
     "core": frozenset(),
     "compiled": frozenset({"core"}),
     "wire": frozenset({"core"}),
-    "config": frozenset({"core"}),
+    "config": frozenset({"core", "segment"}),
     "render": frozenset({"core"}),
     "client": frozenset({"core", "wire"}),
     "plan": frozenset({"core"}),

@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from slopemap.core import layers
 from slopemap.core.params import CoreParams
 from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE
+from slopemap.segment import SegmentationParams
 
 _FROZEN = ConfigDict(extra="forbid", frozen=True)
 _KEY_CHUNK = re.compile(r"^[^/*$#?\s]+$")
@@ -239,6 +240,9 @@ class InputSection(BaseModel):
     max_payload_bytes: int = Field(256 * 1024 * 1024, ge=1024, description="longest input payload accepted, bytes")
     clouds: list[CloudSource] = Field(default_factory=list, description="the cloud sources, each with a "
                                       "latest-only slot of its own (empty: one source on keys.cloud)")
+    ground_segmentation: SegmentationParams = Field(default_factory=SegmentationParams, description="how raw "
+                                                    "clouds (a source of kind raw) are split into ground and the "
+                                                    "rest; sensor_height_m unset: the extrinsic's height")
 
     @field_validator("map_frame", "vehicle_frame")
     @classmethod

@@ -108,6 +108,7 @@ class Pipeline:
             frame: Pose(0, tuple(e.translation), tuple(e.rotation))  # type: ignore[arg-type]
             for frame, e in inp.extrinsics.items()
         }
+        self._segmenters: dict[str, Any] = {}  # per raw source: Patchwork++ keeps state between clouds
         self._backwards_ns = int(round(cfg.reset.time_backwards_s * 1e9))
         self._reset_pending: str | None = None  # reason, set by the pose path, acted on by the worker
         self._last_cloud_stamp: int | None = None
@@ -287,7 +288,9 @@ class Pipeline:
             raise Rejected("no_pose", f"no pose within {inp.pose_tolerance_ms:g} ms of the cloud stamp "
                                       f"{cloud.stamp_ns} ns, and no two poses bracket it within "
                                       f"{self._poses.max_gap_ns / 1e6:g} ms (input.pose_max_gap_ms)")
-        xyz = cloud.xyz
+        xyz, roughness = cloud.xyz, cloud.roughness
+        if source is not None and source.kind == "raw":
+            xyz, roughness = self._ground_of(source, frame, extrinsic, xyz, roughness)
         sensor_xy = None  # the measurement variance grows with distance from the sensor, where known
         if frame == inp.vehicle_frame:
             xyz = transform_points(xyz, vehicle)
@@ -298,7 +301,30 @@ class Pipeline:
         self._last_cloud_stamp = cloud.stamp_ns if self._last_cloud_stamp is None \
             else max(self._last_cloud_stamp, cloud.stamp_ns)
         self.last_cloud_stamp_ns = cloud.stamp_ns
-        return self.mapper.update(np.asarray(xyz), cloud.roughness, vehicle, sensor_xy_m=sensor_xy)
+        return self.mapper.update(np.asarray(xyz), roughness, vehicle, sensor_xy_m=sensor_xy)
+
+    def _ground_of(self, source: Source, frame: str, extrinsic: Pose | None, xyz: np.ndarray,
+                   roughness: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+        """The ground points of a raw cloud (in its sensor's frame), segmented; the rest never
+        reaches the slope map."""
+        inp = self.cfg.input
+        if extrinsic is None:
+            raise Rejected("raw_not_in_sensor_frame", f"raw cloud frame_id {frame!r} is the map or vehicle frame: "
+                                                      "a raw cloud must be in its sensor's frame, with an extrinsic")
+        params = inp.ground_segmentation
+        height = params.sensor_height_m if params.sensor_height_m is not None else float(extrinsic.position[2])
+        if not height > 0:
+            raise Rejected("raw_no_sensor_height", f"the sensor of {source.name} is {height:g} m above the vehicle "
+                                                   "frame; set input.ground_segmentation.sensor_height_m")
+        segmenter = self._segmenters.get(source.name)
+        if segmenter is None:
+            from slopemap.segment import make_segmenter  # Patchwork++ only where raw clouds are configured
+
+            segmenter = self._segmenters[source.name] = make_segmenter(params)
+        seg = segmenter.segment(np.asarray(xyz, np.float32), height)
+        self.counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
+        self.counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
+        return xyz[seg.ground], None if roughness is None else roughness[seg.ground]
 
     def _apply_resets(self, stamp_ns: int) -> None:
         with self._pose_lock:

@@ -37,9 +37,10 @@ class SegmentationParams:
     Attributes:
         sensor_height_m: the sensor's height above the ground under it, m; None: the caller
             passes it per cloud (from the sensor's extrinsic).
-        method: the segmenter, one of :data:`METHODS`.
-        max_range_m, min_range_m: Patchwork++ considers points in this horizontal range, m;
-            points outside it are never ground.
+        method: the segmenter: patchworkpp (the one there is).
+        max_range_m: Patchwork++ considers points up to this horizontal range, m; farther ones are
+            never ground.
+        min_range_m: and from this range, m; nearer ones (the vehicle itself) are never ground.
         th_seeds_m: seed points are those within this height of the lowest points of a patch, m.
         th_dist_m: points within this distance of a patch's fitted plane are ground, m.
         uprightness_thr: least cosine between a ground plane's normal and z (0.707: 45 deg).
