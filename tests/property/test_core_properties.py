@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slopemap.core.layers import ALL, COST, COST_FREE, COST_LETHAL, DTYPE, HEIGHT, LETHAL, ROUGHNESS, ROUGHNESS_VAR, SLOPE, SLOPE_DIR, SLOPE_VAR, UNKNOWN_COST, VEGETATION
+from slopemap.core.layers import COST, COST_FREE, COST_LETHAL, DTYPE, HEIGHT, LETHAL, ROUGHNESS, ROUGHNESS_VAR, SLOPE, SLOPE_DIR, SLOPE_VAR, UNKNOWN_COST, VEGETATION
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, GridParams, InstantParams
 from slopemap.core.pose import Pose
@@ -36,7 +36,7 @@ def test_whole_cell_translation_of_terrain_and_vehicle_translates_the_map(seed, 
     moved = xyz + np.array([kx * R, ky * R, 0.0])
     b = SlopeMapper(SMALL).update(moved, rough, Pose(0, (0.1 + kx * R, 0.2 + ky * R, 0.0)))
     assert (b.origin_ix - a.origin_ix, b.origin_iy - a.origin_iy) == (kx, ky)
-    for name in ALL:
+    for name in a.layers:
         if name == HEIGHT:
             np.testing.assert_array_equal(b.layers[name], a.layers[name])
         else:

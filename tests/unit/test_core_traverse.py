@@ -369,8 +369,8 @@ def test_disabling_traverse_removes_its_layers_and_changes_no_other_bit(slope_fu
     with_traverse, without = SlopeMapper(on), SlopeMapper(off)
     for xyz, rough, pose in _clouds():
         a, b = with_traverse.update(xyz, rough, pose), without.update(xyz, rough, pose)
-        assert list(a.layers) == list(layers.ALL)
-        assert list(b.layers) == [name for name in layers.ALL if name not in layers.TRAVERSE]
+        assert list(a.layers) == [name for name in layers.ALL if name not in layers.OBSTACLES]  # obstacles off
+        assert list(b.layers) == [name for name in layers.ALL if name not in layers.TRAVERSE + layers.OBSTACLES]
         for name in b.layers:
             assert a.layers[name].tobytes() == b.layers[name].tobytes(), name
         for name in layers.TRAVERSE:

@@ -32,10 +32,10 @@ def _scan() -> np.ndarray:
     return p[keep].astype(np.float32)
 
 
-def _run(kind: str):
+def _run(kind: str, **extra):
     flags = {"input.clouds": [{"key": "{ns}/lidar", "name": "lidar", "frame": "lidar", "kind": kind,
                                "extrinsic": {"translation": [0.0, 0.0, SENSOR_Z]}}],
-             "core.lethal.vegetation_filter": False}
+             "core.lethal.vegetation_filter": False, **extra}
     cfg = load(environ={}, flags=flags).config
     counters = Counters()
     p = Pipeline(cfg, counters, UpdateTimes(), logging.getLogger("slopemap.test"))
@@ -72,3 +72,15 @@ def test_a_raw_cloud_in_the_vehicle_frame_is_refused_with_the_reason():
     assert p.process_cloud(wire.encode_cloud_msgpack(_scan(), None, T0, "base_link"), source=source) is None
     assert counters.by_source()[source.name] == {"clouds_rejected_raw_not_in_sensor_frame": 1}
     assert "sensor's frame" in p.last_error
+
+
+def test_with_the_obstacle_layer_the_box_is_an_obstacle_and_lethal_in_the_cost():
+    snap, _ = _run("raw", **{"core.obstacles.enabled": True, "core.obstacles.in_cost": True})
+    r = snap.resolution_m
+    cx = snap.origin_m[0] + (np.arange(snap.shape[1]) + 0.5) * r
+    cy = snap.origin_m[1] + (np.arange(snap.shape[0]) + 0.5) * r
+    top = ((cx > 4.0) & (cx < 8.0))[None, :] & (np.abs(cy) < 0.6)[:, None]
+    far = ((cx < -3.0) & (cx > -10.0))[None, :] & (np.abs(cy) < 3.0)[:, None]
+    obstacle, cost = snap.layers["obstacle"], snap.layers["cost"]
+    assert (obstacle[top] == 1).mean() > 0.9 and np.all(cost[top & (obstacle == 1)] == 100)
+    assert not np.any(obstacle[far] == 1) and np.any(obstacle[far] == 0)  # flat ground: nothing on it

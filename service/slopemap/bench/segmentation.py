@@ -9,12 +9,12 @@ Three sets of figures, printed and never asserted:
   points Patchwork++ calls ground. Slope RMSE (deg) and lethal IoU of the raw-cloud map against the
   reference over the cells known in both, pooled over snapshots every few frames; and the object
   footprint cells (truth: an object 0.3 m or taller at the cell centre) the raw-cloud map ever
-  marks lethal or known free. Also the RMSE beyond 1.5 m of every object, the share of the
+  marks as a lethal slope, as an obstacle, or known free (the raw-cloud map has the obstacle layer
+  folded into its cost, ``core.obstacles``; its lethal IoU is taken off the objects' footprints). Also the RMSE beyond 1.5 m of every object, the share of the
   reference's known cells the raw-cloud map knows, and the reference's lethal cells it does not
-  know (counts pooled over the compared snapshots). The issue's goals: RMSE within 0.2 deg, IoU within 0.03 of 1, no
-  object mapped lethal or free. Objects narrower than the hole fill's reach come back as free
-  ground: their points are gone and the fill bridges the gap, which is what an obstacle layer
-  from the heights above ground is for.
+  know (counts pooled over the compared snapshots). The issue's goals: RMSE within 0.2 deg, IoU
+  within 0.03 of 1, no object mapped lethal or free. Without the obstacle layer, objects narrower than the hole fill's
+  reach came back as free ground: their points are gone and the fill bridges the gap.
 - ``segment.time[N pts]``: the segmentation's time per cloud at about 100k and 250k points, as a
   ratio to the core update (compiled kernels, as the service runs) of the same cloud's ground
   points, timed in turn in the same run; ``height_ms`` is the heights-above-ground estimate alone.
@@ -22,6 +22,7 @@ Three sets of figures, printed and never asserted:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -31,7 +32,7 @@ from slopemap import compiled
 from slopemap.bench.common import Result, summarise, time_interleaved
 from slopemap.core import layers
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.params import CoreParams
+from slopemap.core.params import CoreParams, ObstacleParams
 from slopemap.segment import SegmentationParams, height_above_ground, make_segmenter
 from slopemap.sim.drive import Drive
 from slopemap.sim.lidar import LidarOptions, sensor_pose, to_frame
@@ -63,11 +64,14 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
     params = CoreParams()
     kernels = compiled.KERNELS
     compiled.warm_up()
-    truth_map, raw_map = SlopeMapper(params, kernels), SlopeMapper(params, kernels)
+    # The raw-cloud map carries the obstacle layer, folded into the cost, as a raw-cloud service would.
+    raw_params = dataclasses.replace(params, obstacles=ObstacleParams(enabled=True, in_cost=True))
+    truth_map, raw_map = SlopeMapper(params, kernels), SlopeMapper(raw_params, kernels)
+    min_m = SegmentationParams().obstacle_min_m
     tp = fp = fn = 0
     sq_err, both_known, l_tp, l_fp, l_fn = 0.0, 0, 0, 0, 0
     sq_far, far_known, ref_known, ref_lethal_lost = 0.0, 0, 0, 0
-    footprint_seen, footprint_lethal, footprint_free = [], [], []
+    footprint_seen, footprint_lethal, footprint_free, footprint_obstacle = [], [], [], []
     frames = 0
     for k, f in enumerate(raw_frames(drive, seconds)):
         seg = segmenter.segment(_sensor_cloud(f.xyz, f.true_pose, lidar.mount_height_m), lidar.mount_height_m)
@@ -76,7 +80,9 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
         fp += int(np.count_nonzero(~truth & found))
         fn += int(np.count_nonzero(truth & ~found))
         ref = truth_map.update(f.xyz[truth], f.roughness[truth], f.pose)
-        raw = raw_map.update(f.xyz[found], f.roughness[found], f.pose)
+        with np.errstate(invalid="ignore"):
+            tall = ~found & (seg.height_above_ground_m >= np.float32(min_m))
+        raw = raw_map.update(f.xyz[found], f.roughness[found], f.pose, obstacle_xyz_map=f.xyz[tall])
         frames += 1
         if k % COMPARE_EVERY:
             continue
@@ -92,16 +98,21 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
         far = ~near[both]
         sq_far += float(np.sum(err[far] * err[far]))
         far_known += int(far.sum())
+        obstacle = raw.layers[layers.OBSTACLE] == 1
+        # The raw map's lethal layer carries its obstacles (folded into the cost): compared with the
+        # reference off the objects' footprints, where the reference has no obstacles to show.
         le_ref, le_raw = ref.layers[layers.LETHAL] == 1, raw.layers[layers.LETHAL] == 1
         ref_known += int(np.count_nonzero(np.isfinite(s_ref)))
         ref_lethal_lost += int(np.count_nonzero(le_ref & ~np.isfinite(s_raw)))
-        l_tp += int(np.count_nonzero(both & le_ref & le_raw))
-        l_fp += int(np.count_nonzero(both & ~le_ref & le_raw))
-        l_fn += int(np.count_nonzero(both & le_ref & ~le_raw))
+        off_objects = both & ~foot
+        l_tp += int(np.count_nonzero(off_objects & le_ref & le_raw))
+        l_fp += int(np.count_nonzero(off_objects & ~le_ref & le_raw))
+        l_fn += int(np.count_nonzero(off_objects & le_ref & ~le_raw))
         cost = raw.layers[layers.COST]
         footprint_seen.append(_world_keys(foot & (cost != layers.UNKNOWN_COST), raw.origin_ix, raw.origin_iy))
-        footprint_lethal.append(_world_keys(foot & le_raw, raw.origin_ix, raw.origin_iy))
+        footprint_lethal.append(_world_keys(foot & le_raw & ~obstacle, raw.origin_ix, raw.origin_iy))
         footprint_free.append(_world_keys(foot & (cost == layers.COST_FREE), raw.origin_ix, raw.origin_iy))
+        footprint_obstacle.append(_world_keys(foot & obstacle, raw.origin_ix, raw.origin_iy))
     div = lambda a, b: a / b if b else math.nan  # noqa: E731
     n_unique = lambda keys: int(np.unique(np.concatenate(keys)).size) if keys else 0  # noqa: E731
     labels = Result(f"segment.labels[{scene.name}]", target="precision and recall near 1", extra={
@@ -116,8 +127,9 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
                         "ref_cells_known_in_raw": round(div(both_known, ref_known), 4),
                         "ref_lethal_cells_unknown_in_raw": ref_lethal_lost,
                         "object_cells_known": n_unique(footprint_seen),
-                        "object_cells_lethal": n_unique(footprint_lethal),
-                        "object_cells_free": n_unique(footprint_free), "frames": frames})
+                        "object_cells_lethal_slope": n_unique(footprint_lethal),
+                        "object_cells_free": n_unique(footprint_free),
+                        "object_cells_obstacle": n_unique(footprint_obstacle), "frames": frames})
     return labels, mapped
 
 

@@ -20,6 +20,8 @@ COST = "cost"  # int8 OccupancyGrid: -1 unknown, 0 free, 100 lethal (1..99 grade
 # What a vehicle may do there (core.traverse); present when core.traverse.enabled.
 HEADINGS_BLOCKED = "headings_blocked"  # uint16 bitmask: bit k set = heading 2 pi k / N blocked; 0xFFFF unknown
 SPEED_LIMIT = "speed_limit"  # float32 m/s: the speed table at the cell's slope, 0 on lethal, NaN unknown
+# What stands on the ground there (core.obstacles); present when core.obstacles.enabled.
+OBSTACLE = "obstacle"  # uint8: 1 something taller than the obstacle height stands in the cell, 0 not, 255 unknown
 
 #: Every layer a snapshot carries, in a stable order.
 ALL = (
@@ -36,17 +38,20 @@ ALL = (
     COST,
     HEADINGS_BLOCKED,
     SPEED_LIMIT,
+    OBSTACLE,
 )
 
 #: The layers of :data:`ALL` made only when ``core.traverse.enabled``.
 TRAVERSE = (HEADINGS_BLOCKED, SPEED_LIMIT)
+#: The layers of :data:`ALL` made only when ``core.obstacles.enabled``.
+OBSTACLES = (OBSTACLE,)
 
 #: The layers DESIGN.md section 4 names; the others are extensions.
 CONTRACT = (SLOPE, SLOPE_DIR, SLOPE_VAR, ROUGHNESS, ROUGHNESS_GRAD, HEIGHT, LETHAL, VEGETATION, COST)
 
 DTYPE: dict[str, np.dtype] = {name: np.dtype(np.float32) for name in ALL}
 DTYPE.update({LETHAL: np.dtype(np.uint8), VEGETATION: np.dtype(np.uint8), COST: np.dtype(np.int8),
-              HEADINGS_BLOCKED: np.dtype(np.uint16)})
+              HEADINGS_BLOCKED: np.dtype(np.uint16), OBSTACLE: np.dtype(np.uint8)})
 
 # Unknown value per dtype; NaN for floats.
 UNKNOWN_U8 = 255

@@ -253,6 +253,25 @@ def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolutio
     return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
 
 
+def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, instant: _Instant, ix0: int, iy0: int,
+               p: CoreParams) -> tuple[FusedState, np.ndarray, np.ndarray]:
+    """Obstacles (extension): cells an obstacle point fell in, kept until a scan sees ground there
+    and no obstacle; returns the state and bool ``(H, W)`` obstacle and known masks."""
+    n = p.grid.cells
+    prev = state.arrays.get("obstacle")
+    prev_known = state.arrays.get("obstacle_known")
+    if prev is None:
+        prev = prev_known = np.zeros((n, n), bool)
+    seen = np.zeros((n, n), bool)
+    if obstacle_xyz is not None and len(obstacle_xyz):
+        seen = stages.bin_points(np.asarray(obstacle_xyz), None, origin_ix=ix0, origin_iy=iy0, shape=(n, n),
+                                 resolution_m=p.grid.resolution_m).valid
+    ground = instant.binned.valid
+    obstacle = (prev | seen) & ~(ground & ~seen)
+    known = prev_known | seen | ground
+    return state.replaced(obstacle=obstacle, obstacle_known=known), obstacle, known
+
+
 def _traverse_layers(slope: _Slope, rough: _Roughness, lethal_map: _Lethal, tp: TraverseParams,
                      kernel_cells: int) -> dict[str, np.ndarray]:
     """What a vehicle may do on each cell (extension): the headings it may not take, its speed limit."""
@@ -266,7 +285,8 @@ def _traverse_layers(slope: _Slope, rough: _Roughness, lethal_map: _Lethal, tp: 
 
 
 def _layers(instant: _Instant, slope: _Slope, rough: _Roughness, lethal_map: _Lethal,
-            traverse_layers: dict[str, np.ndarray]) -> types.MappingProxyType:
+            traverse_layers: dict[str, np.ndarray], obstacle_layers: dict[str, np.ndarray],
+            lethal_known: np.ndarray) -> types.MappingProxyType:
     """Step 5: every snapshot layer, read-only, in its :data:`layers.DTYPE` and the order of :data:`layers.ALL`."""
     # Fused arrays hold NaN wherever their cell is unknown (they start NaN, and only
     # observed cells take finite measurements), so they go out as they are.
@@ -279,10 +299,11 @@ def _layers(instant: _Instant, slope: _Slope, rough: _Roughness, lethal_map: _Le
         layers.ROUGHNESS_VAR: rough.var,
         layers.ROUGHNESS_GRAD: rough.grad_norm_per_m,
         layers.HEIGHT: instant.height_m,
-        layers.LETHAL: lethal.mask_layer(lethal_map.mask, slope.known),
+        layers.LETHAL: lethal.mask_layer(lethal_map.mask, lethal_known),
         layers.VEGETATION: lethal.mask_layer(lethal_map.vegetation, slope.known),
         layers.COST: lethal_map.cost,
-        **traverse_layers,  # last, as in layers.ALL
+        **traverse_layers,  # then these, as in layers.ALL
+        **obstacle_layers,
     }
     return types.MappingProxyType({k: _frozen(v.astype(layers.DTYPE[k], copy=False))
                                    for k, v in arrays.items()})
@@ -340,7 +361,8 @@ class SlopeMapper:
         self._snapshot = None
 
     def update(self, xyz_map: np.ndarray, roughness: np.ndarray | None, vehicle: Pose,
-               sensor_xy_m: tuple[float, float] | None = None) -> MapSnapshot:
+               sensor_xy_m: tuple[float, float] | None = None,
+               obstacle_xyz_map: np.ndarray | None = None) -> MapSnapshot:
         """Fuse one ground cloud.
 
         Args:
@@ -351,6 +373,9 @@ class SlopeMapper:
                 variance v_new(d) (eq. 4) grows with the distance from it (default: the vehicle,
                 the paper's; with sensors far apart each cell is weighted by the one that saw it).
                 The window stays centred on the vehicle.
+            obstacle_xyz_map: ``(M, 3)`` points of things standing on the ground (a segmenter's
+                non-ground points above the obstacle height), map frame, m; read only with
+                ``core.obstacles.enabled`` (:class:`~slopemap.core.params.ObstacleParams`).
 
         Returns:
             The snapshot of every layer after this update.
@@ -373,6 +398,15 @@ class SlopeMapper:
         state, slope = _fuse_slope(state, instant, v_new, observed, p.fusion, self.kernels)
         state, rough = _fuse_roughness(state, instant, distance_m, v_new, p.fusion, r, self.kernels)
         lethal_map = _lethal_layers(slope, rough, p.lethal, r)
+        obstacle_layers: dict[str, np.ndarray] = {}
+        lethal_known = slope.known  # an obstacle folded into the cost is known where the slope is not
+        if p.obstacles.enabled:
+            state, obstacle, obstacle_known = _obstacles(state, obstacle_xyz_map, instant, ix0, iy0, p)
+            if p.obstacles.in_cost:
+                lethal_map = _Lethal(lethal_map.mask | obstacle, lethal_map.vegetation,
+                                     np.where(obstacle, np.int8(layers.COST_LETHAL), lethal_map.cost).astype(np.int8))
+                lethal_known = slope.known | obstacle
+            obstacle_layers[layers.OBSTACLE] = lethal.mask_layer(obstacle, obstacle_known)
         # What a vehicle may do there: not a step of the paper; no layers when disabled.
         traverse_layers = (_traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r))
                            if p.traverse.enabled else {})
@@ -381,7 +415,8 @@ class SlopeMapper:
         self._seq += 1
         self._snapshot = MapSnapshot(
             seq=self._seq, stamp_ns=vehicle.stamp_ns, resolution_m=r, origin_ix=ix0, origin_iy=iy0,
-            vehicle=vehicle, layers=_layers(instant, slope, rough, lethal_map, traverse_layers),
+            vehicle=vehicle, layers=_layers(instant, slope, rough, lethal_map, traverse_layers, obstacle_layers,
+                                            lethal_known),
             stats=_stats(int(np.shape(xyz_map)[0]), instant, observed, moved),
         )
         return self._snapshot

@@ -285,6 +285,26 @@ def _speed_table(table: object) -> tuple[tuple[float, float], ...]:
 
 
 @dataclasses.dataclass(frozen=True)
+class ObstacleParams:
+    """Things standing on the ground (extension): the ``obstacle`` layer, from the non-ground
+    points a segmenter hands over with the ground cloud (raw clouds).
+
+    A cell becomes an obstacle when an obstacle point falls in it, and stays one until a scan sees
+    ground points in it and no obstacle point: a parked car does not vanish when the sensor looks
+    away, and one that drives off is cleared by the ground seen where it stood.
+
+    Attributes:
+        enabled: make the ``obstacle`` layer.
+        in_cost: fold it into the cost and lethal layers as lethal.
+    """
+
+    __pydantic_config__ = _FORBID
+
+    enabled: bool = False
+    in_cost: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
 class CoreParams:
     """Everything the method needs; the ``core`` section of the service's config."""
 
@@ -295,3 +315,4 @@ class CoreParams:
     fusion: FusionParams = dataclasses.field(default_factory=FusionParams)
     lethal: LethalParams = dataclasses.field(default_factory=LethalParams)
     traverse: TraverseParams = dataclasses.field(default_factory=TraverseParams)
+    obstacles: ObstacleParams = dataclasses.field(default_factory=ObstacleParams)

@@ -288,9 +288,9 @@ class Pipeline:
             raise Rejected("no_pose", f"no pose within {inp.pose_tolerance_ms:g} ms of the cloud stamp "
                                       f"{cloud.stamp_ns} ns, and no two poses bracket it within "
                                       f"{self._poses.max_gap_ns / 1e6:g} ms (input.pose_max_gap_ms)")
-        xyz, roughness = cloud.xyz, cloud.roughness
+        xyz, roughness, obstacles = cloud.xyz, cloud.roughness, None
         if source is not None and source.kind == "raw":
-            xyz, roughness = self._ground_of(source, frame, extrinsic, xyz, roughness)
+            xyz, roughness, obstacles = self._ground_of(source, frame, extrinsic, xyz, roughness)
         sensor_xy = None  # the measurement variance grows with distance from the sensor, where known
         if frame == inp.vehicle_frame:
             xyz = transform_points(xyz, vehicle)
@@ -298,15 +298,21 @@ class Pipeline:
             sensor = compose(vehicle, extrinsic)
             xyz = transform_points(xyz, sensor)
             sensor_xy = (sensor.position[0], sensor.position[1])
+            if obstacles is not None:
+                obstacles = transform_points(obstacles, sensor)
         self._last_cloud_stamp = cloud.stamp_ns if self._last_cloud_stamp is None \
             else max(self._last_cloud_stamp, cloud.stamp_ns)
         self.last_cloud_stamp_ns = cloud.stamp_ns
+        if obstacles is not None and self.cfg.core.obstacles.enabled:
+            return self.mapper.update(np.asarray(xyz), roughness, vehicle, sensor_xy_m=sensor_xy,
+                                      obstacle_xyz_map=np.asarray(obstacles))
         return self.mapper.update(np.asarray(xyz), roughness, vehicle, sensor_xy_m=sensor_xy)
 
     def _ground_of(self, source: Source, frame: str, extrinsic: Pose | None, xyz: np.ndarray,
-                   roughness: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
-        """The ground points of a raw cloud (in its sensor's frame), segmented; the rest never
-        reaches the slope map."""
+                   roughness: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        """The ground points of a raw cloud (in its sensor's frame) and their roughness, segmented,
+        and the obstacle points (non-ground, at least ``obstacle_min_m`` above the ground); the
+        rest never reaches the slope map."""
         inp = self.cfg.input
         if extrinsic is None:
             raise Rejected("raw_not_in_sensor_frame", f"raw cloud frame_id {frame!r} is the map or vehicle frame: "
@@ -324,7 +330,9 @@ class Pipeline:
         seg = segmenter.segment(np.asarray(xyz, np.float32), height)
         self.counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
         self.counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
-        return xyz[seg.ground], None if roughness is None else roughness[seg.ground]
+        with np.errstate(invalid="ignore"):  # NaN heights (no ground near the point) are no obstacle
+            tall = ~seg.ground & (seg.height_above_ground_m >= np.float32(params.obstacle_min_m))
+        return xyz[seg.ground], None if roughness is None else roughness[seg.ground], xyz[tall]
 
     def _apply_resets(self, stamp_ns: int) -> None:
         with self._pose_lock:

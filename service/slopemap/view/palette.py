@@ -30,6 +30,7 @@ UNITS: dict[str, tuple[str, str]] = {
     L.COST: ("-1..100", "OccupancyGrid cost: -1 unknown, 0 free, 100 lethal"),
     L.HEADINGS_BLOCKED: ("bitmask", "bit k set: heading 2 pi k / N blocked"),
     L.SPEED_LIMIT: ("m/s", "speed limit, 0 on lethal"),
+    L.OBSTACLE: ("0/1", "something taller than the obstacle height stands here"),
 }
 
 #: What the layer switcher offers, in order: (choice, layers it draws from). ``slope`` is the

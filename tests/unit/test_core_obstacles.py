@@ -1,0 +1,71 @@
+"""The obstacle layer: a cell an obstacle point falls in is an obstacle until a scan sees ground
+there and no obstacle; folded into cost and lethal only when asked; absent unless enabled."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from slopemap.core import layers
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.params import CoreParams, GridParams, ObstacleParams
+from slopemap.core.pose import Pose
+
+R = 0.5
+VEHICLE = Pose(0, (0.0, 0.0, 0.0))
+
+
+def _params(**kw) -> CoreParams:
+    return dataclasses.replace(CoreParams(grid=GridParams(resolution_m=R, size_m=20.0)),
+                               obstacles=ObstacleParams(enabled=True, **kw))
+
+
+def _ground(exclude_box: bool = True) -> np.ndarray:
+    x, y = np.meshgrid(np.arange(-9.0, 9.0, 0.1), np.arange(-9.0, 9.0, 0.1))
+    keep = ~((x > 2.95) & (x < 4.05) & (np.abs(y) < 0.55)) if exclude_box else np.ones(x.shape, bool)
+    return np.column_stack([x[keep], y[keep], np.zeros(int(keep.sum()))]).astype(np.float32)
+
+
+BOX = np.array([[3.25, 0.0, 1.0], [3.75, 0.25, 1.2], [3.25, -0.25, 0.8]], np.float32)
+
+
+def _cell(snap, x, y):
+    return int((y - snap.origin_m[1]) // R), int((x - snap.origin_m[0]) // R)
+
+
+def test_an_obstacle_point_marks_its_cell_and_only_its_cell():
+    snap = SlopeMapper(_params()).update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX)
+    obstacle = snap.layers[layers.OBSTACLE]
+    assert obstacle.dtype == np.uint8
+    assert obstacle[_cell(snap, 3.25, 0.0)] == 1 and obstacle[_cell(snap, 3.75, 0.25)] == 1
+    assert obstacle[_cell(snap, -3.0, 0.0)] == 0  # ground seen: known free of obstacles
+    assert (obstacle == 1).sum() == 3
+    assert obstacle[0, 0] == 0 or obstacle[0, 0] == layers.UNKNOWN_U8
+
+
+def test_an_obstacle_stays_while_unseen_and_goes_when_ground_is_seen_there():
+    mapper = SlopeMapper(_params())
+    mapper.update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX)
+    snap = mapper.update(_ground(), None, VEHICLE)  # the box hidden: no points there at all
+    assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.0)] == 1
+    snap = mapper.update(_ground(exclude_box=False), None, VEHICLE)  # ground where it stood
+    assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.0)] == 0
+
+
+def test_in_cost_an_obstacle_is_lethal_and_otherwise_the_cost_is_untouched():
+    folded = SlopeMapper(_params(in_cost=True)).update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX)
+    plain = SlopeMapper(_params()).update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX)
+    c = _cell(folded, 3.25, 0.0)
+    assert folded.layers[layers.COST][c] == layers.COST_LETHAL and folded.layers[layers.LETHAL][c] == 1
+    assert plain.layers[layers.COST][c] != layers.COST_LETHAL
+    other = folded.layers[layers.OBSTACLE] != 1
+    assert np.array_equal(folded.layers[layers.COST][other], plain.layers[layers.COST][other])
+
+
+def test_without_core_obstacles_there_is_no_layer_and_obstacle_points_are_ignored():
+    p = CoreParams(grid=GridParams(resolution_m=R, size_m=20.0))
+    a = SlopeMapper(p).update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX)
+    b = SlopeMapper(p).update(_ground(), None, VEHICLE)
+    assert layers.OBSTACLE not in a.layers
+    assert all(a.layers[n].tobytes() == b.layers[n].tobytes() for n in a.layers)
