@@ -12,7 +12,7 @@ from slopemap.cli.flags import load_from_args
 from slopemap.demo import report
 from slopemap.client.status import StatusWatch
 from slopemap.demo.participants import serve_flags
-from slopemap.demo.scene_run import DEMO_SCENES, LOOP_SCENES, check_user_sets, frame_count, parse_scenes
+from slopemap.demo.scene_run import DEMO_SCENES, LOOP_SCENES, RAW_SCENES, check_user_sets, frame_count, parse_scenes
 from slopemap.sim.drive import Drive
 from slopemap.sim.lidar import LidarOptions
 from slopemap.sim.scenes import plane
@@ -102,7 +102,7 @@ def test_frame_count_matches_the_drive():
 
 
 def test_scene_names():
-    assert parse_scenes("all") == [*DEMO_SCENES, *LOOP_SCENES]
+    assert parse_scenes("all") == [*DEMO_SCENES, *RAW_SCENES, *LOOP_SCENES]
     assert parse_scenes("test6,hillside") == ["test6", "hillside"]
     assert parse_scenes("ridge, berms,ridge") == ["ridge", "berms"]
     with pytest.raises(ValueError, match="unknown scene 'moon'"):
@@ -156,3 +156,14 @@ def test_the_demo_bag_holds_sensor_frame_clouds_odometry_and_the_sensor_mounting
     clouds = [wire.decode_cloud(raw, "application/cdr") for t, _, raw in got if t == "/points_ground"]
     assert {c.frame_id for c in clouds} == {SENSOR_FRAME}
     assert [c.stamp_ns for c in clouds] == [START_NS, START_NS + 200_000_000, START_NS + 400_000_000]
+
+
+def test_raw_cloud_figures_are_reported_not_checked_and_tabled():
+    m = {"frames": 67, "raw_vs_labels_slope_rmse_deg": 2.25, "raw_vs_labels_slope_rmse_far_deg": 0.12,
+         "raw_vs_labels_lethal_iou": 0.955, "object_cells_seen": 347, "object_cells_obstacle": 330,
+         "object_cells_lethal_slope": 0, "object_cells_free": 17}
+    (check,) = report.raw_checks({"street_objects": m})
+    assert check.status == "INFO" and not check.failed
+    assert "330 obstacles" in check.detail and "17 free" in check.detail and "RMSE 2.25 deg" in check.detail
+    table = report.raw_table({"street_objects": m}).splitlines()
+    assert table[0].startswith("scene") and table[2].split()[:3] == ["street_objects", "67", "2.25"]

@@ -28,8 +28,9 @@ BAG_SCENE = "berms"
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", default=None, metavar="A,B",
                         help="scenes to drive, comma-separated: street, slopes, berms, cluttered, ridge, vegetation "
-                             "(the paper's, scored maps) and test6, hillside (closed loops: a planner drives on the "
-                             "live map, one run per planner setting); default: all, in that order; with --bag, the "
+                             "(the paper's, scored maps), street_objects (raw clouds the service segments) and test6, "
+                             "hillside (closed loops: a planner drives on the live map, one run per planner setting); "
+                             "default: all, in that order; with --bag, the "
                              f"first only, default {BAG_SCENE}")
     parser.add_argument("--bag", metavar="OUT",
                         help="only write one scene's simulated drive as a rosbag2 bag OUT (PointCloud2 clouds in "

@@ -308,3 +308,48 @@ def loop_table(loops: Mapping[str, Mapping[str, Any]]) -> str:
             row.append(("yes" if m.get(key) else "no") if fmt == "b" else _cell(m.get(key), fmt))
         rows.append(row)
     return _fixed(rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# Raw clouds (metric dicts of :class:`slopemap.demo.raw_run.RawRun`)
+
+#: The raw-cloud goals: figures reported beside them, not yet checked (README, known limits).
+RAW_GOALS = "slope RMSE within 0.2 deg and lethal IoU within 0.03 of the truth-labelled map, no object free"
+
+
+def raw_checks(raws: Mapping[str, Mapping[str, Any]]) -> list[Check]:
+    """INFO lines for the raw-cloud scenes: what the goals ask and what was measured."""
+    out = []
+    for name, m in raws.items():
+        out.append(Check(f"{name}: raw clouds against the truth-labelled ground (reported, not checked)", "INFO",
+                         f"slope RMSE {_num(m.get('raw_vs_labels_slope_rmse_deg')):.2f} deg "
+                         f"({_num(m.get('raw_vs_labels_slope_rmse_far_deg')):.2f} beyond 1.5 m of objects), lethal "
+                         f"IoU {_num(m.get('raw_vs_labels_lethal_iou')):.3f}; of "
+                         f"{int(_num(m.get('object_cells_seen')))} object cells seen, "
+                         f"{int(_num(m.get('object_cells_obstacle')))} obstacles, "
+                         f"{int(_num(m.get('object_cells_lethal_slope')))} lethal slopes, "
+                         f"{int(_num(m.get('object_cells_free')))} free; goals: {RAW_GOALS}"))
+    return out
+
+
+#: (header, metric key, format) of the raw-cloud table.
+RAW_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("scene", "", ""),
+    ("frames", "frames", "d"),
+    ("RMSE vs labels deg", "raw_vs_labels_slope_rmse_deg", ".2f"),
+    ("beyond 1.5 m", "raw_vs_labels_slope_rmse_far_deg", ".2f"),
+    ("lethal IoU", "raw_vs_labels_lethal_iou", ".3f"),
+    ("object cells", "object_cells_seen", "d"),
+    ("obstacle", "object_cells_obstacle", "d"),
+    ("lethal slope", "object_cells_lethal_slope", "d"),
+    ("free", "object_cells_free", "d"),
+    ("update p50 ms", "update_ms_p50", ".1f"),
+)
+
+
+def raw_table(raws: Mapping[str, Mapping[str, Any]]) -> str:
+    """The raw-cloud scenes as a fixed-width table."""
+    rows = [[h for h, _, _ in RAW_COLUMNS]]
+    for name, m in raws.items():
+        rows.append([name] + [_cell(m.get(key), fmt) for _, key, fmt in RAW_COLUMNS[1:]])
+    return _fixed(rows)

@@ -25,7 +25,8 @@ from slopemap.config import to_toml
 from slopemap.demo import report
 from slopemap.demo.loop_run import LOOP_RUNS, LoopRun
 from slopemap.demo.participants import DemoError
-from slopemap.demo.scene_run import LOOP_SCENES, STATUS_PERIOD_S, Options, SceneRun
+from slopemap.demo.raw_run import RawRun
+from slopemap.demo.scene_run import LOOP_SCENES, RAW_SCENES, STATUS_PERIOD_S, Options, SceneRun
 
 #: Exit codes of ``slopemap demo``: a check failed, bad arguments, the service failed to start or
 #: died (or a scene produced no map), interrupted.
@@ -49,6 +50,7 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
     t0 = time.monotonic()
     results: dict[str, dict[str, Any]] = {}
     loops: dict[str, dict[str, Any]] = {}
+    raws: dict[str, dict[str, Any]] = {}
     panels: dict[str, list[np.ndarray]] = {}  # scene -> one picture per closed-loop run so far
     settings: dict[str, Any] = {
         "scenes": scenes, "seconds": opts.seconds, "speed_mps": opts.speed_mps, "cloud_rate_hz": opts.rate_hz,
@@ -69,17 +71,21 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
     }
     doc: dict[str, Any] = {"settings": settings,
                            "acceptance_definition": report.ACCEPTANCE_TEXT + " " + report.LOOP_ACCEPTANCE_TEXT,
-                           "scenes": results, "closed_loop": loops}
+                           "scenes": results, "raw_clouds": raws, "closed_loop": loops}
     error: str | None = None
     config_written = False
-    jobs = [(name, None) for name in scenes if name not in LOOP_SCENES]
+    jobs = [(name, None) for name in scenes if name not in LOOP_SCENES and name not in RAW_SCENES]
+    jobs += [(name, "raw") for name in scenes if name in RAW_SCENES]
     jobs += [(name, spec) for name in scenes if name in LOOP_SCENES for spec in LOOP_RUNS[name]]
     try:
         for k, (name, spec) in enumerate(jobs):
-            label = f"[{k + 1}/{len(jobs)}] {name if spec is None else spec.name:<10}"
+            label = f"[{k + 1}/{len(jobs)}] {name if spec in (None, 'raw') else spec.name:<10}"
             if spec is None:
                 job: SceneRun = SceneRun(name, opts, progress, label)
                 results[name] = job.run()
+            elif spec == "raw":
+                job = RawRun(name, opts, progress, label)
+                raws[name] = job.run()
             else:
                 job = LoopRun(spec, opts, progress, label)
                 loops[spec.name] = job.run()
@@ -98,14 +104,17 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
     except KeyboardInterrupt:
         error = "interrupted"
     doc["wall_s"] = time.monotonic() - t0
-    checks = ((report.acceptance(results) if results else []) + report.loop_acceptance(loops)
-              if error is None else [])
+    checks = ((report.acceptance(results) if results else []) + report.raw_checks(raws)
+              + report.loop_acceptance(loops) if error is None else [])
     doc["acceptance"] = report.checks_json(checks)
     doc["error"] = error
     (opts.out / "report.json").write_text(json.dumps(report.json_safe(doc), indent=2) + "\n")
     if error is not None:
         return Outcome(EXIT_INTERRUPTED if error == "interrupted" else EXIT_SERVICE, None, error)
     text = [report.table(results), ""] if results else []
+    if raws:
+        text += ["raw clouds (the service segments whole scans; compared with the truth-labelled ground):",
+                 report.raw_table(raws), ""]
     if loops:
         text += ["closed loop (a planner drives on the live map):", report.loop_table(loops), ""]
     text += [c.line() for c in checks]
@@ -122,6 +131,7 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
                 f"{opts.lidar.azimuth_step_deg:g} deg azimuth step, {opts.speed_mps:g} m/s; scored within "
                 f"{opts.radius_m:g} m of the final position; wall time {doc['wall_s']:.1f} s")
     pngs = [Path(p).name for m in results.values() for p in (m.get("png"), m.get("headings_png")) if p]
+    pngs += [Path(m["png"]).name for m in raws.values() if m.get("png")]
     pngs += list(dict.fromkeys(Path(p).name for m in loops.values() for p in (m.get("png"), m.get("roses_png")) if p))
     text.append(f"wrote {opts.out}/: " + ", ".join(pngs) + ", report.json, report.txt, "
                 "config.toml, logs/")

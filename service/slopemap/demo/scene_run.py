@@ -49,6 +49,8 @@ from slopemap.sim.scenes import SCENES, get_scene
 DEMO_SCENES = ("street", "slopes", "berms", "cluttered", "ridge", "vegetation")
 #: The closed-loop scenes (:mod:`slopemap.demo.loop_run`): a planner drives on the live map.
 LOOP_SCENES = ("test6", "hillside")
+#: The raw-cloud scenes (:mod:`slopemap.demo.raw_run`): whole scans, objects and all.
+RAW_SCENES = ("street_objects",)
 #: How often the service publishes Status during the demo: the vehicle paces itself on it.
 STATUS_PERIOD_S = 0.05
 
@@ -58,12 +60,12 @@ def parse_scenes(text: str) -> list[str]:
     a bad one."""
     names = [n.strip() for n in text.split(",") if n.strip()]
     if names == ["all"]:
-        return [*DEMO_SCENES, *LOOP_SCENES]
+        return [*DEMO_SCENES, *RAW_SCENES, *LOOP_SCENES]
     if not names:
         raise ValueError("--scenes is empty")
     for n in names:
-        if n not in SCENES or n == "plane":
-            raise ValueError(f"unknown scene {n!r}; choose from {', '.join((*DEMO_SCENES, *LOOP_SCENES))}")
+        if (n not in SCENES and n not in RAW_SCENES) or n == "plane":
+            raise ValueError(f"unknown scene {n!r}; choose from {', '.join((*DEMO_SCENES, *RAW_SCENES, *LOOP_SCENES))}")
     return list(dict.fromkeys(names))
 
 

@@ -1,0 +1,146 @@
+"""The raw-cloud scene: whole LiDAR scans, objects and all, that the service segments itself.
+
+The service's one cloud source is ``kind = "raw"`` in the sensor's frame, with the obstacle layer
+folded into its cost (``core.obstacles``). The vehicle publishes each scan in the sensor frame;
+an in-process twin maps the same drive from the truth-labelled ground points alone (what a
+perfect segmentation would hand over). The report compares the two maps (slope RMSE over the
+cells both know, lethal IoU off the objects' footprints) and says what became of the objects'
+cells in the service's map: obstacle, lethal as a slope, or free.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+
+from slopemap import render, wire
+from slopemap.core import layers
+from slopemap.core.mapper import SlopeMapper
+from slopemap.demo.participants import DemoError
+from slopemap.demo.scene_run import Options, SceneRun
+from slopemap.sim.drive import Drive
+from slopemap.sim.lidar import sensor_pose, to_frame
+from slopemap.sim.objects import get_object_scene, raw_frames
+
+#: The sensor's frame_id on the wire.
+SENSOR_FRAME = "lidar"
+
+
+class RawRun(SceneRun):
+    """Start a service that segments raw clouds, drive a scene with objects, compare its map."""
+
+    def __init__(self, name: str, opts: Options, progress: Any, label: str) -> None:
+        super().__init__(name, opts, progress, label)
+
+    def service_flags(self, port: int) -> list[str]:
+        flags = super().service_flags(port)
+        mount = self.opts.lidar.mount_height_m
+        ours = ["--set", f'input.clouds=[{{"key": "{{ns}}/lidar", "name": "lidar", "frame": "{SENSOR_FRAME}", '
+                         f'"kind": "raw", "extrinsic": {{"translation": [0.0, 0.0, {mount}]}}}}]',
+                "--set", "core.obstacles.enabled=true", "--set", "core.obstacles.in_cost=true"]
+        first_user = next((i for i, f in enumerate(flags) if f == "--set" and flags[i + 1] in self.opts.user_sets),
+                          len(flags))
+        return flags[:first_user] + ours + flags[first_user:]
+
+    def _drive_and_score(self, proc: Any, vehicle: Any) -> dict[str, Any]:
+        opts, cfg = self.opts, self.loaded.config
+        scene = get_object_scene(self.name)
+        start_ns = time.time_ns() // 1_000_000 * 1_000_000
+        drive = Drive(scene, speed_mps=opts.speed_mps, lidar=opts.lidar, lidar_rate_hz=opts.rate_hz,
+                      seed=opts.seed, start_ns=start_ns)
+        seconds = drive.duration_s if opts.seconds is None else min(opts.seconds, drive.duration_s)
+        twin = SlopeMapper(cfg.core)  # the truth-labelled ground, obstacles off: the reference
+        twin_snap = None
+        lidar_key = f"{self.ns}/lidar"
+        pub = vehicle.session.declare_publisher(lidar_key, encoding=wire.ENCODING_MSGPACK)
+        period = int(round(1e9 / opts.pose_rate_hz))
+        next_pose = start_ns
+        sent = poses = 0
+        alive = lambda: proc.poll() is None and not vehicle.token_lost  # noqa: E731
+        total = int(math.floor(seconds * opts.rate_hz + 1e-9)) + 1
+        self.progress.start(self.label, total)
+        try:
+            for frame in raw_frames(drive, seconds):
+                while next_pose <= frame.stamp_ns + period:
+                    vehicle.put_pose(drive.reported_pose(next_pose), cfg.input.map_frame)
+                    next_pose += period
+                    poses += 1
+                if vehicle.status.wait_handled(sent, 30.0, alive, poses=poses) is None:
+                    raise self._stalled(proc, vehicle, sent)
+                sensor = sensor_pose(frame.true_pose, opts.lidar.mount_height_m)
+                local = to_frame(frame.xyz, sensor).astype(np.float32)
+                pub.put(wire.encode_cloud_msgpack(local, frame.roughness, frame.stamp_ns, SENSOR_FRAME))
+                sent += 1
+                g = frame.is_ground
+                twin_snap = twin.update(frame.xyz[g], frame.roughness[g], frame.pose)
+                self.progress.update(sent)
+            status = vehicle.status.wait_handled(sent, 30.0, alive, poses=poses)
+            if status is None:
+                raise self._stalled(proc, vehicle, sent)
+        except BaseException:
+            self.progress.abort()
+            raise
+        finally:
+            pub.undeclare()
+        payload, reason = vehicle.get_latest()
+        if payload is None:
+            raise DemoError(f"scene {self.name} produced no map: {reason}")
+        gridmap = wire.decode_gridmap(payload)
+        result = self._compare(scene, gridmap, twin_snap, status)
+        result.update({"frames": sent, "poses": poses, "drive_s": seconds})
+        self.progress.finish(f"slope RMSE vs truth-labelled {result['raw_vs_labels_slope_rmse_deg']:.2f} deg, "
+                             f"{result['object_cells_obstacle']} object cells obstacles")
+        return result
+
+    def _compare(self, scene: Any, gridmap: Any, twin_snap: Any, status: Any) -> dict[str, Any]:
+        got = dict(wire.gridmap_arrays(gridmap))
+        r = gridmap.resolution
+        ix0, iy0 = int(round(gridmap.origin.x / r)), int(round(gridmap.origin.y / r))
+        if (twin_snap.origin_ix, twin_snap.origin_iy, twin_snap.shape) != (ix0, iy0, tuple(gridmap.shape)):
+            raise DemoError(f"scene {self.name}: the service's window and the twin's differ")
+        ref = twin_snap.layers
+        foot = scene.object_footprint(ix0, iy0, tuple(gridmap.shape), r)
+        a, b = got[layers.SLOPE], ref[layers.SLOPE]
+        both = np.isfinite(a) & np.isfinite(b)
+        err = np.degrees(a[both].astype(np.float64) - b[both])
+        near = cv2.dilate(foot.astype(np.uint8), np.ones((11, 11), np.uint8)).astype(bool)  # 1.5 m at 0.3 m
+        far = ~near[both]
+        la, lb = got[layers.LETHAL] == 1, ref[layers.LETHAL] == 1
+        off = both & ~foot
+        tp, fp, fn = (int(np.count_nonzero(off & m)) for m in (la & lb, la & ~lb, ~la & lb))
+        obstacle = got.get(layers.OBSTACLE, np.zeros(a.shape, np.uint8)) == 1
+        cost = got[layers.COST]
+        seen = foot & (cost != layers.UNKNOWN_COST)
+        out = {
+            "raw_vs_labels_slope_rmse_deg": float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
+            "raw_vs_labels_slope_rmse_far_deg": float(np.sqrt(np.mean(err[far] ** 2))) if far.any() else math.nan,
+            "raw_vs_labels_lethal_iou": tp / (tp + fp + fn) if tp + fp + fn else math.nan,
+            "object_cells_seen": int(seen.sum()), "object_cells_obstacle": int((seen & obstacle).sum()),
+            "object_cells_lethal_slope": int((seen & la & ~obstacle).sum()),
+            "object_cells_free": int((seen & (cost == layers.COST_FREE)).sum()),
+            "update_ms_p50": status.update_ms.p50, "update_ms_p95": status.update_ms.p95,
+            "clouds_processed": status.counters.get("clouds_processed", 0),
+        }
+        self._render(gridmap, got, ref, obstacle, out)
+        return out
+
+    def _render(self, gridmap: Any, got: dict, ref: Any, obstacle: np.ndarray, out: dict[str, Any]) -> None:
+        lp = self.loaded.config.core.lethal
+        scale = self.opts.scale
+        left = render.render_map(got, lethal_slope_deg=lp.lethal_slope_deg, scale=scale, legend=True,
+                                 title=f"{self.name}: raw clouds, segmented (orange: obstacles)")
+        rows, cols = obstacle.shape
+        drawn = cv2.resize(np.flipud(obstacle).astype(np.uint8), (cols * scale, rows * scale),
+                           interpolation=cv2.INTER_NEAREST).astype(bool)  # north up, as the map
+        left[22:22 + rows * scale][drawn] = (0, 140, 255)  # below the 22 px title strip
+        right = render.render_map(dict(ref), lethal_slope_deg=lp.lethal_slope_deg, scale=scale, legend=True,
+                                  title="the same drive, truth-labelled ground (in-process)")
+        h = max(left.shape[0], right.shape[0])
+        pad = lambda im: np.vstack([im, np.full((h - im.shape[0], im.shape[1], 3), 255, np.uint8)])  # noqa: E731
+        path = self.opts.out / f"{self.name}.png"
+        render.write_png(str(path), np.hstack([pad(left), np.full((h, 6, 3), 255, np.uint8), pad(right)]))
+        out["png"] = str(path)
