@@ -23,7 +23,6 @@ import cv2
 import numpy as np
 
 from slopemap import render, wire
-from slopemap.demo.participants import DemoError
 from slopemap.demo.planner import PlannerOptions, PlannerParticipant, PlanResult, describe
 from slopemap.demo.scene_run import Options, SceneRun
 from slopemap.plan.grid import disc
@@ -108,16 +107,11 @@ class LoopRun(SceneRun):
                                                                            max_speed_mps=opts.speed_mps))
         self.ns = f"demo/{spec.name}"
         self.log_name = spec.name
+        self.run_sets = spec.sets
 
-    def service_flags(self, port: int) -> list[str]:
-        flags = super().service_flags(port)
-        extra: list[str] = []
-        for item in self.spec.sets:
-            extra += ["--set", item]
-        # The run's settings go before the user's, so a user's --set still wins.
-        first_user = next((i for i, f in enumerate(flags) if f == "--set" and flags[i + 1] in self.opts.user_sets),
-                          len(flags))
-        return flags[:first_user] + extra + flags[first_user:]
+    @property
+    def what(self) -> str:
+        return f"run {self.spec.name}"
 
     def _drive_and_score(self, proc: Any, vehicle: Any) -> dict[str, Any]:
         spec, loop = self.spec, self.loop
@@ -155,7 +149,6 @@ class LoopRun(SceneRun):
         reached_s: float | None = None
         end_reason = "time limit"
         refused_moves = 0
-        alive = lambda: proc.poll() is None and not vehicle.token_lost  # noqa: E731
         guard = None if spec.planner.mode == "slopes_ignored" else (lambda x, y: not planner.known_lethal(x, y))
 
         def guarded(x: float, y: float) -> bool:
@@ -191,8 +184,7 @@ class LoopRun(SceneRun):
                     vehicle.put_pose(follower.pose(), map_frame)
                     poses_sent += 1
                 cloud = scan(scene, pose_at_cloud, opts.lidar, rng)  # overlaps the service's work on the last
-                if vehicle.status.wait_handled(sent, 30.0, alive, poses=poses_sent) is None:
-                    raise self._stalled(proc, vehicle, sent)
+                self._handled(proc, vehicle, sent, poses_sent)
                 payload = vehicle.encode_cloud(to_frame(cloud.xyz, pose_at_cloud).astype(np.float32),
                                                cloud.roughness, pose_at_cloud.stamp_ns, vehicle_frame)
                 vehicle.put_cloud(payload)
@@ -202,16 +194,11 @@ class LoopRun(SceneRun):
                     reached_s = follower.t_s
                     end_reason = "reached the goal"
                     break
-            status = vehicle.status.wait_handled(sent, 30.0, alive, poses=poses_sent)
-            if status is None:
-                raise self._stalled(proc, vehicle, sent)
+            status = self._handled(proc, vehicle, sent, poses_sent)
         except BaseException:
             self.progress.abort()
             raise
-        payload, reason = vehicle.get_latest()
-        if payload is None:
-            raise DemoError(f"run {spec.name} produced no map: {reason}")
-        gridmap = wire.decode_gridmap(payload)
+        gridmap = self._fetch_map(vehicle, status)
         result = self._measure(scene, follower.track, replans, goal_xy, reached_s, end_reason, status)
         result.update({"frames": sent, "poses": poses_sent, "refused_moves": refused_moves,
                        "planner": describe(planner.options), "costmaps_received": planner.costmaps_received})

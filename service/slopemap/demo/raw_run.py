@@ -35,16 +35,10 @@ class RawRun(SceneRun):
 
     def __init__(self, name: str, opts: Options, progress: Any, label: str) -> None:
         super().__init__(name, opts, progress, label)
-
-    def service_flags(self, port: int) -> list[str]:
-        flags = super().service_flags(port)
-        mount = self.opts.lidar.mount_height_m
-        ours = ["--set", f'input.clouds=[{{"key": "{{ns}}/lidar", "name": "lidar", "frame": "{SENSOR_FRAME}", '
+        mount = opts.lidar.mount_height_m
+        self.run_sets = (f'input.clouds=[{{"key": "{{ns}}/lidar", "name": "lidar", "frame": "{SENSOR_FRAME}", '
                          f'"kind": "raw", "extrinsic": {{"translation": [0.0, 0.0, {mount}]}}}}]',
-                "--set", "core.obstacles.enabled=true", "--set", "core.obstacles.in_cost=true"]
-        first_user = next((i for i, f in enumerate(flags) if f == "--set" and flags[i + 1] in self.opts.user_sets),
-                          len(flags))
-        return flags[:first_user] + ours + flags[first_user:]
+                         "core.obstacles.enabled=true", "core.obstacles.in_cost=true")
 
     def _drive_and_score(self, proc: Any, vehicle: Any) -> dict[str, Any]:
         opts, cfg = self.opts, self.loaded.config
@@ -60,7 +54,6 @@ class RawRun(SceneRun):
         period = int(round(1e9 / opts.pose_rate_hz))
         next_pose = start_ns
         sent = poses = 0
-        alive = lambda: proc.poll() is None and not vehicle.token_lost  # noqa: E731
         total = int(math.floor(seconds * opts.rate_hz + 1e-9)) + 1
         self.progress.start(self.label, total)
         try:
@@ -69,8 +62,7 @@ class RawRun(SceneRun):
                     vehicle.put_pose(drive.reported_pose(next_pose), cfg.input.map_frame)
                     next_pose += period
                     poses += 1
-                if vehicle.status.wait_handled(sent, 30.0, alive, poses=poses) is None:
-                    raise self._stalled(proc, vehicle, sent)
+                self._handled(proc, vehicle, sent, poses)
                 sensor = sensor_pose(frame.true_pose, opts.lidar.mount_height_m)
                 local = to_frame(frame.xyz, sensor).astype(np.float32)
                 pub.put(wire.encode_cloud_msgpack(local, frame.roughness, frame.stamp_ns, SENSOR_FRAME))
@@ -78,18 +70,13 @@ class RawRun(SceneRun):
                 g = frame.is_ground
                 twin_snap = twin.update(frame.xyz[g], frame.roughness[g], frame.pose)
                 self.progress.update(sent)
-            status = vehicle.status.wait_handled(sent, 30.0, alive, poses=poses)
-            if status is None:
-                raise self._stalled(proc, vehicle, sent)
+            status = self._handled(proc, vehicle, sent, poses)
         except BaseException:
             self.progress.abort()
             raise
         finally:
             pub.undeclare()
-        payload, reason = vehicle.get_latest()
-        if payload is None:
-            raise DemoError(f"scene {self.name} produced no map: {reason}")
-        gridmap = wire.decode_gridmap(payload)
+        gridmap = self._fetch_map(vehicle, status)
         result = self._compare(scene, gridmap, twin_snap, status)
         result.update({"frames": sent, "poses": poses, "drive_s": seconds})
         self.progress.finish(f"slope RMSE vs truth-labelled {result['raw_vs_labels_slope_rmse_deg']:.2f} deg, "

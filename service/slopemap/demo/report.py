@@ -157,18 +157,27 @@ COLUMNS: tuple[tuple[str, str, str], ...] = (
 
 
 def _cell(value: Any, fmt: str) -> str:
+    """One table cell: ``b`` yes/no, ``d`` an integer, else a float format; ``-`` when unknown."""
+    if fmt == "b":
+        return "yes" if value else "no"
     x = _num(value)
     if not math.isfinite(x):
         return "-"
     return format(int(x), fmt) if fmt == "d" else format(x, fmt)
 
 
+def _table(columns: Sequence[tuple[str, str, str]], items: Mapping[str, Mapping[str, Any]]) -> str:
+    """``items`` (name -> metrics) as a fixed-width table of ``columns`` (header, key, format),
+    the first column the name."""
+    rows = [[h for h, _, _ in columns]]
+    for name, m in items.items():
+        rows.append([name] + [_cell(m.get(key), fmt) for _, key, fmt in columns[1:]])
+    return _fixed(rows)
+
+
 def table(scenes: Mapping[str, Mapping[str, Any]]) -> str:
     """The metrics of every scene as a fixed-width text table (``-`` for unknown values)."""
-    rows = [[h for h, _, _ in COLUMNS]]
-    for name, m in scenes.items():
-        rows.append([name] + [_cell(m.get(key), fmt) for _, key, fmt in COLUMNS[1:]])
-    return _fixed(rows)
+    return _table(COLUMNS, scenes)
 
 
 def _fixed(rows: list[list[str]]) -> str:
@@ -301,13 +310,7 @@ LOOP_COLUMNS: tuple[tuple[str, str, str], ...] = (
 
 def loop_table(loops: Mapping[str, Mapping[str, Any]]) -> str:
     """The closed-loop runs as a fixed-width table (``-`` for unknown values)."""
-    rows = [[h for h, _, _ in LOOP_COLUMNS]]
-    for name, m in loops.items():
-        row = [name]
-        for _, key, fmt in LOOP_COLUMNS[1:]:
-            row.append(("yes" if m.get(key) else "no") if fmt == "b" else _cell(m.get(key), fmt))
-        rows.append(row)
-    return _fixed(rows)
+    return _table(LOOP_COLUMNS, loops)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -349,7 +352,4 @@ RAW_COLUMNS: tuple[tuple[str, str, str], ...] = (
 
 def raw_table(raws: Mapping[str, Mapping[str, Any]]) -> str:
     """The raw-cloud scenes as a fixed-width table."""
-    rows = [[h for h, _, _ in RAW_COLUMNS]]
-    for name, m in raws.items():
-        rows.append([name] + [_cell(m.get(key), fmt) for _, key, fmt in RAW_COLUMNS[1:]])
-    return _fixed(rows)
+    return _table(RAW_COLUMNS, raws)

@@ -108,7 +108,8 @@ class SceneRun:
     Args:
         name: the scene (:data:`DEMO_SCENES`).
         opts: what every scene's drive shares.
-        progress: told ``start(label, clouds)``, ``update(done)``, ``finish(note)`` and ``abort()``
+        progress: told ``start(label, clouds)``, ``update(done)``, ``note(text)``, ``finish(note)`` and
+            ``abort()``
             (a :class:`slopemap.cli.progress.Progress`, say).
         label: the scene's label in the progress lines.
     """
@@ -120,10 +121,13 @@ class SceneRun:
         self.label = label
         self.ns = f"demo/{name}"
         self.log_name = name
+        self.run_sets: tuple[str, ...] = ()  # --set items of this job's service (a closed-loop run's limits)
         self.loaded: Loaded | None = None  # the configuration, as the service loads it
 
     def service_flags(self, port: int) -> list[str]:
-        return serve_flags(self.ns, port, self.opts.user_sets, self.opts.config_file, STATUS_PERIOD_S)
+        # The job's own settings go before the user's, so a user's --set still wins.
+        return serve_flags(self.ns, port, [*self.run_sets, *self.opts.user_sets], self.opts.config_file,
+                           STATUS_PERIOD_S)
 
     def load_config(self, port: int) -> Any:
         """The service's configuration, loaded here the way ``serve`` loads it from its flags."""
@@ -165,9 +169,8 @@ class SceneRun:
                     continue
                 raise
         startup_s = time.monotonic() - t0
-        if hasattr(self.progress, "note"):
-            self.progress.note(f"{self.label}: watch it live with `slopemap view --connect {loopback_endpoint(port)} "
-                               f"--ns {self.ns}`, then open http://127.0.0.1:8090/")
+        self.progress.note(f"{self.label}: watch it live with `slopemap view --connect {loopback_endpoint(port)} "
+                           f"--ns {self.ns}`, then open http://127.0.0.1:8090/")
         try:
             if local_error is not None:
                 raise DemoError(f"the service accepted a configuration the demo cannot load: {local_error}")
@@ -202,7 +205,6 @@ class SceneRun:
         next_pose_ns = start_ns
         sent = poses_sent = 0
         cast_s = wait_s = 0.0
-        alive = lambda: proc.poll() is None and not vehicle.token_lost  # noqa: E731
         self.progress.start(self.label, total)
         cloud_period = int(round(1e9 / opts.rate_hz))
         frames = drive.frames(seconds)
@@ -223,8 +225,7 @@ class SceneRun:
                 if frame is None:
                     break
                 t = time.perf_counter()
-                if vehicle.status.wait_handled(sent, 30.0, alive, poses=poses_sent) is None:
-                    raise self._stalled(proc, vehicle, sent)
+                self._handled(proc, vehicle, sent, poses_sent)
                 wait_s += time.perf_counter() - t
                 true_pose = drive.true_pose(frame.stamp_ns)
                 payload = vehicle.encode_cloud(to_frame(frame.xyz, true_pose).astype(np.float32), frame.roughness,
@@ -239,20 +240,11 @@ class SceneRun:
                 twin_snap = twin.update(placed, cloud.roughness, reported)
                 paper_snap = paper_twin.update(placed, cloud.roughness, reported)
                 self.progress.update(sent)
-            status = vehicle.status.wait_handled(sent, 30.0, alive, poses=poses_sent)
-            if status is None:
-                raise self._stalled(proc, vehicle, sent)
+            status = self._handled(proc, vehicle, sent, poses_sent)
         except BaseException:
             self.progress.abort()
             raise
-        payload, reason = vehicle.get_latest()
-        if payload is None:
-            raise DemoError(f"scene {self.name} produced no map: {reason}"
-                            + (f" (service's last error: {status.last_error})" if status.last_error else ""))
-        try:
-            gridmap = wire.decode_gridmap(payload)
-        except wire.WireError as exc:
-            raise DemoError(f"scene {self.name}: the map from the service does not decode: {exc}") from None
+        gridmap = self._fetch_map(vehicle, status)
         counters = dict(status.counters)
         processed = counters.get("clouds_processed", 0)
         result = self._score(scene, gridmap, twin_snap, off_params)
@@ -277,6 +269,31 @@ class SceneRun:
         self.progress.finish(note)
         self._render(scene, gridmap, twin_snap, result)
         return result
+
+    @property
+    def what(self) -> str:
+        """The job's name in error messages."""
+        return f"scene {self.name}"
+
+    def _handled(self, proc: Any, vehicle: Any, sent: int, poses: int) -> Any:
+        """The Status once the service has handled ``sent`` clouds and ``poses`` poses; DemoError
+        if it dies, loses its token or stops handling them for 30 s."""
+        alive = lambda: proc.poll() is None and not vehicle.token_lost  # noqa: E731
+        status = vehicle.status.wait_handled(sent, 30.0, alive, poses=poses)
+        if status is None:
+            raise self._stalled(proc, vehicle, sent)
+        return status
+
+    def _fetch_map(self, vehicle: Any, status: Any) -> Any:
+        """The service's latest map, decoded; DemoError saying why when there is none."""
+        payload, reason = vehicle.get_latest()
+        if payload is None:
+            raise DemoError(f"{self.what} produced no map: {reason}"
+                            + (f" (service's last error: {status.last_error})" if status.last_error else ""))
+        try:
+            return wire.decode_gridmap(payload)
+        except wire.WireError as exc:
+            raise DemoError(f"{self.what}: the map from the service does not decode: {exc}") from None
 
     def _stalled(self, proc: Any, vehicle: Any, sent: int) -> Exception:
         if proc.poll() is not None:
