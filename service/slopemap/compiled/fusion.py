@@ -14,56 +14,53 @@ import numpy as np
 from slopemap.core.params import FusionParams
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known):  # pragma: no cover
+    """Cell ``k``'s variance and known flag after the step, and what its value does: ``(0, _)``
+    keep (not observed), ``(1, _)`` take the measurement (a first observation), ``(2, gain)`` the
+    Kalman step, k = v / (v + v_new), v' = k v_new (floored at ``floor``)."""
+    obs, kn = observed[k], known[k]
+    out_known[k] = kn or obs
+    if not obs:
+        out_var[k] = variance[k]
+        return 0, np.float32(0.0)
+    if kn:
+        var = variance[k]
+        gain = var / (var + v_new[k])
+        new_var = gain * v_new[k]
+        case = 2
+    else:
+        gain = np.float32(0.0)
+        new_var = v_new[k]
+        case = 1
+    if floor > 0 and new_var < floor:
+        new_var = floor
+    out_var[k] = new_var
+    return case, gain
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _blend(case, gain, value, measured):  # pragma: no cover - compiled
+    """The value after :func:`_variance_step`'s case: x, m, or x + k (m - x) in the reference's order."""
+    if case == 2:
+        return (measured - value) * gain + value
+    return measured if case == 1 else value
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var,
             out_known):  # pragma: no cover - compiled
-    n = vx.shape[0]
-    for k in range(n):
-        obs, kn = observed[k], known[k]
-        out_known[k] = kn or obs
-        if obs and kn:  # the Kalman step: k = v / (v + v_new), v' = k v_new, x' = x + k (m - x)
-            var = variance[k]
-            vn = v_new[k]
-            gain = var / (var + vn)
-            new_var = gain * vn
-            out_x[k] = (mx[k] - vx[k]) * gain + vx[k]
-            out_y[k] = (my[k] - vy[k]) * gain + vy[k]
-        elif obs:  # a first observation takes the measurement
-            new_var = v_new[k]
-            out_x[k] = mx[k]
-            out_y[k] = my[k]
-        else:
-            out_var[k] = variance[k]
-            out_x[k] = vx[k]
-            out_y[k] = vy[k]
-            continue
-        if floor > 0 and new_var < floor:
-            new_var = floor
-        out_var[k] = new_var
+    for k in range(vx.shape[0]):
+        case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
+        out_x[k] = _blend(case, gain, vx[k], mx[k])
+        out_y[k] = _blend(case, gain, vy[k], my[k])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known):  # pragma: no cover
-    n = v.shape[0]
-    for k in range(n):
-        obs, kn = observed[k], known[k]
-        out_known[k] = kn or obs
-        if obs and kn:
-            var = variance[k]
-            vn = v_new[k]
-            gain = var / (var + vn)
-            new_var = gain * vn
-            out_v[k] = (m[k] - v[k]) * gain + v[k]
-        elif obs:
-            new_var = v_new[k]
-            out_v[k] = m[k]
-        else:
-            out_var[k] = variance[k]
-            out_v[k] = v[k]
-            continue
-        if floor > 0 and new_var < floor:
-            new_var = floor
-        out_var[k] = new_var
+    for k in range(v.shape[0]):
+        case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
+        out_v[k] = _blend(case, gain, v[k], m[k])
 
 
 def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
