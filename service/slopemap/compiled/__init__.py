@@ -12,7 +12,6 @@ from __future__ import annotations
 from slopemap.compiled import binning, fill, fusion
 from slopemap.core.kernels import Kernels
 
-KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar)
 
 
 def warm_up() -> None:
@@ -20,6 +19,10 @@ def warm_up() -> None:
     binning.warm_up()
     fill.warm_up()
     fusion.warm_up()
+
+
+KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
+                  warm_up)
 
 
 __all__ = ["KERNELS", "warm_up"]

@@ -211,10 +211,7 @@ class Service:
         if self.cfg.compute.threads:
             cv2.setNumThreads(self.cfg.compute.threads)
         wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
-        if self.cfg.compute.kernels == "compiled":  # compiled, or loaded from numba's disk cache, before ready
-            from slopemap import compiled
-
-            compiled.warm_up()
+        self.pipeline.mapper.kernels.warm_up()  # compiled, or loaded from numba's disk cache, before ready
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys
