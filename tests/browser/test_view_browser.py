@@ -7,7 +7,6 @@ import os
 import time
 
 import numpy as np
-import pytest
 
 import viewharness as h
 from viewharness import svc
@@ -151,11 +150,4 @@ def test_page_shows_the_service_map_live(browser, tmp_path):
         assert view.proc.poll() is None, view.log_text()
         assert not errors, errors
     finally:
-        if drive is not None:
-            drive.stop()
-        if page is not None:
-            page.close()
-        if view is not None:
-            view.close()
-        session.close()
-        proc.close()
+        h.close_all(drive, page, view, session, proc)

@@ -112,3 +112,14 @@ def update_times(status_collector) -> tuple[float | None, float | None]:
     """``(p50, p95)`` of the service's update times in its newest Status, ms."""
     st = status_collector.latest_status()
     return (st.update_ms.p50, st.update_ms.p95) if st is not None else (None, None)
+
+
+def close_all(*parts) -> None:
+    """Stop a test's drive, close its page, view, session and service, in that order; None skipped."""
+    for part in parts:
+        if part is None:
+            continue
+        if isinstance(part, Drive):
+            part.stop()
+        else:
+            part.close()

@@ -118,9 +118,4 @@ def test_foxglove_client_gets_the_grid_of_latest(tmp_path):
         assert np.isnan(ours[~known]).all()
         assert view.proc.poll() is None
     finally:
-        if drive is not None:
-            drive.stop()
-        if view is not None:
-            view.close()
-        session.close()
-        proc.close()
+        h.close_all(drive, view, session, proc)

@@ -41,12 +41,7 @@ def live(tmp_path_factory):
         yield view, statuses, drive
         sub.undeclare()
     finally:
-        if drive is not None:
-            drive.stop()
-        if view is not None:
-            view.close()
-        session.close()
-        proc.close()
+        h.close_all(drive, view, session, proc)
 
 
 async def _page(url: str, *, layers=("slope", "lethal", "vegetation"), seconds: float = 3.0, read: bool = True):

@@ -6,15 +6,14 @@ Three sets of figures, printed and never asserted:
   pooled over a drive's clouds (each segmented in its sensor's frame, from the sensor's height).
 - ``segment.map[scene]``: two maps of the same drive, fed the same frames and poses: one with the
   truth-labelled ground points (the reference, what a perfect segmentation gives), one with the
-  points Patchwork++ calls ground. Slope RMSE (deg) and lethal IoU of the raw-cloud map against the
-  reference over the cells known in both, pooled over snapshots every few frames; and the object
-  footprint cells (truth: an object 0.3 m or taller at the cell centre) the raw-cloud map ever
-  marks as a lethal slope, as an obstacle, or known free (the raw-cloud map has the obstacle layer
-  folded into its cost, ``core.obstacles``; its lethal IoU is taken off the objects' footprints). Also the RMSE beyond 1.5 m of every object, the share of the
-  reference's known cells the raw-cloud map knows, and the reference's lethal cells it does not
-  know (counts pooled over the compared snapshots). The issue's goals: RMSE within 0.2 deg, IoU
-  within 0.03 of 1, no object mapped lethal or free. Without the obstacle layer, objects narrower than the hole fill's
-  reach came back as free ground: their points are gone and the fill bridges the gap.
+  points Patchwork++ calls ground and the obstacle layer folded into its cost (``core.obstacles``).
+  Slope RMSE (deg) of the raw-cloud map against the reference over the cells known in both, and
+  its lethal IoU off the objects' footprints, pooled over snapshots every few frames; the object
+  footprint cells (truth: an object 0.3 m or taller at the cell centre) it ever marks as a lethal
+  slope, as an obstacle, or known free. Also the RMSE beyond 1.5 m of every object, the share of
+  the reference's known cells the raw-cloud map knows, and the reference's lethal cells it does
+  not know (counts pooled over the compared snapshots). The issue's goals: RMSE within 0.2 deg,
+  IoU within 0.03 of 1, no object mapped lethal or free.
 - ``segment.time[N pts]``: the segmentation's time per cloud at about 100k and 250k points, as a
   ratio to the core update (compiled kernels, as the service runs) of the same cloud's ground
   points, timed in turn in the same run; ``height_ms`` is the heights-above-ground estimate alone.
