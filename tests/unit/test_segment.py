@@ -101,11 +101,11 @@ def test_duplicated_points_get_the_same_label_and_order_is_kept():
 
 
 def test_non_finite_points_are_non_ground_with_unknown_height_and_empty_clouds_work():
-    xyz, _ = _cloud(seed=3)
+    xyz, masks = _cloud(seed=3)
     xyz[:10] = np.nan
     seg = make_segmenter().segment(xyz, SENSOR_HEIGHT_M)
     assert not seg.ground[:10].any() and np.isnan(seg.height_above_ground_m[:10]).all()
-    assert seg.ground[10:].mean() > 0.8
+    assert seg.ground[10:][masks["ground"][10:]].mean() > 0.9
     empty = make_segmenter().segment(np.zeros((0, 3), np.float32), SENSOR_HEIGHT_M)
     assert empty.ground.shape == (0,) and empty.height_above_ground_m.shape == (0,)
 

@@ -8,6 +8,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from slopemap.segment.height import height_above_ground
+from slopemap.segment.params import SegmentationParams
+from slopemap.segment.refine import refine_ground
+
 
 @dataclasses.dataclass(frozen=True)
 class Segmentation:
@@ -58,3 +62,18 @@ def check_cloud(xyz_sensor: np.ndarray, sensor_height_m: float) -> np.ndarray:
             and sensor_height_m > 0):
         raise ValueError(f"sensor_height_m must be a finite height > 0 m, got {sensor_height_m!r}")
     return np.ascontiguousarray(xyz, dtype=np.float32)
+
+
+def finish(xyz: np.ndarray, ground: np.ndarray, params: SegmentationParams, method: str) -> Segmentation:
+    """What every segmenter returns: its ``ground`` labels (bool ``(N,)`` over ``xyz``, float32
+    ``(N, 3)``, m, sensor frame), refined when ``params.refine`` is set, and every point's height
+    above the ground they give."""
+    if params.refine:
+        ground, hag = refine_ground(xyz, ground, cell_m=params.refine_cell_m, step_m=params.elevated_step_m,
+                                    max_area_m2=params.elevated_max_area_m2,
+                                    small_area_m2=params.fragment_max_area_m2, base_tol_m=params.base_tol_m,
+                                    obstacle_min_m=params.obstacle_min_m, height_cell_m=params.height_cell_m,
+                                    height_fill_m=params.height_fill_m)
+    else:
+        hag = height_above_ground(xyz, ground, cell_m=params.height_cell_m, fill_m=params.height_fill_m)
+    return Segmentation(ground, hag, method)

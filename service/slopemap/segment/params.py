@@ -56,6 +56,16 @@ class SegmentationParams:
             heights above ground of non-ground points, m.
         height_fill_m: how far a cell without ground takes the ground height of its neighbours, m.
         obstacle_min_m: a non-ground point this high above the ground or higher is an obstacle, m.
+        refine: refine the segmentation's labels (:mod:`slopemap.segment.refine`): take off
+            elevated tops (car roofs) and trim object bases.
+        refine_cell_m: side of the refinement grid, m.
+        elevated_step_m: the largest height difference between two cells (within two cells of
+            each other) that still links them as one ground, m.
+        elevated_max_area_m2: the largest top standing on a step that is taken off, m^2.
+        fragment_max_area_m2: a linked patch of ground this small or smaller is not ground when
+            it lies more than ``elevated_step_m`` above the ground round it, m^2.
+        base_tol_m: in a cell holding an obstacle point, ground points more than this above the
+            cell's lowest ground point are an object's base, not ground, m.
     """
 
     __pydantic_config__ = _FORBID
@@ -76,6 +86,12 @@ class SegmentationParams:
     height_cell_m: float = 1.0
     height_fill_m: float = 4.0
     obstacle_min_m: float = 0.3
+    refine: bool = True
+    refine_cell_m: float = 0.3
+    elevated_step_m: float = 0.5
+    elevated_max_area_m2: float = 60.0
+    fragment_max_area_m2: float = 1.0
+    base_tol_m: float = 0.08
 
     def __post_init__(self) -> None:
         _check("sensor_height_m", self.sensor_height_m is None
@@ -101,9 +117,16 @@ class SegmentationParams:
             _check(name, _int(value) and value >= 1, value, "an integer >= 1")
         _check("adaptive_seed_selection_margin", _finite(self.adaptive_seed_selection_margin),
                self.adaptive_seed_selection_margin, "finite")
-        for name in ("enable_rvpf", "enable_tgr"):
+        for name in ("enable_rvpf", "enable_tgr", "refine"):
             _check(name, isinstance(getattr(self, name), bool), getattr(self, name), "true or false")
         _check("height_fill_m", _finite(self.height_fill_m) and self.height_fill_m >= 0,
                self.height_fill_m, ">= 0 m")
         _check("obstacle_min_m", _finite(self.obstacle_min_m) and self.obstacle_min_m >= 0,
                self.obstacle_min_m, ">= 0 m")
+        _check("refine_cell_m", _finite(self.refine_cell_m) and 0.05 <= self.refine_cell_m <= 5,
+               self.refine_cell_m, "in [0.05, 5] m")
+        _check("elevated_step_m", _finite(self.elevated_step_m) and self.elevated_step_m > 0,
+               self.elevated_step_m, "> 0 m")
+        for name in ("elevated_max_area_m2", "fragment_max_area_m2", "base_tol_m"):
+            value = getattr(self, name)
+            _check(name, _finite(value) and value >= 0, value, ">= 0")

@@ -17,8 +17,7 @@ import threading
 
 import numpy as np
 
-from slopemap.segment.base import Segmentation, check_cloud
-from slopemap.segment.height import height_above_ground
+from slopemap.segment.base import Segmentation, check_cloud, finish
 from slopemap.segment.params import SegmentationParams
 
 #: Estimators kept per segmenter (one per distinct sensor height); the oldest goes first.
@@ -90,6 +89,4 @@ class PatchworkSegmenter:
             if idx.size and (idx.min() < 0 or idx.max() >= len(rows)):
                 raise RuntimeError(f"pypatchworkpp returned ground indices outside [0, {len(rows)})")
             ground[rows[idx]] = True
-        hag = height_above_ground(xyz, ground, cell_m=self.params.height_cell_m,
-                                  fill_m=self.params.height_fill_m)
-        return Segmentation(ground, hag, self.method)
+        return finish(xyz, ground, self.params, self.method)

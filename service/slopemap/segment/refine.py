@@ -1,0 +1,163 @@
+"""Ground labels refined after the segmentation, whichever method made them.
+
+A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels at every object:
+
+- **Elevated tops.** Where an object hides the whole ground of a patch, its flat top (a car's
+  roof) is that patch's lowest plane and is called ground: the map then shows a step of the
+  object's height, a ring of lethal slope round it and free cells on top. Ground is continuous,
+  an object's top is not: on a grid of ``cell_m`` cells, each holding the lowest ground point
+  that falls in it, cells within two cells of each other whose heights differ by at most
+  ``step_m`` are linked. A linked component that only ever steps *down* to another one, never
+  up, and covers at most ``max_area_m2`` stands on something: its points are not ground. A hill
+  is one component, linked through its flanks, so its crest never steps down to anything; ground
+  beyond a shadow has no step at all and is kept. In a cell holding both a top's edge and the
+  ground below it, the points a step above the cell's lowest go. A small component that no other cell is
+  near enough to link or step to (a far roof's few points) is not ground when it lies more than
+  ``step_m`` above the ground round it.
+- **Object bases.** The bottom of an object's side lies within the plane's band (``th_dist``),
+  stays ground and lifts its cell by about a decimetre, which the Sobel gradient turns into a
+  slope of several degrees round every object. In a cell that holds an obstacle point (at least
+  ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
+  cell's lowest stay ground.
+
+numpy and scipy's graph components only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from slopemap.segment.height import MAX_CELLS, height_above_ground
+
+#: Neighbour offsets ``(rows, cols)`` within two cells, one of each +/- pair: a gap of one cell
+#: (an object's side, whose points are not ground) still links, or steps between, its two sides.
+_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1),
+            (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2))
+
+
+class _LowestGround:
+    """The lowest ground height per cell of a square grid over the ground points.
+
+    Attributes:
+        cell_of: int64 ``(G,)``, each ground point's cell (flat index).
+        z_min: float64 ``(rows * cols,)``, m, +inf where no ground point falls.
+        rows, cols, ix0, iy0: the grid (cell ``[r, c]`` covers
+            ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``).
+    """
+
+    def __init__(self, xyz_ground: np.ndarray, cell_m: float) -> None:
+        ij = np.floor(xyz_ground[:, :2] / cell_m).astype(np.int64)
+        self.cell_m = cell_m
+        self.ix0, self.iy0 = int(ij[:, 0].min()), int(ij[:, 1].min())
+        self.cols = int(ij[:, 0].max()) + 1 - self.ix0
+        self.rows = int(ij[:, 1].max()) + 1 - self.iy0
+        if self.rows * self.cols > MAX_CELLS:
+            raise ValueError(f"the ground points span {self.cols} x {self.rows} cells of {cell_m} m, more "
+                             f"than {MAX_CELLS}; use a coarser refine cell or a shorter range")
+        self.cell_of = (ij[:, 1] - self.iy0) * self.cols + (ij[:, 0] - self.ix0)
+        self.z_min = np.full(self.rows * self.cols, np.inf)
+        np.minimum.at(self.z_min, self.cell_of, xyz_ground[:, 2].astype(np.float64))
+
+    def cells(self, xy: np.ndarray) -> np.ndarray:
+        """Flat cell index of each point of ``xy`` (float ``(M, 2)``, m); -1 off the grid."""
+        ij = np.floor(xy / self.cell_m).astype(np.int64)
+        c, r = ij[:, 0] - self.ix0, ij[:, 1] - self.iy0
+        inside = (c >= 0) & (c < self.cols) & (r >= 0) & (r < self.rows)
+        return np.where(inside, r * self.cols + c, -1)
+
+
+def elevated_cells(grid: _LowestGround, step_m: float, max_area_m2: float, small_area_m2: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Two bool ``(rows * cols,)`` masks of cells with ground: those of components that step down
+    and never up (see module), and those of components no larger than ``small_area_m2``.
+
+    The graph has one node per cell with ground; its edges join cells within two cells whose
+    lowest heights differ by at most ``step_m``.
+    """
+    known = np.flatnonzero(np.isfinite(grid.z_min))
+    node_of = np.full(grid.rows * grid.cols, -1, dtype=np.int64)
+    node_of[known] = np.arange(len(known))
+    r, c = np.divmod(known, grid.cols)
+    a_parts, b_parts, dz_parts = [], [], []
+    for dr, dc in _OFFSETS:
+        rr, cc = r + dr, c + dc
+        inside = (rr < grid.rows) & (cc >= 0) & (cc < grid.cols)
+        nb = np.where(inside, rr * grid.cols + cc, 0)
+        hit = inside & (node_of[nb] >= 0)
+        a_parts.append(node_of[known[hit]])
+        b_parts.append(node_of[nb[hit]])
+        dz_parts.append(grid.z_min[nb[hit]] - grid.z_min[known[hit]])
+    a, b, dz = np.concatenate(a_parts), np.concatenate(b_parts), np.concatenate(dz_parts)
+    linked = np.abs(dz) <= step_m
+    n = len(known)
+    graph = csr_matrix((np.ones(int(linked.sum()), dtype=np.int8), (a[linked], b[linked])), shape=(n, n))
+    n_comp, comp = connected_components(graph, directed=False)
+    # A step between two components: the one below rises to the other, the one above drops to it.
+    step = ~linked & (comp[a] != comp[b])
+    up, down = step & (dz > 0), step & (dz < 0)  # b above a / b below a
+    lower = np.concatenate([comp[a[up]], comp[b[down]]])
+    upper = np.concatenate([comp[b[up]], comp[a[down]]])
+    rises = np.bincount(lower, minlength=n_comp)
+    drops = np.bincount(upper, minlength=n_comp)
+    area_m2 = np.bincount(comp, minlength=n_comp) * grid.cell_m ** 2
+    top = (drops > 0) & (rises == 0) & (area_m2 <= max_area_m2)
+    out = np.zeros((2, grid.rows * grid.cols), dtype=bool)
+    out[0, known] = top[comp]
+    out[1, known] = (area_m2 <= small_area_m2)[comp]
+    return out[0], out[1]
+
+
+def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m: float, max_area_m2: float,
+                  small_area_m2: float, base_tol_m: float, obstacle_min_m: float, height_cell_m: float,
+                  height_fill_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The segmentation's ground labels without elevated tops and object bases, and the heights.
+
+    Args:
+        xyz: float32 ``(N, 3)``, m, z up (the sensor frame); non-finite points are never ground.
+        ground: bool ``(N,)``, the segmentation's labels.
+        cell_m: side of the refinement grid, m. step_m: the largest height difference that links
+            two cells, m. max_area_m2: the largest top that is taken off, m^2. small_area_m2:
+            components up to this size, m^2, are not ground when they lie more than ``step_m``
+            above the ground of the others. base_tol_m: how far
+            above its cell's lowest ground point a ground point in an obstacle's cell may lie, m.
+        obstacle_min_m: a non-ground point this high above the ground is an obstacle, m.
+        height_cell_m, height_fill_m: the heights-above-ground grid
+            (:func:`~slopemap.segment.height.height_above_ground`).
+
+    Returns:
+        ``(ground bool (N,), height_above_ground_m float32 (N,))``: a subset of ``ground``, and
+        the heights as :func:`~slopemap.segment.height.height_above_ground` gives them from it
+        (a trimmed base point's height is above its cell's lowest ground).
+    """
+    ground = ground.copy()
+    if not ground.any():
+        return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
+    g = np.flatnonzero(ground)
+    grid = _LowestGround(xyz[g], cell_m)
+    top, small = elevated_cells(grid, step_m, max_area_m2, small_area_m2)
+    z = xyz[g, 2].astype(np.float64)
+    # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
+    ground[g[top[grid.cell_of] | (z > grid.z_min[grid.cell_of] + step_m)]] = False
+    # Heights above the ground that small components do not take part in: a fragment of a top
+    # with nothing seen round it (a far roof's few points) floats above it.
+    fragment = np.zeros(len(xyz), dtype=bool)
+    fragment[g] = small[grid.cell_of] & ground[g]
+    hag = height_above_ground(xyz, ground & ~fragment, cell_m=height_cell_m, fill_m=height_fill_m)
+    with np.errstate(invalid="ignore"):
+        floating = fragment & (hag > np.float32(step_m))
+    ground &= ~floating
+    hag[fragment & ~floating] = 0.0
+    with np.errstate(invalid="ignore"):
+        tall = ~ground & (hag >= np.float32(obstacle_min_m))
+    cells = grid.cells(xyz[tall, :2])
+    occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
+    occupied[cells[cells >= 0]] = True
+    # Lowest ground per cell after the tops went: a top's cells held only its own points.
+    kept = ground[g]
+    cell_of = grid.cell_of
+    base = kept & occupied[cell_of] & (z > grid.z_min[cell_of] + base_tol_m)
+    ground[g[base]] = False
+    hag[g[base]] = (z[base] - grid.z_min[cell_of[base]]).astype(np.float32)
+    return ground, hag
