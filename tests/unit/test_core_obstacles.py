@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from slopemap.core import layers
 from slopemap.core.mapper import SlopeMapper
@@ -69,3 +70,37 @@ def test_without_core_obstacles_there_is_no_layer_and_obstacle_points_are_ignore
     b = SlopeMapper(p).update(_ground(), None, VEHICLE)
     assert layers.OBSTACLE not in a.layers
     assert all(a.layers[n].tobytes() == b.layers[n].tobytes() for n in a.layers)
+
+
+def _ground_without(x0: float, x1: float, y0: float, y1: float) -> np.ndarray:
+    x, y = np.meshgrid(np.arange(-9.0, 9.0, 0.1), np.arange(-9.0, 9.0, 0.1))
+    keep = ~((x > x0) & (x < x1) & (y > y0) & (y < y1))
+    return np.column_stack([x[keep], y[keep], np.zeros(int(keep.sum()))]).astype(np.float32)
+
+
+# Two pieces of one outline with a cell between them that no point falls in (a roof's middle).
+PIECES = np.array([[3.25, 0.25, 1.4], [4.25, 0.25, 1.4]], np.float32)
+
+
+def test_an_unseen_cell_between_pieces_of_an_outline_is_an_obstacle_too():
+    snap = SlopeMapper(_params(in_cost=True)).update(_ground_without(2.95, 4.55, -0.05, 0.55), None, VEHICLE,
+                                                    obstacle_xyz_map=PIECES)
+    middle = _cell(snap, 3.75, 0.25)
+    assert snap.layers[layers.OBSTACLE][middle] == 1
+    assert snap.layers[layers.COST][middle] == layers.COST_LETHAL
+    off = SlopeMapper(_params(in_cost=True, close_gaps_m=0.0)).update(
+        _ground_without(2.95, 4.55, -0.05, 0.55), None, VEHICLE, obstacle_xyz_map=PIECES)
+    assert off.layers[layers.OBSTACLE][middle] == layers.UNKNOWN_U8
+
+
+def test_a_gap_where_ground_was_seen_is_not_closed_over():
+    mapper = SlopeMapper(_params())
+    mapper.update(_ground_without(3.05, 3.45, -0.05, 0.55), None, VEHICLE)  # ground seen in the middle
+    snap = mapper.update(_ground_without(2.95, 4.55, -0.05, 0.55), None, VEHICLE, obstacle_xyz_map=PIECES)
+    assert snap.layers[layers.OBSTACLE][_cell(snap, 3.75, 0.25)] == 0
+    assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.25)] == 1
+
+
+def test_a_bad_gap_width_is_refused_naming_the_key():
+    with pytest.raises(ValueError, match="close_gaps_m"):
+        ObstacleParams(close_gaps_m=-1.0)

@@ -268,7 +268,14 @@ def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, instant: _Ins
                                  resolution_m=p.grid.resolution_m).valid
     ground = instant.binned.valid
     obstacle = (prev | seen) & ~(ground & ~seen)
-    known = prev_known | seen | ground
+    gap_cells = p.obstacles.gap_kernel_cells(p.grid.resolution_m)
+    if gap_cells > 1:
+        # An object's outline seen in pieces (a roof hit by a few rings): the cells between the
+        # pieces that nothing has ever been seen in are the object too, not ground for the fill.
+        closed = cv2.morphologyEx(obstacle.astype(np.uint8), cv2.MORPH_CLOSE,
+                                  np.ones((gap_cells, gap_cells), np.uint8)).astype(bool)
+        obstacle |= closed & ~(prev_known | ground)
+    known = prev_known | seen | ground | obstacle
     return state.replaced(obstacle=obstacle, obstacle_known=known), obstacle, known
 
 

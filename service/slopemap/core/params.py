@@ -296,12 +296,26 @@ class ObstacleParams:
     Attributes:
         enabled: make the ``obstacle`` layer.
         in_cost: fold it into the cost and lethal layers as lethal.
+        close_gaps_m: gaps in the obstacle cells up to this wide, m, that no scan has seen
+            anything in (the unseen middle of a roof hit by a few rings), are obstacles too; 0: off.
     """
 
     __pydantic_config__ = _FORBID
 
     enabled: bool = False
     in_cost: bool = False
+    close_gaps_m: float = 0.9
+
+    def __post_init__(self) -> None:
+        _check("close_gaps_m", _finite(self.close_gaps_m) and 0 <= self.close_gaps_m <= 10,
+               self.close_gaps_m, "in [0, 10] m")
+
+    def gap_kernel_cells(self, resolution_m: float) -> int:
+        """Side of the closing kernel in cells, odd; 1 (no closing) when ``close_gaps_m`` is 0."""
+        if self.close_gaps_m <= 0:
+            return 1
+        cells = round(self.close_gaps_m / resolution_m) + 1
+        return cells if cells % 2 == 1 else cells + 1
 
 
 @dataclasses.dataclass(frozen=True)
