@@ -104,3 +104,19 @@ def test_a_gap_where_ground_was_seen_is_not_closed_over():
 def test_a_bad_gap_width_is_refused_naming_the_key():
     with pytest.raises(ValueError, match="close_gaps_m"):
         ObstacleParams(close_gaps_m=-1.0)
+
+
+def test_the_fill_neither_starts_from_nor_crosses_an_obstacle():
+    # A car's near side seen at y = 0.25, its body behind (y 0.5 to 1.5) unseen, ground beyond it.
+    side = np.array([[x, 0.25, 1.0] for x in np.arange(2.25, 5.0, 0.5)], np.float32)
+    ground = _ground_without(1.95, 5.05, -0.05, 1.55)
+    blocked = SlopeMapper(_params(in_cost=True)).update(ground, None, VEHICLE, obstacle_xyz_map=side)
+    filled = SlopeMapper(_params(in_cost=True, block_fill=False)).update(ground, None, VEHICLE,
+                                                                       obstacle_xyz_map=side)
+    body = _cell(blocked, 3.75, 1.25)
+    assert blocked.layers[layers.COST][body] == layers.UNKNOWN_COST
+    assert filled.layers[layers.COST][body] == layers.COST_FREE  # the paper's fill bridges the car
+    assert blocked.layers[layers.COST][_cell(blocked, 3.75, 0.25)] == layers.COST_LETHAL
+    # Away from the car the two maps are the same.
+    far = _cell(blocked, -5.0, -5.0)
+    assert blocked.layers[layers.SLOPE][far] == filled.layers[layers.SLOPE][far]

@@ -163,15 +163,38 @@ def _within_range(mask: np.ndarray, distance_m: np.ndarray, max_range_m: float) 
     return mask if math.isinf(max_range_m) else mask & (distance_m <= max_range_m)
 
 
-def _instant(xyz_map: np.ndarray, roughness: np.ndarray | None, origin_ix: int, origin_iy: int,
-             p: CoreParams, kernels: Kernels) -> _Instant:
-    """Step 1: bin, fill holes along rows and columns, smooth, Sobel gradient (eqs. 1-3)."""
-    r, n = p.grid.resolution_m, p.grid.cells
-    binned = kernels.bin_points(xyz_map, roughness, origin_ix=origin_ix, origin_iy=origin_iy, shape=(n, n),
-                                resolution_m=r, min_points=p.instant.min_points_per_cell)
+def _bin(xyz_map: np.ndarray, roughness: np.ndarray | None, origin_ix: int, origin_iy: int,
+         p: CoreParams, kernels: Kernels) -> stages.Binned:
+    """Step 1a: bin the cloud's heights (eq. 1)."""
+    n = p.grid.cells
+    return kernels.bin_points(xyz_map, roughness, origin_ix=origin_ix, origin_iy=origin_iy, shape=(n, n),
+                              resolution_m=p.grid.resolution_m, min_points=p.instant.min_points_per_cell)
+
+
+def _fill(binned: stages.Binned, barrier: np.ndarray | None, max_cells: int, passes: int,
+          kernels: Kernels) -> tuple[np.ndarray, np.ndarray]:
+    """The line hole fill of ``binned``; with ``barrier`` (bool ``(H, W)``, obstacle cells), no
+    hole is filled from or across a barrier cell, and barrier cells without ground stay holes.
+
+    The barrier rides along as one more channel, 1 on barrier cells and 0 on ground: a hole whose
+    fill reads a barrier cell in any pass gets a value above 0 there and is left a hole (also when
+    its other axis alone would have filled it). The fill kernels are untouched.
+    """
+    if barrier is None or not barrier.any():
+        return kernels.fill_holes(binned.channels, binned.valid, max_cells=max_cells, passes=passes)
+    channels = np.concatenate([binned.channels, barrier.astype(np.float32)[None]])
+    filled, valid = kernels.fill_holes(channels, binned.valid | barrier, max_cells=max_cells, passes=passes)
+    valid &= binned.valid | (filled[-1] == 0.0)
+    filled = filled[:-1]
+    filled[:, ~valid] = 0.0  # as the fill leaves its holes
+    return filled, valid
+
+
+def _instant(binned: stages.Binned, barrier: np.ndarray | None, p: CoreParams, kernels: Kernels) -> _Instant:
+    """Step 1b: fill holes along rows and columns, smooth, Sobel gradient (eqs. 2-3)."""
+    r = p.grid.resolution_m
     max_cells = int(math.floor(p.instant.hole_fill_max_m / r + 1e-9))
-    filled, valid = kernels.fill_holes(binned.channels, binned.valid, max_cells=max_cells,
-                                       passes=p.instant.hole_fill_passes)
+    filled, valid = _fill(binned, barrier, max_cells, p.instant.hole_fill_passes, kernels)
     # The fill leaves its unfilled cells at 0.
     smoothed = stages.smooth_masked(filled, valid, invalid_is_zero=True)
     support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
@@ -253,7 +276,7 @@ def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolutio
     return _Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
 
 
-def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, instant: _Instant, ix0: int, iy0: int,
+def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, binned: stages.Binned, ix0: int, iy0: int,
                p: CoreParams) -> tuple[FusedState, np.ndarray, np.ndarray]:
     """Obstacles (extension): cells an obstacle point fell in, kept until a scan sees ground there
     and no obstacle; returns the state and bool ``(H, W)`` obstacle and known masks."""
@@ -266,7 +289,7 @@ def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, instant: _Ins
     if obstacle_xyz is not None and len(obstacle_xyz):
         seen = stages.bin_points(np.asarray(obstacle_xyz), None, origin_ix=ix0, origin_iy=iy0, shape=(n, n),
                                  resolution_m=p.grid.resolution_m).valid
-    ground = instant.binned.valid
+    ground = binned.valid
     obstacle = (prev | seen) & ~(ground & ~seen)
     gap_cells = p.obstacles.gap_kernel_cells(p.grid.resolution_m)
     if gap_cells > 1:
@@ -395,7 +418,11 @@ class SlopeMapper:
         ix0, iy0 = grid.centred_origin(vx_m, vy_m, r, n)
         state, moved = self._state_at(ix0, iy0)
 
-        instant = _instant(xyz_map, roughness, ix0, iy0, p, self.kernels)
+        binned = _bin(xyz_map, roughness, ix0, iy0, p, self.kernels)
+        if p.obstacles.enabled:  # before the fill, which they may bar
+            state, obstacle, obstacle_known = _obstacles(state, obstacle_xyz_map, binned, ix0, iy0, p)
+        instant = _instant(binned, obstacle if p.obstacles.enabled and p.obstacles.block_fill else None,
+                           p, self.kernels)
         sx_m, sy_m = (vx_m, vy_m) if sensor_xy_m is None else (float(sensor_xy_m[0]), float(sensor_xy_m[1]))
         if not (math.isfinite(sx_m) and math.isfinite(sy_m)):
             raise ValueError(f"sensor position must be finite, got {sensor_xy_m}")
@@ -408,7 +435,6 @@ class SlopeMapper:
         obstacle_layers: dict[str, np.ndarray] = {}
         lethal_known = slope.known  # an obstacle folded into the cost is known where the slope is not
         if p.obstacles.enabled:
-            state, obstacle, obstacle_known = _obstacles(state, obstacle_xyz_map, instant, ix0, iy0, p)
             if p.obstacles.in_cost:
                 lethal_map = _Lethal(lethal_map.mask | obstacle, lethal_map.vegetation,
                                      np.where(obstacle, np.int8(layers.COST_LETHAL), lethal_map.cost).astype(np.int8))

@@ -298,6 +298,8 @@ class ObstacleParams:
         in_cost: fold it into the cost and lethal layers as lethal.
         close_gaps_m: gaps in the obstacle cells up to this wide, m, that no scan has seen
             anything in (the unseen middle of a roof hit by a few rings), are obstacles too; 0: off.
+        block_fill: the hole fill neither fills from an obstacle cell nor across one: the unseen
+            body and shadow of an object stay unknown instead of reading as ground.
     """
 
     __pydantic_config__ = _FORBID
@@ -305,10 +307,12 @@ class ObstacleParams:
     enabled: bool = False
     in_cost: bool = False
     close_gaps_m: float = 0.9
+    block_fill: bool = True
 
     def __post_init__(self) -> None:
         _check("close_gaps_m", _finite(self.close_gaps_m) and 0 <= self.close_gaps_m <= 10,
                self.close_gaps_m, "in [0, 10] m")
+        _check("block_fill", isinstance(self.block_fill, bool), self.block_fill, "true or false")
 
     def gap_kernel_cells(self, resolution_m: float) -> int:
         """Side of the closing kernel in cells, odd; 1 (no closing) when ``close_gaps_m`` is 0."""

@@ -12,10 +12,13 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 #: Largest ground-height grid, cells (32 MB of float64).
 MAX_CELLS = 4_000_000
+#: The 8 neighbours of a cell, each weighing 1.
+_RING = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
 
 
 def ground_height_grid(xy_ground: np.ndarray, z_ground: np.ndarray, cell_m: float, pad_cells: int
@@ -55,19 +58,11 @@ def fill_from_neighbours(height: np.ndarray, passes: int) -> np.ndarray:
         empty = np.isnan(h)
         if not empty.any():
             break
-        known = ~empty
-        padded = np.pad(np.where(known, h, 0.0), 1)
-        weight = np.pad(known.astype(np.float64), 1)
-        rows, cols = h.shape
-        total = np.zeros_like(h)
-        n = np.zeros_like(h)
-        for dr in (0, 1, 2):
-            for dc in (0, 1, 2):
-                if dr == 1 and dc == 1:
-                    continue
-                total += padded[dr : dr + rows, dc : dc + cols]
-                n += weight[dr : dr + rows, dc : dc + cols]
-        take = empty & (n > 0)
+        known = (~empty).astype(np.float64)
+        # Sums over the 8 neighbours (the centre weighs 0), nothing beyond the edge.
+        total = cv2.filter2D(np.where(empty, 0.0, h), -1, _RING, borderType=cv2.BORDER_CONSTANT)
+        n = cv2.filter2D(known, -1, _RING, borderType=cv2.BORDER_CONSTANT)
+        take = empty & (n > 0.5)
         if not take.any():
             break
         h[take] = total[take] / n[take]

@@ -20,13 +20,13 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
   cell's lowest stay ground.
 
-numpy and scipy's graph components only.
+numpy, OpenCV and scipy's graph components only.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csr_matrix
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from slopemap.segment.height import MAX_CELLS, height_above_ground
@@ -35,6 +35,8 @@ from slopemap.segment.height import MAX_CELLS, height_above_ground
 #: (an object's side, whose points are not ground) still links, or steps between, its two sides.
 _OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1),
             (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2))
+_OFFSET_ROWS = np.array([dr for dr, _ in _OFFSETS])[None, :]
+_OFFSET_COLS = np.array([dc for _, dc in _OFFSETS])[None, :]
 
 
 class _LowestGround:
@@ -80,19 +82,18 @@ def elevated_cells(grid: _LowestGround, step_m: float, max_area_m2: float, small
     node_of = np.full(grid.rows * grid.cols, -1, dtype=np.int64)
     node_of[known] = np.arange(len(known))
     r, c = np.divmod(known, grid.cols)
-    a_parts, b_parts, dz_parts = [], [], []
-    for dr, dc in _OFFSETS:
-        rr, cc = r + dr, c + dc
-        inside = (rr < grid.rows) & (cc >= 0) & (cc < grid.cols)
-        nb = np.where(inside, rr * grid.cols + cc, 0)
-        hit = inside & (node_of[nb] >= 0)
-        a_parts.append(node_of[known[hit]])
-        b_parts.append(node_of[nb[hit]])
-        dz_parts.append(grid.z_min[nb[hit]] - grid.z_min[known[hit]])
-    a, b, dz = np.concatenate(a_parts), np.concatenate(b_parts), np.concatenate(dz_parts)
+    # Every (cell, offset) pair at once: (K, 12) arrays.
+    rr, cc = r[:, None] + _OFFSET_ROWS, c[:, None] + _OFFSET_COLS
+    inside = (rr < grid.rows) & (cc >= 0) & (cc < grid.cols)
+    nb = np.where(inside, rr * grid.cols + cc, 0)
+    hit = inside & (node_of[nb] >= 0)
+    a = np.broadcast_to(np.arange(len(known))[:, None], hit.shape)[hit]
+    nb = nb[hit]
+    b = node_of[nb]
+    dz = grid.z_min[nb] - grid.z_min[known[a]]
     linked = np.abs(dz) <= step_m
     n = len(known)
-    graph = csr_matrix((np.ones(int(linked.sum()), dtype=np.int8), (a[linked], b[linked])), shape=(n, n))
+    graph = coo_matrix((np.ones(int(linked.sum()), dtype=np.int8), (a[linked], b[linked])), shape=(n, n))
     n_comp, comp = connected_components(graph, directed=False)
     # A step between two components: the one below rises to the other, the one above drops to it.
     step = ~linked & (comp[a] != comp[b])
