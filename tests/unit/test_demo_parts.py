@@ -158,12 +158,28 @@ def test_the_demo_bag_holds_sensor_frame_clouds_odometry_and_the_sensor_mounting
     assert [c.stamp_ns for c in clouds] == [START_NS, START_NS + 200_000_000, START_NS + 400_000_000]
 
 
-def test_raw_cloud_figures_are_reported_not_checked_and_tabled():
-    m = {"frames": 67, "raw_vs_labels_slope_rmse_deg": 2.25, "raw_vs_labels_slope_rmse_far_deg": 0.12,
-         "raw_vs_labels_lethal_iou": 0.955, "object_cells_seen": 347, "object_cells_obstacle": 330,
-         "object_cells_lethal_slope": 0, "object_cells_free": 17}
-    (check,) = report.raw_checks({"street_objects": m})
-    assert check.status == "INFO" and not check.failed
-    assert "330 obstacles" in check.detail and "17 free" in check.detail and "RMSE 2.25 deg" in check.detail
-    table = report.raw_table({"street_objects": m}).splitlines()
-    assert table[0].startswith("scene") and table[2].split()[:3] == ["street_objects", "67", "2.25"]
+def _raw_metrics(**kw) -> dict:
+    m = {"frames": 67, "raw_vs_labels_slope_rmse_deg": 0.08, "raw_vs_labels_slope_rmse_far_deg": 0.06,
+         "raw_vs_labels_lethal_iou": 0.992, "terrain_slope_rmse_deg_raw": 0.79, "terrain_slope_rmse_deg_labels": 0.78,
+         "object_cells_seen": 348, "object_cells_obstacle": 348, "object_cells_lethal_slope": 0,
+         "object_cells_free": 0}
+    return {**m, **kw}
+
+
+def test_raw_cloud_goals_are_checked_and_tabled():
+    checks = report.raw_checks({"street_objects": _raw_metrics()})
+    assert [c.status for c in checks] == ["PASS", "PASS", "PASS"]
+    assert "0.08 deg" in checks[0].detail and "terrain 0.79 deg" in checks[0].detail
+    assert "348 obstacles" in checks[2].detail
+    table = report.raw_table({"street_objects": _raw_metrics()}).splitlines()
+    assert table[0].startswith("scene") and table[2].split()[:3] == ["street_objects", "67", "0.08"]
+
+
+@pytest.mark.parametrize("kw, failing", [
+    ({"raw_vs_labels_slope_rmse_deg": 0.25}, 0), ({"raw_vs_labels_lethal_iou": 0.96}, 1),
+    ({"object_cells_free": 1}, 2), ({"object_cells_lethal_slope": 2}, 2), ({"object_cells_seen": 0}, 2),
+    ({"raw_vs_labels_slope_rmse_deg": None}, 0),
+])
+def test_a_raw_cloud_goal_missed_fails_its_check_alone(kw, failing):
+    checks = report.raw_checks({"street_objects": _raw_metrics(**kw)})
+    assert [c.failed for c in checks] == [k == failing for k in range(3)]

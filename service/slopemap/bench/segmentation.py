@@ -12,7 +12,10 @@ Three sets of figures, printed and never asserted:
   footprint cells (truth: an object 0.3 m or taller at the cell centre) it ever marks as a lethal
   slope, as an obstacle, or known free. Also the RMSE beyond 1.5 m of every object, the share of
   the reference's known cells the raw-cloud map knows, and the reference's lethal cells it does
-  not know (counts pooled over the compared snapshots). The issue's goals: RMSE within 0.2 deg,
+  not know (counts pooled over the compared snapshots). Both maps' slope RMSE against the terrain
+  itself (the scene's analytic ground) over those cells beyond 1.5 m of objects: where the two
+  maps differ, this says which is nearer the ground (the truth labels keep the vegetation that
+  leaks into a ground cloud; a segmentation may drop it). The issue's goals: RMSE within 0.2 deg,
   IoU within 0.03 of 1, no object mapped lethal or free.
 - ``segment.time[N pts]``: the segmentation's time per cloud at about 100k and 250k points, as a
   ratio to the core update (compiled kernels, as the service runs) of the same cloud's ground
@@ -70,6 +73,7 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
     tp = fp = fn = 0
     sq_err, both_known, l_tp, l_fp, l_fn = 0.0, 0, 0, 0, 0
     sq_far, far_known, ref_known, ref_lethal_lost = 0.0, 0, 0, 0
+    sq_terrain = {"raw": 0.0, "labels": 0.0}
     footprint_seen, footprint_lethal, footprint_free, footprint_obstacle = [], [], [], []
     frames = 0
     for k, f in enumerate(raw_frames(drive, seconds)):
@@ -97,6 +101,11 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
         far = ~near[both]
         sq_far += float(np.sum(err[far] * err[far]))
         far_known += int(far.sum())
+        # Both maps against the terrain itself, where both know it away from objects.
+        true_slope = scene.truth(raw.origin_ix, raw.origin_iy, raw.shape, raw.resolution_m)[layers.SLOPE][both][far]
+        for k_map, s_map in (("raw", s_raw), ("labels", s_ref)):
+            e = np.degrees(s_map[both][far].astype(np.float64) - true_slope)
+            sq_terrain[k_map] += float(np.sum(e * e))
         obstacle = raw.layers[layers.OBSTACLE] == 1
         # The raw map's lethal layer carries its obstacles (folded into the cost): compared with the
         # reference off the objects' footprints, where the reference has no obstacles to show.
@@ -122,6 +131,8 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
                         "slope_rmse_deg_vs_truth_labels": round(math.sqrt(div(sq_err, both_known)), 3),
                         "lethal_iou_vs_truth_labels": round(div(l_tp, l_tp + l_fp + l_fn), 4),
                         "slope_rmse_deg_beyond_1.5m_of_objects": round(math.sqrt(div(sq_far, far_known)), 3),
+                        "terrain_slope_rmse_deg_raw": round(math.sqrt(div(sq_terrain["raw"], far_known)), 3),
+                        "terrain_slope_rmse_deg_labels": round(math.sqrt(div(sq_terrain["labels"], far_known)), 3),
                         "lethal_cells_ref": l_tp + l_fn, "cells_compared": both_known,
                         "ref_cells_known_in_raw": round(div(both_known, ref_known), 4),
                         "ref_lethal_cells_unknown_in_raw": ref_lethal_lost,

@@ -4,8 +4,9 @@ The service's one cloud source is ``kind = "raw"`` in the sensor's frame, with t
 folded into its cost (``core.obstacles``). The vehicle publishes each scan in the sensor frame;
 an in-process twin maps the same drive from the truth-labelled ground points alone (what a
 perfect segmentation would hand over). The report compares the two maps (slope RMSE over the
-cells both know, lethal IoU off the objects' footprints) and says what became of the objects'
-cells in the service's map: obstacle, lethal as a slope, or free.
+cells both know, lethal IoU off the objects' footprints), measures both against the terrain away
+from objects, and says what became of the objects' cells in the service's map: obstacle, lethal
+as a slope, or free.
 """
 
 from __future__ import annotations
@@ -96,6 +97,10 @@ class RawRun(SceneRun):
         err = np.degrees(a[both].astype(np.float64) - b[both])
         near = cv2.dilate(foot.astype(np.uint8), np.ones((11, 11), np.uint8)).astype(bool)  # 1.5 m at 0.3 m
         far = ~near[both]
+        # Both maps against the terrain itself where both know it, away from objects.
+        terrain = scene.truth(ix0, iy0, tuple(gridmap.shape), r)[layers.SLOPE][both][far]
+        terrain_rmse = {k: float(np.degrees(np.sqrt(np.mean((m[both][far].astype(np.float64) - terrain) ** 2))))
+                        if far.any() else math.nan for k, m in (("raw", a), ("labels", b))}
         la, lb = got[layers.LETHAL] == 1, ref[layers.LETHAL] == 1
         off = both & ~foot
         tp, fp, fn = (int(np.count_nonzero(off & m)) for m in (la & lb, la & ~lb, ~la & lb))
@@ -106,6 +111,7 @@ class RawRun(SceneRun):
             "raw_vs_labels_slope_rmse_deg": float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
             "raw_vs_labels_slope_rmse_far_deg": float(np.sqrt(np.mean(err[far] ** 2))) if far.any() else math.nan,
             "raw_vs_labels_lethal_iou": tp / (tp + fp + fn) if tp + fp + fn else math.nan,
+            "terrain_slope_rmse_deg_raw": terrain_rmse["raw"], "terrain_slope_rmse_deg_labels": terrain_rmse["labels"],
             "object_cells_seen": int(seen.sum()), "object_cells_obstacle": int((seen & obstacle).sum()),
             "object_cells_lethal_slope": int((seen & la & ~obstacle).sum()),
             "object_cells_free": int((seen & (cost == layers.COST_FREE)).sum()),

@@ -316,22 +316,31 @@ def loop_table(loops: Mapping[str, Mapping[str, Any]]) -> str:
 # ---------------------------------------------------------------------------------------------
 # Raw clouds (metric dicts of :class:`slopemap.demo.raw_run.RawRun`)
 
-#: The raw-cloud goals: figures reported beside them, not yet checked (README, known limits).
-RAW_GOALS = "slope RMSE within 0.2 deg and lethal IoU within 0.03 of the truth-labelled map, no object free"
+#: The raw-cloud goals, against the same drive's map from truth-labelled ground clouds.
+MAX_RAW_SLOPE_RMSE_DEG = 0.2
+MIN_RAW_LETHAL_IOU = 0.97
 
 
 def raw_checks(raws: Mapping[str, Mapping[str, Any]]) -> list[Check]:
-    """INFO lines for the raw-cloud scenes: what the goals ask and what was measured."""
+    """Per raw-cloud scene: slope RMSE and lethal IoU against the truth-labelled map, and no object
+    cell mapped as a lethal slope or as free ground; the terrain figures ride along in the detail."""
     out = []
     for name, m in raws.items():
-        out.append(Check(f"{name}: raw clouds against the truth-labelled ground (reported, not checked)", "INFO",
-                         f"slope RMSE {_num(m.get('raw_vs_labels_slope_rmse_deg')):.2f} deg "
-                         f"({_num(m.get('raw_vs_labels_slope_rmse_far_deg')):.2f} beyond 1.5 m of objects), lethal "
-                         f"IoU {_num(m.get('raw_vs_labels_lethal_iou')):.3f}; of "
-                         f"{int(_num(m.get('object_cells_seen')))} object cells seen, "
-                         f"{int(_num(m.get('object_cells_obstacle')))} obstacles, "
-                         f"{int(_num(m.get('object_cells_lethal_slope')))} lethal slopes, "
-                         f"{int(_num(m.get('object_cells_free')))} free; goals: {RAW_GOALS}"))
+        rmse, iou = _num(m.get("raw_vs_labels_slope_rmse_deg")), _num(m.get("raw_vs_labels_lethal_iou"))
+        out.append(Check(f"{name}: raw-cloud slope RMSE <= {MAX_RAW_SLOPE_RMSE_DEG} deg vs truth-labelled",
+                         "PASS" if rmse <= MAX_RAW_SLOPE_RMSE_DEG else "FAIL",
+                         f"{rmse:.2f} deg ({_num(m.get('raw_vs_labels_slope_rmse_far_deg')):.2f} beyond 1.5 m of "
+                         f"objects); against the terrain {_num(m.get('terrain_slope_rmse_deg_raw')):.2f} deg, the "
+                         f"truth-labelled map {_num(m.get('terrain_slope_rmse_deg_labels')):.2f}",
+                         rmse if math.isfinite(rmse) else None, MAX_RAW_SLOPE_RMSE_DEG))
+        out.append(Check(f"{name}: raw-cloud lethal IoU >= {MIN_RAW_LETHAL_IOU} vs truth-labelled",
+                         "PASS" if iou >= MIN_RAW_LETHAL_IOU else "FAIL", f"IoU {iou:.3f}",
+                         iou if math.isfinite(iou) else None, MIN_RAW_LETHAL_IOU))
+        seen = int(_num(m.get("object_cells_seen")))
+        lethal, free = int(_num(m.get("object_cells_lethal_slope"))), int(_num(m.get("object_cells_free")))
+        out.append(Check(f"{name}: no object cell a lethal slope or free", "PASS" if seen and not lethal + free
+                         else "FAIL", f"of {seen} object cells seen, {int(_num(m.get('object_cells_obstacle')))} "
+                         f"obstacles, {lethal} lethal slopes, {free} free"))
     return out
 
 
@@ -342,6 +351,8 @@ RAW_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("RMSE vs labels deg", "raw_vs_labels_slope_rmse_deg", ".2f"),
     ("beyond 1.5 m", "raw_vs_labels_slope_rmse_far_deg", ".2f"),
     ("lethal IoU", "raw_vs_labels_lethal_iou", ".3f"),
+    ("terrain RMSE raw", "terrain_slope_rmse_deg_raw", ".2f"),
+    ("labels", "terrain_slope_rmse_deg_labels", ".2f"),
     ("object cells", "object_cells_seen", "d"),
     ("obstacle", "object_cells_obstacle", "d"),
     ("lethal slope", "object_cells_lethal_slope", "d"),
