@@ -125,6 +125,7 @@ def test_height_above_ground_fills_under_an_object_and_is_unknown_far_from_groun
     ("sensor_height_m", -1.0), ("max_range_m", 1.0), ("min_range_m", -0.5), ("th_dist_m", 0.0),
     ("uprightness_thr", 1.5), ("num_iter", 0), ("num_min_pts", 2.5), ("height_cell_m", 0.01),
     ("obstacle_min_m", float("nan")), ("enable_tgr", "yes"), ("method", "ransac"),
+    ("rings_per_zone", (4, 4, 4)), ("sectors_per_zone", (32, 0, 54, 32)), ("rings_of_interest", -1),
 ])
 def test_bad_params_are_refused_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):

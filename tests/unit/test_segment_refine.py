@@ -143,3 +143,18 @@ def test_refinement_off_leaves_the_labels_and_no_ground_is_no_error():
 def test_bad_refinement_params_are_refused_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         SegmentationParams(**{field: value})
+
+
+def test_a_low_rock_stands_as_high_as_it_is_once_its_base_is_trimmed():
+    # A 0.6 m rock, 0.45 m high: the bottom 0.25 m of its faces lie in the plane band (ground).
+    x0, x1, y0, y1, h = 4.0, 4.6, -0.3, 0.3, 0.45
+    ground = _plane_round((x0, x1, y0, y1))
+    z = np.arange(0.0, h, 0.01)  # a dense scan of its faces: its base outweighs the ground round it
+    faces = np.vstack([np.column_stack([np.full(len(z), x), np.full(len(z), y), z])
+                       for x in (x0, x1) for y in np.arange(y0, y1, 0.05)])
+    top = _car_top((x0, x1, y0, y1, h), step_m=0.05)
+    xyz = np.vstack([ground, faces, top])
+    labels = np.r_[np.ones(len(ground), bool), faces[:, 2] <= 0.25, np.zeros(len(top), bool)]
+    refined, hag = _refine(xyz, labels)
+    assert refined[: len(ground)].all()
+    assert np.median(hag[-len(top) :]) == pytest.approx(h, abs=0.05)

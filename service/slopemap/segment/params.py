@@ -2,8 +2,15 @@
 
 Like the core's parameters, a plain dataclass that the service's config model can embed (pydantic
 rejects unknown keys through ``__pydantic_config__``). Every range error is a ``ValueError``
-naming the field. The Patchwork++ defaults are the binding's own, except ``enable_rnr`` (it needs
-intensities, which a ground cloud does not carry).
+naming the field. The Patchwork++ defaults are the binding's own but for five, tuned on the
+simulator's vegetated berms and street with objects (``slopemap bench segmentation``): patches a
+quarter the size in the near zone only (``rings_per_zone``, ``sectors_per_zone``; farther out a
+sparser scan would leave finer patches with one ring each), fewer points needed per patch
+(``num_min_pts``), a wider plane band (``th_dist_m``), steeper planes allowed
+(``uprightness_thr``) and no elevation test in the inner rings (``rings_of_interest``): steep
+ground under vegetation was left non-ground, and the refinement
+(:mod:`slopemap.segment.refine`) now takes off the roofs the elevation test was there to catch.
+``enable_rnr`` stays off (it needs intensities, which a cloud of xyz does not carry).
 """
 
 from __future__ import annotations
@@ -13,6 +20,8 @@ import math
 
 #: Segmentation methods :func:`slopemap.segment.make_segmenter` knows.
 METHODS = ("patchworkpp",)
+#: Patchwork++'s concentric zones (its binding fixes four).
+ZONES = 4
 
 _FORBID = {"extra": "forbid"}
 
@@ -43,10 +52,14 @@ class SegmentationParams:
         min_range_m: and from this range, m; nearer ones (the vehicle itself) are never ground.
         th_seeds_m: seed points are those within this height of the lowest points of a patch, m.
         th_dist_m: points within this distance of a patch's fitted plane are ground, m.
-        uprightness_thr: least cosine between a ground plane's normal and z (0.707: 45 deg).
+        uprightness_thr: least cosine between a ground plane's normal and z (0.5: 60 deg).
         num_iter: plane-fitting iterations per patch.
         num_lpr: lowest points per patch that make the initial seed height.
         num_min_pts: patches with fewer points are left non-ground.
+        rings_per_zone: rings of each of Patchwork++'s four concentric zones (near to far).
+        sectors_per_zone: sectors of each zone.
+        rings_of_interest: the innermost rings where a patch well above the recent ground is not
+            ground unless flat (Patchwork++'s elevation test); 0: none.
         adaptive_seed_selection_margin: in the innermost zone, points lower than this times the
             sensor height are dropped from the seeds (reflections below the ground), a factor.
         enable_rvpf: reflected-noise / vertical-plane filter of Patchwork++ (keeps walls out).
@@ -75,11 +88,14 @@ class SegmentationParams:
     max_range_m: float = 80.0
     min_range_m: float = 2.7
     th_seeds_m: float = 0.125
-    th_dist_m: float = 0.125
-    uprightness_thr: float = 0.707
+    th_dist_m: float = 0.25
+    uprightness_thr: float = 0.5
     num_iter: int = 3
     num_lpr: int = 20
-    num_min_pts: int = 10
+    num_min_pts: int = 3
+    rings_per_zone: tuple[int, int, int, int] = (4, 4, 4, 4)
+    sectors_per_zone: tuple[int, int, int, int] = (32, 32, 54, 32)
+    rings_of_interest: int = 0
     adaptive_seed_selection_margin: float = -1.2
     enable_rvpf: bool = True
     enable_tgr: bool = True
@@ -115,6 +131,17 @@ class SegmentationParams:
         for name in ("num_lpr", "num_min_pts"):
             value = getattr(self, name)
             _check(name, _int(value) and value >= 1, value, "an integer >= 1")
+        for name in ("rings_per_zone", "sectors_per_zone"):
+            value = getattr(self, name)
+            if isinstance(value, list):  # as TOML and JSON give it
+                value = tuple(value)
+                object.__setattr__(self, name, value)
+            _check(name, isinstance(value, tuple) and len(value) == ZONES and all(_int(v) and 1 <= v <= 1000
+                                                                                  for v in value),
+                   value, f"{ZONES} integers in [1, 1000], near zone first")
+        _check("rings_of_interest", _int(self.rings_of_interest) and 0 <= self.rings_of_interest <= sum(
+            self.rings_per_zone) if isinstance(self.rings_per_zone, tuple) else False, self.rings_of_interest,
+            "an integer from 0 to the rings of all zones")
         _check("adaptive_seed_selection_margin", _finite(self.adaptive_seed_selection_margin),
                self.adaptive_seed_selection_margin, "finite")
         for name in ("enable_rvpf", "enable_tgr", "refine"):

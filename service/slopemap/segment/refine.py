@@ -129,8 +129,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
 
     Returns:
         ``(ground bool (N,), height_above_ground_m float32 (N,))``: a subset of ``ground``, and
-        the heights as :func:`~slopemap.segment.height.height_above_ground` gives them from it
-        (a trimmed base point's height is above its cell's lowest ground).
+        the heights as :func:`~slopemap.segment.height.height_above_ground` gives them from it.
     """
     ground = ground.copy()
     if not ground.any():
@@ -148,17 +147,19 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     hag = height_above_ground(xyz, ground & ~fragment, cell_m=height_cell_m, fill_m=height_fill_m)
     with np.errstate(invalid="ignore"):
         floating = fragment & (hag > np.float32(step_m))
-    ground &= ~floating
-    hag[fragment & ~floating] = 0.0
-    with np.errstate(invalid="ignore"):
         tall = ~ground & (hag >= np.float32(obstacle_min_m))
+    ground &= ~floating
+    # Object bases: in a cell holding an obstacle point, the ground points above base_tol_m over
+    # the cell's lowest go (a top's cells held only their own points: the lowest is unchanged).
     cells = grid.cells(xyz[tall, :2])
     occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
     occupied[cells[cells >= 0]] = True
-    # Lowest ground per cell after the tops went: a top's cells held only its own points.
-    kept = ground[g]
     cell_of = grid.cell_of
-    base = kept & occupied[cell_of] & (z > grid.z_min[cell_of] + base_tol_m)
-    ground[g[base]] = False
-    hag[g[base]] = (z[base] - grid.z_min[cell_of[base]]).astype(np.float32)
+    base = ground[g] & occupied[cell_of] & (z > grid.z_min[cell_of] + base_tol_m)
+    if base.any():
+        ground[g[base]] = False
+        # Again without them: bases lift the ground under a low object enough to hide it.
+        hag = height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
+    else:
+        hag[fragment & ~floating] = 0.0
     return ground, hag
