@@ -120,3 +120,15 @@ def test_the_fill_neither_starts_from_nor_crosses_an_obstacle():
     # Away from the car the two maps are the same.
     far = _cell(blocked, -5.0, -5.0)
     assert blocked.layers[layers.SLOPE][far] == filled.layers[layers.SLOPE][far]
+
+
+def test_ground_next_to_a_thin_obstacles_points_does_not_clear_it():
+    mapper = SlopeMapper(_params())
+    trunk = np.array([[3.25, 0.25, 1.5]], np.float32)
+    mapper.update(_ground(), None, VEHICLE, obstacle_xyz_map=trunk)
+    # Seen from the other side: its points fall in the next cell, and ground in its own.
+    beside = np.array([[3.75, 0.25, 1.5]], np.float32)
+    snap = mapper.update(_ground(exclude_box=False), None, VEHICLE, obstacle_xyz_map=beside)
+    assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.25)] == 1
+    snap = mapper.update(_ground(exclude_box=False), None, VEHICLE)  # gone: nothing stands there
+    assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.25)] == 0

@@ -278,8 +278,9 @@ def _lethal_layers(slope: _Slope, rough: _Roughness, lp: LethalParams, resolutio
 
 def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, binned: stages.Binned, ix0: int, iy0: int,
                p: CoreParams) -> tuple[FusedState, np.ndarray, np.ndarray]:
-    """Obstacles (extension): cells an obstacle point fell in, kept until a scan sees ground there
-    and no obstacle; returns the state and bool ``(H, W)`` obstacle and known masks."""
+    """Obstacles (extension): cells an obstacle point fell in, and unseen gaps between them, kept
+    until a scan sees ground there and no obstacle near; returns the state and bool ``(H, W)``
+    obstacle and known masks."""
     n = p.grid.cells
     prev = state.arrays.get("obstacle")
     prev_known = state.arrays.get("obstacle_known")
@@ -290,7 +291,10 @@ def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, binned: stage
         seen = stages.bin_points(np.asarray(obstacle_xyz), None, origin_ix=ix0, origin_iy=iy0, shape=(n, n),
                                  resolution_m=p.grid.resolution_m).valid
     ground = binned.valid
-    obstacle = (prev | seen) & ~(ground & ~seen)
+    # Cleared by ground only with no obstacle point in the cell or next to it: a trunk thinner
+    # than two cells, seen from one side, drops its points in a neighbour of the cell it stands in.
+    near_seen = cv2.dilate(seen.view(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+    obstacle = (prev | seen) & ~(ground & ~near_seen)
     gap_cells = p.obstacles.gap_kernel_cells(p.grid.resolution_m)
     if gap_cells > 1:
         # An object's outline seen in pieces (a roof hit by a few rings): the cells between the

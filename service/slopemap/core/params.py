@@ -290,8 +290,9 @@ class ObstacleParams:
     points a segmenter hands over with the ground cloud (raw clouds).
 
     A cell becomes an obstacle when an obstacle point falls in it, and stays one until a scan sees
-    ground points in it and no obstacle point: a parked car does not vanish when the sensor looks
-    away, and one that drives off is cleared by the ground seen where it stood.
+    ground points in it and no obstacle point in it or next to it: a parked car does not vanish
+    when the sensor looks away, and one that drives off is cleared by the ground seen where it
+    stood.
 
     Attributes:
         enabled: make the ``obstacle`` layer.
