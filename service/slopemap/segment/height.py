@@ -21,6 +21,15 @@ MAX_CELLS = 4_000_000
 _RING = np.array([[1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 1.0]])
 
 
+def finite_rows(xyz: np.ndarray) -> np.ndarray:
+    """bool ``(N,)``: rows of ``xyz`` (``(N, 3)``) whose three coordinates are finite.
+
+    Three column tests, not ``np.isfinite(xyz).all(axis=1)``: numpy's reduction along rows of
+    three is far slower than the tests themselves, and a cloud is tested more than once.
+    """
+    return np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
+
+
 def ground_height_grid(xy_ground: np.ndarray, z_ground: np.ndarray, cell_m: float, pad_cells: int
                        ) -> tuple[np.ndarray, int, int]:
     """Mean ground height per cell over the ground points' bounding box, padded by ``pad_cells``.
@@ -91,7 +100,7 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
     grid, ix0, iy0 = ground_height_grid(g[:, :2], g[:, 2], cell_m, passes)
     grid = fill_from_neighbours(grid, passes)
     rows, cols = grid.shape
-    other = np.flatnonzero(~ground & np.isfinite(xyz).all(axis=1))
+    other = np.flatnonzero(~ground & finite_rows(xyz))
     p = xyz[other]
     c = np.floor(p[:, 0] / cell_m).astype(np.int64) - ix0
     r = np.floor(p[:, 1] / cell_m).astype(np.int64) - iy0

@@ -18,6 +18,7 @@ import threading
 import numpy as np
 
 from slopemap.segment.base import Segmentation, check_cloud, finish
+from slopemap.segment.height import finite_rows
 from slopemap.segment.params import SegmentationParams
 
 #: Estimators kept per segmenter (one per distinct sensor height); the oldest goes first.
@@ -81,7 +82,7 @@ class PatchworkSegmenter:
         xyz = check_cloud(xyz_sensor, height)
         n = len(xyz)
         ground = np.zeros(n, dtype=bool)
-        finite = np.isfinite(xyz).all(axis=1)
+        finite = finite_rows(xyz)
         rows = np.flatnonzero(finite)
         if len(rows) >= 3:
             cloud = xyz if len(rows) == n else np.ascontiguousarray(xyz[rows])
