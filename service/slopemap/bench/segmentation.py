@@ -19,7 +19,8 @@ Three sets of figures, printed and never asserted:
   IoU within 0.03 of 1, no object mapped lethal or free.
 - ``segment.time[N pts]``: the segmentation's time per cloud at about 100k and 250k points, as a
   ratio to the core update (compiled kernels, as the service runs) of the same cloud's ground
-  points, timed in turn in the same run; ``height_ms`` is the heights-above-ground estimate alone.
+  points, timed in turn in the same run; ``height_ms`` is the heights-above-ground estimate alone,
+  ``unrefined_ms`` the segmentation without the refinement of its labels (``refine = false``).
 """
 
 from __future__ import annotations
@@ -164,18 +165,21 @@ def time_segmentation(n_rays: tuple[int, float], repeats: int) -> list[Result]:
     for _ in range(5):  # a map with history, as in steady state
         mapper.update(ground_xyz, ground_rough, pose)
     sp = segmenter.params
+    unrefined = make_segmenter(dataclasses.replace(SegmentationParams(), refine=False))
     paired = time_interleaved({
         "update": lambda: mapper.update(ground_xyz, ground_rough, pose),
         "segment": lambda: segmenter.segment(xyz_s, lidar.mount_height_m),
+        "unrefined": lambda: unrefined.segment(xyz_s, lidar.mount_height_m),
         "height": lambda: height_above_ground(xyz_s, seg.ground, cell_m=sp.height_cell_m, fill_m=sp.height_fill_m),
     }, repeats=repeats)
     tag = f"{round(len(xyz_s) / 1000)}k pts"
     update = summarise(f"core.update[{tag} raw, its {len(ground_xyz) // 1000}k ground pts]", paired["update"],
                        kernels="compiled")
     height = summarise(f"segment.height[{tag}]", paired["height"])
+    bare = summarise(f"segment.unrefined[{tag}]", paired["unrefined"])
     return [update, summarise(f"segment.time[{tag}]", paired["segment"], baseline=update,
-                              points=len(xyz_s),
-                              height_ms=round(height.median_ms, 2))]
+                              points=len(xyz_s), height_ms=round(height.median_ms, 2),
+                              unrefined_ms=round(bare.median_ms, 2))]
 
 
 def run(*, quick: bool = False) -> list[Result]:
