@@ -111,7 +111,7 @@ def test_the_fill_neither_starts_from_nor_crosses_an_obstacle():
     side = np.array([[x, 0.25, 1.0] for x in np.arange(2.25, 5.0, 0.5)], np.float32)
     ground = _ground_without(1.95, 5.05, -0.05, 1.55)
     blocked = SlopeMapper(_params(in_cost=True)).update(ground, None, VEHICLE, obstacle_xyz_map=side)
-    filled = SlopeMapper(_params(in_cost=True, block_fill=False)).update(ground, None, VEHICLE,
+    filled = SlopeMapper(_params(in_cost=True, ground_beneath_unknown=False)).update(ground, None, VEHICLE,
                                                                        obstacle_xyz_map=side)
     body = _cell(blocked, 3.75, 1.25)
     assert blocked.layers[layers.COST][body] == layers.UNKNOWN_COST
@@ -132,3 +132,16 @@ def test_ground_next_to_a_thin_obstacles_points_does_not_clear_it():
     assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.25)] == 1
     snap = mapper.update(_ground(exclude_box=False), None, VEHICLE)  # gone: nothing stands there
     assert snap.layers[layers.OBSTACLE][_cell(snap, 3.25, 0.25)] == 0
+
+
+def test_the_ground_fused_before_an_obstacle_stood_there_is_forgotten_while_hidden():
+    mapper = SlopeMapper(_params())
+    snap = mapper.update(_ground(exclude_box=False), None, VEHICLE)  # open ground where the car will stand
+    cell = _cell(snap, 3.25, 0.0)
+    assert np.isfinite(snap.layers[layers.SLOPE][cell])
+    snap = mapper.update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX)  # parked: its ground hidden
+    assert np.isnan(snap.layers[layers.SLOPE][cell])
+    assert snap.layers[layers.OBSTACLE][cell] == 1
+    kept = SlopeMapper(_params(ground_beneath_unknown=False))
+    kept.update(_ground(exclude_box=False), None, VEHICLE)
+    assert np.isfinite(kept.update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX).layers[layers.SLOPE][cell])

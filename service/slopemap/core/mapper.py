@@ -53,6 +53,15 @@ class FusedState:
     def replaced(self, **arrays: np.ndarray) -> FusedState:
         return FusedState(self.origin_ix, self.origin_iy, types.MappingProxyType({**self.arrays, **arrays}))
 
+    def forgotten(self, mask: np.ndarray) -> FusedState:
+        """The state with the fused ground (slope and roughness) unknown on ``mask`` (bool
+        ``(H, W)``); other arrays (the obstacles') as they are."""
+        if not mask.any():
+            return self
+        ground = set(self.VECTOR + self.PAPER + self.ROUGHNESS)
+        return self.replaced(**{k: np.where(mask, False if a.dtype == bool else np.nan, a).astype(a.dtype)
+                                for k, a in self.arrays.items() if k in ground})
+
     def moved_to(self, origin_ix: int, origin_iy: int) -> FusedState:
         """The state with the window at a new origin: retained cells exact, entering cells unknown."""
         dx, dy = origin_ix - self.origin_ix, origin_iy - self.origin_iy
@@ -423,10 +432,13 @@ class SlopeMapper:
         state, moved = self._state_at(ix0, iy0)
 
         binned = _bin(xyz_map, roughness, ix0, iy0, p, self.kernels)
+        barrier = None
         if p.obstacles.enabled:  # before the fill, which they may bar
             state, obstacle, obstacle_known = _obstacles(state, obstacle_xyz_map, binned, ix0, iy0, p)
-        instant = _instant(binned, obstacle if p.obstacles.enabled and p.obstacles.block_fill else None,
-                           p, self.kernels)
+            if p.obstacles.ground_beneath_unknown:
+                barrier = obstacle
+                state = state.forgotten(obstacle & ~binned.valid)
+        instant = _instant(binned, barrier, p, self.kernels)
         sx_m, sy_m = (vx_m, vy_m) if sensor_xy_m is None else (float(sensor_xy_m[0]), float(sensor_xy_m[1]))
         if not (math.isfinite(sx_m) and math.isfinite(sy_m)):
             raise ValueError(f"sensor position must be finite, got {sensor_xy_m}")

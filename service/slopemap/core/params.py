@@ -299,8 +299,10 @@ class ObstacleParams:
         in_cost: fold it into the cost and lethal layers as lethal.
         close_gaps_m: gaps in the obstacle cells up to this wide, m, that no scan has seen
             anything in (the unseen middle of a roof hit by a few rings), are obstacles too; 0: off.
-        block_fill: the hole fill neither fills from an obstacle cell nor across one: the unseen
-            body and shadow of an object stay unknown instead of reading as ground.
+        ground_beneath_unknown: the ground under an obstacle is unknown: the hole fill neither
+            fills from an obstacle cell nor across one (the unseen body and shadow of an object
+            stay unknown instead of reading as ground), and what was fused in an obstacle cell
+            before the obstacle was seen is forgotten while no scan sees ground in it.
     """
 
     __pydantic_config__ = _FORBID
@@ -308,12 +310,13 @@ class ObstacleParams:
     enabled: bool = False
     in_cost: bool = False
     close_gaps_m: float = 0.9
-    block_fill: bool = True
+    ground_beneath_unknown: bool = True
 
     def __post_init__(self) -> None:
         _check("close_gaps_m", _finite(self.close_gaps_m) and 0 <= self.close_gaps_m <= 10,
                self.close_gaps_m, "in [0, 10] m")
-        _check("block_fill", isinstance(self.block_fill, bool), self.block_fill, "true or false")
+        _check("ground_beneath_unknown", isinstance(self.ground_beneath_unknown, bool),
+               self.ground_beneath_unknown, "true or false")
 
     def gap_kernel_cells(self, resolution_m: float) -> int:
         """Side of the closing kernel in cells, odd; 1 (no closing) when ``close_gaps_m`` is 0."""
