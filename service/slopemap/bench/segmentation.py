@@ -12,7 +12,9 @@ Three sets of figures, printed and never asserted:
   footprint cells (truth: an object 0.3 m or taller at the cell centre) it ever marks as a lethal
   slope, as an obstacle, or known free. Also the RMSE beyond 1.5 m of every object, the share of
   the reference's known cells the raw-cloud map knows, and the reference's lethal cells it does
-  not know (counts pooled over the compared snapshots). Both maps' slope RMSE against the terrain
+  not know (counts pooled over the compared snapshots); the slope RMSE over the cells the reference
+  holds below the lethal slope (where a slope's value sets a speed, not a verdict). Both maps'
+  slope RMSE against the terrain
   itself (the scene's analytic ground) over those cells beyond 1.5 m of objects: where the two
   maps differ, this says which is nearer the ground (the truth labels keep the vegetation that
   leaks into a ground cloud; a segmentation may drop it). The issue's goals: RMSE within 0.2 deg,
@@ -75,6 +77,8 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
     sq_err, both_known, l_tp, l_fp, l_fn = 0.0, 0, 0, 0, 0
     sq_far, far_known, ref_known, ref_lethal_lost = 0.0, 0, 0, 0
     sq_terrain = {"raw": 0.0, "labels": 0.0}
+    sq_gentle, gentle_known = 0.0, 0
+    lethal_rad = math.radians(params.lethal.lethal_slope_deg)
     footprint_seen, footprint_lethal, footprint_free, footprint_obstacle = [], [], [], []
     frames = 0
     for k, f in enumerate(raw_frames(drive, seconds)):
@@ -96,6 +100,10 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
         err = np.degrees(s_raw[both].astype(np.float64) - s_ref[both])
         sq_err += float(np.sum(err * err))
         both_known += int(both.sum())
+        # Where the slope's value is driven on: cells the reference holds below the lethal slope.
+        gentle = s_ref[both] < lethal_rad
+        sq_gentle += float(np.sum(err[gentle] ** 2))
+        gentle_known += int(gentle.sum())
         foot = scene.object_footprint(raw.origin_ix, raw.origin_iy, raw.shape, raw.resolution_m)
         # Cells farther than 1.5 m from any object: what the slope error is once objects' edges are left out.
         near = cv2.dilate(foot.astype(np.uint8), np.ones((2 * _NEAR_CELLS + 1,) * 2, np.uint8)).astype(bool)
@@ -132,6 +140,7 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
                         "slope_rmse_deg_vs_truth_labels": round(math.sqrt(div(sq_err, both_known)), 3),
                         "lethal_iou_vs_truth_labels": round(div(l_tp, l_tp + l_fp + l_fn), 4),
                         "slope_rmse_deg_beyond_1.5m_of_objects": round(math.sqrt(div(sq_far, far_known)), 3),
+                        "slope_rmse_deg_below_lethal": round(math.sqrt(div(sq_gentle, gentle_known)), 3),
                         "terrain_slope_rmse_deg_raw": round(math.sqrt(div(sq_terrain["raw"], far_known)), 3),
                         "terrain_slope_rmse_deg_labels": round(math.sqrt(div(sq_terrain["labels"], far_known)), 3),
                         "lethal_cells_ref": l_tp + l_fn, "cells_compared": both_known,
