@@ -145,3 +145,13 @@ def test_the_ground_fused_before_an_obstacle_stood_there_is_forgotten_while_hidd
     kept = SlopeMapper(_params(ground_beneath_unknown=False))
     kept.update(_ground(exclude_box=False), None, VEHICLE)
     assert np.isfinite(kept.update(_ground(), None, VEHICLE, obstacle_xyz_map=BOX).layers[layers.SLOPE][cell])
+
+
+def test_an_obstacle_by_the_windows_edge_does_not_grow_along_it():
+    # OpenCV's default border keeps an erosion off the edge, so a closing there would add the edge
+    # cell next to an obstacle each update, and the moving window would drag it into a trail.
+    snap = SlopeMapper(_params()).update(_ground(), None, VEHICLE, obstacle_xyz_map=np.array([[9.25, 0.25, 1.0]],
+                                                                                            np.float32))
+    obstacle = snap.layers[layers.OBSTACLE] == 1
+    assert _cell(snap, 9.25, 0.25)[1] == obstacle.shape[1] - 2  # the column before the edge
+    assert obstacle.sum() == 1

@@ -308,8 +308,11 @@ def _obstacles(state: FusedState, obstacle_xyz: np.ndarray | None, binned: stage
     if gap_cells > 1:
         # An object's outline seen in pieces (a roof hit by a few rings): the cells between the
         # pieces that nothing has ever been seen in are the object too, not ground for the fill.
+        # Nothing beyond the window: OpenCV's default border would keep the erosion off the edge
+        # and grow obstacles along it, which the moving window then drags into trails.
         closed = cv2.morphologyEx(obstacle.astype(np.uint8), cv2.MORPH_CLOSE,
-                                  np.ones((gap_cells, gap_cells), np.uint8)).astype(bool)
+                                  np.ones((gap_cells, gap_cells), np.uint8), borderType=cv2.BORDER_CONSTANT,
+                                  borderValue=0).astype(bool)
         obstacle |= closed & ~(prev_known | ground)
     known = prev_known | seen | ground | obstacle
     return state.replaced(obstacle=obstacle, obstacle_known=known), obstacle, known
