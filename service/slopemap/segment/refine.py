@@ -156,10 +156,9 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     occupied[cells[cells >= 0]] = True
     cell_of = grid.cell_of
     base = ground[g] & occupied[cell_of] & (z > grid.z_min[cell_of] + base_tol_m)
-    if base.any():
-        ground[g[base]] = False
-        # Again without them: bases lift the ground under a low object enough to hide it.
+    ground[g[base]] = False
+    if base.any() or fragment.any():
+        # Again from the labels returned: bases lift the ground under a low object enough to hide
+        # it, and the fragments that stay ground are ground for their neighbours.
         hag = height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
-    else:
-        hag[fragment & ~floating] = 0.0
     return ground, hag
