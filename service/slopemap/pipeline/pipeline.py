@@ -332,7 +332,9 @@ class Pipeline:
         self.counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
         with np.errstate(invalid="ignore"):  # NaN heights (no ground near the point) are no obstacle
             tall = ~seg.ground & (seg.height_above_ground_m >= np.float32(params.obstacle_min_m))
-        return xyz[seg.ground], None if roughness is None else roughness[seg.ground], xyz[tall]
+        # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
+        return (np.compress(seg.ground, xyz, axis=0), None if roughness is None else roughness[seg.ground],
+                np.compress(tall, xyz, axis=0))
 
     def _apply_resets(self, stamp_ns: int) -> None:
         with self._pose_lock:

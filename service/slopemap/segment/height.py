@@ -96,12 +96,12 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
     if not ground.any():
         return out
     passes = int(math.ceil(fill_m / cell_m))
-    g = xyz[ground]
+    g = np.compress(ground, xyz, axis=0)  # a row gather, several times faster than xyz[ground]
     grid, ix0, iy0 = ground_height_grid(g[:, :2], g[:, 2], cell_m, passes)
     grid = fill_from_neighbours(grid, passes)
     rows, cols = grid.shape
     other = np.flatnonzero(~ground & finite_rows(xyz))
-    p = xyz[other]
+    p = np.take(xyz, other, axis=0)
     c = np.floor(p[:, 0] / cell_m).astype(np.int64) - ix0
     r = np.floor(p[:, 1] / cell_m).astype(np.int64) - iy0
     inside = (c >= 0) & (c < cols) & (r >= 0) & (r < rows)

@@ -135,7 +135,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     if not ground.any():
         return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
     g = np.flatnonzero(ground)
-    grid = _LowestGround(xyz[g], cell_m)
+    grid = _LowestGround(np.take(xyz, g, axis=0), cell_m)  # take: a row gather, faster than xyz[g]
     top, small = elevated_cells(grid, step_m, max_area_m2, small_area_m2)
     z = xyz[g, 2].astype(np.float64)
     # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
@@ -151,7 +151,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     ground &= ~floating
     # Object bases: in a cell holding an obstacle point, the ground points above base_tol_m over
     # the cell's lowest go (a top's cells held only their own points: the lowest is unchanged).
-    cells = grid.cells(xyz[tall, :2])
+    cells = grid.cells(np.compress(tall, xyz[:, :2], axis=0))
     occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
     occupied[cells[cells >= 0]] = True
     cell_of = grid.cell_of
