@@ -11,16 +11,16 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   up, and covers at most ``max_area_m2`` stands on something: its points are not ground. A hill
   is one component, linked through its flanks, so its crest never steps down to anything; ground
   beyond a shadow has no step at all and is kept. In a cell holding both a top's edge and the
-  ground below it, the points a step above the cell's lowest go. A small component that no other cell is
-  near enough to link or step to (a far roof's few points) is not ground when it lies more than
-  ``step_m`` above the ground round it.
+  ground below it, the points a step above the cell's lowest go. A small component that no other
+  cell is near enough to link or step to (a far roof's few points) is not ground when it lies
+  more than ``step_m`` above the ground round it.
 - **Object bases.** The bottom of an object's side lies within the plane's band (``th_dist``),
   stays ground and lifts its cell by about a decimetre, which the Sobel gradient turns into a
   slope of several degrees round every object. In a cell that holds an obstacle point (at least
   ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
   cell's lowest stay ground.
 
-numpy, OpenCV and scipy's graph components only.
+numpy and scipy's graph components only.
 """
 
 from __future__ import annotations
@@ -118,11 +118,13 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     Args:
         xyz: float32 ``(N, 3)``, m, z up (the sensor frame); non-finite points are never ground.
         ground: bool ``(N,)``, the segmentation's labels.
-        cell_m: side of the refinement grid, m. step_m: the largest height difference that links
-            two cells, m. max_area_m2: the largest top that is taken off, m^2. small_area_m2:
-            components up to this size, m^2, are not ground when they lie more than ``step_m``
-            above the ground of the others. base_tol_m: how far
-            above its cell's lowest ground point a ground point in an obstacle's cell may lie, m.
+        cell_m: side of the refinement grid, m.
+        step_m: the largest height difference that links two cells, m.
+        max_area_m2: the largest top that is taken off, m^2.
+        small_area_m2: components up to this size, m^2, are not ground when they lie more than
+            ``step_m`` above the ground of the others.
+        base_tol_m: how far above its cell's lowest ground point a ground point in an
+            obstacle's cell may lie, m.
         obstacle_min_m: a non-ground point this high above the ground is an obstacle, m.
         height_cell_m, height_fill_m: the heights-above-ground grid
             (:func:`~slopemap.segment.height.height_above_ground`).
@@ -147,8 +149,8 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     hag = height_above_ground(xyz, ground & ~fragment, cell_m=height_cell_m, fill_m=height_fill_m)
     with np.errstate(invalid="ignore"):
         floating = fragment & (hag > np.float32(step_m))
+        ground &= ~floating
         tall = ~ground & (hag >= np.float32(obstacle_min_m))
-    ground &= ~floating
     # Object bases: in a cell holding an obstacle point, the ground points above base_tol_m over
     # the cell's lowest go (a top's cells held only their own points: the lowest is unchanged).
     cells = grid.cells(np.compress(tall, xyz[:, :2], axis=0))
