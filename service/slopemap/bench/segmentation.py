@@ -13,7 +13,9 @@ Three sets of figures, printed and never asserted:
   slope, as an obstacle, or known free. Also the RMSE beyond 1.5 m of every object, the share of
   the reference's known cells the raw-cloud map knows, and the reference's lethal cells it does
   not know (counts pooled over the compared snapshots); the slope RMSE over the cells the reference
-  holds below the lethal slope (where a slope's value sets a speed, not a verdict). Both maps'
+  holds below the lethal slope (where a slope's value sets a speed, not a verdict); obstacle cells
+  away from every object per compared snapshot, where the reference is traversable (false
+  obstacles) and where it is lethal (rejected steep ground). Both maps'
   slope RMSE against the terrain
   itself (the scene's analytic ground) over those cells beyond 1.5 m of objects: where the two
   maps differ, this says which is nearer the ground (the truth labels keep the vegetation that
@@ -54,6 +56,20 @@ def _sensor_cloud(xyz_map: np.ndarray, true_pose, mount_height_m: float) -> np.n
     return to_frame(xyz_map, sensor_pose(true_pose, mount_height_m)).astype(np.float32)
 
 
+def _touching(scene: ObjectScene, snap) -> np.ndarray:
+    """bool ``(rows, cols)``: cells of ``snap``'s window that any part of an object 0.3 m or taller
+    falls in (sampled at nine points of each cell: a pole thinner than a cell misses its centre)."""
+    rows, cols = snap.shape
+    r = snap.resolution_m
+    out = np.zeros((rows, cols), dtype=bool)
+    for fx in (0.05, 0.5, 0.95):
+        for fy in (0.05, 0.5, 0.95):
+            x = ((snap.origin_ix + np.arange(cols) + fx) * r)[None, :]
+            y = ((snap.origin_iy + np.arange(rows) + fy) * r)[:, None]
+            out |= scene.objects.height(x, y) >= 0.3
+    return out
+
+
 def _world_keys(mask: np.ndarray, origin_ix: int, origin_iy: int) -> np.ndarray:
     """World lattice keys of the ``mask`` cells, int64, to count distinct cells over snapshots."""
     rows, cols = np.nonzero(mask)
@@ -78,6 +94,7 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
     sq_far, far_known, ref_known, ref_lethal_lost = 0.0, 0, 0, 0
     sq_terrain = {"raw": 0.0, "labels": 0.0}
     sq_gentle, gentle_known = 0.0, 0
+    stray_counts, snapshots = [0, 0], 0
     lethal_rad = math.radians(params.lethal.lethal_slope_deg)
     footprint_seen, footprint_lethal, footprint_free, footprint_obstacle = [], [], [], []
     frames = 0
@@ -116,6 +133,13 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
             e = np.degrees(s_map[both][far].astype(np.float64) - true_slope)
             sq_terrain[k_map] += float(np.sum(e * e))
         obstacle = raw.layers[layers.OBSTACLE] == 1
+        # Obstacles away from every object (beyond the cells next to one): ground the segmentation
+        # rejected, lethal where the reference calls the ground lethal too, false where it does not.
+        stray = obstacle & ~cv2.dilate(_touching(scene, raw).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        ref_lethal = ref.layers[layers.LETHAL] == 1
+        stray_counts[0] += int(np.count_nonzero(stray & np.isfinite(s_ref) & ~ref_lethal))
+        stray_counts[1] += int(np.count_nonzero(stray & ref_lethal))
+        snapshots += 1
         # The raw map's lethal layer carries its obstacles (folded into the cost): compared with the
         # reference off the objects' footprints, where the reference has no obstacles to show.
         le_ref, le_raw = ref.layers[layers.LETHAL] == 1, raw.layers[layers.LETHAL] == 1
@@ -149,7 +173,10 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
                         "object_cells_known": n_unique(footprint_seen),
                         "object_cells_lethal_slope": n_unique(footprint_lethal),
                         "object_cells_free": n_unique(footprint_free),
-                        "object_cells_obstacle": n_unique(footprint_obstacle), "frames": frames})
+                        "object_cells_obstacle": n_unique(footprint_obstacle),
+                        "obstacles_off_objects_ref_traversable_per_snapshot": round(div(stray_counts[0], snapshots), 2),
+                        "obstacles_off_objects_ref_lethal_per_snapshot": round(div(stray_counts[1], snapshots), 2),
+                        "frames": frames})
     return labels, mapped
 
 
