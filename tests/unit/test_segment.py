@@ -149,3 +149,11 @@ def test_a_fixed_sensor_height_in_the_params_wins_over_the_callers():
     fixed = make_segmenter(dataclasses.replace(SegmentationParams(), sensor_height_m=SENSOR_HEIGHT_M))
     seg = fixed.segment(xyz, 0.5)  # a wrong caller's height: ignored
     assert seg.ground[masks["ground"]].mean() > 0.9
+
+
+def test_a_range_too_long_for_the_refinement_grid_is_refused_naming_the_cell():
+    with pytest.raises(ValueError, match="refine_cell_m"):
+        SegmentationParams(max_range_m=800.0)
+    assert SegmentationParams(max_range_m=800.0, refine=False).max_range_m == 800.0
+    with pytest.raises(ValueError, match="height_cell_m"):
+        SegmentationParams(max_range_m=800.0, refine=False, height_cell_m=0.1)

@@ -18,6 +18,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from slopemap.segment.height import MAX_CELLS
+
 #: Segmentation methods :func:`slopemap.segment.make_segmenter` knows.
 METHODS = ("patchworkpp",)
 #: Patchwork++'s concentric zones (its binding fixes four).
@@ -157,3 +159,9 @@ class SegmentationParams:
         for name in ("elevated_max_area_m2", "fragment_max_area_m2", "base_tol_m"):
             value = getattr(self, name)
             _check(name, _finite(value) and value >= 0, value, ">= 0")
+        # Ground comes from within max_range_m of the sensor: each grid spans its diameter.
+        for name, on in (("height_cell_m", True), ("refine_cell_m", self.refine)):
+            side = 2 * self.max_range_m / getattr(self, name) + 1
+            _check(name, not on or side * side <= MAX_CELLS, getattr(self, name),
+                   f"coarse enough that a grid across max_range_m ({self.max_range_m:g} m) each way has at "
+                   f"most {MAX_CELLS} cells")
