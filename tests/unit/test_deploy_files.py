@@ -329,3 +329,15 @@ def test_certificates_and_keys_are_ignored_by_git():
     assert sorted(result.stdout.split()) == sorted(paths)
     kept = subprocess.run(["git", "check-ignore", "deploy/certs/make-certs.sh"], cwd=REPO, capture_output=True)
     assert kept.returncode == 1, "the script itself is tracked"
+
+
+def test_the_image_configs_commented_raw_cloud_example_loads_as_a_raw_source_with_obstacles(tmp_path):
+    text = (DEPLOY / "slopemap.toml").read_text(encoding="utf-8")
+    example = text[text.index("# [[input.clouds]]"):]
+    uncommented = "\n".join(line[2:] if line.startswith("# ") else line.lstrip("#") for line in example.splitlines())
+    path = tmp_path / "raw.toml"
+    path.write_text(text[: text.index("# [[input.clouds]]")] + uncommented + "\n", encoding="utf-8")
+    cfg = load(file=str(path), environ={}).config
+    (source,) = cfg.input.clouds
+    assert source.kind == "raw" and source.frame == "lidar" and source.extrinsic is not None
+    assert cfg.core.obstacles.enabled and cfg.core.obstacles.in_cost
