@@ -62,6 +62,24 @@ def test_a_raw_clouds_box_never_reaches_the_slope_map():
     assert np.nanmax(np.degrees(slope)) < 3.0 and math.isfinite(float(np.nanmedian(slope)))
 
 
+def _lethal_near_box(snap) -> int:
+    r = snap.resolution_m
+    cx = snap.origin_m[0] + (np.arange(snap.shape[1]) + 0.5) * r
+    cy = snap.origin_m[1] + (np.arange(snap.shape[0]) + 0.5) * r
+    near_box = ((cx > 3.0) & (cx < 9.0))[None, :] & (np.abs(cy) < 1.6)[:, None]
+    return int((snap.layers["lethal"][near_box] == 1).sum())
+
+
+def test_a_roof_the_segmentation_calls_ground_is_taken_off_and_counted():
+    # A plane band as wide as the box is tall: Patchwork++ calls the box's top ground.
+    wide = {"input.ground_segmentation.th_dist_m": 2.0}
+    unrefined, counters = _run("raw", **wide, **{"input.ground_segmentation.refine": False})
+    assert _lethal_near_box(unrefined) >= 5 and counters.by_source()["lidar"]["points_refined_off"] == 0
+    refined, counters = _run("raw", **wide)
+    assert _lethal_near_box(refined) == 0
+    assert counters.by_source()["lidar"]["points_refined_off"] > 1000
+
+
 def test_a_raw_cloud_in_the_vehicle_frame_is_refused_with_the_reason():
     flags = {"input.clouds": [{"key": "{ns}/lidar", "kind": "raw"}]}
     cfg = load(environ={}, flags=flags).config

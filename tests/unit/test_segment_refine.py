@@ -131,7 +131,8 @@ def test_refinement_off_leaves_the_labels_and_no_ground_is_no_error():
     labels = np.ones(len(xyz), bool)
     off = finish(xyz, labels, SegmentationParams(refine=False), "test")
     assert off.ground.all() and (off.height_above_ground_m == 0).all()
-    assert not finish(xyz, labels, P, "test").ground[len(ground) :].any()
+    on = finish(xyz, labels, P, "test")
+    assert not on.ground[len(ground) :].any() and on.refined_off == len(roof) and off.refined_off == 0
     none, hag = _refine(xyz, np.zeros(len(xyz), bool))
     assert not none.any() and np.isnan(hag).all()
 

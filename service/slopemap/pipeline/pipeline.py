@@ -330,6 +330,7 @@ class Pipeline:
         seg = segmenter.segment(np.asarray(xyz, np.float32), height)
         self.counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
         self.counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
+        self.counters.add("points_refined_off", seg.refined_off, source=source.name)
         with np.errstate(invalid="ignore"):  # NaN heights (no ground near the point) are no obstacle
             tall = ~seg.ground & (seg.height_above_ground_m >= np.float32(params.obstacle_min_m))
         # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array

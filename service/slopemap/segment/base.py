@@ -22,11 +22,14 @@ class Segmentation:
         height_above_ground_m: float32 ``(N,)``, m: 0 on ground points, the point's height above
             the estimated ground under it on the others, NaN where no ground is known near it.
         method: the segmenter that made it (e.g. ``"patchworkpp"``).
+        refined_off: points the method called ground that the refinement
+            (:mod:`slopemap.segment.refine`) took off: roofs, object bases, floating fragments.
     """
 
     ground: np.ndarray
     height_above_ground_m: np.ndarray
     method: str
+    refined_off: int = 0
 
     def __len__(self) -> int:
         return len(self.ground)
@@ -69,11 +72,12 @@ def finish(xyz: np.ndarray, ground: np.ndarray, params: SegmentationParams, meth
     ``(N, 3)``, m, sensor frame), refined when ``params.refine`` is set, and every point's height
     above the ground they give."""
     if params.refine:
+        labelled = int(np.count_nonzero(ground))
         ground, hag = refine_ground(xyz, ground, cell_m=params.refine_cell_m, step_m=params.elevated_step_m,
                                     max_area_m2=params.elevated_max_area_m2,
                                     small_area_m2=params.fragment_max_area_m2, base_tol_m=params.base_tol_m,
                                     obstacle_min_m=params.obstacle_min_m, height_cell_m=params.height_cell_m,
                                     height_fill_m=params.height_fill_m)
-    else:
-        hag = height_above_ground(xyz, ground, cell_m=params.height_cell_m, fill_m=params.height_fill_m)
+        return Segmentation(ground, hag, method, labelled - int(np.count_nonzero(ground)))
+    hag = height_above_ground(xyz, ground, cell_m=params.height_cell_m, fill_m=params.height_fill_m)
     return Segmentation(ground, hag, method)
