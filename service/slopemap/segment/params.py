@@ -95,8 +95,8 @@ class SegmentationParams:
     num_iter: int = 3
     num_lpr: int = 20
     num_min_pts: int = 3
-    rings_per_zone: tuple[int, int, int, int] = (4, 4, 4, 4)
-    sectors_per_zone: tuple[int, int, int, int] = (32, 32, 54, 32)
+    rings_per_zone: tuple[int, ...] = (4, 4, 4, 4)
+    sectors_per_zone: tuple[int, ...] = (32, 32, 54, 32)
     rings_of_interest: int = 0
     adaptive_seed_selection_margin: float = -1.2
     enable_rvpf: bool = True
