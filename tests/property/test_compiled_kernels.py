@@ -97,3 +97,24 @@ def test_a_whole_drive_maps_the_same_with_either_kernels(slope_fusion):
         assert a.layers.keys() == b.layers.keys()
         for name in a.layers:
             assert _same(a.layers[name], b.layers[name]), name
+
+
+def test_a_drive_among_objects_maps_the_same_with_either_kernels_when_obstacles_bar_the_fill():
+    from slopemap.core.params import ObstacleParams
+    from slopemap.sim.drive import Drive
+    from slopemap.sim.objects import raw_frames, street_objects
+
+    params = dataclasses.replace(CoreParams(grid=GridParams(resolution_m=0.3, size_m=30.0)),
+                                 obstacles=ObstacleParams(enabled=True, in_cost=True))
+    ref, fast = SlopeMapper(params, NUMPY), SlopeMapper(params, compiled.KERNELS)
+    run = Drive(street_objects(), lidar=LidarOptions(rings=16, azimuth_step_deg=1.0), lidar_rate_hz=5.0)
+    barred = 0
+    for frame in raw_frames(run, 2.0):
+        g = frame.is_ground
+        objects = frame.xyz[~g]  # the truth labels' objects, as a perfect segmenter hands them over
+        a = ref.update(frame.xyz[g], frame.roughness[g], frame.pose, obstacle_xyz_map=objects)
+        b = fast.update(frame.xyz[g], frame.roughness[g], frame.pose, obstacle_xyz_map=objects)
+        barred += int((a.layers["obstacle"] == 1).sum())
+        for name in a.layers:
+            assert _same(a.layers[name], b.layers[name]), name
+    assert barred > 0  # the fill did meet obstacles
