@@ -2,9 +2,11 @@
 
 A :class:`GroundSegmenter` takes a cloud in its sensor's frame (z up, the sensor at the origin)
 and the sensor's height, and returns a :class:`Segmentation`: a ground mask and every point's
-height above the ground. :func:`make_segmenter` builds the one ``SegmentationParams.method``
-names; Patchwork++ (``pypatchworkpp``, imported only when built) is the one there is. numpy and
-the core only; no transport here.
+height above the ground. Every segmenter hands its labels to :func:`~slopemap.segment.base.finish`,
+which refines them (:mod:`slopemap.segment.refine`: roofs and object bases off the ground) before
+the heights are taken. :func:`make_segmenter` builds the one ``SegmentationParams.method`` names;
+Patchwork++ (``pypatchworkpp``, imported only when built) is the one there is. numpy, OpenCV and
+scipy's graph components; no transport here.
 """
 
 from slopemap.segment.base import GroundSegmenter, Segmentation, check_cloud
