@@ -64,6 +64,12 @@ class Check:
         return f"{self.status} {self.name}: {self.detail}"
 
 
+def _bound(name: str, value: float, limit: float, detail: str, *, at_most: bool = False) -> Check:
+    """PASS when ``value`` is finite and at least ``limit`` (at most, with ``at_most``), else FAIL."""
+    ok = math.isfinite(value) and (value <= limit if at_most else value >= limit)
+    return Check(name, "PASS" if ok else "FAIL", detail, value if math.isfinite(value) else None, limit)
+
+
 def _num(value: Any) -> float:
     """``value`` as a float, NaN when missing or not a number."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -93,9 +99,8 @@ def acceptance(scenes: Mapping[str, Mapping[str, Any]]) -> list[Check]:
                                               "(drive longer?)", None, MIN_REMOVED_FRACTION))
         else:
             frac = 1.0 - on / off
-            status = "PASS" if frac >= MIN_REMOVED_FRACTION else "FAIL"
-            checks.append(Check(name, status, f"removed {frac:.1%} ({off:.2f} m^2 without the filter -> "
-                                              f"{on:.2f} m^2 with it)", frac, MIN_REMOVED_FRACTION))
+            checks.append(_bound(name, frac, MIN_REMOVED_FRACTION, f"removed {frac:.1%} ({off:.2f} m^2 without "
+                                 f"the filter -> {on:.2f} m^2 with it)"))
     def has_both(m: Mapping[str, Any]) -> bool:
         return (_num(m.get("true_lethal_m2")) >= MIN_AREA_FOR_RECALL_M2
                 and _num(m.get("canopy_m2")) >= MIN_AREA_FOR_RECALL_M2)
@@ -133,8 +138,7 @@ def acceptance(scenes: Mapping[str, Mapping[str, Any]]) -> list[Check]:
         checks.append(Check(name, "SKIP", f"scene '{BERM_SCENE}' not run"))
     else:
         iou = _num(m.get("lethal_iou"))
-        status = "PASS" if math.isfinite(iou) and iou >= MIN_BERM_IOU else "FAIL"
-        checks.append(Check(name, status, f"IoU {iou:.3f}", iou if math.isfinite(iou) else None, MIN_BERM_IOU))
+        checks.append(_bound(name, iou, MIN_BERM_IOU, f"IoU {iou:.3f}"))
     return checks
 
 
@@ -327,15 +331,13 @@ def raw_checks(raws: Mapping[str, Mapping[str, Any]]) -> list[Check]:
     out = []
     for name, m in raws.items():
         rmse, iou = _num(m.get("raw_vs_labels_slope_rmse_deg")), _num(m.get("raw_vs_labels_lethal_iou"))
-        out.append(Check(f"{name}: raw-cloud slope RMSE <= {MAX_RAW_SLOPE_RMSE_DEG} deg vs truth-labelled",
-                         "PASS" if rmse <= MAX_RAW_SLOPE_RMSE_DEG else "FAIL",
-                         f"{rmse:.2f} deg ({_num(m.get('raw_vs_labels_slope_rmse_far_deg')):.2f} beyond 1.5 m of "
-                         f"objects); against the terrain {_num(m.get('terrain_slope_rmse_deg_raw')):.2f} deg, the "
-                         f"truth-labelled map {_num(m.get('terrain_slope_rmse_deg_labels')):.2f}",
-                         rmse if math.isfinite(rmse) else None, MAX_RAW_SLOPE_RMSE_DEG))
-        out.append(Check(f"{name}: raw-cloud lethal IoU >= {MIN_RAW_LETHAL_IOU} vs truth-labelled",
-                         "PASS" if iou >= MIN_RAW_LETHAL_IOU else "FAIL", f"IoU {iou:.3f}",
-                         iou if math.isfinite(iou) else None, MIN_RAW_LETHAL_IOU))
+        out.append(_bound(f"{name}: raw-cloud slope RMSE <= {MAX_RAW_SLOPE_RMSE_DEG} deg vs truth-labelled", rmse,
+                          MAX_RAW_SLOPE_RMSE_DEG,
+                          f"{rmse:.2f} deg ({_num(m.get('raw_vs_labels_slope_rmse_far_deg')):.2f} beyond 1.5 m of "
+                          f"objects); against the terrain {_num(m.get('terrain_slope_rmse_deg_raw')):.2f} deg, the "
+                          f"truth-labelled map {_num(m.get('terrain_slope_rmse_deg_labels')):.2f}", at_most=True))
+        out.append(_bound(f"{name}: raw-cloud lethal IoU >= {MIN_RAW_LETHAL_IOU} vs truth-labelled", iou,
+                          MIN_RAW_LETHAL_IOU, f"IoU {iou:.3f}"))
         seen = int(_num(m.get("object_cells_seen")))
         lethal, free = int(_num(m.get("object_cells_lethal_slope"))), int(_num(m.get("object_cells_free")))
         out.append(Check(f"{name}: no object cell a lethal slope or free", "PASS" if seen and not lethal + free
