@@ -121,3 +121,14 @@ def test_raw_frames_label_every_point_of_a_drive():
 def test_bad_objects_are_refused_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         ObjectSet(**kwargs)
+
+
+def test_a_pole_thinner_than_a_cell_touches_cells_whose_centres_it_misses():
+    from slopemap.sim.objects import ObjectSet, pole, with_objects
+    from slopemap.sim.scenes import street
+
+    scene = with_objects(street(), ObjectSet(cylinders=np.array([pole(0.0, 0.0)])))  # 0.2 m on a cell corner
+    centres = scene.object_footprint(-10, -10, (20, 20), 0.3)
+    touching = scene.object_footprint(-10, -10, (20, 20), 0.3, touching=True)
+    assert not centres.any()
+    assert touching.sum() == 4 and touching[9:11, 9:11].all()

@@ -56,20 +56,6 @@ def _sensor_cloud(xyz_map: np.ndarray, true_pose, mount_height_m: float) -> np.n
     return to_frame(xyz_map, sensor_pose(true_pose, mount_height_m)).astype(np.float32)
 
 
-def _touching(scene: ObjectScene, snap) -> np.ndarray:
-    """bool ``(rows, cols)``: cells of ``snap``'s window that any part of an object 0.3 m or taller
-    falls in (sampled at nine points of each cell: a pole thinner than a cell misses its centre)."""
-    rows, cols = snap.shape
-    r = snap.resolution_m
-    out = np.zeros((rows, cols), dtype=bool)
-    for fx in (0.05, 0.5, 0.95):
-        for fy in (0.05, 0.5, 0.95):
-            x = ((snap.origin_ix + np.arange(cols) + fx) * r)[None, :]
-            y = ((snap.origin_iy + np.arange(rows) + fy) * r)[:, None]
-            out |= scene.objects.height(x, y) >= 0.3
-    return out
-
-
 def _world_keys(mask: np.ndarray, origin_ix: int, origin_iy: int) -> np.ndarray:
     """World lattice keys of the ``mask`` cells, int64, to count distinct cells over snapshots."""
     rows, cols = np.nonzero(mask)
@@ -135,7 +121,8 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
         obstacle = raw.layers[layers.OBSTACLE] == 1
         # Obstacles away from every object (beyond the cells next to one): ground the segmentation
         # rejected, lethal where the reference calls the ground lethal too, false where it does not.
-        stray = obstacle & ~cv2.dilate(_touching(scene, raw).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        touching = scene.object_footprint(raw.origin_ix, raw.origin_iy, raw.shape, raw.resolution_m, touching=True)
+        stray = obstacle & ~cv2.dilate(touching.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         ref_lethal = ref.layers[layers.LETHAL] == 1
         stray_counts[0] += int(np.count_nonzero(stray & np.isfinite(s_ref) & ~ref_lethal))
         stray_counts[1] += int(np.count_nonzero(stray & ref_lethal))

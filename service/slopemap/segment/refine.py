@@ -44,6 +44,7 @@ class _LowestGround:
 
     Attributes:
         cell_of: int64 ``(G,)``, each ground point's cell (flat index).
+        z: float64 ``(G,)``, each ground point's height, m.
         z_min: float64 ``(rows * cols,)``, m, +inf where no ground point falls.
         rows, cols, ix0, iy0: the grid (cell ``[r, c]`` covers
             ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``).
@@ -59,8 +60,9 @@ class _LowestGround:
             raise ValueError(f"the ground points span {self.cols} x {self.rows} cells of {cell_m} m, more "
                              f"than {MAX_CELLS}; use a coarser refine cell or a shorter range")
         self.cell_of = (ij[:, 1] - self.iy0) * self.cols + (ij[:, 0] - self.ix0)
+        self.z = xyz_ground[:, 2].astype(np.float64)
         self.z_min = np.full(self.rows * self.cols, np.inf)
-        np.minimum.at(self.z_min, self.cell_of, xyz_ground[:, 2].astype(np.float64))
+        np.minimum.at(self.z_min, self.cell_of, self.z)
 
     def cells(self, xy: np.ndarray) -> np.ndarray:
         """Flat cell index of each point of ``xy`` (float ``(M, 2)``, m); -1 off the grid."""
@@ -139,7 +141,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
     g = np.flatnonzero(ground)
     grid = _LowestGround(np.take(xyz, g, axis=0), cell_m)  # take: a row gather, faster than xyz[g]
     top, small = elevated_cells(grid, step_m, max_area_m2, small_area_m2)
-    z = xyz[g, 2].astype(np.float64)
+    z = grid.z
     # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
     ground[g[top[grid.cell_of] | (z > grid.z_min[grid.cell_of] + step_m)]] = False
     # Heights above the ground that small components do not take part in: a fragment of a top

@@ -129,13 +129,20 @@ class ObjectScene(Scene):
         return xyz[:, 2] - self.base_surface(xyz[:, 0], xyz[:, 1]) <= tol_m
 
     def object_footprint(self, origin_ix: int, origin_iy: int, shape: tuple[int, int],
-                         resolution_m: float, min_height_m: float = 0.3) -> np.ndarray:
+                         resolution_m: float, min_height_m: float = 0.3, *, touching: bool = False) -> np.ndarray:
         """bool ``(rows, cols)`` on a map window's lattice (as :meth:`Scene.truth`): cells whose
-        centre has an object at least ``min_height_m`` tall."""
+        centre has an object at least ``min_height_m`` tall; with ``touching``, cells any part of
+        such an object falls in (sampled at nine points of the cell: a pole thinner than a cell
+        misses every centre)."""
         rows, cols = shape
-        x = ((origin_ix + np.arange(cols) + 0.5) * resolution_m)[None, :]
-        y = ((origin_iy + np.arange(rows) + 0.5) * resolution_m)[:, None]
-        return self.objects.height(x, y) >= min_height_m
+        at = (0.05, 0.5, 0.95) if touching else (0.5,)
+        out = np.zeros((rows, cols), dtype=bool)
+        for fx in at:
+            x = ((origin_ix + np.arange(cols) + fx) * resolution_m)[None, :]
+            for fy in at:
+                y = ((origin_iy + np.arange(rows) + fy) * resolution_m)[:, None]
+                out |= self.objects.height(x, y) >= min_height_m
+        return out
 
 
 def with_objects(scene: Scene, objects: ObjectSet, *, name: str | None = None,
