@@ -91,8 +91,7 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
         fp += int(np.count_nonzero(~truth & found))
         fn += int(np.count_nonzero(truth & ~found))
         ref = truth_map.update(f.xyz[truth], f.roughness[truth], f.pose)
-        with np.errstate(invalid="ignore"):
-            tall = ~found & (seg.height_above_ground_m >= np.float32(min_m))
+        tall = seg.obstacles(min_m)
         raw = raw_map.update(f.xyz[found], f.roughness[found], f.pose, obstacle_xyz_map=f.xyz[tall])
         frames += 1
         if k % COMPARE_EVERY:

@@ -303,16 +303,14 @@ class Pipeline:
         self._last_cloud_stamp = cloud.stamp_ns if self._last_cloud_stamp is None \
             else max(self._last_cloud_stamp, cloud.stamp_ns)
         self.last_cloud_stamp_ns = cloud.stamp_ns
-        if obstacles is not None and self.cfg.core.obstacles.enabled:
-            return self.mapper.update(np.asarray(xyz), roughness, vehicle, sensor_xy_m=sensor_xy,
-                                      obstacle_xyz_map=np.asarray(obstacles))
-        return self.mapper.update(np.asarray(xyz), roughness, vehicle, sensor_xy_m=sensor_xy)
+        return self.mapper.update(np.asarray(xyz), roughness, vehicle, sensor_xy_m=sensor_xy,
+                                  obstacle_xyz_map=None if obstacles is None else np.asarray(obstacles))
 
     def _ground_of(self, source: Source, frame: str, extrinsic: Pose | None, xyz: np.ndarray,
-                   roughness: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+                   roughness: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """The ground points of a raw cloud (in its sensor's frame) and their roughness, segmented,
-        and the obstacle points (non-ground, at least ``obstacle_min_m`` above the ground); the
-        rest never reaches the slope map."""
+        and the obstacle points (non-ground, at least ``obstacle_min_m`` above the ground), None
+        unless ``core.obstacles.enabled``; the rest never reaches the slope map."""
         inp = self.cfg.input
         if extrinsic is None:
             raise Rejected("raw_not_in_sensor_frame", f"raw cloud frame_id {frame!r} is the map or vehicle frame: "
@@ -331,11 +329,10 @@ class Pipeline:
         self.counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
         self.counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
         self.counters.add("points_refined_off", seg.refined_off, source=source.name)
-        with np.errstate(invalid="ignore"):  # NaN heights (no ground near the point) are no obstacle
-            tall = ~seg.ground & (seg.height_above_ground_m >= np.float32(params.obstacle_min_m))
+        obstacles = (np.compress(seg.obstacles(params.obstacle_min_m), xyz, axis=0)
+                     if self.cfg.core.obstacles.enabled else None)
         # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
-        return (np.compress(seg.ground, xyz, axis=0), None if roughness is None else roughness[seg.ground],
-                np.compress(tall, xyz, axis=0))
+        return np.compress(seg.ground, xyz, axis=0), None if roughness is None else roughness[seg.ground], obstacles
 
     def _apply_resets(self, stamp_ns: int) -> None:
         with self._pose_lock:

@@ -34,6 +34,12 @@ class Segmentation:
     def __len__(self) -> int:
         return len(self.ground)
 
+    def obstacles(self, min_m: float) -> np.ndarray:
+        """bool ``(N,)``: the points that are not ground and stand at least ``min_m`` (m) above it;
+        a point with no ground known near it (NaN height) is none."""
+        with np.errstate(invalid="ignore"):
+            return ~self.ground & (self.height_above_ground_m >= np.float32(min_m))
+
 
 @runtime_checkable
 class GroundSegmenter(Protocol):
