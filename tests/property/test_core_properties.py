@@ -85,7 +85,11 @@ def test_no_nan_in_a_cell_marked_known(seed, n, nan_fraction, with_roughness, pa
     assert np.isin(layers[LETHAL], [0, 1, 255]).all()
     assert ((layers[LETHAL] == 255) == ~known).all()
     assert ((layers[VEGETATION] == 255) == ~known).all()
-    assert np.isin(layers[COST], [UNKNOWN_COST, COST_FREE, COST_LETHAL]).all()
+    # A candidate removed as vegetation costs core.lethal.vegetation_cost, never free (lethal when
+    # the closing takes it back).
+    vegetation = layers[VEGETATION] == 1
+    assert np.isin(layers[COST][vegetation], [params.lethal.vegetation_cost, COST_LETHAL]).all()
+    assert np.isin(layers[COST][~vegetation], [UNKNOWN_COST, COST_FREE, COST_LETHAL]).all()
     rk = np.isfinite(layers[ROUGHNESS])
     assert np.isfinite(layers[ROUGHNESS_VAR][rk]).all()
     assert ((layers[ROUGHNESS] >= 0) & (layers[ROUGHNESS] <= 1))[rk].all()
