@@ -2,7 +2,7 @@
 leaves smooth ground alone, and its heights are those of the labels it returns."""
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from slopemap.segment import SegmentationParams, height_above_ground
@@ -42,10 +42,14 @@ def test_refinement_only_takes_ground_away_and_its_heights_match_its_labels(seed
 @given(seed=st.integers(0, 10_000), gx=st.floats(-0.6, 0.6), gy=st.floats(-0.6, 0.6),
        bump_m=st.floats(0.0, 2.0), spread_m=st.floats(1.5, 6.0))
 def test_smooth_ground_all_labelled_ground_stays_ground(seed, gx, gy, bump_m, spread_m):
-    # A plane up to 31 deg with a smooth hill on it, sampled every 10 cm with 2 cm noise.
+    # A plane with a smooth hill on it, no steeper than 45 deg anywhere, sampled every 10 cm with
+    # 2 cm noise. (Steeper than about 50 deg, one 0.3 m cell spans more than a step, and the points
+    # a step above its lowest go, as a roof's edge over the ground below it does.)
     rng = np.random.default_rng(seed)
     x, y = np.meshgrid(np.arange(-10.0, 10.0, 0.1), np.arange(-10.0, 10.0, 0.1))
     z = gx * x + gy * y + bump_m * np.exp(-(x * x + y * y) / (2 * spread_m * spread_m))
+    dz_dy, dz_dx = np.gradient(z, 0.1)
+    assume(np.hypot(dz_dx, dz_dy).max() <= 1.0)
     xyz = np.column_stack([x.ravel(), y.ravel(), z.ravel() + rng.normal(0, 0.02, x.size)]).astype(np.float32)
     ground, _ = refine_ground(xyz, np.ones(len(xyz), bool), **ARGS)
     assert ground.all()

@@ -11,9 +11,10 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   up, and covers at most ``max_area_m2`` stands on something: its points are not ground. A hill
   is one component, linked through its flanks, so its crest never steps down to anything; ground
   beyond a shadow has no step at all and is kept. In a cell holding both a top's edge and the
-  ground below it, the points a step above the cell's lowest go. A small component that no other
-  cell is near enough to link or step to (a far roof's few points) is not ground when it lies
-  more than ``step_m`` above the ground round it.
+  ground below it, the points a step above the cell's lowest go (so does the top of a cell on
+  ground steeper than about 50 deg, where one cell spans more than a step). A small component that
+  no other cell is near enough to link or step to (a far roof's few points) is not ground when it
+  lies more than ``step_m`` above the ground round it.
 - **Object bases.** The bottom of an object's side lies within the plane's band (``th_dist``),
   stays ground and lifts its cell by about a decimetre, which the Sobel gradient turns into a
   slope of several degrees round every object. In a cell that holds an obstacle point (at least
