@@ -27,10 +27,10 @@ class RecordingMapper(SlopeMapper):
         self.sensors: list[tuple[float, float] | None] = []
         self.resets = 0
 
-    def update(self, xyz, roughness, vehicle, sensor_xy_m=None):
+    def update(self, xyz, roughness, vehicle, sensor_xy_m=None, obstacle_xyz_map=None):
         self.calls.append((np.array(xyz, dtype=np.float64), roughness, vehicle))
         self.sensors.append(sensor_xy_m)
-        return super().update(xyz, roughness, vehicle, sensor_xy_m=sensor_xy_m)
+        return super().update(xyz, roughness, vehicle, sensor_xy_m=sensor_xy_m, obstacle_xyz_map=obstacle_xyz_map)
 
     def reset(self):
         self.resets += 1

@@ -62,8 +62,9 @@ def sweep(scenes: Sequence[str], *, seconds: float | None = None) -> dict[str, d
         for frame in drive.frames(seconds):  # one ray cast, every variant
             for v, m in mappers.items():
                 snaps[v] = m.update(frame.xyz, frame.roughness, frame.pose)
-        out[name] = {v: {k: score(snaps[v], scene, params[v])[k]
-                         for k in ("lethal_recall", "lethal_precision", "false_lethal_veg_m2")} for v in params}
+        scores = {v: score(snaps[v], scene, params[v]) for v in params}
+        out[name] = {v: {k: s[k] for k in ("lethal_recall", "lethal_precision", "false_lethal_veg_m2")}
+                     for v, s in scores.items()}
     return out
 
 

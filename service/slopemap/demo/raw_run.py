@@ -11,7 +11,6 @@ as a slope, or free.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -22,7 +21,8 @@ from slopemap import render, wire
 from slopemap.core import layers
 from slopemap.core.mapper import SlopeMapper
 from slopemap.demo.participants import DemoError
-from slopemap.demo.scene_run import Options, SceneRun
+from slopemap.demo.scene_run import Options, SceneRun, frame_count
+from slopemap.sim import metrics
 from slopemap.sim.drive import Drive
 from slopemap.sim.lidar import sensor_pose, to_frame
 from slopemap.sim.objects import get_object_scene, raw_frames
@@ -55,8 +55,7 @@ class RawRun(SceneRun):
         period = int(round(1e9 / opts.pose_rate_hz))
         next_pose = start_ns
         sent = poses = 0
-        total = int(math.floor(seconds * opts.rate_hz + 1e-9)) + 1
-        self.progress.start(self.label, total)
+        self.progress.start(self.label, frame_count(seconds, opts.rate_hz))
         try:
             for frame in raw_frames(drive, seconds):
                 while next_pose <= frame.stamp_ns + period:
@@ -94,24 +93,21 @@ class RawRun(SceneRun):
         foot = scene.object_footprint(ix0, iy0, tuple(gridmap.shape), r)
         a, b = got[layers.SLOPE], ref[layers.SLOPE]
         both = np.isfinite(a) & np.isfinite(b)
-        err = np.degrees(a[both].astype(np.float64) - b[both])
         near = cv2.dilate(foot.astype(np.uint8), np.ones((11, 11), np.uint8)).astype(bool)  # 1.5 m at 0.3 m
-        far = ~near[both]
-        # Both maps against the terrain itself where both know it, away from objects.
-        terrain = scene.truth(ix0, iy0, tuple(gridmap.shape), r)[layers.SLOPE][both][far]
-        terrain_rmse = {k: float(np.degrees(np.sqrt(np.mean((m[both][far].astype(np.float64) - terrain) ** 2))))
-                        if far.any() else math.nan for k, m in (("raw", a), ("labels", b))}
-        la, lb = got[layers.LETHAL] == 1, ref[layers.LETHAL] == 1
-        off = both & ~foot
-        tp, fp, fn = (int(np.count_nonzero(off & m)) for m in (la & lb, la & ~lb, ~la & lb))
+        terrain = scene.truth(ix0, iy0, tuple(gridmap.shape), r)[layers.SLOPE]
+        la = got[layers.LETHAL] == 1
         obstacle = got.get(layers.OBSTACLE, np.zeros(a.shape, np.uint8)) == 1
         cost = got[layers.COST]
         seen = foot & (cost != layers.UNKNOWN_COST)
         out = {
-            "raw_vs_labels_slope_rmse_deg": float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
-            "raw_vs_labels_slope_rmse_far_deg": float(np.sqrt(np.mean(err[far] ** 2))) if far.any() else math.nan,
-            "raw_vs_labels_lethal_iou": tp / (tp + fp + fn) if tp + fp + fn else math.nan,
-            "terrain_slope_rmse_deg_raw": terrain_rmse["raw"], "terrain_slope_rmse_deg_labels": terrain_rmse["labels"],
+            "raw_vs_labels_slope_rmse_deg": metrics.slope_rmse_deg(a, b, both),
+            "raw_vs_labels_slope_rmse_far_deg": metrics.slope_rmse_deg(a, b, both & ~near),
+            # Off the objects' footprints, where the reference has no obstacles to show.
+            "raw_vs_labels_lethal_iou": metrics.lethal_scores(got[layers.LETHAL], ref[layers.LETHAL],
+                                                              both & ~foot)["iou"],
+            # Both maps against the terrain itself where both know it, away from objects.
+            "terrain_slope_rmse_deg_raw": metrics.slope_rmse_deg(a, terrain, both & ~near),
+            "terrain_slope_rmse_deg_labels": metrics.slope_rmse_deg(b, terrain, both & ~near),
             "object_cells_seen": int(seen.sum()), "object_cells_obstacle": int((seen & obstacle).sum()),
             "object_cells_lethal_slope": int((seen & la & ~obstacle).sum()),
             "object_cells_free": int((seen & (cost == layers.COST_FREE)).sum()),
@@ -132,8 +128,6 @@ class RawRun(SceneRun):
         left[22:22 + rows * scale][drawn] = (0, 140, 255)  # below the 22 px title strip
         right = render.render_map(dict(ref), lethal_slope_deg=lp.lethal_slope_deg, scale=scale, legend=True,
                                   title="the same drive, truth-labelled ground (in-process)")
-        h = max(left.shape[0], right.shape[0])
-        pad = lambda im: np.vstack([im, np.full((h - im.shape[0], im.shape[1], 3), 255, np.uint8)])  # noqa: E731
         path = self.opts.out / f"{self.name}.png"
-        render.write_png(str(path), np.hstack([pad(left), np.full((h, 6, 3), 255, np.uint8), pad(right)]))
+        render.write_png(str(path), render.hstack_panels([left, right]))
         out["png"] = str(path)

@@ -143,12 +143,7 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
 
 def _write_loop_picture(out: Path, scene: str, panels: list[np.ndarray], runs: list[dict[str, Any]]) -> None:
     """``<scene>-loop.png``: the scene's closed-loop runs side by side (map, driven path, roll and pitch)."""
-    h = max(p.shape[0] for p in panels)
-    gap = np.full((h, 8, 3), 255, np.uint8)
-    row: list[np.ndarray] = []
-    for p in panels:
-        row += [np.vstack([p, np.full((h - p.shape[0], p.shape[1], 3), 255, np.uint8)]), gap]
     path = out / f"{scene}-loop.png"
-    render.write_png(str(path), np.hstack(row[:-1]))
+    render.write_png(str(path), render.hstack_panels(panels, 8))
     for m in runs:
         m["png"] = str(path)

@@ -372,12 +372,8 @@ class SceneRun:
                               vehicle_yaw_rad=yaw, title="truth (green: canopy)", legend=True,
                               canopy_tint=True),
         ]
-        h = max(p.shape[0] for p in panels)
-        gap = np.full((h, 6, 3), 255, np.uint8)
-        padded = [np.vstack([p, np.full((h - p.shape[0], p.shape[1], 3), 255, np.uint8)]) for p in panels]
-        image = np.hstack([padded[0], gap, padded[1], gap, padded[2]])
         path = self.opts.out / f"{self.name}.png"
-        render.write_png(str(path), image)
+        render.write_png(str(path), render.hstack_panels(panels))
         result["png"] = str(path)
         if "headings_blocked" in self._layers:  # what a vehicle may do, with core.traverse on
             roses = render.render_heading_roses(

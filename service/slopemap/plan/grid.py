@@ -21,8 +21,10 @@ import cv2
 import numpy as np
 from skimage.graph import MCP_Geometric
 
+from slopemap.core import layers
+
 #: OccupancyGrid values (the service's ``cost`` layer).
-UNKNOWN, LETHAL = -1, 100
+UNKNOWN, LETHAL = layers.UNKNOWN_COST, layers.COST_LETHAL
 
 
 @dataclasses.dataclass(frozen=True)

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from slopemap.core import grid
+
 #: (d_col, d_row) of the steps along headings 0, 22.5, ..., 337.5 deg: the 16-neighbourhood, whose
 #: directions are within 4 deg of the bins' (26.6 deg for 22.5 deg, and so on).
 _STEPS_16 = ((1, 0), (2, 1), (1, 1), (1, 2), (0, 1), (-1, 2), (-1, 1), (-2, 1),
@@ -49,17 +51,6 @@ class HeadingPath:
         return out
 
 
-def _shifted(a: np.ndarray, d_col: int, d_row: int, fill: float) -> np.ndarray:
-    """``out[r, c] = a[r + d_row, c + d_col]``, ``fill`` where that falls outside."""
-    rows, cols = a.shape
-    out = np.full_like(a, fill)
-    r0, r1 = max(0, -d_row), min(rows, rows - d_row)
-    c0, c1 = max(0, -d_col), min(cols, cols - d_col)
-    if r0 < r1 and c0 < c1:
-        out[r0:r1, c0:c1] = a[r0 + d_row:r1 + d_row, c0 + d_col:c1 + d_col]
-    return out
-
-
 def step_costs(allowed: np.ndarray, speed_mps: np.ndarray, resolution_m: float) -> np.ndarray:
     """Time of one step from each cell along each heading, s; inf where the step is not allowed.
 
@@ -75,11 +66,11 @@ def step_costs(allowed: np.ndarray, speed_mps: np.ndarray, resolution_m: float) 
     speed = np.where(np.isfinite(speed_mps) & (speed_mps > 0), speed_mps, 0.0)
     out = np.empty(allowed.shape, np.float64)
     for k, (dc, dr) in enumerate(heading_steps(n)):
-        ok = allowed[k] & _shifted(allowed[k], dc, dr, False)
+        ok = allowed[k] & grid.shift_window(allowed[k], dc, dr, False)
         if abs(dc) == 2 or abs(dr) == 2:  # a two-cell step passes the cell half way
-            ok &= _shifted(allowed[k], int(math.copysign(1, dc)) if dc else 0,
+            ok &= grid.shift_window(allowed[k], int(math.copysign(1, dc)) if dc else 0,
                            int(math.copysign(1, dr)) if dr else 0, False)
-        slower = np.minimum(speed, _shifted(speed, dc, dr, 0.0))
+        slower = np.minimum(speed, grid.shift_window(speed, dc, dr, 0.0))
         with np.errstate(divide="ignore"):
             t = math.hypot(dc, dr) * resolution_m / slower
         out[k] = np.where(ok & (slower > 0), t, np.inf)
@@ -109,7 +100,7 @@ def cost_to_go(steps_s: np.ndarray, goal_rc: tuple[int, int], turn_s: float, *,
     for _ in range(sweeps):
         before = t.copy()
         for k, (dc, dr) in enumerate(steps):  # move along k, then go on from the cell reached
-            np.minimum(t[k], steps_s[k] + _shifted(t[k], dc, dr, np.inf), out=t[k])
+            np.minimum(t[k], steps_s[k] + grid.shift_window(t[k], dc, dr, np.inf), out=t[k])
         # Turns, one bin per sweep: further turns come with the next sweeps, as longer paths do.
         np.minimum(t, np.minimum(np.roll(t, 1, axis=0), np.roll(t, -1, axis=0)) + turn_s, out=t)
         if np.array_equal(t, before):

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from slopemap.plan.grid import disc
+from slopemap.plan.headings import allowed_from_bits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,9 +72,8 @@ def heading_inputs(blocked_bits: np.ndarray, speed_mps: np.ndarray, heading_bins
     bits = np.asarray(blocked_bits, np.uint16)
     speed = np.asarray(speed_mps, np.float64)
     known = np.isfinite(speed) & (bits != 0xFFFF)
-    k = np.arange(heading_bins, dtype=np.uint16)[:, None, None]
     # (N, H, W), known cells only; a cell the vehicle may not enter at all (speed 0: lethal) blocks all
-    blocked = ((((bits[None] >> k) & 1) == 1) | (speed <= 0)[None]) & known[None]
+    blocked = ~allowed_from_bits(bits, heading_bins, known) | ((speed <= 0) & known)[None]
     fine_speed = np.where(known, speed, np.inf)
     coarse_known = _pool(known.astype(np.uint8), factor, 0, "max").astype(bool)
     coarse_speed = _pool(fine_speed, factor, np.inf, "min")

@@ -13,7 +13,7 @@ gets a metre scale bar below it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -277,9 +277,17 @@ def side_by_side(map_layers: Mapping[str, np.ndarray], truth_layers: Mapping[str
                       vehicle_rc=vehicle_rc, title=titles[0], legend=True)
     right = render_map(truth_layers, lethal_slope_deg=lethal_slope_deg, scale=scale,
                        vehicle_rc=vehicle_rc, title=titles[1], legend=True, canopy_tint=True)
-    h = max(left.shape[0], right.shape[0])
-    pad = lambda im: np.vstack([im, np.full((h - im.shape[0], im.shape[1], 3), 255, np.uint8)])  # noqa: E731
-    return np.hstack([pad(left), np.full((h, gap_px, 3), 255, np.uint8), pad(right)])
+    return hstack_panels([left, right], gap_px)
+
+
+def hstack_panels(panels: Sequence[np.ndarray], gap_px: int = 6) -> np.ndarray:
+    """uint8 ``(H, W, 3)`` images side by side, top-aligned on white, ``gap_px`` white between."""
+    h = max(p.shape[0] for p in panels)
+    gap = np.full((h, gap_px, 3), 255, np.uint8)
+    row: list[np.ndarray] = []
+    for p in panels:
+        row += [np.vstack([p, np.full((h - p.shape[0], p.shape[1], 3), 255, np.uint8)]), gap]
+    return np.hstack(row[:-1])
 
 
 def vehicle_cell(position_xy: tuple[float, float], origin_xy: tuple[float, float],
