@@ -68,3 +68,12 @@ def test_a_clouds_stamp_is_read_without_decoding_its_points(encode):
 @pytest.mark.parametrize("payload", [b"", b"\xff\xfe", b"\x81\xa1a\x01", b"\x00\x01\x00\x00\x01"])
 def test_an_unreadable_stamp_is_none_not_an_error(payload):
     assert wire.peek_stamp_ns(payload) is None
+
+
+def test_the_stamp_is_peeked_also_when_the_header_comes_after_a_large_field():
+    import msgpack
+
+    late = msgpack.packb({"points": b"\0" * 100_000, "header": {"stamp": {"sec": 1, "nanosec": 2}, "frame_id": "x"}})
+    assert wire.peek_stamp_ns(late) == 1_000_000_002
+    assert wire.peek_stamp_ns(memoryview(late)) == 1_000_000_002
+    assert wire.peek_stamp_ns(msgpack.packb({"points": b"\0" * 100_000})) is None

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import struct
 from typing import Any
 
 from slopemap.bag.errors import BagError, why
 from slopemap.wire import cdr
+from slopemap.wire.cdr import cdr_stamp_ns  # noqa: F401  (re-exported: the bag API reads stamps)
 
 
 def deserialize(raw: bytes, msgtype: str, topic: str) -> Any:
@@ -14,11 +14,3 @@ def deserialize(raw: bytes, msgtype: str, topic: str) -> Any:
         return cdr.TYPESTORE.deserialize_cdr(raw, msgtype)
     except Exception as exc:
         raise BagError(f"{topic}: a {msgtype} message does not decode: {why(exc)}") from None
-
-
-def cdr_stamp_ns(raw: bytes) -> int | None:
-    """The ``header.stamp`` of a CDR message whose first field is a std_msgs/Header, read in place."""
-    if len(raw) < 12 or raw[0] != 0 or raw[1] not in (0, 1):
-        return None
-    sec, nanosec = struct.unpack("<iI" if raw[1] == 1 else ">iI", raw[4:12])
-    return sec * 1_000_000_000 + nanosec

@@ -18,6 +18,7 @@ centre; uint8 and int8 layers are sent as float32 with their unknown value (255,
 from __future__ import annotations
 
 import math
+import struct
 from typing import Any
 
 import numpy as np
@@ -68,6 +69,16 @@ float32 multiplier
 CDR_LE = b"\x00\x01\x00\x00"
 CDR_BE = b"\x00\x00\x00\x00"
 
+
+
+def cdr_stamp_ns(raw: bytes | memoryview) -> int | None:
+    """The ``header.stamp`` of a CDR message whose first field is a std_msgs/Header, read in place
+    (the stamp sits at a fixed offset after the encapsulation header), ns; None when it is not one."""
+    head = bytes(raw[:12])
+    if len(head) < 12 or head[0] != 0 or head[1] not in (0, 1):
+        return None
+    sec, nanosec = struct.unpack("<iI" if head[1] == 1 else ">iI", head[4:12])
+    return sec * NSEC_PER_SEC + nanosec
 
 def _make_typestore() -> Any:
     store = get_typestore(Stores.ROS2_HUMBLE)

@@ -79,30 +79,36 @@ def detect_format(payload: bytes | memoryview, encoding: str | None = None) -> s
 def peek_stamp_ns(payload: bytes | memoryview, encoding: str | None = None) -> int | None:
     """The header stamp of a cloud without decoding its points, ns; None when it cannot be read
     (the full decode then says why). Cheap enough for a subscriber callback: a CDR header's
-    stamp sits at a fixed offset; a msgpack message is read only up to its header."""
+    stamp sits at a fixed offset; a msgpack message is read only up to its header, fed a first
+    part of it (the whole only when the header comes after that)."""
     try:
-        fmt = detect_format(payload, encoding)
-        if fmt == FORMAT_CDR:
-            head = bytes(payload[:12])
-            if len(head) < 12:
-                return None
-            order = "<" if head[1] == 1 else ">"
-            sec, nanosec = struct.unpack(order + "iI", head[4:12])
-        else:
+        if detect_format(payload, encoding) == FORMAT_CDR:
+            return cdr.cdr_stamp_ns(payload)
+        for part in (memoryview(payload)[:_PEEK_BYTES], payload):
             unpacker = msgpack.Unpacker(raw=False, max_buffer_size=len(payload))
-            unpacker.feed(payload)
-            n = unpacker.read_map_header()
-            for _ in range(n):
-                if unpacker.unpack() == "header":
-                    stamp = unpacker.unpack()["stamp"]
-                    sec, nanosec = int(stamp["sec"]), int(stamp["nanosec"])
-                    break
-                unpacker.skip()
-            else:
-                return None
-        return sec * 1_000_000_000 + nanosec
+            unpacker.feed(part)
+            try:
+                return _msgpack_stamp_ns(unpacker)
+            except msgpack.OutOfData:
+                if len(part) == len(payload):
+                    return None
+        return None
     except (WireError, ValueError, TypeError, KeyError, struct.error, msgpack.UnpackException):
         return None
+
+
+#: Bytes of a msgpack cloud fed to the stamp peek first: its header is one of its first keys.
+_PEEK_BYTES = 4096
+
+
+def _msgpack_stamp_ns(unpacker: msgpack.Unpacker) -> int | None:
+    """The stamp of the ``header`` of the msgpack map ``unpacker`` reads, skipping other values."""
+    for _ in range(unpacker.read_map_header()):
+        if unpacker.unpack() == "header":
+            stamp = unpacker.unpack()["stamp"]
+            return int(stamp["sec"]) * 1_000_000_000 + int(stamp["nanosec"])
+        unpacker.skip()
+    return None
 
 
 def decode_cloud(payload: bytes | memoryview, encoding: str | None = None, *,
