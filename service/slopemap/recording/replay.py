@@ -88,9 +88,6 @@ class CloudHold:
         self._free_ns = -1  # when the service's worker would be done with the last released cloud
         self._pose_tolerance_ns = int(round(pipeline.cfg.input.pose_tolerance_ms * 1e6))
 
-    def __len__(self) -> int:
-        return len(self._pending)
-
     def add(self, log_ns: int, stamp_ns: int | None, raw: bytes) -> None:
         self._pending.append((log_ns, stamp_ns, raw))
 

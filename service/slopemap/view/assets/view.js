@@ -298,7 +298,6 @@
   }
   ovCv.addEventListener("mousemove", (ev) => pointer(ev, false));
   ovCv.addEventListener("click", (ev) => pointer(ev, true));
-  ovCv.addEventListener("mouseleave", () => {});
   $("layer").addEventListener("change", (ev) => { S.choice = ev.target.value; select(); });
   $("ns").addEventListener("change", (ev) => { S.ns = ev.target.value; S.pinned = null; select(); });
 
