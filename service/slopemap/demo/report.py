@@ -15,6 +15,8 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from slopemap.wire import json_safe
+
 #: The vegetation filter must remove at least this fraction of the false-lethal area...
 MIN_REMOVED_FRACTION = 0.95
 #: ... on this scene (flat ground, every slope in its cloud is vegetation).
@@ -194,19 +196,6 @@ def _fixed(rows: list[list[str]]) -> str:
         if k == 0:
             lines.append("  ".join("-" * w for w in widths))
     return "\n".join(lines)
-
-
-def json_safe(obj: Any) -> Any:
-    """``obj`` with NaN and infinities replaced by None, tuples by lists (strict JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, Mapping):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
-        return json_safe(obj.item())
-    return obj
 
 
 def checks_json(checks: Sequence[Check]) -> list[dict[str, Any]]:

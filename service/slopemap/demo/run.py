@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from slopemap import render
+from slopemap import render, wire
 from slopemap.config import to_toml
 from slopemap.demo import report
 from slopemap.demo.loop_run import LOOP_RUNS, LoopRun
@@ -108,7 +108,7 @@ def run_demo(scenes: Sequence[str], opts: Options, progress: Any) -> Outcome:
               + report.loop_acceptance(loops) if error is None else [])
     doc["acceptance"] = report.checks_json(checks)
     doc["error"] = error
-    (opts.out / "report.json").write_text(json.dumps(report.json_safe(doc), indent=2) + "\n")
+    (opts.out / "report.json").write_text(json.dumps(wire.json_safe(doc), indent=2) + "\n")
     if error is not None:
         return Outcome(EXIT_INTERRUPTED if error == "interrupted" else EXIT_SERVICE, None, error)
     text = [report.table(results), ""] if results else []

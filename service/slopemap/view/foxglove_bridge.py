@@ -17,7 +17,6 @@ At most ``view.max_rate_hz`` grids a second per namespace, and only when a tile 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 
@@ -42,6 +41,7 @@ from foxglove.messages import (
     Vector3,
 )
 
+from slopemap import wire
 from slopemap.core import layers as L
 
 log = logging.getLogger("slopemap.view")
@@ -148,5 +148,4 @@ class FoxgloveBridge:
         s = feed.status
         if s is not None and s.get("received_s") != ch.status_at:
             ch.status_at = s.get("received_s")
-            ch.status.log({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in s.items()
-                           } | {"alive": feed.alive})
+            ch.status.log(wire.json_safe(s) | {"alive": feed.alive})

@@ -20,6 +20,7 @@ import psutil
 import zenoh
 from aiohttp import WSMsgType, web
 
+from slopemap import wire
 from slopemap.config import ServiceConfig
 from slopemap.view import palette
 from slopemap.view.feed import Feed, RateLimitedLog
@@ -225,7 +226,7 @@ class ViewServer:
                     state = feed.state_json()
                     state["namespaces"] = sorted(self.namespaces | {page.ns})
                     state["view_counters"] = dict(self.counters)
-                    await self._send_json(page, _json_safe(state))
+                    await self._send_json(page, wire.json_safe(state))
                 keys, page.dirty = list(page.dirty), {}
                 for key in keys:
                     frame = feed.store.frame(key)
@@ -239,17 +240,6 @@ class ViewServer:
                     await self._send_json(page, {"type": "batch", "tiles": len(keys)})
         except (ConnectionError, RuntimeError, asyncio.CancelledError):
             pass
-
-
-def _json_safe(obj):
-    """NaN and infinities as None: JSON has no NaN."""
-    if isinstance(obj, float):
-        return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
 
 
 async def serve(server: ViewServer, host: str, port: int, stop: asyncio.Event, ready=None) -> None:

@@ -25,6 +25,7 @@ from slopemap.wire.decode import (
     detect_format,
 )
 from slopemap.wire.errors import DecodeLimits, WireError
+from slopemap.wire.jsonsafe import json_safe
 from slopemap.wire.messages import GridMap, GroundCloud, PoseMessage, Status, Tile
 from slopemap.wire.nav2 import encode_costmap_filter_info_cdr, encode_speed_mask_cdr, speed_mask
 from slopemap.wire.msgpack_codec import (
@@ -57,6 +58,7 @@ __all__ = [
     "WireError",
     "decode_cloud",
     "peek_stamp_ns",
+    "json_safe",
     "decode_grid_map_cdr",
     "decode_occupancy_grid_cdr",
     "decode_gridmap",
