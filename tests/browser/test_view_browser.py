@@ -72,14 +72,11 @@ def _click_cell(page, ix, iy):
 
 def test_page_shows_the_service_map_live(browser, tmp_path):
     frames = h.sim_frames()
-    port = svc.free_port()
-    proc = h.start_service(port, tmp_path / "service.log")
-    session = svc.peer_session(connect=[svc.endpoint(port)])
+    port, proc, session = h.serve(tmp_path / "service.log")
     view = None
     drive = None
     page = None
     try:
-        assert svc.wait_alive(session, f"{h.NS}/slope_map/alive"), proc.log_text()
         view = h.ViewProcess(port, tmp_path / "view.log")
         page = browser.new_page(viewport={"width": 1280, "height": 860})
         errors: list[str] = []

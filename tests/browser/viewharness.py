@@ -67,6 +67,19 @@ def start_service(port: int, log_path: Path, *extra: str):
     return proc
 
 
+def serve(log_path: Path) -> tuple[int, object, object]:
+    """``(port, service process, peer session)``: a service started and seen alive (its log in
+    the assertion otherwise, with both closed)."""
+    port = svc.free_port()
+    proc = start_service(port, log_path)
+    session = svc.peer_session(connect=[svc.endpoint(port)])
+    if not svc.wait_alive(session, f"{NS}/slope_map/alive"):
+        text = proc.log_text()
+        close_all(session, proc)
+        raise AssertionError(f"the service never came alive:\n{text}")
+    return port, proc, session
+
+
 class ViewProcess:
     """``slopemap view`` connected to the service on ``service_port``, serving on a free port, reading
     the service's configuration (as a deployment shares one file)."""

@@ -83,13 +83,10 @@ def _layer(grid, name: str) -> np.ndarray:
 
 
 def test_foxglove_client_gets_the_grid_of_latest(tmp_path):
-    port = svc.free_port()
     fox_port = svc.free_port()
-    proc = h.start_service(port, tmp_path / "service.log")
-    session = svc.peer_session(connect=[svc.endpoint(port)])
+    port, proc, session = h.serve(tmp_path / "service.log")
     view = drive = None
     try:
-        assert svc.wait_alive(session, f"{h.NS}/slope_map/alive"), proc.log_text()
         view = h.ViewProcess(port, tmp_path / "view.log", "--foxglove", "--foxglove-port", str(fox_port))
         drive = h.Drive(session, h.sim_frames())
         drive.start()

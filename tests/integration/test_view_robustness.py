@@ -25,12 +25,9 @@ TRACK_S = 2.0
 def live(tmp_path_factory):
     """``(view, status_collector, drive)``: the service fed a 10 Hz simulated drive, and a view of it."""
     tmp = tmp_path_factory.mktemp("view")
-    port = svc.free_port()
-    proc = h.start_service(port, tmp / "service.log")
-    session = svc.peer_session(connect=[svc.endpoint(port)])
+    port, proc, session = h.serve(tmp / "service.log")
     view = drive = None
     try:
-        assert svc.wait_alive(session, f"{h.NS}/slope_map/alive"), proc.log_text()
         statuses = svc.Collector()
         sub = session.declare_subscriber(f"{h.NS}/slope_map/status", statuses)
         view = h.ViewProcess(port, tmp / "view.log", "--set", f"view.track_s={TRACK_S}")
