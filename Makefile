@@ -1,5 +1,5 @@
 # Quick start: `make demo` runs the main job, `make test` runs the tests.
-# Both create .venv and install the pinned set on first use.
+# Both create .venv and install the pinned set on first use: the service (.) and its lab (lab/).
 PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -9,9 +9,9 @@ STAMP := $(VENV)/.installed-stamp
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml lab/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]' -e ./lab
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -27,4 +27,4 @@ schemas: $(STAMP)
 	$(VENV)/bin/slopemap schemas --out schemas
 
 clean:
-	rm -rf $(VENV) build *.egg-info service/*.egg-info .pytest_cache .hypothesis
+	rm -rf $(VENV) build *.egg-info service/*.egg-info lab/*.egg-info .pytest_cache .hypothesis

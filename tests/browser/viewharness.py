@@ -15,8 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "integration"))
 
 import svc  # noqa: E402
 from slopemap.core.pose import Pose  # noqa: E402
-from slopemap.sim import LidarOptions, get_scene  # noqa: E402
-from slopemap.sim.drive import drive  # noqa: E402
+from slopemap_lab.sim import LidarOptions, get_scene  # noqa: E402
+from slopemap_lab.sim.drive import drive  # noqa: E402
 
 NS = "robot"
 #: The service as the view tests run it: the paper's layers live as tiles, a short stale limit.

@@ -14,7 +14,7 @@ import numpy as np
 import zenoh
 
 from slopemap import wire
-from slopemap.service.process import ServiceProcess, child_env
+from slopemap_lab.process import ServiceProcess, child_env
 from slopemap.service.session import endpoints_config, free_loopback_port, loopback_endpoint
 from slopemap.core.pose import Pose
 

@@ -20,9 +20,9 @@ from slopemap.core.pose import transform_points
 from slopemap.recording.record import Recorder
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.source import open_source
-from slopemap.sim import LidarOptions, get_scene
-from slopemap.sim.drive import drive
-from slopemap.sim.lidar import to_frame
+from slopemap_lab.sim import LidarOptions, get_scene
+from slopemap_lab.sim.drive import drive
+from slopemap_lab.sim.lidar import to_frame
 
 NS = "robot"
 

@@ -27,7 +27,7 @@ import zenoh
 import svc
 from slopemap import wire
 from slopemap.core import layers
-from slopemap.service.process import ServiceProcess
+from slopemap_lab.process import ServiceProcess
 
 NS = "robot"
 SLOPE_DEG = 10.0

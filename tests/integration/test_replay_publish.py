@@ -10,13 +10,13 @@ import pytest
 
 import svc
 from slopemap import cli, wire
-from slopemap.sim.bag import write_drive_bag
+from slopemap_lab.sim.bag import write_drive_bag
 from slopemap.core import layers
 from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.source import open_source
-from slopemap.sim import LidarOptions, get_scene
-from slopemap.sim.drive import drive
+from slopemap_lab.sim import LidarOptions, get_scene
+from slopemap_lab.sim.drive import drive
 
 NS = "robot"
 

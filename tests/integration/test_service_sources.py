@@ -14,7 +14,7 @@ import svc
 
 from slopemap.client.query import latest
 from slopemap.core.pose import Pose, compose, transform_points, yaw_quaternion
-from slopemap.sim.lidar import to_frame
+from slopemap_lab.sim.lidar import to_frame
 
 NS = "robot"
 SLOPE_DEG = 10.0

@@ -17,9 +17,9 @@ from slopemap.core import fusion, stages
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, FusionParams, GridParams
-from slopemap.sim.drive import drive
-from slopemap.sim.lidar import LidarOptions
-from slopemap.sim.scenes import get_scene
+from slopemap_lab.sim.drive import drive
+from slopemap_lab.sim.lidar import LidarOptions
+from slopemap_lab.sim.scenes import get_scene
 
 compiled.warm_up()
 
@@ -101,8 +101,8 @@ def test_a_whole_drive_maps_the_same_with_either_kernels(slope_fusion):
 
 def test_a_drive_among_objects_maps_the_same_with_either_kernels_when_obstacles_bar_the_fill():
     from slopemap.core.params import ObstacleParams
-    from slopemap.sim.drive import Drive
-    from slopemap.sim.objects import raw_frames, street_objects
+    from slopemap_lab.sim.drive import Drive
+    from slopemap_lab.sim.objects import raw_frames, street_objects
 
     params = dataclasses.replace(CoreParams(grid=GridParams(resolution_m=0.3, size_m=30.0)),
                                  obstacles=ObstacleParams(enabled=True, in_cost=True))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from slopemap.service.process import child_env
+from slopemap_lab.process import child_env
 
 REPO = Path(__file__).resolve().parents[2]
 #: A client tool that got past its checks must not go looking for a service on the LAN.

@@ -11,8 +11,8 @@ import pytest
 from slopemap.core import layers
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose
-from slopemap.sim.lidar import LidarOptions, scan
-from slopemap.sim.scenes import plane
+from slopemap_lab.sim.lidar import LidarOptions, scan
+from slopemap_lab.sim.scenes import plane
 
 LIDAR = LidarOptions(rings=64, azimuth_step_deg=0.4, range_noise_m=0.0, max_range_m=40.0)
 

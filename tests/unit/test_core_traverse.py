@@ -11,7 +11,7 @@ from slopemap.core import layers, lethal, traverse
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, FusionParams, GridParams, LethalParams, TraverseParams
 from slopemap.core.pose import Pose
-from slopemap.sim.scenes import plane
+from slopemap_lab.sim.scenes import plane
 
 P = TraverseParams()
 SLOPES_DEG = (0.0, 5.0, 10.0, 14.0, 16.0, 20.0, 24.0, 26.0, 30.0, 35.0)

@@ -13,15 +13,15 @@ import pytest
 
 from slopemap import cli, wire
 from slopemap.bag import BagError, BagWriter, ODOMETRY, POINTCLOUD2, POSE_STAMPED, TF_MESSAGE, tf_message_cdr
-from slopemap.sim.bag import write_drive_bag
+from slopemap_lab.sim.bag import write_drive_bag
 from slopemap.config import ServiceConfig, load
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, compose, interpolate, transform_points, yaw_quaternion
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.source import open_source
-from slopemap.sim import LidarOptions, get_scene
-from slopemap.sim.drive import drive
-from slopemap.sim.lidar import to_frame
+from slopemap_lab.sim import LidarOptions, get_scene
+from slopemap_lab.sim.drive import drive
+from slopemap_lab.sim.lidar import to_frame
 
 SENSOR = Pose(0, (0.6, -0.1, 1.9), yaw_quaternion(math.radians(30.0)))
 

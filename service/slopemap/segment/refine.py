@@ -27,8 +27,6 @@ numpy and scipy's graph components only.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from slopemap.segment.height import MAX_CELLS, height_above_ground
 
@@ -95,6 +93,10 @@ def elevated_cells(grid: _LowestGround, step_m: float, max_area_m2: float, small
     b = node_of[nb]
     dz = grid.z_min[nb] - grid.z_min[known[a]]
     linked = np.abs(dz) <= step_m
+    # scipy loads with the first raw cloud, not with the configuration that names this package.
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
     n = len(known)
     graph = coo_matrix((np.ones(int(linked.sum()), dtype=np.int8), (a[linked], b[linked])), shape=(n, n))
     n_comp, comp = connected_components(graph, directed=False)

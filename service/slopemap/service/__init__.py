@@ -4,5 +4,4 @@
 - :mod:`~slopemap.service.publisher`: one snapshot out as tiles, costmap and GridMap;
 - :mod:`~slopemap.service.queries`: the ``latest`` queryable;
 - :mod:`~slopemap.service.session`: every Zenoh session config the project builds;
-- :mod:`~slopemap.service.process`: the service as a child process (demo, benchmarks, tests).
 """

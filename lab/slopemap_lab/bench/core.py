@@ -1,0 +1,217 @@
+"""Benchmarks of the numeric core: every stage, the whole update with the compiled loops (the
+service's default, ``compute.kernels = "compiled"``) and with the numpy reference, a binning
+floor, and the cost of the traverse layers (on versus off, and on a steep worst case).
+
+The floor is the least any numpy implementation must do with the points: cell indices and a
+``np.bincount`` of heights. Ratios to it are stable across machines and load; the absolute
+milliseconds are not. ``core.rest`` is the update less its timed stages: the lethal and cost
+layers, the roughness gradient, the traverse layers and the snapshot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import statistics
+
+import cv2
+import numpy as np
+
+from slopemap import compiled
+from slopemap_lab.bench.common import Result, summarise, time_interleaved, timed
+from slopemap.core import fusion, grid, layers, lethal, stages
+from slopemap.core.kernels import NUMPY
+from slopemap.core.mapper import SlopeMapper
+from slopemap.core.params import CoreParams, GridParams, TraverseParams
+from slopemap.core.pose import Pose
+
+
+def ring_cloud(n_points: int, size_m: float, *, rings: int = 64, seed: int = 0,
+               slope_deg: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """``n_points`` ground points on ``rings`` concentric rings over a tilted plane, with roughness.
+
+    Ring spacing grows with range like a spinning LiDAR's on a 2 m mount, so the hole fill has
+    real work; rings reach to just inside the window. Returns ``(xyz (N, 3) float32,
+    roughness (N,) float32)``.
+    """
+    rng = np.random.default_rng(seed)
+    elev = np.radians(np.linspace(-25.0, -1.5, rings))
+    ranges = np.minimum(2.0 / np.tan(-elev), size_m * 0.48)
+    per_ring = n_points // rings
+    az = rng.uniform(-math.pi, math.pi, (rings, per_ring))
+    rad = ranges[:, None] + rng.normal(0.0, 0.02, (rings, per_ring))
+    x, y = (rad * np.cos(az)).ravel(), (rad * np.sin(az)).ravel()
+    z = math.tan(math.radians(slope_deg)) * x + rng.normal(0.0, 0.02, x.size)
+    xyz = np.column_stack([x, y, z]).astype(np.float32)
+    rough = rng.uniform(0.0, 0.1, x.size).astype(np.float32)
+    return xyz, rough
+
+
+def floor_binning(xyz: np.ndarray, resolution_m: float, cells: int) -> np.ndarray:
+    """The floor: indices of the points in a centred window and a bincount of their heights."""
+    half = cells // 2
+    ix = np.floor(xyz[:, 0] / resolution_m).astype(np.int64) + half
+    iy = np.floor(xyz[:, 1] / resolution_m).astype(np.int64) + half
+    keep = (ix >= 0) & (ix < cells) & (iy >= 0) & (iy < cells)
+    flat = (iy * cells + ix)[keep]
+    count = np.bincount(flat, minlength=cells * cells)
+    return np.bincount(flat, weights=xyz[keep, 2], minlength=cells * cells) / np.maximum(count, 1)
+
+
+def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats: int,
+          target_ratio: float | None, target_ms: float | None) -> list[Result]:
+    params = CoreParams(grid=GridParams(resolution_m=resolution_m, size_m=size_m))
+    cells = params.grid.cells
+    tag = f"{n_points // 1000}k pts, {cells}x{cells}"
+    xyz, rough = ring_cloud(n_points, size_m, rings=rings)
+    pose = Pose(0, (0.0, 0.0, 2.0))
+    compiled.warm_up()
+    mappers = {"compiled": SlopeMapper(params, compiled.KERNELS), "numpy": SlopeMapper(params, NUMPY)}
+    for m in mappers.values():
+        for _ in range(5):  # a map with history, as in steady state
+            m.update(xyz, rough, pose)
+    mapper = mappers["compiled"]
+    ix0, iy0 = grid.centred_origin(0.0, 0.0, resolution_m, cells)
+    shape = (cells, cells)
+
+    # The floor and both updates are timed in turn, so their ratios see one load.
+    paired = time_interleaved({"floor": lambda: floor_binning(xyz, resolution_m, cells),
+                               **{k: (lambda m=m: m.update(xyz, rough, pose)) for k, m in mappers.items()}},
+                              repeats=repeats)
+    floor = summarise(f"core.floor_bincount[{tag}]", paired["floor"])
+    out = [floor]
+
+    def bin_(kernels=NUMPY):
+        return kernels.bin_points(xyz, rough, origin_ix=ix0, origin_iy=iy0, shape=shape, resolution_m=resolution_m)
+
+    binned = bin_()
+    channels = np.stack([binned.height, binned.roughness])
+    max_cells = int(params.instant.hole_fill_max_m / resolution_m)
+    filled, valid = stages.fill_holes(channels, binned.valid, max_cells=max_cells)
+    height = stages.smooth_masked(filled[0], valid)
+    gx, gy, ok = stages.gradient(height, valid, resolution_m)
+    slope, direction = stages.slope_and_direction(gx, gy)
+    dist = grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0)
+    v_new = fusion.measurement_variance(dist, params.fusion)
+    state = mapper.state
+    cand = slope > math.radians(16.7)
+    k = compiled.KERNELS
+
+    def fuse(kernels):
+        return kernels.update_vector(state["grad_x"], state["grad_y"], state["grad_var"], state["grad_known"],
+                                     gx, gy, v_new, ok, params.fusion)
+
+    def fuse_roughness(kernels):
+        return kernels.update_scalar(state["roughness"], state["roughness_var"], state["roughness_known"],
+                                     binned.roughness, v_new, binned.valid, params.fusion)
+
+    # (name, numpy reference, compiled twin or None); the compiled column is what the service runs.
+    stage_fns = {
+        "bin": (bin_, lambda: bin_(k)),
+        "fill_holes": (lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
+                       lambda: k.fill_holes(channels, binned.valid, max_cells=max_cells)),
+        "smooth": (lambda: stages.smooth_masked(filled[0], valid), None),
+        "sobel": (lambda: stages.gradient(height, valid, resolution_m), None),
+        "fuse_vector": (lambda: fuse(NUMPY), lambda: fuse(k)),
+        "fuse_roughness": (lambda: fuse_roughness(NUMPY), lambda: fuse_roughness(k)),
+        "fuse_angle(paper)": (lambda: fusion.update_angle(state["grad_x"], state["grad_var"], state["grad_known"],
+                                                          direction, v_new, ok, params.fusion), None),
+        "morphology": (lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)), None),
+        "move_window": (lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2), None),
+    }
+    in_update = ("bin", "fill_holes", "smooth", "sobel", "fuse_vector", "fuse_roughness", "morphology")
+    stage_ms = 0.0
+    for name, (ref, twin) in stage_fns.items():
+        ref_result = timed(f"core.{name}[{tag}]", ref, repeats=repeats, baseline=floor)
+        out.append(ref_result)
+        if twin is not None:
+            twin_result = timed(f"core.{name}[{tag}, compiled]", twin, repeats=repeats, baseline=floor)
+            twin_result = dataclasses.replace(twin_result, extra={
+                "x_numpy": round(twin_result.median_ms / ref_result.median_ms, 2)})
+            out.append(twin_result)
+        if name in in_update:
+            stage_ms += (twin_result if twin is not None else ref_result).median_ms
+    target = " ".join(filter(None, [f"<= {target_ratio} x floor" if target_ratio else "",
+                                    f"<= {target_ms} ms" if target_ms else ""]))
+    state_bytes = mapper.state.nbytes
+    snap_bytes = sum(a.nbytes for a in mapper.snapshot.layers.values())
+    threads = cv2.getNumThreads()
+    update = summarise(f"core.update[{tag}]", paired["compiled"], baseline=floor, target=target,
+                       kernels="compiled", state_mb=round(state_bytes / 2**20, 1),
+                       snapshot_mb=round(snap_bytes / 2**20, 1), opencv_threads=threads)
+    out.append(update)
+    out.append(summarise(f"core.update[{tag}, numpy kernels]", paired["numpy"], baseline=floor, kernels="numpy"))
+    rest_ms = update.median_ms - stage_ms
+    out.append(Result(f"core.rest[{tag}]", rest_ms, None, floor.name, rest_ms / floor.median_ms, "",
+                      {"what": "the update less its timed stages (compiled where the service runs them): lethal, "
+                               "cost, roughness gradient, traverse, snapshot"}))
+    # The same update with OpenCV's default of one thread per core (``compute.threads = 0``).
+    cv2.setNumThreads(-1)
+    try:
+        wide = time_interleaved({"floor": lambda: floor_binning(xyz, resolution_m, cells),
+                                 "update": lambda: mapper.update(xyz, rough, pose)}, repeats=max(3, repeats // 3))
+        all_cores = cv2.getNumThreads()
+    finally:
+        cv2.setNumThreads(threads)
+    floor_wide = summarise(f"core.floor_bincount[{tag}, same run as all cores]", wide["floor"])
+    out += [floor_wide, summarise(f"core.update[{tag}, OpenCV on all cores]", wide["update"], baseline=floor_wide,
+                                  opencv_threads=all_cores)]
+    return out + traverse_cost(tag, xyz, rough, params, repeats)
+
+
+def traverse_cost(tag: str, xyz: np.ndarray, rough: np.ndarray, params: CoreParams, repeats: int, *,
+                  target: str = "traverse adds <= 15 % of the update") -> list[Result]:
+    """The update with the traverse layers (headings_blocked, speed_limit) on and off, timed in turn.
+
+    The ratio is on / off; ``added_ms`` is the median of the per-round differences, which sees
+    one load per pair.
+    """
+    pose = Pose(0, (0.0, 0.0, 2.0))
+    k = compiled.KERNELS  # as the service runs
+    mappers = {"off": SlopeMapper(dataclasses.replace(params, traverse=TraverseParams(enabled=False)), k),
+               "on": SlopeMapper(dataclasses.replace(params, traverse=dataclasses.replace(params.traverse,
+                                                                                          enabled=True)), k)}
+    for mapper in mappers.values():
+        for _ in range(5):  # a map with history, as in steady state
+            mapper.update(xyz, rough, pose)
+    paired = time_interleaved({k: (lambda m=m: m.update(xyz, rough, pose)) for k, m in mappers.items()},
+                              repeats=repeats)
+    off = summarise(f"core.update[{tag}, traverse off]", paired["off"])
+    added_ms = statistics.median(a - b for a, b in zip(paired["on"], paired["off"]))
+    blocked = mappers["on"].snapshot.layers[layers.HEADINGS_BLOCKED]
+    partly = int(np.count_nonzero((blocked != 0) & (blocked != layers.UNKNOWN_U16)))
+    return [off, summarise(f"core.update[{tag}, traverse on]", paired["on"], baseline=off,
+                           target=target, added_ms=round(added_ms, 2),
+                           cells_some_heading_blocked=partly)]
+
+
+def traverse_worst_case(slope_deg: float, repeats: int) -> list[Result]:
+    """The traverse cost on a steep plane at 1M points: steeper than the 15 deg roll limit, so every
+    known cell exceeds in some headings. Under the lethal slope (16.7 deg) all of them take the
+    per-heading test and morphology, the worst case; above it most are lethal and skip it.
+    No target: the figure is for the reader."""
+    params = CoreParams(grid=GridParams(resolution_m=0.1, size_m=100.0))
+    xyz, rough = ring_cloud(1_000_000, 100.0, rings=128, slope_deg=slope_deg)
+    return traverse_cost(f"1000k pts, 1000x1000, {slope_deg:g} deg plane", xyz, rough, params, repeats, target="")
+
+
+def run(*, quick: bool = False) -> list[Result]:
+    """Every case with OpenCV's threads as the service sets them by default (``compute.threads``)."""
+    from slopemap.config import ComputeSection
+
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(ComputeSection().threads or -1)
+    try:
+        return _run(quick)
+    finally:
+        cv2.setNumThreads(previous)
+
+
+def _run(quick: bool) -> list[Result]:
+    repeats_small, repeats_large = (10, 3) if quick else (60, 15)
+    # A 64-ring sensor's scan on the paper's map; a 128-ring sensor's on a fine, large one.
+    results = _case(100_000, 64, 0.3, 50.0, repeats_small, 2.5, None)
+    results += _case(1_000_000, 128, 0.1, 100.0, repeats_large, None, 80.0)
+    for slope_deg in (16.0, 20.0):
+        results += traverse_worst_case(slope_deg, repeats_large)
+    return results

@@ -1,0 +1,72 @@
+"""`slopemap bench`: run the benchmark suites (:mod:`slopemap_lab.bench`) and print a table (or JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import inspect
+import json
+import sys
+
+#: suite name -> module exposing ``run(*, quick: bool) -> list[Result]``
+SUITES = {
+    "core": "slopemap_lab.bench.core",
+    "wire": "slopemap_lab.bench.wire",
+    "service": "slopemap_lab.bench.service",
+    "accuracy": "slopemap_lab.bench.accuracy",
+    "vegetation": "slopemap_lab.bench.vegetation",
+    "segmentation": "slopemap_lab.bench.segmentation",
+}
+
+
+#: the one-line help of the subcommand
+HELP = "benchmarks that print numbers"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("suites", nargs="*", metavar="SUITE",
+                        help=f"suites to run (default: all of {', '.join(SUITES)})")
+    parser.add_argument("--json", metavar="PATH", help="also write the results as JSON ('-' for stdout only)")
+    parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller loads (smoke run)")
+    parser.add_argument("--plots", metavar="DIR", help="write the suites' plots into DIR (vegetation: "
+                                                      "vegetation-tradeoff.png)")
+
+
+def _fmt(value: float | None, spec: str = ".3f") -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def run(args: argparse.Namespace) -> int:
+    unknown = [s for s in args.suites if s not in SUITES]
+    if unknown:
+        print(f"slopemap bench: unknown suite {unknown[0]!r}; choose from {', '.join(SUITES)}", file=sys.stderr)
+        return 2
+    results = []
+    for suite in args.suites or list(SUITES):
+        try:
+            module = importlib.import_module(SUITES[suite])
+        except ModuleNotFoundError as exc:
+            if exc.name != SUITES[suite]:
+                raise
+            print(f"[bench] suite {suite!r} not available in this build", file=sys.stderr)
+            continue
+        print(f"[bench] running {suite} ...", file=sys.stderr, flush=True)
+        if args.plots and "plots" in inspect.signature(module.run).parameters:
+            results.extend(module.run(quick=args.quick, plots=args.plots))
+        else:
+            results.extend(module.run(quick=args.quick))
+    if args.json != "-":
+        print(f"{'benchmark':<52} {'median ms':>10} {'p95 ms':>9} {'ratio':>7}  baseline / target / extra")
+        for r in results:
+            tail = " ".join(filter(None, [f"x {r.baseline}" if r.baseline else "", r.target,
+                                          " ".join(f"{k}={v}" for k, v in r.extra.items())]))
+            print(f"{r.name:<52} {_fmt(r.median_ms):>10} {_fmt(r.p95_ms):>9} {_fmt(r.ratio, '.2f'):>7}  {tail}")
+    if args.json:
+        text = json.dumps([dataclasses.asdict(r) for r in results], indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            with open(args.json, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+    return 0

@@ -1,0 +1,237 @@
+"""Non-ground objects in a scene, and raw clouds with per-point truth labels.
+
+The simulator is 2.5-D: the LiDAR hits a height field, ``Scene.surface(x, y)``. Objects are
+height fields above the true ground: parked vehicles and walls are boxes, poles and tree trunks
+are cylinders (their crowns, which overhang, a height field cannot hold). Their sides rise over
+``EDGE_M`` (one sample of the ray-cast grid), near vertical, so the ray cast's exact refinement
+resolves them. An :class:`ObjectScene` is a :class:`~slopemap_lab.sim.scenes.Scene` whose surface
+stands the objects on the ground (an object in grass rises from the ground, not from the grass);
+its ``ground``, and so its ``truth``, stay the bare ground.
+
+A raw point's truth label: it is ground when it lies on the scene's surface without objects
+(ground plus leaked vegetation, what a ground cloud holds) to within ``GROUND_TOL_M``; any other
+point lies on an object.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Iterator
+from typing import NamedTuple
+
+import numpy as np
+
+from slopemap.core.pose import Pose
+from slopemap_lab.sim.drive import Drive
+from slopemap_lab.sim.lidar import LidarOptions, Scan, scan
+from slopemap_lab.sim.scenes import Scene, berms, street
+
+#: Horizontal width over which an object's side rises, m.
+EDGE_M = 0.05
+#: A point this close to the object-free surface, m, is ground: range noise (2 cm along the ray)
+#: on a steep berm face moves a ground point up to about 5 cm off it.
+GROUND_TOL_M = 0.1
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ObjectSet:
+    """Boxes and upright cylinders standing on the ground.
+
+    Attributes:
+        boxes: float64 ``(B, 6)``: centre x, centre y (m), length along the yaw, width (m),
+            height above the ground (m), yaw (rad, ENU from +x).
+        cylinders: float64 ``(C, 4)``: centre x, centre y, radius, height above the ground, m.
+    """
+
+    boxes: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 6)))
+    cylinders: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
+
+    def __post_init__(self) -> None:
+        for name, cols in (("boxes", 6), ("cylinders", 4)):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.size == 0:
+                a = np.zeros((0, cols))
+            if a.ndim != 2 or a.shape[1] != cols:
+                raise ValueError(f"{name} must be an array of shape (n, {cols}), got shape {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"{name} must be finite, got {a!r}")
+            sizes = a[:, 2:5] if name == "boxes" else a[:, 2:4]
+            if (sizes <= 0).any():
+                raise ValueError(f"every size and height of {name} must be > 0 m, got {sizes!r}")
+            object.__setattr__(self, name, a)
+
+    def __len__(self) -> int:
+        return len(self.boxes) + len(self.cylinders)
+
+    def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Height of the tallest object above the ground at ``(x, y)``, m, 0 off every object;
+        vectorised and broadcasting (a loop over the few objects, not the points)."""
+        x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+        h = np.zeros(x.shape)
+        for cx, cy, length, width, height, yaw in self.boxes:
+            c, s = math.cos(yaw), math.sin(yaw)
+            u = (x - cx) * c + (y - cy) * s
+            v = -(x - cx) * s + (y - cy) * c
+            inside = (np.clip((length / 2 - np.abs(u)) / EDGE_M + 0.5, 0.0, 1.0)
+                      * np.clip((width / 2 - np.abs(v)) / EDGE_M + 0.5, 0.0, 1.0))
+            h = np.maximum(h, height * inside)
+        for cx, cy, radius, height in self.cylinders:
+            inside = np.clip((radius - np.hypot(x - cx, y - cy)) / EDGE_M + 0.5, 0.0, 1.0)
+            h = np.maximum(h, height * inside)
+        return h
+
+
+def vehicle(x: float, y: float, yaw_deg: float = 0.0) -> tuple[float, ...]:
+    """A parked car: a box 4.5 m x 1.8 m, 1.5 m high (a row of :attr:`ObjectSet.boxes`)."""
+    return (x, y, 4.5, 1.8, 1.5, math.radians(yaw_deg))
+
+
+def wall(x: float, y: float, yaw_deg: float = 0.0, length_m: float = 10.0) -> tuple[float, ...]:
+    """A wall 0.3 m thick and 2 m high, ``length_m`` long along ``yaw_deg``."""
+    return (x, y, length_m, 0.3, 2.0, math.radians(yaw_deg))
+
+
+def pole(x: float, y: float) -> tuple[float, ...]:
+    """A pole 0.2 m across and 4 m high (a row of :attr:`ObjectSet.cylinders`)."""
+    return (x, y, 0.1, 4.0)
+
+
+def trunk(x: float, y: float) -> tuple[float, ...]:
+    """A tree trunk 0.4 m across and 3 m high."""
+    return (x, y, 0.2, 3.0)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class ObjectScene(Scene):
+    """A scene with objects standing on its ground.
+
+    Attributes (besides :class:`~slopemap_lab.sim.scenes.Scene`'s):
+        objects: what stands on the ground.
+    """
+
+    objects: ObjectSet = dataclasses.field(default_factory=ObjectSet)
+
+    def base_surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """The surface without the objects (ground plus leaked vegetation), m."""
+        return super().surface(x, y)
+
+    def surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """What the LiDAR hits: the objects on the ground where they rise above the vegetation, m."""
+        base = self.base_surface(x, y)
+        if not len(self.objects):
+            return base
+        return np.maximum(base, self.ground(x, y) + self.objects.height(x, y))
+
+    def is_ground_point(self, xyz_map: np.ndarray, tol_m: float = GROUND_TOL_M) -> np.ndarray:
+        """bool ``(N,)``: True for points (float ``(N, 3)``, map frame, m) on the object-free surface."""
+        xyz = np.asarray(xyz_map, dtype=np.float64)
+        return xyz[:, 2] - self.base_surface(xyz[:, 0], xyz[:, 1]) <= tol_m
+
+    def object_footprint(self, origin_ix: int, origin_iy: int, shape: tuple[int, int],
+                         resolution_m: float, min_height_m: float = 0.3, *, touching: bool = False) -> np.ndarray:
+        """bool ``(rows, cols)`` on a map window's lattice (as :meth:`Scene.truth`): cells whose
+        centre has an object at least ``min_height_m`` tall; with ``touching``, cells any part of
+        such an object falls in (sampled at nine points of the cell: a pole thinner than a cell
+        misses every centre)."""
+        rows, cols = shape
+        at = (0.05, 0.5, 0.95) if touching else (0.5,)
+        out = np.zeros((rows, cols), dtype=bool)
+        for fx in at:
+            x = ((origin_ix + np.arange(cols) + fx) * resolution_m)[None, :]
+            for fy in at:
+                y = ((origin_iy + np.arange(rows) + fy) * resolution_m)[:, None]
+                out |= self.objects.height(x, y) >= min_height_m
+        return out
+
+
+def with_objects(scene: Scene, objects: ObjectSet, *, name: str | None = None,
+                 description: str | None = None) -> ObjectScene:
+    """A new :class:`ObjectScene`: ``scene`` (its ground, vegetation, path, extent) with ``objects``."""
+    fields = {f.name: getattr(scene, f.name) for f in dataclasses.fields(Scene)}
+    if name is not None:
+        fields["name"] = name
+    if description is not None:
+        fields["description"] = description
+    return ObjectScene(**fields, objects=objects)
+
+
+class RawScan(NamedTuple):
+    """A raw revolution: the scan (all points, objects too) and each point's truth label."""
+
+    scan: Scan
+    is_ground: np.ndarray  # bool (N,), True on the object-free surface
+
+
+def raw_scan(scene: Scene, vehicle_pose: Pose, options: LidarOptions = LidarOptions(),
+             rng: np.random.Generator | None = None) -> RawScan:
+    """:func:`~slopemap_lab.sim.lidar.scan` of ``scene`` with the truth labels (all ground for a scene
+    without objects). Points on objects carry roughness as every point does (the canopy under them)."""
+    s = scan(scene, vehicle_pose, options, rng)
+    return RawScan(s, _labels(scene, s.xyz))
+
+
+class RawFrame(NamedTuple):
+    """One raw revolution of a drive: as :class:`~slopemap_lab.sim.drive.Frame` (``xyz`` float32
+    ``(N, 3)`` map frame, from the true pose; ``pose`` the reported one), plus ``true_pose`` and
+    ``is_ground`` (bool ``(N,)``)."""
+
+    stamp_ns: int
+    pose: Pose
+    true_pose: Pose
+    xyz: np.ndarray
+    roughness: np.ndarray
+    is_ground: np.ndarray
+
+
+def raw_frames(drive: Drive, seconds: float | None = None) -> Iterator[RawFrame]:
+    """The drive's clouds, every point kept, each labelled ground or object."""
+    for f in drive.frames(seconds):
+        yield RawFrame(f.stamp_ns, f.pose, drive.true_pose(f.stamp_ns), f.xyz, f.roughness,
+                       _labels(drive.scene, f.xyz))
+
+
+def _labels(scene: Scene, xyz: np.ndarray) -> np.ndarray:
+    if isinstance(scene, ObjectScene):
+        return scene.is_ground_point(xyz)
+    return np.ones(len(xyz), dtype=bool)
+
+
+# ---------------------------------------------------------------------------------------------
+# Scenes with objects
+
+
+def street_objects() -> ObjectScene:
+    """The street (Test 1) with three cars parked in the north lane, one on the south verge, four
+    poles on the north verge and a 10 m wall on the lawn; the path (south lane) passes them all."""
+    objects = ObjectSet(
+        boxes=np.array([vehicle(-12.0, 2.0), vehicle(0.0, 2.0), vehicle(11.0, 2.2, 3.0),
+                        vehicle(5.0, -5.5), wall(0.0, 9.0)]),
+        cylinders=np.array([pole(-15.0, 5.5), pole(-5.0, 5.5), pole(5.0, 5.5), pole(15.0, 5.5)]))
+    return with_objects(street(), objects, name="street_objects",
+                        description="the street with parked cars, poles and a wall")
+
+
+def berms_trees() -> ObjectScene:
+    """The berms (Test 3) with tree trunks in the clearing and on the flat beyond the berms,
+    off the path (y = 0, through the gaps)."""
+    objects = ObjectSet(cylinders=np.array([
+        trunk(-4.0, 4.5), trunk(3.0, -5.0), trunk(5.5, 5.0), trunk(-5.5, -4.5), trunk(0.0, 6.0),
+        trunk(-21.0, 6.0), trunk(21.0, -7.0), trunk(22.0, 9.0), trunk(-20.0, -10.0)]))
+    return with_objects(berms(), objects, name="berms_trees",
+                        description="berms round a clearing under vegetation, with tree trunks")
+
+
+#: Scene name -> factory of the scenes with objects.
+OBJECT_SCENES: dict[str, Callable[[], ObjectScene]] = {
+    "street_objects": street_objects,
+    "berms_trees": berms_trees,
+}
+
+
+def get_object_scene(name: str) -> ObjectScene:
+    """The scene with objects registered as ``name``; ``ValueError`` naming the choices otherwise."""
+    try:
+        return OBJECT_SCENES[name]()
+    except KeyError:
+        raise ValueError(f"unknown scene with objects {name!r}; choose one of {', '.join(OBJECT_SCENES)}") from None

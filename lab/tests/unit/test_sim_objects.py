@@ -1,0 +1,134 @@
+"""Objects in the simulator: where they stand, the raw scan's truth labels, and the truth ground."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from slopemap.core.pose import Pose
+from slopemap_lab.sim.drive import Drive
+from slopemap_lab.sim.lidar import LidarOptions, scan
+from slopemap_lab.sim.objects import (OBJECT_SCENES, ObjectScene, ObjectSet, get_object_scene, pole, raw_frames,
+                                  raw_scan, trunk, vehicle, wall, with_objects)
+from slopemap_lab.sim.scenes import berms, plane, street
+
+SMALL = LidarOptions(rings=32, azimuth_step_deg=1.0)
+
+
+def _yard() -> ObjectScene:
+    """A 5 deg plane with a car 8 m ahead, a pole to the left and a wall behind, 20 m square."""
+    objects = ObjectSet(boxes=np.array([vehicle(8.0, 0.0), wall(-8.0, 0.0, 90.0)]),
+                        cylinders=np.array([pole(0.0, 6.0)]))
+    return with_objects(plane(5.0, 0.0, half_extent_m=20.0), objects, name="yard")
+
+
+def test_objects_stand_where_they_say_with_their_sizes():
+    objects = ObjectSet(boxes=np.array([vehicle(10.0, -3.0, 90.0)]), cylinders=np.array([trunk(0.0, 5.0)]))
+    x = np.array([10.0, 10.0, 10.0, 11.0, 0.0, 0.15, 0.3, 30.0])
+    y = np.array([-3.0, -1.0, -0.5, -3.0, 5.0, 5.0, 5.0, 30.0])
+    # Yawed 90 deg, the car's 4.5 m run along y: (10, -1) is on it, (10, -0.5) and (11, -3) are off.
+    np.testing.assert_allclose(objects.height(x, y), [1.5, 1.5, 0.0, 0.0, 3.0, 3.0, 0.0, 0.0])
+    grid = objects.height(np.linspace(-5, 15, 7)[None, :], np.linspace(-5, 8, 4)[:, None])
+    assert grid.shape == (4, 7)
+    assert len(objects) == 2 and len(ObjectSet()) == 0
+
+
+def test_the_object_scene_surface_stands_objects_on_the_ground_and_keeps_the_truth_ground():
+    scene = _yard()
+    base = plane(5.0, 0.0, half_extent_m=20.0)
+    x, y = np.array([8.0, 3.0, 0.0, -8.0]), np.array([0.0, 0.0, 6.0, 4.0])
+    g = base.ground(x, y)
+    np.testing.assert_allclose(scene.surface(x, y), g + np.array([1.5, 0.0, 4.0, 2.0]))
+    np.testing.assert_allclose(scene.ground(x, y), g)
+    t_obj, t_base = scene.truth(-30, -30, (60, 60), 0.3), base.truth(-30, -30, (60, 60), 0.3)
+    for key in t_base:
+        np.testing.assert_array_equal(t_obj[key], t_base[key])
+    foot = scene.object_footprint(-30, -30, (60, 60), 0.3)
+    assert foot.dtype == bool and 70 < foot.sum() < 140  # a car (~90 cells), a wall (~34), a pole
+
+
+def test_registered_scenes_keep_their_ground_truth_and_their_path_clear_of_objects():
+    for name, base in (("street_objects", street()), ("berms_trees", berms())):
+        scene = get_object_scene(name)
+        assert isinstance(scene, ObjectScene) and scene.name == name and len(scene.objects) > 0
+        assert scene.path == base.path
+        t_obj, t_base = scene.truth(-80, -80, (160, 160), 0.3), base.truth(-80, -80, (160, 160), 0.3)
+        np.testing.assert_array_equal(t_obj["slope"], t_base["slope"])
+        np.testing.assert_array_equal(t_obj["height"], t_base["height"])
+        # Nothing within 1.5 m of the path: the drive never runs into an object.
+        pts = np.asarray(scene.path)
+        s = np.linspace(0.0, 1.0, 400)[:, None]
+        along = (pts[:-1, None] * (1 - s[None]) + pts[1:, None] * s[None]).reshape(-1, 2)
+        ang = np.linspace(0, 2 * math.pi, 16, endpoint=False)
+        ring = along[:, None, :] + 1.5 * np.stack([np.cos(ang), np.sin(ang)], axis=-1)[None]
+        assert scene.objects.height(ring[..., 0], ring[..., 1]).max() == 0.0, name
+    assert set(OBJECT_SCENES) == {"street_objects", "berms_trees"}
+    with pytest.raises(ValueError, match="street_objects"):
+        get_object_scene("nope")
+
+
+def test_a_raw_scan_labels_object_points_and_ground_points_correctly():
+    scene = _yard()
+    rs = raw_scan(scene, Pose(0, (0.0, 0.0, 0.0)), SMALL, np.random.default_rng(1))
+    xyz = rs.scan.xyz.astype(np.float64)
+    lab = rs.is_ground
+    assert lab.dtype == bool and lab.shape == (len(xyz),)
+    above = xyz[:, 2] - scene.ground(xyz[:, 0], xyz[:, 1])
+    near = scene.objects.height(xyz[:, 0], xyz[:, 1]) > 0
+    # Objects: hundreds of points, each clear of the ground and on (or at the side of) an object.
+    obj = xyz[~lab]
+    assert (~lab).sum() > 300
+    assert np.all(above[~lab] > 0.1)
+    dist_car = np.maximum(np.abs(obj[:, 0] - 8.0) - 2.25, np.abs(obj[:, 1]) - 0.9)
+    dist_wall = np.maximum(np.abs(obj[:, 0] + 8.0) - 0.15, np.abs(obj[:, 1]) - 5.0)
+    dist_pole = np.hypot(obj[:, 0], obj[:, 1] - 6.0) - 0.1
+    assert np.all(np.minimum(np.minimum(dist_car, dist_wall), dist_pole) < 0.25)
+    assert (~lab & near).sum() > 0.6 * (~lab).sum()
+    # Ground: on the plane within the range noise, none on an object's top.
+    assert np.all(np.abs(above[lab]) < 0.1)
+    # The 2 m wall hides the ground just behind it from a 2 m sensor's downward rings.
+    behind = lab & (xyz[:, 0] < -8.3) & (xyz[:, 0] > -12.0) & (np.abs(xyz[:, 1]) < 4.0)
+    assert behind.sum() == 0
+
+
+def test_a_scene_without_objects_scans_as_before_and_is_all_ground():
+    base = plane(5.0, 0.0, half_extent_m=20.0)
+    pose = Pose(0, (0.0, 0.0, 0.0))
+    plain = scan(base, pose, SMALL, np.random.default_rng(2))
+    empty = raw_scan(with_objects(base, ObjectSet()), pose, SMALL, np.random.default_rng(2))
+    np.testing.assert_array_equal(empty.scan.xyz, plain.xyz)
+    np.testing.assert_array_equal(empty.scan.roughness, plain.roughness)
+    assert empty.is_ground.all()
+    assert raw_scan(base, pose, SMALL, np.random.default_rng(2)).is_ground.all()
+
+
+def test_raw_frames_label_every_point_of_a_drive():
+    drive = Drive(_yard(), speed_mps=2.0, lidar=LidarOptions(rings=16, azimuth_step_deg=2.0), lidar_rate_hz=5.0)
+    frames = list(raw_frames(drive, seconds=0.4))
+    assert len(frames) == 3
+    for f in frames:
+        assert f.is_ground.shape == (len(f.xyz),) and f.roughness.shape == (len(f.xyz),)
+        assert f.true_pose == drive.true_pose(f.stamp_ns)
+    assert any((~f.is_ground).any() for f in frames)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"boxes": np.zeros((1, 5))}, "boxes"), ({"cylinders": np.array([[0.0, 0.0, -0.1, 1.0]])}, "cylinders"),
+    ({"boxes": np.array([[0.0, 0.0, 1.0, 1.0, np.nan, 0.0]])}, "boxes"),
+])
+def test_bad_objects_are_refused_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        ObjectSet(**kwargs)
+
+
+def test_a_pole_thinner_than_a_cell_touches_cells_whose_centres_it_misses():
+    from slopemap_lab.sim.objects import ObjectSet, pole, with_objects
+    from slopemap_lab.sim.scenes import street
+
+    scene = with_objects(street(), ObjectSet(cylinders=np.array([pole(0.0, 0.0)])))  # 0.2 m on a cell corner
+    centres = scene.object_footprint(-10, -10, (20, 20), 0.3)
+    touching = scene.object_footprint(-10, -10, (20, 20), 0.3, touching=True)
+    assert not centres.any()
+    assert touching.sum() == 4 and touching[9:11, 9:11].all()
