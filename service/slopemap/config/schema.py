@@ -106,7 +106,7 @@ class ZenohSection(BaseModel):
 
 
 class KeysSection(BaseModel):
-    """Zenoh keys (DESIGN.md section 3). ``{ns}`` in a key is replaced by ``ns``."""
+    """Zenoh keys (docs/design.md, section "Keys"). ``{ns}`` in a key is replaced by ``ns``."""
 
     model_config = _FROZEN
 

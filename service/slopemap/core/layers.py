@@ -46,7 +46,7 @@ TRAVERSE = (HEADINGS_BLOCKED, SPEED_LIMIT)
 #: The layers of :data:`ALL` made only when ``core.obstacles.enabled``.
 OBSTACLES = (OBSTACLE,)
 
-#: The layers DESIGN.md section 4 names; the others are extensions.
+#: The method's layers (docs/design.md, section "Layers"); the others are extensions.
 CONTRACT = (SLOPE, SLOPE_DIR, SLOPE_VAR, ROUGHNESS, ROUGHNESS_GRAD, HEIGHT, LETHAL, VEGETATION, COST)
 
 DTYPE: dict[str, np.dtype] = {name: np.dtype(np.float32) for name in ALL}

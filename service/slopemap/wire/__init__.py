@@ -1,6 +1,7 @@
 """The wire contract: message models, msgpack and ROS 2 CDR codecs, strict decoding.
 
-See ``schemas/README.md`` for the messages, their units and conventions, and DESIGN.md sections 3-4.
+See ``schemas/README.md`` for the messages, their units and conventions, and ``docs/design.md``,
+sections "Keys" and "Messages".
 """
 
 from slopemap.wire.cdr import (

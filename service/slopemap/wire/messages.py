@@ -1,4 +1,4 @@
-"""Pydantic models of the msgpack messages: the wire contract (DESIGN.md section 4).
+"""Pydantic models of the msgpack messages: the wire contract (docs/design.md, section "Messages").
 
 Field names mirror the ROS 2 message each one translates to, so a bridge is mechanical.
 Every model is frozen and rejects unknown keys; every message carries ``schema`` =
