@@ -19,13 +19,15 @@ from slopemap.client.status import StatusWatch
 from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.source import open_source
-from slopemap.sim import LidarOptions, get_scene
-from slopemap.sim.bag import write_drive_bag
-from slopemap.sim.drive import drive
+from slopemap_lab.sim import LidarOptions, get_scene
+from slopemap_lab.sim.bag import write_drive_bag
+from slopemap_lab.sim.drive import drive
 from test_replay_publish import NS, service_endpoint, warm_up
 
-#: pose rate, Hz -> (cloud rate, Hz; a pose for every n-th cloud)
-POSE_STREAMS = {5: (10.0, 2), 10: (10.0, 1), 50: (50.0, 1)}
+#: pose rate in bag time, Hz -> (cloud rate, Hz; a pose for every n-th cloud; replay rate). The 50 Hz
+#: stream goes out at half speed: the pose logic runs on stamps, and 50 clouds a second in wall time
+#: would test whether a shared 2-core machine keeps up, which the benchmarks measure instead.
+POSE_STREAMS = {5: (10.0, 2, "1"), 10: (10.0, 1, "1"), 50: (50.0, 1, "0.5")}
 LIDAR = LidarOptions(rings=12, azimuth_step_deg=3.0)
 DRIVE_S = 3.0
 
@@ -47,7 +49,7 @@ def offline_snapshot(bag):
 def publish_bag(service, tmp_path, pose_hz: int, rate: str, status_period_s: float):
     """A bag of the slopes drive with poses at ``pose_hz`` published at ``rate`` into a fresh
     service; ``(proc, session, status collector, clouds handled before, frames, the run)``."""
-    cloud_hz, pose_rate_div = POSE_STREAMS[pose_hz]
+    cloud_hz, pose_rate_div, _ = POSE_STREAMS[pose_hz]
     frames = list(drive(get_scene("slopes"), seconds=DRIVE_S, lidar=LIDAR, lidar_rate_hz=cloud_hz, seed=11))
     bag = tmp_path / "drive"
     write_drive_bag(bag, frames, pose_rate_div=pose_rate_div)
@@ -64,7 +66,7 @@ def publish_bag(service, tmp_path, pose_hz: int, rate: str, status_period_s: flo
 
 @pytest.mark.parametrize("pose_hz", sorted(POSE_STREAMS), ids=lambda hz: f"poses-{hz}hz")
 def test_every_published_cloud_is_placed_as_offline_whatever_the_pose_rate(service, tmp_path, pose_hz):
-    proc, session, status, warm, frames, bag, run = publish_bag(service, tmp_path, pose_hz, "1", 0.1)
+    proc, session, status, warm, frames, bag, run = publish_bag(service, tmp_path, pose_hz, POSE_STREAMS[pose_hz][2], 0.1)
     st = svc.wait_for(lambda: (s := status.latest_status()) and StatusWatch.handled(s) >= warm + len(frames) and s,
                       timeout=5)
     assert st, (status.latest_status(), proc.log_text())
