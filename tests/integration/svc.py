@@ -127,7 +127,7 @@ class Collector:
 
     def latest_status(self):
         items = self.items()
-        return wire.decode_status(items[-1][1]) if items else None
+        return wire.decode_status_msgpack(items[-1][1]) if items else None
 
 
 @contextlib.contextmanager

@@ -23,7 +23,7 @@ def _latest_by_ns(session) -> dict[str, object]:
     out = {}
     for reply in svc.get_latest(session, "*/slope_map/latest", "layers=slope", timeout=3.0):
         if reply.ok is not None:
-            out[str(reply.ok.key_expr).split("/", 1)[0]] = wire.decode_gridmap(reply.ok.payload.to_bytes())
+            out[str(reply.ok.key_expr).split("/", 1)[0]] = wire.decode_grid_map_msgpack(reply.ok.payload.to_bytes())
     return out
 
 

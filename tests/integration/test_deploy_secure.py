@@ -192,7 +192,7 @@ def test_the_service_runs_behind_the_secure_router(router, pki, clients, tmp_pat
             replies = [r for r in svc.get_latest(viewer, f"{NS}/slope_map/latest", "layers=slope", timeout=2.0)
                        if r.ok is not None]
             if replies:
-                gridmap = wire.decode_gridmap(replies[0].ok.payload.to_bytes())
+                gridmap = wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes())
         assert gridmap is not None, proc.log_text()
         assert "slope" in gridmap.layers
         health = subprocess.run([sys.executable, "-m", "slopemap.cli", "health", *flags, "--timeout", "5"],

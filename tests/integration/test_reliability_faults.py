@@ -80,12 +80,12 @@ def latest(session: zenoh.Session, parameters: str = "", *, ns: str = NS, timeou
         return None, replies[0].err.payload.to_string()
     ok = replies[0].ok
     att = msgpack.unpackb(ok.attachment.to_bytes()) if ok.attachment is not None else None
-    return wire.decode_gridmap(ok.payload.to_bytes()), att
+    return wire.decode_grid_map_msgpack(ok.payload.to_bytes()), att
 
 
 def ramp_error_deg(gm) -> float:
     """Largest slope error on the ramp within 12 m of the vehicle (inf if any cell there is unknown)."""
-    arrays = wire.gridmap_arrays(gm)
+    arrays = wire.grid_map_arrays(gm)
     rows, cols = gm.shape
     yy, xx = np.mgrid[0:rows, 0:cols]
     x = gm.origin.x + (xx + 0.5) * gm.resolution - gm.vehicle.position.x
@@ -231,7 +231,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         st = status_matching(status, lambda s: s.counters["clouds_processed"] >= 5, timeout=20)
         gm, att = latest(session, "layers=slope,cost,lethal")
         assert gm is not None and att["stale"] is False and att["age_s"] < 0.5, att
-        cost = wire.gridmap_arrays(gm)["cost"]
+        cost = wire.grid_map_arrays(gm)["cost"]
         free_before = int((cost == layers.COST_FREE).sum())
         assert free_before > 1000  # the 10 deg ramp is free ground
         assert ramp_error_deg(gm) < 0.5
@@ -253,7 +253,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         t_stale = got[0][3]
         gm, att = latest(session, "layers=slope,cost,lethal")
         assert att["stale"] is True and att["age_s"] > stale_after, att
-        arrays = wire.gridmap_arrays(gm)
+        arrays = wire.grid_map_arrays(gm)
         assert np.all(arrays["cost"] == layers.UNKNOWN_COST) and np.all(arrays["lethal"] == layers.UNKNOWN_U8)
         assert np.isfinite(arrays["slope"]).sum() > 1000  # the slope is kept, for display
         st = status_matching(status, lambda s: s.counters.get("map_stale_events", 0) == 1)
@@ -264,7 +264,7 @@ def test_publisher_vanishes_mid_stream_and_the_map_goes_stale(service, tmp_path)
         stream(session, 0.5)
         gm, att = latest(session, "layers=cost")
         assert att["stale"] is False, att
-        assert int((wire.gridmap_arrays(gm)["cost"] == layers.COST_FREE).sum()) > 1000
+        assert int((wire.grid_map_arrays(gm)["cost"] == layers.COST_FREE).sum()) > 1000
         report("publisher_vanishes", stale_after_s=stale_after, free_cells_before=free_before,
                stale_costmaps=len(stale_costmap()),
                status_cloud_age_when_stale_s=round(st.cloud_age_s, 2) if st.cloud_age_s else None,
@@ -317,7 +317,7 @@ def test_clouds_without_poses_and_poses_without_clouds(service):
     # Every cloud without a pose is refused, or dropped unseen by the latest-only rule.
     assert c["clouds_rejected_no_pose"] + c["clouds_dropped_overload"] == 30, c
     gm, att = latest(session, "layers=cost")
-    assert att["stale"] is True and np.all(wire.gridmap_arrays(gm)["cost"] == layers.UNKNOWN_COST), att
+    assert att["stale"] is True and np.all(wire.grid_map_arrays(gm)["cost"] == layers.UNKNOWN_COST), att
     assert c.get("map_stale_events", 0) == stale_before + 1, c
     report("clouds_without_poses", clouds_refused_no_pose=c["clouds_rejected_no_pose"],
            clouds_processed=c["clouds_processed"], poses_received=c["poses_received"],

@@ -290,7 +290,7 @@ def test_malformed_flood_with_valid_traffic(service):
     gm, att = latest(session, "layers=slope")
     assert ramp_error_deg(gm) < 0.5
     # memory: after the first second, resident memory stays within 32 MB
-    rss = [(t, wire.decode_status(p).rss_bytes) for _, p, _, t in status.items()]
+    rss = [(t, wire.decode_status_msgpack(p).rss_bytes) for _, p, _, t in status.items()]
     t_first = rss[0][0]
     warm = [r for t, r in rss if t - t_first >= 1.5]
     growth = max(warm) - warm[0] if warm else 0

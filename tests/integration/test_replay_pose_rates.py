@@ -82,10 +82,10 @@ def test_every_published_cloud_is_placed_as_offline_whatever_the_pose_rate(servi
     want = offline_snapshot(bag)
     assert want.metrics["clouds"]["processed"] == len(frames)
     replies = svc.get_latest(session, f"{NS}/slope_map/latest", "format=msgpack")
-    gm = wire.decode_gridmap(replies[0].ok.payload.to_bytes())
+    gm = wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes())
     assert gm.seq == want.snapshot.seq == len(frames)
     assert (gm.shape[0], gm.shape[1]) == want.snapshot.shape
-    arrays = wire.gridmap_arrays(gm)
+    arrays = wire.grid_map_arrays(gm)
     for name, array in want.snapshot.layers.items():
         assert np.array_equal(arrays[name], array, equal_nan=array.dtype.kind == "f"), name
 
@@ -106,8 +106,8 @@ def test_rate_0_paces_to_the_service_so_every_cloud_is_mapped(service, tmp_path)
           f"dropped {counters['clouds_dropped_overload']}")
     assert counters["clouds_processed"] == warm + len(frames) and counters["clouds_dropped_overload"] == 0, counters
     want = offline_snapshot(bag).snapshot
-    gm = wire.decode_gridmap(svc.get_latest(session, f"{NS}/slope_map/latest", "format=msgpack")[0].ok.payload
+    gm = wire.decode_grid_map_msgpack(svc.get_latest(session, f"{NS}/slope_map/latest", "format=msgpack")[0].ok.payload
                              .to_bytes())
-    arrays = wire.gridmap_arrays(gm)
+    arrays = wire.grid_map_arrays(gm)
     for name, array in want.layers.items():
         assert np.array_equal(arrays[name], array, equal_nan=array.dtype.kind == "f"), name

@@ -61,12 +61,12 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
     counters = st.counters
     assert counters["clouds_dropped_overload"] == 0 and counters.get("map_resets_time_backwards") == 1, counters
     replies = svc.get_latest(session, f"{NS}/slope_map/latest", "format=msgpack")
-    gm = wire.decode_gridmap(replies[0].ok.payload.to_bytes())
+    gm = wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes())
     assert gm.seq == len(frames)
     want = offline(bag)
     assert (gm.shape[0], gm.shape[1]) == want.shape
     assert (gm.origin.x, gm.origin.y) == pytest.approx(want.origin_m)
-    arrays = wire.gridmap_arrays(gm)
+    arrays = wire.grid_map_arrays(gm)
     for name, array in want.layers.items():
         got = arrays[name]
         if name in (layers.COST, layers.LETHAL) and not np.array_equal(got, array):

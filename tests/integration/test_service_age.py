@@ -19,14 +19,14 @@ def test_latest_and_status_carry_the_map_age_and_turn_stale(service):
     st = svc.wait_for(lambda: (s := status.latest_status()) and s.map_stale is False
                       and s.counters["clouds_processed"] == 2 and s, timeout=5)
     assert st and st.map_age_s is not None and st.map_age_s < 1.0, proc.log_text()
-    fresh = wire.decode_gridmap(_latest(session).payload.to_bytes())
+    fresh = wire.decode_grid_map_msgpack(_latest(session).payload.to_bytes())
     assert fresh.stale is False and 0.0 <= fresh.age_s < 1.0
-    assert layers.is_known(layers.COST, wire.gridmap_arrays(fresh)[layers.COST]).any()
+    assert layers.is_known(layers.COST, wire.grid_map_arrays(fresh)[layers.COST]).any()
 
     time.sleep(1.3)  # no clouds: past the limit
-    old = wire.decode_gridmap(_latest(session).payload.to_bytes())
+    old = wire.decode_grid_map_msgpack(_latest(session).payload.to_bytes())
     assert old.stale is True and old.age_s > 1.0
-    assert not layers.is_known(layers.COST, wire.gridmap_arrays(old)[layers.COST]).any()  # never old "free" cells
+    assert not layers.is_known(layers.COST, wire.grid_map_arrays(old)[layers.COST]).any()  # never old "free" cells
     assert old.seq == fresh.seq
     st = svc.wait_for(lambda: (s := status.latest_status()) and s.map_stale and s, timeout=5)
     assert st and st.map_age_s > 1.0

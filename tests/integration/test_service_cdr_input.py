@@ -49,9 +49,9 @@ def test_cdr_vehicle_frame_cloud_with_odometry_and_rate_limit(service):
     assert st.counters["publications_skipped_rate_limit"] == 1
     assert len(costmaps.items()) == 1  # rate-limited: the second update was not published
     replies = svc.get_latest(session, f"{NS}/slope_map/latest", "layers=slope,slope_dir")
-    gm = wire.decode_gridmap(replies[0].ok.payload.to_bytes())
+    gm = wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes())
     assert gm.seq == 2  # ... but the queryable serves the newest map
-    arrays = wire.gridmap_arrays(gm)
+    arrays = wire.grid_map_arrays(gm)
     rows, cols = gm.shape
     yy, xx = np.mgrid[0:rows, 0:cols]
     x = gm.origin.x + (xx + 0.5) * gm.resolution

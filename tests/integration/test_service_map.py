@@ -46,8 +46,8 @@ def test_ramp_slope_and_latest_query(service):
     _drive_ramp(session)
     sample = _latest(session)
     assert str(sample.encoding).startswith("application/msgpack")
-    gm = wire.decode_gridmap(sample.payload.to_bytes())
-    arrays = wire.gridmap_arrays(gm)
+    gm = wire.decode_grid_map_msgpack(sample.payload.to_bytes())
+    arrays = wire.grid_map_arrays(gm)
     assert set(arrays) >= set(CONTRACT)
     slope = np.degrees(arrays["slope"])
     known = np.isfinite(slope)
@@ -66,7 +66,7 @@ def test_ramp_slope_and_latest_query(service):
     assert np.max(np.abs(direction)) < 2.0
 
     # parameters: a subset of layers, and CDR
-    sub = wire.gridmap_arrays(wire.decode_gridmap(_latest(session, "layers=slope,cost").payload.to_bytes()))
+    sub = wire.grid_map_arrays(wire.decode_grid_map_msgpack(_latest(session, "layers=slope,cost").payload.to_bytes()))
     assert set(sub) == {"slope", "cost"}
     cdr = _latest(session, "format=cdr;layers=slope")
     assert str(cdr.encoding).startswith("application/cdr")
@@ -95,7 +95,7 @@ def test_tiles_and_costmap(service):
     by_seq: dict[int, list] = {}
     for key, payload, encoding, _ in tiles.items():
         assert encoding.startswith("application/msgpack")
-        tile = wire.decode_tile(payload)
+        tile = wire.decode_tile_msgpack(payload)
         parts = key.split("/")
         assert parts[:3] == [NS, "slope_map", "tile"]
         layer, tx, ty = parts[3], int(parts[4]), int(parts[5])
@@ -118,10 +118,10 @@ def test_tiles_and_costmap(service):
     store = get_typestore(Stores.ROS2_HUMBLE)
     grid = store.deserialize_cdr(payload, "nav_msgs/msg/OccupancyGrid")
     assert grid.header.frame_id == "odom"
-    cost = wire.gridmap_arrays(wire.decode_gridmap(_latest(session, "layers=cost").payload.to_bytes()))["cost"]
+    cost = wire.grid_map_arrays(wire.decode_grid_map_msgpack(_latest(session, "layers=cost").payload.to_bytes()))["cost"]
     assert (grid.info.height, grid.info.width) == cost.shape
     np.testing.assert_array_equal(np.asarray(grid.data, dtype=np.int8).reshape(cost.shape), cost)
-    gm = wire.decode_gridmap(_latest(session, "layers=cost").payload.to_bytes())
+    gm = wire.decode_grid_map_msgpack(_latest(session, "layers=cost").payload.to_bytes())
     assert grid.info.resolution == pytest.approx(gm.resolution)
     assert grid.info.origin.position.x == pytest.approx(gm.origin.x)
     assert grid.info.origin.position.y == pytest.approx(gm.origin.y)

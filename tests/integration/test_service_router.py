@@ -19,7 +19,7 @@ def _feed_and_get(session, seq_before: int, timeout: float = 15.0) -> int:
         time.sleep(0.2)
         replies = svc.get_latest(session, f"{NS}/slope_map/latest", "layers=slope", timeout=2.0)
         if replies and replies[0].ok is not None:
-            seq = wire.decode_gridmap(replies[0].ok.payload.to_bytes()).seq
+            seq = wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes()).seq
             if seq > seq_before:
                 return seq
     raise AssertionError(f"map seq never passed {seq_before}")

@@ -47,12 +47,12 @@ def test_health_and_snapshot(service, tmp_path):
     assert "seq 1" in snap.stdout
     image = cv2.imread(str(png))
     assert image is not None and image.shape[0] >= 167 * 4
-    gm = wire.decode_gridmap(raw.read_bytes())
+    gm = wire.decode_grid_map_msgpack(raw.read_bytes())
     assert gm.seq == 1 and "slope" in gm.layers
 
     some = _tool("snapshot", "--connect", listen, "--layers", "cost,slope", "--raw", str(raw))
     assert some.returncode == 0, some.stderr
-    assert set(wire.decode_gridmap(raw.read_bytes()).layers) == {"cost", "slope"}
+    assert set(wire.decode_grid_map_msgpack(raw.read_bytes()).layers) == {"cost", "slope"}
     bad = _tool("snapshot", "--connect", listen, "--layers", "nope")
     assert bad.returncode == 1 and "unknown layer 'nope'" in bad.stderr
 

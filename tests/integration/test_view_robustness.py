@@ -61,7 +61,7 @@ async def _page(url: str, *, layers=("slope", "lethal", "vegetation"), seconds: 
             elif msg.type == aiohttp.WSMsgType.BINARY:
                 got["bytes"] += len(msg.data)
                 try:
-                    frames.decode_tile(msg.data)
+                    frames.decode_tile_msgpack(msg.data)
                     got["tiles"] += 1
                 except ValueError:
                     got["bad_tiles"] += 1

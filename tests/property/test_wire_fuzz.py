@@ -17,16 +17,16 @@ from slopemap.core.snapshot import MapSnapshot
 from slopemap.wire import (
     WireError,
     decode_cloud,
-    decode_gridmap,
+    decode_grid_map_msgpack,
     decode_pose,
-    decode_tile,
+    decode_tile_msgpack,
     encode_cloud_cdr,
     encode_cloud_msgpack,
-    encode_gridmap,
+    encode_grid_map_msgpack,
     encode_odometry_cdr,
     encode_pose_cdr,
     encode_pose_msgpack,
-    encode_tiles,
+    encode_tiles_msgpack,
     read_points,
 )
 
@@ -51,7 +51,7 @@ def decode_all(payload: bytes, encoding: str | None = None) -> None:
             decode(payload, encoding)
         except WireError as exc:
             assert exc.reason and exc.reason.replace("_", "").isalnum() and exc.reason == exc.reason.lower()
-    for decode in (decode_gridmap, decode_tile):
+    for decode in (decode_grid_map_msgpack, decode_tile_msgpack):
         try:
             decode(payload)
         except WireError:
@@ -220,11 +220,11 @@ def test_tiles_and_gridmap_round_trip(rows, cols, ox, oy, tile_size, seed):
         dt = DTYPE[name]
         layers[name] = (r.normal(size=(rows, cols)) if dt == np.float32 else r.integers(-1, 256, (rows, cols))).astype(dt)
     snap = MapSnapshot(1, 2, 0.2, ox, oy, Pose(0, (0.0, 0.0, 0.0)), layers)
-    for key, payload in encode_tiles(snap, None, tile_size, "map"):
+    for key, payload in encode_tiles_msgpack(snap, None, tile_size, "map"):
         name, tx, ty = key.split("/")
-        tile = decode_tile(payload)
+        tile = decode_tile_msgpack(payload)
         assert (tile.layer, tile.tx, tile.ty) == (name, int(tx), int(ty))
         np.testing.assert_array_equal(tile.array.to_numpy(), tiles.extract_tile(snap, name, int(tx), int(ty), tile_size))
-    arrays = decode_gridmap(encode_gridmap(snap, None, "map")).arrays()
+    arrays = decode_grid_map_msgpack(encode_grid_map_msgpack(snap, None, "map")).arrays()
     for name, a in layers.items():
         np.testing.assert_array_equal(arrays[name], a)

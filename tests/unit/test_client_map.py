@@ -12,7 +12,7 @@ from slopemap.client import ClientError, SlopeMap
 from slopemap.core.layers import HEADINGS_BLOCKED, SLOPE, SPEED_LIMIT, UNKNOWN_U16
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.wire import decode_gridmap, encode_gridmap
+from slopemap.wire import decode_grid_map_msgpack, encode_grid_map_msgpack
 
 
 def _map(blocked: list[list[int]], *, bins: int | None = 8, speed: list[list[float]] | None = None) -> SlopeMap:
@@ -79,7 +79,7 @@ def test_without_heading_bins_the_map_says_so():
 
 
 def test_a_layer_the_map_does_not_carry_is_named():
-    m = SlopeMap.from_gridmap(decode_gridmap(encode_gridmap(_snapshot(), [SLOPE], "odom")))
+    m = SlopeMap.from_gridmap(decode_grid_map_msgpack(encode_grid_map_msgpack(_snapshot(), [SLOPE], "odom")))
     with pytest.raises(ClientError, match="no layer 'speed_limit'") as err:
         m.speed_limit((0, 0))
     assert err.value.reason == "missing_layer"
@@ -93,7 +93,7 @@ def _snapshot() -> MapSnapshot:
 
 
 def test_a_gridmap_round_trips_into_the_client_map():
-    m = SlopeMap.from_gridmap(decode_gridmap(encode_gridmap(_snapshot(), None, "odom")), heading_bins=16)
+    m = SlopeMap.from_gridmap(decode_grid_map_msgpack(encode_grid_map_msgpack(_snapshot(), None, "odom")), heading_bins=16)
     assert (m.seq, m.stamp_ns, m.frame_id, m.resolution_m, m.origin_m) == (9, 1_700_000_000_000_000_123, "odom",
                                                                           0.25, (1.0, -2.0))
     assert m.shape == (2, 3) and m.vehicle.position == (1.0, -1.5, 0.2)

@@ -210,9 +210,9 @@ def test_cli_writes_map_pngs_and_metrics(tmp_path, frames, capsys):
     assert metrics["clouds"]["processed"] == len(frames)
     assert set(metrics["update_ms"]) == {"p50", "p95", "max"}
     assert metrics["update_ms"]["p50"] <= metrics["update_ms"]["p95"] <= metrics["update_ms"]["max"]
-    gm = wire.decode_gridmap((out / "map.msgpack").read_bytes())
+    gm = wire.decode_grid_map_msgpack((out / "map.msgpack").read_bytes())
     want = expected_map(frames, "base_link")
-    arrays = wire.gridmap_arrays(gm)
+    arrays = wire.grid_map_arrays(gm)
     assert np.array_equal(arrays["slope"], want.layers["slope"], equal_nan=True)
     assert np.array_equal(arrays["cost"], want.layers["cost"])
     # not a TTY: short plain lines, the last for the whole bag

@@ -22,21 +22,21 @@ def test_tile_frames_round_trip_every_dtype(layer):
     if L.DTYPE[layer].kind == "f":
         cells[:4] = np.nan
     for deflate in (True, False):
-        name, tx, ty, seq, back = frames.decode_tile(frames.encode_tile(layer, -3, 7, 42, cells, deflate=deflate))
+        name, tx, ty, seq, back = frames.decode_tile_msgpack(frames.encode_tile_msgpack(layer, -3, 7, 42, cells, deflate=deflate))
         assert (name, tx, ty, seq) == (layer, -3, 7, 42)
         assert back.tobytes() == cells.tobytes()
 
 
 def test_an_unknown_tile_is_deflated_to_almost_nothing():
     cells = np.full((128, 128), np.nan, np.float32)
-    assert len(frames.encode_tile("slope", 0, 0, 1, cells)) < 1000 < cells.nbytes
+    assert len(frames.encode_tile_msgpack("slope", 0, 0, 1, cells)) < 1000 < cells.nbytes
 
 
 @pytest.mark.parametrize("frame", [b"", b"SMT1", b"XXXX" + bytes(20), frames.HEADER.pack(b"SMT1", 99, 0, 0, 0, 4, 0, 0, 0, 0),
                                    frames.HEADER.pack(b"SMT1", 0, 0, 0, 0, 4, 0, 0, 0, 0) + b"\0" * 3])
 def test_bad_tile_frames_are_refused(frame):
     with pytest.raises(ValueError):
-        frames.decode_tile(frame)
+        frames.decode_tile_msgpack(frame)
 
 
 @pytest.mark.parametrize("text, reason", [(b"\x00", "binary"), ("x" * 5000, "too_long"), ("{", "bad_json"),
@@ -132,8 +132,10 @@ def test_the_status_panel_carries_each_cloud_sources_counts_and_staleness():
                          "last_stamp_ns": 5, "age_s": 0.1, "rate_hz": 10.0, "stale": False},
                "rear": {"kind": "ground", "received": 0, "processed": 0, "dropped": 0, "rejected": {},
                         "last_stamp_ns": None, "age_s": None, "rate_hz": None, "stale": True}}
-    status = wire.decode_status(wire.encode_status(stamp_ns=1, frame_id="odom", uptime_s=1.0, counters={},
-                                                   update_ms={}, sources=sources))
+    status = wire.decode_status_msgpack(wire.encode_status_msgpack({
+        "header": wire.header(1, "odom"), "version": "0.1.0", "uptime_s": 1.0, "counters": {},
+        "update_ms": {"last": None, "p50": None, "p95": None, "max": None}, "map": None, "last_error": None,
+        "sources": sources}))
     out = status_json(status, 0.0)["sources"]
     assert out["front"] == {"received": 12, "processed": 10, "dropped": 1, "rejected": 1, "rate_hz": 10.0,
                             "stale": False}

@@ -21,16 +21,18 @@ from slopemap.wire import (
     Status,
     Tile,
     WireError,
-    decode_gridmap,
+    decode_grid_map_msgpack,
     decode_pose,
-    decode_status,
-    decode_tile,
+    decode_status_msgpack,
+    decode_tile_msgpack,
     detect_format,
-    encode_gridmap,
+    encode_grid_map_msgpack,
     encode_pose_msgpack,
-    encode_status,
-    encode_tile,
-    encode_tiles,
+    encode_status_msgpack,
+    encode_tile_msgpack,
+    encode_tiles_msgpack,
+    header,
+    map_summary,
 )
 from slopemap.wire import schemas
 
@@ -51,7 +53,7 @@ def snapshot(rows=10, cols=12, origin=(-5, 3), seed=0):
 
 def test_tile_round_trip_and_anchoring():
     snap = snapshot()
-    tile = decode_tile(encode_tile(snap, SLOPE, -1, 0, 4, "map"))
+    tile = decode_tile_msgpack(encode_tile_msgpack(snap, SLOPE, -1, 0, 4, "map"))
     assert isinstance(tile, Tile) and tile.schema_ == "slopemap.Tile/1"
     assert (tile.layer, tile.seq, tile.tx, tile.ty, tile.tile_size, tile.resolution) == (SLOPE, 9, -1, 0, 4, 0.25)
     assert (tile.origin.x, tile.origin.y) == (-1.0, 0.0)
@@ -66,13 +68,13 @@ def test_tile_round_trip_and_anchoring():
 @pytest.mark.parametrize("origin", [(-5, 3), (0, 0), (8, -8), (-17, 2)])
 def test_encode_tiles_covers_the_window_with_encode_tile_bytes(origin):
     snap = snapshot(origin=origin)
-    out = encode_tiles(snap, None, 8, "map")
+    out = encode_tiles_msgpack(snap, None, 8, "map")
     idx = tiles.tile_indices(snap.origin_ix, snap.origin_iy, snap.shape, 8)
     assert [k for k, _ in out] == [f"{n}/{tx}/{ty}" for n in snap.layers for tx, ty in idx]
     for key, payload in out:
         name, tx, ty = key.split("/")
-        assert payload == encode_tile(snap, name, int(tx), int(ty), 8, "map")
-        tile = decode_tile(payload)
+        assert payload == encode_tile_msgpack(snap, name, int(tx), int(ty), 8, "map")
+        tile = decode_tile_msgpack(payload)
         np.testing.assert_array_equal(tile.array.to_numpy(),
                                       tiles.extract_tile(snap, name, int(tx), int(ty), 8))
 
@@ -80,14 +82,14 @@ def test_encode_tiles_covers_the_window_with_encode_tile_bytes(origin):
 def test_tile_dtypes_and_unknowns_per_layer():
     snap = snapshot()
     for name in (LETHAL, COST, HEIGHT):
-        arr = decode_tile(encode_tile(snap, name, -2, 0, 4, "map")).array.to_numpy()
+        arr = decode_tile_msgpack(encode_tile_msgpack(snap, name, -2, 0, 4, "map")).array.to_numpy()
         assert arr.dtype == DTYPE[name]
         assert not is_known(name, arr[0]).any()  # iy 0..2 lie outside the window
 
 
 def test_gridmap_round_trip():
     snap = snapshot()
-    gm = decode_gridmap(encode_gridmap(snap, [SLOPE, COST], "map"))
+    gm = decode_grid_map_msgpack(encode_grid_map_msgpack(snap, [SLOPE, COST], "map"))
     assert isinstance(gm, GridMap) and gm.seq == 9 and gm.shape == [10, 12] and gm.resolution == 0.25
     assert (gm.origin.x, gm.origin.y) == (-1.25, 0.75)
     assert gm.vehicle.orientation.z == yaw_quaternion(1.0)[2]
@@ -96,26 +98,37 @@ def test_gridmap_round_trip():
     for name, a in arrays.items():
         assert a.dtype == DTYPE[name] and not a.flags.writeable
         np.testing.assert_array_equal(a, snap.layers[name])
-    assert list(decode_gridmap(encode_gridmap(snap, None, "map")).layers) == list(ALL)
+    assert list(decode_grid_map_msgpack(encode_grid_map_msgpack(snap, None, "map")).layers) == list(ALL)
     with pytest.raises(WireError) as exc:
-        encode_gridmap(snap, ["bogus"], "map")
+        encode_grid_map_msgpack(snap, ["bogus"], "map")
     assert exc.value.reason == "unknown_layer"
 
 
+def _status_fields(**fields):
+    """A Status by its wire fields, every required one present."""
+    return {"header": header(3_000_000_001, "map"), "version": "0.1.0", "uptime_s": 12.5, "counters": {},
+            "update_ms": {"last": None, "p50": None, "p95": None, "max": None}, "map": None, "last_error": None,
+            **fields}
+
+
 def test_status_round_trip():
-    payload = encode_status(stamp_ns=3_000_000_001, frame_id="map", uptime_s=12.5,
-                            counters={"clouds_received": 10, "clouds_rejected_truncated": 1},
-                            update_ms={"last": 20.0, "p50": 18.0, "p95": 25.0, "max": 40.0},
-                            map_origin=(-25.0, -25.0), map_shape=(167, 167), map_seq=9, last_error="truncated: x",
-                            cloud_age_s=0.05)
-    st = decode_status(payload)
+    payload = encode_status_msgpack(_status_fields(
+        counters={"clouds_received": 10, "clouds_rejected_truncated": 1},
+        update_ms={"last": 20.0, "p50": 18.0, "p95": 25.0, "max": 40.0},
+        map=map_summary((-25.0, -25.0), (167, 167), 9), last_error="truncated: x", cloud_age_s=0.05))
+    st = decode_status_msgpack(payload)
     assert isinstance(st, Status) and st.counters["clouds_received"] == 10
     assert st.map is not None and st.map.shape == [167, 167] and st.update_ms.p95 == 25.0
     assert st.cloud_age_s == 0.05 and st.pose_age_s is None and st.version
-    empty = decode_status(encode_status(stamp_ns=0, frame_id="map", uptime_s=0.0, counters={}, update_ms={}))
+    assert decode_status_msgpack(encode_status_msgpack(st)) == st
+    empty = decode_status_msgpack(encode_status_msgpack(_status_fields()))
     assert empty.map is None and empty.update_ms.last is None and empty.last_error is None
-    with pytest.raises(WireError):
-        encode_status(stamp_ns=0, frame_id="map", uptime_s=0.0, counters={"Bad Name": 1}, update_ms={})
+
+
+def test_a_status_that_breaks_the_model_is_refused_with_the_field():
+    with pytest.raises(WireError) as exc:
+        encode_status_msgpack(_status_fields(counters={"Bad Name": 1}))
+    assert "counters" in str(exc.value)
 
 
 def _pose_map(**over):
@@ -184,10 +197,10 @@ def test_junk_payloads(payload, reason):
 
 def test_wrong_message_type_is_refused():
     with pytest.raises(WireError) as exc:
-        decode_pose(encode_gridmap(snapshot(), [COST], "map"))
+        decode_pose(encode_grid_map_msgpack(snapshot(), [COST], "map"))
     assert exc.value.reason == "bad_schema"
     with pytest.raises(WireError):
-        decode_gridmap(msgpack.packb({"schema": "slopemap.GridMap/1"}))
+        decode_grid_map_msgpack(msgpack.packb({"schema": "slopemap.GridMap/1"}))
 
 
 def test_encoding_hint_wins_over_sniffing():
@@ -200,18 +213,18 @@ def test_encoding_hint_wins_over_sniffing():
 
 
 def test_models_are_frozen_and_strict():
-    gm = decode_gridmap(encode_gridmap(snapshot(), [COST], "map"))
+    gm = decode_grid_map_msgpack(encode_grid_map_msgpack(snapshot(), [COST], "map"))
     with pytest.raises(pydantic.ValidationError):
         gm.seq = 3  # type: ignore[misc]
-    bad = msgpack.unpackb(encode_gridmap(snapshot(), [COST], "map"))
+    bad = msgpack.unpackb(encode_grid_map_msgpack(snapshot(), [COST], "map"))
     bad["layers"]["cost"]["data"] = bad["layers"]["cost"]["data"][:-1]
     with pytest.raises(WireError) as exc:
-        decode_gridmap(msgpack.packb(bad, use_bin_type=True))
+        decode_grid_map_msgpack(msgpack.packb(bad, use_bin_type=True))
     assert exc.value.reason == "bad_data_length"
-    bad = msgpack.unpackb(encode_gridmap(snapshot(), [COST], "map"))
+    bad = msgpack.unpackb(encode_grid_map_msgpack(snapshot(), [COST], "map"))
     bad["layers"]["cost"]["dtype"] = "uint8"
     with pytest.raises(WireError) as exc:
-        decode_gridmap(msgpack.packb(bad, use_bin_type=True))
+        decode_grid_map_msgpack(msgpack.packb(bad, use_bin_type=True))
     assert exc.value.reason == "bad_dtype"
 
 

@@ -188,7 +188,7 @@ def _status(session, timeout: float = 3.0):
     sub = session.declare_subscriber(f"{NS}/slope_map/status", on_status)
     ev.wait(timeout)
     sub.undeclare()
-    return wire.decode_status(got[-1]) if got else None
+    return wire.decode_status_msgpack(got[-1]) if got else None
 
 
 def _baseline_round_trip(payload_bytes: int, repeats: int) -> Result:

@@ -20,9 +20,9 @@ from slopemap.wire import (
     encode_cloud_cdr,
     encode_cloud_msgpack,
     encode_grid_map_cdr,
-    encode_gridmap,
+    encode_grid_map_msgpack,
     encode_occupancy_grid_cdr,
-    encode_tiles,
+    encode_tiles_msgpack,
 )
 
 N_POINTS = 100_000
@@ -67,16 +67,16 @@ def run(*, quick: bool) -> list[Result]:
                          repeats=repeats, baseline=unpack))
 
     snap = _snapshot(CELLS)
-    n_tiles = len(encode_tiles(snap, ALL, TILE_SIZE, "map"))
+    n_tiles = len(encode_tiles_msgpack(snap, ALL, TILE_SIZE, "map"))
     size = f"{CELLS}x{CELLS}"
     layer_bytes = timed(f"baseline.tobytes[{len(ALL)} layers, {size}]",
                         lambda: [a.tobytes() for a in snap.layers.values()], repeats=repeats)
     results.append(layer_bytes)
-    results.append(timed(f"wire.encode_tiles[{size}, {len(ALL)} layers, T={TILE_SIZE}]",
-                         lambda: encode_tiles(snap, ALL, TILE_SIZE, "map"), repeats=repeats,
+    results.append(timed(f"wire.encode_tiles_msgpack[{size}, {len(ALL)} layers, T={TILE_SIZE}]",
+                         lambda: encode_tiles_msgpack(snap, ALL, TILE_SIZE, "map"), repeats=repeats,
                          target="<= 1 ms", baseline=layer_bytes, tiles=n_tiles))
-    results.append(timed(f"wire.encode_gridmap[{size}, {len(ALL)} layers]",
-                         lambda: encode_gridmap(snap, None, "map"), repeats=repeats, baseline=layer_bytes))
+    results.append(timed(f"wire.encode_grid_map_msgpack[{size}, {len(ALL)} layers]",
+                         lambda: encode_grid_map_msgpack(snap, None, "map"), repeats=repeats, baseline=layer_bytes))
     results.append(timed(f"wire.encode_occupancy_grid_cdr[{size}]",
                          lambda: encode_occupancy_grid_cdr(snap, "map"), repeats=repeats))
     results.append(timed(f"wire.encode_grid_map_cdr[{size}, {len(CONTRACT)} layers]",

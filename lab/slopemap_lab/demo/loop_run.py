@@ -245,7 +245,7 @@ class LoopRun(SceneRun):
 
     def _render_run(self, gridmap: Any, track: list[TrackPoint], start_xy: tuple[float, float],
                     goal_xy: tuple[float, float], result: dict[str, Any]) -> None:
-        layers = dict(wire.gridmap_arrays(gridmap))
+        layers = dict(wire.grid_map_arrays(gridmap))
         lp = self.loaded.config.core.lethal
         xy = np.array([(p.x_m, p.y_m) for p in track])
         m = result

@@ -84,7 +84,7 @@ class RawRun(SceneRun):
         return result
 
     def _compare(self, scene: Any, gridmap: Any, twin_snap: Any, status: Any) -> dict[str, Any]:
-        got = dict(wire.gridmap_arrays(gridmap))
+        got = dict(wire.grid_map_arrays(gridmap))
         r = gridmap.resolution
         ix0, iy0 = int(round(gridmap.origin.x / r)), int(round(gridmap.origin.y / r))
         if (twin_snap.origin_ix, twin_snap.origin_iy, twin_snap.shape) != (ix0, iy0, tuple(gridmap.shape)):

@@ -291,7 +291,7 @@ class SceneRun:
             raise DemoError(f"{self.what} produced no map: {reason}"
                             + (f" (service's last error: {status.last_error})" if status.last_error else ""))
         try:
-            return wire.decode_gridmap(payload)
+            return wire.decode_grid_map_msgpack(payload)
         except wire.WireError as exc:
             raise DemoError(f"{self.what}: the map from the service does not decode: {exc}") from None
 
@@ -312,7 +312,7 @@ class SceneRun:
     def _score(self, scene: Any, gridmap: Any, twin_snap: Any, off_params: Any) -> dict[str, Any]:
         core = self.loaded.config.core
         lp = core.lethal
-        layers = dict(wire.gridmap_arrays(gridmap))
+        layers = dict(wire.grid_map_arrays(gridmap))
         r = gridmap.resolution
         ix0, iy0 = int(round(gridmap.origin.x / r)), int(round(gridmap.origin.y / r))
         shape = tuple(gridmap.shape)

@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         sub.undeclare()
         if not got:
             return fail(PROG, f"alive, but no status on {keys['status']}", EXIT_FAILURE)
-        status = wire.decode_status(got[0])
+        status = wire.decode_status_msgpack(got[0])
         print(json.dumps(status.model_dump(mode="json", by_alias=True), indent=2))
         return 0
     finally:

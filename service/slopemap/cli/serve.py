@@ -17,7 +17,7 @@ from slopemap.cli.logs import setup_logging
 from slopemap.cli.session import open_failure_code
 from slopemap.cli.signals import stop_on_signals
 from slopemap.config import ConfigError
-from slopemap.service.service import Service
+from slopemap.service.runtime import Service
 from slopemap.service.session import zenoh_error_text
 
 PROG = "slopemap serve"

@@ -75,10 +75,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         session.close()
     try:
-        gridmap = wire.decode_gridmap(payload)
+        gridmap = wire.decode_grid_map_msgpack(payload)
     except wire.WireError as exc:
         return fail(PROG, f"bad reply: {exc}", EXIT_FAILURE)
-    layers = wire.gridmap_arrays(gridmap)
+    layers = wire.grid_map_arrays(gridmap)
     rows, cols = gridmap.shape
     r = gridmap.resolution
     age_text, stale = _age(meta, gridmap)

@@ -10,7 +10,7 @@ import numpy as np
 
 from slopemap.core.layers import HEADINGS_BLOCKED, SLOPE, SPEED_LIMIT, UNKNOWN_U16
 from slopemap.core.pose import Pose
-from slopemap.wire import GridMap, gridmap_arrays
+from slopemap.wire import GridMap, grid_map_arrays
 
 
 class ClientError(Exception):
@@ -62,7 +62,7 @@ class SlopeMap:
                    origin_m=(gridmap.origin.x, gridmap.origin.y),
                    vehicle=Pose(0, (v.position.x, v.position.y, v.position.z),
                                 (v.orientation.x, v.orientation.y, v.orientation.z, v.orientation.w)),
-                   layers=gridmap_arrays(gridmap), heading_bins=heading_bins,
+                   layers=grid_map_arrays(gridmap), heading_bins=heading_bins,
                    age_s=gridmap.age_s if age_s is None else age_s, stale=gridmap.stale if stale is None else stale)
 
     @property

@@ -89,7 +89,7 @@ def latest(session: zenoh.Session, key: str, *, layers: Sequence[str] | None = N
     """
     payload, meta = latest_reply(session, key, layers=layers, timeout_s=timeout_s)
     try:
-        gridmap = wire.decode_gridmap(payload)
+        gridmap = wire.decode_grid_map_msgpack(payload)
     except wire.WireError as exc:
         raise ClientError("bad_reply", f"bad reply on {key}: {exc}") from None
     return SlopeMap.from_gridmap(gridmap, heading_bins=meta.get("heading_bins", heading_bins))

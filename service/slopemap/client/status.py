@@ -23,7 +23,7 @@ class StatusWatch:
 
     def __call__(self, sample: zenoh.Sample) -> None:
         try:
-            status = wire.decode_status(sample.payload.to_bytes())
+            status = wire.decode_status_msgpack(sample.payload.to_bytes())
         except wire.WireError as exc:
             with self._cond:
                 self.bad += 1

@@ -272,7 +272,7 @@ def write_outputs(result: Result, out_dir: Path, cfg: ServiceConfig, *, png_scal
     written = []
     if result.snapshot is not None:
         gm = out_dir / "map.msgpack"
-        gm.write_bytes(wire.encode_gridmap(result.snapshot, None, cfg.input.map_frame))
+        gm.write_bytes(wire.encode_grid_map_msgpack(result.snapshot, None, cfg.input.map_frame))
         png = out_dir / "map.png"
         write_map_png(result.snapshot, png, cfg, scale=png_scale, title=f"final map, seq {result.snapshot.seq}")
         written += [str(gm), str(png)]

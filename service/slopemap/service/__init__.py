@@ -1,7 +1,7 @@
 """The Zenoh shell around the pipeline: `slopemap serve`.
 
-- :mod:`~slopemap.service.service`: the session, its declarations, threads and lifecycle;
+- :mod:`~slopemap.service.runtime`: the session, its declarations, threads and lifecycle;
 - :mod:`~slopemap.service.publisher`: one snapshot out as tiles, costmap and GridMap;
 - :mod:`~slopemap.service.queries`: the ``latest`` queryable;
-- :mod:`~slopemap.service.session`: every Zenoh session config the project builds;
+- :mod:`~slopemap.service.session`: every Zenoh session config the project builds.
 """

@@ -67,7 +67,7 @@ class MapPublisher:
         frame = self.cfg.input.map_frame
         try:
             if pub.tile_layers:
-                tiles = wire.encode_tiles(snapshot, pub.tile_layers, self.cfg.core.grid.tile_size, frame)
+                tiles = wire.encode_tiles_msgpack(snapshot, pub.tile_layers, self.cfg.core.grid.tile_size, frame)
                 for suffix, payload in tiles:
                     self.session.put(f"{self.tile_prefix}/{suffix}", payload, encoding=MSGPACK_ENCODING, **self._opts)
             if self.costmap is not None:

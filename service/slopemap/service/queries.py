@@ -123,5 +123,5 @@ class LatestQueries:
             query.reply(self.key, wire.encode_grid_map_cdr(snapshot, layers, frame), encoding=CDR_ENCODING,
                         attachment=attachment)
         else:
-            query.reply(self.key, wire.encode_gridmap(snapshot, layers, frame, age_s=age_s, stale=stale),
+            query.reply(self.key, wire.encode_grid_map_msgpack(snapshot, layers, frame, age_s=age_s, stale=stale),
                         encoding=MSGPACK_ENCODING, attachment=attachment)

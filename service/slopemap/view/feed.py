@@ -158,7 +158,7 @@ class Feed:
     def _handle(self, kind: str, key: str, payload: bytes, encoding: str, changed: list[TileKey]) -> bool:
         """Apply one sample; True when the page's state (not tiles) changed."""
         if kind == "tile":
-            tile = wire.decode_tile(payload)
+            tile = wire.decode_tile_msgpack(payload)
             if tile.tile_size != self.store.tile_size:
                 raise ValueError(f"tile_size {tile.tile_size} is not core.grid.tile_size {self.store.tile_size}")
             self._set_resolution(tile.resolution)
@@ -178,7 +178,7 @@ class Feed:
                 self.window = self.window.centred_on(x, y)
             return True
         if kind == "status":
-            status = wire.decode_status(payload)
+            status = wire.decode_status_msgpack(payload)
             if status.uptime_s < self._uptime_s:  # restarted without us seeing its token go
                 self._restarted()
             self._uptime_s = status.uptime_s
@@ -233,14 +233,14 @@ class Feed:
         self.latest_queries += 1
         try:
             payload, _ = latest_reply(self._session, self.keys["latest"], layers=names, timeout_s=QUERY_TIMEOUT_S)
-            gridmap = wire.decode_gridmap(payload)
+            gridmap = wire.decode_grid_map_msgpack(payload)
         except (ClientError, wire.WireError) as exc:
             reason = f"latest_{getattr(exc, 'reason', 'bad')}"
             self.rejected[reason] += 1
             self._log.warn(reason, f"{self.ns}: latest: {exc}")
             self._want_full = full  # retried after FULL_QUERY_GAP_S (a service with no map yet refuses)
             return False
-        arrays = wire.gridmap_arrays(gridmap)
+        arrays = wire.grid_map_arrays(gridmap)
         if names is None:
             self._map_layers = set(arrays) & set(L.ALL)
         self._set_resolution(gridmap.resolution)

@@ -44,7 +44,7 @@ _LAYER_INDEX = {name: i for i, name in enumerate(L.ALL)}
 _CODE_DTYPE = {code: np.dtype(name).newbyteorder("<") for name, code in DTYPE_CODES.items()}
 
 
-def encode_tile(layer: str, tx: int, ty: int, seq: int, cells: np.ndarray, *, deflate: bool = True) -> bytes:
+def encode_tile_msgpack(layer: str, tx: int, ty: int, seq: int, cells: np.ndarray, *, deflate: bool = True) -> bytes:
     """One tile frame of ``cells`` (``(T, T)``, the layer's contract dtype)."""
     t = cells.shape[0]
     if cells.shape != (t, t):
@@ -59,7 +59,7 @@ def encode_tile(layer: str, tx: int, ty: int, seq: int, cells: np.ndarray, *, de
     return HEADER.pack(MAGIC, _LAYER_INDEX[layer], code, flags, 0, t, 0, tx, ty, seq & 0xFFFFFFFF) + raw
 
 
-def decode_tile(frame: bytes) -> tuple[str, int, int, int, np.ndarray]:
+def decode_tile_msgpack(frame: bytes) -> tuple[str, int, int, int, np.ndarray]:
     """``(layer, tx, ty, seq, cells)`` of a tile frame; ``ValueError`` saying what is wrong."""
     if len(frame) < HEADER.size:
         raise ValueError("truncated header")

@@ -116,7 +116,7 @@ class TileStore:
                 return False
         cells = np.array(cells, dtype=L.DTYPE[key[0]], copy=True)
         cells.flags.writeable = False
-        entry = _Entry(seq, cells, frames.encode_tile(key[0], key[1], key[2], seq, cells))
+        entry = _Entry(seq, cells, frames.encode_tile_msgpack(key[0], key[1], key[2], seq, cells))
         with self._lock:
             self._tiles[key] = entry
             self.version += 1

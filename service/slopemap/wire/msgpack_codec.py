@@ -47,7 +47,7 @@ def _dump(model: messages._Model) -> bytes:
     return pack(model.model_dump(by_alias=True))
 
 
-def encode_message(model: messages._Model) -> bytes:
+def encode_message_msgpack(model: messages._Model) -> bytes:
     """Any message model as msgpack."""
     return _dump(model)
 
@@ -131,7 +131,7 @@ def tile_message(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size:
     }
 
 
-def encode_tile(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size: int, frame_id: str) -> bytes:
+def encode_tile_msgpack(snapshot: MapSnapshot, layer: str, tx: int, ty: int, tile_size: int, frame_id: str) -> bytes:
     """The Tile of ``layer`` at ``(tx, ty)``."""
     _check_layers(snapshot, [layer])
     return pack(tile_message(snapshot, layer, tx, ty, tile_size, frame_id))
@@ -145,12 +145,12 @@ def _bin_header(n: int) -> bytes:
     return b"\xc6" + n.to_bytes(4, "big")
 
 
-def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size: int,
+def encode_tiles_msgpack(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size: int,
                  frame_id: str) -> list[tuple[str, bytes]]:
     """Every tile overlapping the window, for each of ``layers`` (None: all of the snapshot's).
 
     Returns ``[(f"{layer}/{tx}/{ty}", payload), ...]``, layer by layer, tiles row-major. The bytes are
-    identical to :func:`encode_tile`'s (which uses :func:`slopemap.core.tiles.extract_tile`); here the
+    identical to :func:`encode_tile_msgpack`'s (which uses :func:`slopemap.core.tiles.extract_tile`); here the
     constant part of the message is packed once and each layer is padded to whole tiles once.
     """
     names = _check_layers(snapshot, layers)
@@ -160,7 +160,7 @@ def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size:
     rows, cols = snapshot.shape
     indices = tiles.tile_indices(snapshot.origin_ix, snapshot.origin_iy, (rows, cols), tile_size)
     packer = msgpack.Packer(use_bin_type=True)
-    # Keys in the order tile_message uses, so the bytes match encode_tile exactly.
+    # Keys in the order tile_message uses, so the bytes match encode_tile_msgpack exactly.
     head = (b"\x8a" + packer.pack("schema") + packer.pack(messages.TILE_SCHEMA)
             + packer.pack("header") + packer.pack(header(snapshot.stamp_ns, frame_id)))
     after_layer = (packer.pack("seq") + packer.pack(int(snapshot.seq)) + packer.pack("resolution") + packer.pack(r)
@@ -195,7 +195,7 @@ def encode_tiles(snapshot: MapSnapshot, layers: Iterable[str] | None, tile_size:
     return out
 
 
-def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id: str, *,
+def encode_grid_map_msgpack(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id: str, *,
                    age_s: float | None = None, stale: bool | None = None) -> bytes:
     """The GridMap of the whole window for ``layers`` (None: all of the snapshot's).
 
@@ -218,61 +218,35 @@ def encode_gridmap(snapshot: MapSnapshot, layers: Iterable[str] | None, frame_id
     return pack(msg)
 
 
-def decode_gridmap(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.GridMap:
+def decode_grid_map_msgpack(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.GridMap:
     """The validated GridMap model; ``.arrays()`` gives the layers as numpy views."""
     return messages.validate(messages.GridMap, unpack(payload, limits=limits))  # type: ignore[return-value]
 
 
-def decode_tile(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.Tile:
+def decode_tile_msgpack(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.Tile:
     """The validated Tile model; ``.array.to_numpy()`` gives the cells."""
     return messages.validate(messages.Tile, unpack(payload, limits=limits))  # type: ignore[return-value]
 
 
-def gridmap_arrays(gridmap: messages.GridMap) -> dict[str, np.ndarray]:
+def grid_map_arrays(gridmap: messages.GridMap) -> dict[str, np.ndarray]:
     """Layer name -> read-only ``(rows, cols)`` numpy view of a decoded GridMap."""
     return gridmap.arrays()
 
 
-def encode_status(
-    *,
-    stamp_ns: int,
-    frame_id: str,
-    uptime_s: float,
-    counters: Mapping[str, int],
-    update_ms: Mapping[str, float | None],
-    map_origin: tuple[float, float] | None = None,
-    map_shape: tuple[int, int] | None = None,
-    map_seq: int | None = None,
-    last_error: str | None = None,
-    version: str = __version__,
-    cloud_age_s: float | None = None,
-    pose_age_s: float | None = None,
-    rss_bytes: int | None = None,
-    map_age_s: float | None = None,
-    map_stale: bool | None = None,
-    sources: Mapping[str, Mapping[str, Any]] | None = None,
-) -> bytes:
-    """A Status message, validated against the model (1 Hz: cost does not matter).
-
-    ``update_ms`` has keys ``last, p50, p95, max`` (None before the first update). ``map`` is
-    omitted (None) until ``map_origin``, ``map_shape`` and ``map_seq`` are all given.
-    """
-    m = None
-    if map_origin is not None and map_shape is not None and map_seq is not None:
-        m = {"origin": {"x": float(map_origin[0]), "y": float(map_origin[1])},
-             "shape": [int(map_shape[0]), int(map_shape[1])], "seq": int(map_seq)}
-    times = {k: (None if update_ms.get(k) is None else float(update_ms[k]))  # type: ignore[arg-type]
-             for k in ("last", "p50", "p95", "max")}
-    obj = {
-        "schema": messages.STATUS_SCHEMA, "header": header(stamp_ns, frame_id), "version": version,
-        "uptime_s": float(uptime_s), "counters": {str(k): int(v) for k, v in counters.items()},
-        "update_ms": times, "map": m, "last_error": last_error, "cloud_age_s": cloud_age_s,
-        "pose_age_s": pose_age_s, "rss_bytes": rss_bytes, "map_age_s": map_age_s, "map_stale": map_stale,
-    }
-    if sources is not None:
-        obj["sources"] = {str(k): dict(v) for k, v in sources.items()}
-    return _dump(messages.validate(messages.Status, obj))  # type: ignore[arg-type]
+def encode_status_msgpack(status: messages.Status | Mapping[str, Any]) -> bytes:
+    """A Status message: the model, or its fields by their wire names, validated against it (1 Hz:
+    cost does not matter). ``WireError`` when a field breaks the model (a counter name that is not
+    snake_case, a negative age)."""
+    if not isinstance(status, messages.Status):
+        status = messages.validate(messages.Status, {"schema": messages.STATUS_SCHEMA, **status})  # type: ignore[assignment]
+    return _dump(status)  # type: ignore[arg-type]
 
 
-def decode_status(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.Status:
+def map_summary(origin_m: tuple[float, float], shape: tuple[int, int], seq: int) -> dict[str, Any]:
+    """The ``map`` field of a Status: where the window is."""
+    return {"origin": {"x": float(origin_m[0]), "y": float(origin_m[1])},
+            "shape": [int(shape[0]), int(shape[1])], "seq": int(seq)}
+
+
+def decode_status_msgpack(payload: bytes | memoryview, *, limits: DecodeLimits = DEFAULT_LIMITS) -> messages.Status:
     return messages.validate(messages.Status, unpack(payload, limits=limits))  # type: ignore[return-value]

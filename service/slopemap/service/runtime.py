@@ -163,24 +163,21 @@ class Service:
         cloud_age, pose_age = self.pipeline.ages_s()
         current = self.current_map()
         map_age, map_stale = (None, None) if current is None else current[1:]
-        return wire.encode_status(
-            stamp_ns=time.time_ns(),
-            frame_id=self.cfg.input.map_frame,
-            version=__version__,
-            uptime_s=(time.monotonic_ns() - self.started_ns) / 1e9,
-            counters=counters,
-            update_ms=self.times.summary(),
-            map_origin=None if snap is None else snap.origin_m,
-            map_shape=None if snap is None else snap.shape,
-            map_seq=None if snap is None else snap.seq,
-            last_error=self.pipeline.last_error,
-            cloud_age_s=cloud_age,
-            pose_age_s=pose_age,
-            rss_bytes=self._proc.memory_info().rss,
-            map_age_s=map_age,
-            map_stale=map_stale,
-            sources=self.sources_status(),
-        )
+        return wire.encode_status_msgpack({
+            "header": wire.header(time.time_ns(), self.cfg.input.map_frame),
+            "version": __version__,
+            "uptime_s": (time.monotonic_ns() - self.started_ns) / 1e9,
+            "counters": counters,
+            "update_ms": self.times.summary(),
+            "map": None if snap is None else wire.map_summary(snap.origin_m, snap.shape, snap.seq),
+            "last_error": self.pipeline.last_error,
+            "cloud_age_s": cloud_age,
+            "pose_age_s": pose_age,
+            "rss_bytes": self._proc.memory_info().rss,
+            "map_age_s": map_age,
+            "map_stale": map_stale,
+            "sources": self.sources_status(),
+        })
 
     def sources_status(self) -> dict[str, dict[str, Any]]:
         """Per cloud source: its counts (received = processed + dropped + rejected), newest stamp,
