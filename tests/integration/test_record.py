@@ -19,7 +19,7 @@ from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import transform_points
 from slopemap.recording.record import Recorder
 from slopemap.recording.replay import replay_offline
-from slopemap.recording.source import open_source
+from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
 from slopemap_lab.sim.drive import drive
 from slopemap_lab.sim.lidar import to_frame
@@ -78,7 +78,7 @@ def test_record_then_replay_round_trip(tmp_path, frames):
     assert recorder.written == {"cloud": len(frames), "pose": len(frames)}
     assert recorder.bag.types == {"/robot/ground_cloud": POINTCLOUD2, "/robot/pose": POSE_STAMPED}
 
-    source = open_source(bag_path, ServiceConfig())
+    source = open_for_replay(bag_path, ServiceConfig())
     try:
         assert source.selection.cloud_topic == "/robot/ground_cloud"
         assert source.selection.pose_topic == "/robot/pose"
@@ -164,7 +164,7 @@ def test_record_command_stops_on_sigint_and_replays(tmp_path, frames):
         _end(proc, pub_session)
     assert proc.returncode == 0, err
     assert f"/robot/ground_cloud {len(frames)}, /robot/pose {len(frames)}" in err
-    source = open_source(out, ServiceConfig())
+    source = open_for_replay(out, ServiceConfig())
     try:
         assert source.cfg.input.pose_type == "Odometry"
         result = replay_offline(source)

@@ -18,7 +18,7 @@ from slopemap import wire
 from slopemap.client.status import StatusWatch
 from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
-from slopemap.recording.source import open_source
+from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
 from slopemap_lab.sim.bag import write_drive_bag
 from slopemap_lab.sim.drive import drive
@@ -39,7 +39,7 @@ def replay_cli(*argv: str, timeout_s: float = 60.0) -> subprocess.CompletedProce
 
 
 def offline_snapshot(bag):
-    source = open_source(bag, ServiceConfig())
+    source = open_for_replay(bag, ServiceConfig())
     try:
         return replay_offline(source)
     finally:

@@ -14,7 +14,7 @@ from slopemap_lab.sim.bag import write_drive_bag
 from slopemap.core import layers
 from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
-from slopemap.recording.source import open_source
+from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
 from slopemap_lab.sim.drive import drive
 
@@ -28,7 +28,7 @@ def frames():
 
 
 def offline(bag):
-    source = open_source(bag, ServiceConfig())
+    source = open_for_replay(bag, ServiceConfig())
     try:
         return replay_offline(source).snapshot
     finally:

@@ -18,7 +18,7 @@ from slopemap.config import ServiceConfig, load
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, compose, interpolate, transform_points, yaw_quaternion
 from slopemap.recording.replay import replay_offline
-from slopemap.recording.source import open_source
+from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
 from slopemap_lab.sim.drive import drive
 from slopemap_lab.sim.lidar import to_frame
@@ -72,7 +72,7 @@ def assert_same_map(a, b):
 
 
 def replay(path, cfg: ServiceConfig = ServiceConfig(), **kwargs):
-    source = open_source(path, cfg, **kwargs)
+    source = open_for_replay(path, cfg, **kwargs)
     try:
         return source, replay_offline(source)
     finally:
@@ -339,7 +339,7 @@ def test_a_first_cloud_logged_just_before_the_first_pose_is_still_placed(tmp_pat
             pose_log = f.stamp_ns + (5_000_000 if k == 0 else 0)  # the first pose logged 5 ms late
             w.write("/odom", ODOMETRY, pose_log, pose)
             w.write("/points", POINTCLOUD2, f.stamp_ns + 1, cloud)
-    source = open_source(bag, ServiceConfig())
+    source = open_for_replay(bag, ServiceConfig())
     try:
         result = replay_offline(source)
     finally:

@@ -10,7 +10,7 @@ Two modes:
   (:mod:`slopemap.recording.publish`); ``--rate 0`` paces each cloud to the service's Status.
 
 Poses come from ``--pose-topic`` (PoseStamped or Odometry) or ``--tf PARENT CHILD``; with neither,
-from the bag's one Odometry/PoseStamped topic, else from /tf (:mod:`slopemap.recording.source`).
+from the bag's one Odometry/PoseStamped topic, else from /tf (:mod:`slopemap.recording.opened`).
 
 Exit codes: 0 done, 1 a Zenoh failure, 2 a bad bag, option or configuration (one line on stderr).
 """
@@ -75,7 +75,7 @@ def _fail(text: str) -> int:
 def run(args: argparse.Namespace) -> int:
     from slopemap.bag import BagError
     from slopemap.recording.replay import replay_offline, write_outputs
-    from slopemap.recording.source import bag_span, open_source
+    from slopemap.recording.opened import bag_span, open_for_replay
 
     try:
         cfg = load_from_args(args).config
@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     logger = setup_logging("WARNING" if args.quiet else cfg.log.level)
     try:
-        source = open_source(args.bag, cfg, cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, tf=args.tf)
+        source = open_for_replay(args.bag, cfg, cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, tf=args.tf)
     except BagError as exc:
         return _fail(str(exc))
     try:

@@ -23,14 +23,14 @@ from slopemap.bag import cdr_stamp_ns, messages
 from slopemap.client.status import StatusWatch
 from slopemap.pipeline import Counters, Pipeline, UpdateTimes
 from slopemap.recording.replay import BagClock, CloudHold, tf_transforms
-from slopemap.recording.source import Source, bag_span
+from slopemap.recording.opened import OpenBag, bag_span
 
 #: At ``rate`` 0, how long to wait for the service's Status to show a cloud handled, s, before
 #: warning and going on (the service stopped, or publishes Status rarely).
 HANDLED_TIMEOUT_S = 10.0
 
 
-def publish(source: Source, session: zenoh.Session, keys: dict[str, str], *, rate: float = 1.0,
+def publish(source: OpenBag, session: zenoh.Session, keys: dict[str, str], *, rate: float = 1.0,
             tf_format: str = "msgpack", wait_s: float = 5.0, stop: threading.Event | None = None,
             progress: Any = None, logger: logging.Logger | None = None) -> dict[str, int]:
     """Put the bag's clouds and poses on ``keys["cloud"]`` / ``keys["pose"]`` at ``rate`` x real time.
@@ -165,7 +165,7 @@ def _silent_logger() -> logging.Logger:
     return log
 
 
-def _note_cloud_frame(raw: bytes, source: Source, log: logging.Logger) -> None:
+def _note_cloud_frame(raw: bytes, source: OpenBag, log: logging.Logger) -> None:
     """Say what the running service must be configured with to place these clouds."""
     try:
         frame = wire.decode_cloud(raw).frame_id

@@ -29,7 +29,7 @@ from slopemap.core.layers import LETHAL, SLOPE
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import Counters, Pipeline, UpdateTimes
-from slopemap.recording.source import Source, bag_span
+from slopemap.recording.opened import OpenBag, bag_span
 
 
 #: What an offline replay writes into its folder (:func:`write_outputs`, and the PNGs along the way).
@@ -127,7 +127,7 @@ class CloudHold:
             self._release(raw)
 
 
-def replay_offline(source: Source, *, out_dir: str | Path | None = None, png_every_s: float = 0.0,
+def replay_offline(source: OpenBag, *, out_dir: str | Path | None = None, png_every_s: float = 0.0,
                    png_scale: int = 3, progress: Any = None, logger: logging.Logger | None = None) -> Result:
     """Every cloud of the bag through the service's pipeline, as fast as possible.
 
@@ -209,7 +209,7 @@ def tf_transforms(raw: bytes, topic: str) -> list[tuple[str, str, Pose]]:
 
 
 def run_metrics(counters: Counters, times: UpdateTimes, pipeline: Pipeline, snapshot: MapSnapshot | None,
-                source: Source, *,
+                source: OpenBag, *,
                 wall_s: float, bag_s: float) -> dict[str, Any]:
     """The run as JSON-ready numbers: clouds, rejections by reason, drops, update times, the map."""
     c = counters.snapshot()

@@ -30,7 +30,7 @@ from slopemap.core.pose import Pose
 
 
 @dataclasses.dataclass
-class Source:
+class OpenBag:
     """A bag opened for replay: the reader, the chosen topics, the frames and the static sensors."""
 
     reader: Any
@@ -53,8 +53,8 @@ def _first_message(reader: Any, connections: list[Any], msgtype: str, topic: str
     return None
 
 
-def open_source(path: str | Path, cfg: ServiceConfig, *, cloud_topic: str | None = None, pose_topic: str | None = None,
-                tf: list[str] | None = None) -> Source:
+def open_for_replay(path: str | Path, cfg: ServiceConfig, *, cloud_topic: str | None = None, pose_topic: str | None = None,
+                tf: list[str] | None = None) -> OpenBag:
     """Open ``path``, choose the topics and adapt ``cfg`` to the bag's frames. Raises BagError."""
     reader = open_bag(path)
     try:
@@ -97,7 +97,7 @@ def open_source(path: str | Path, cfg: ServiceConfig, *, cloud_topic: str | None
         notes.insert(0, f"clouds: {sel.cloud_topic}")
         if statics:
             notes.append("static sensor frames: " + ", ".join(sorted(statics)))
-        return Source(reader, sel, cfg.model_copy(update={"input": new_input}), tf_poser, statics, notes)
+        return OpenBag(reader, sel, cfg.model_copy(update={"input": new_input}), tf_poser, statics, notes)
     except BaseException:
         reader.close()
         raise
