@@ -148,3 +148,19 @@ def test_page_shows_the_service_map_live(browser, tmp_path):
         assert not errors, errors
     finally:
         h.close_all(drive, page, view, session, proc)
+
+
+def test_the_page_colours_slopes_with_the_services_threshold_not_the_viewers(browser, tmp_path):
+    # The viewer reads the default config (16.7 deg); the service decides lethal at 25 deg.
+    port, proc, session = h.serve(tmp_path / "service.log", "--set", "core.lethal.lethal_slope_deg=25")
+    view = drive = page = None
+    try:
+        view = h.ViewProcess(port, tmp_path / "view.log")
+        page = browser.new_page(viewport={"width": 1280, "height": 860})
+        page.goto(view.url)
+        drive = h.Drive(session, h.sim_frames())
+        drive.start()
+        page.wait_for_function("document.getElementById('legend').textContent.includes('25.0 deg and steeper')",
+                               timeout=15000)
+    finally:
+        h.close_all(drive, page, view, session, proc)

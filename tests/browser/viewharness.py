@@ -67,11 +67,11 @@ def start_service(port: int, log_path: Path, *extra: str):
     return proc
 
 
-def serve(log_path: Path) -> tuple[int, object, object]:
-    """``(port, service process, peer session)``: a service started and seen alive (its log in
-    the assertion otherwise, with both closed)."""
+def serve(log_path: Path, *extra: str) -> tuple[int, object, object]:
+    """``(port, service process, peer session)``: a service started with the extra serve flags and
+    seen alive (its log in the assertion otherwise, with both closed)."""
     port = svc.free_port()
-    proc = start_service(port, log_path)
+    proc = start_service(port, log_path, *extra)
     session = svc.peer_session(connect=[svc.endpoint(port)])
     if not svc.wait_alive(session, f"{NS}/slope_map/alive"):
         text = proc.log_text()

@@ -9,6 +9,7 @@ import sys
 import time
 
 import cv2
+import msgpack
 import numpy as np
 
 import svc
@@ -151,3 +152,30 @@ def test_health_with_no_service_says_the_timeout_it_waited(service):
     missing = _tool("health", "--connect", listen, "--ns", "nobody", "--timeout", "1.5")
     assert missing.returncode == 1 and time.monotonic() - t0 >= 1.5
     assert missing.stderr.strip() == "slopemap health: no service alive on nobody/slope_map/alive within 1.5 s"
+
+
+def test_snapshot_colours_the_map_with_the_services_threshold_not_its_own(service, tmp_path):
+    # A 10 deg ramp under a service whose lethal slope is 40 deg: a quarter of the grey ramp. The
+    # snapshot's own config (the default, 16.7 deg) would draw it at 0.6 of the ramp.
+    _, listen = _mapped_service(service, "--set", "core.lethal.lethal_slope_deg=40")
+    png = tmp_path / "map.png"
+    snap = _tool("snapshot", "--connect", listen, "--layers", "slope,lethal", "--out", str(png), "--scale", "1")
+    assert snap.returncode == 0, snap.stderr
+    rows, cols = (int(n) for n in re.search(r"(\d+)x(\d+) cells of", snap.stdout).groups())
+    r0, c0 = 22 + rows // 2 - 25, cols // 2 - 25  # on the ramp, clear of the vehicle's marker
+    patch = cv2.imread(str(png))[r0 - 3:r0 + 3, c0 - 3:c0 + 3, 0]
+    want = render.FLAT_GREY - (render.FLAT_GREY - render.LETHAL_GREY) * 10.0 / 40.0
+    assert abs(float(np.median(patch)) - want) < 6, (np.median(patch), want)
+
+
+def test_latest_and_status_say_the_services_lethal_threshold(service):
+    proc, session = service("--set", "core.lethal.lethal_slope_deg=22.5", "--set", "publish.status_period_s=0.2")
+    status = svc.Collector()
+    status.subscriber = session.declare_subscriber("robot/slope_map/status", status)
+    svc.put_scan(session, "robot", svc.ramp_cloud(step_m=0.15))
+    replies = svc.wait_for(lambda: [r for r in svc.get_latest(session, "robot/slope_map/latest", "layers=cost") if r.ok],
+                           timeout=10)
+    assert replies, proc.log_text()
+    assert msgpack.unpackb(replies[0].ok.attachment.to_bytes())["lethal_slope_deg"] == 22.5
+    st = svc.wait_for(lambda: status.latest_status(), timeout=5)
+    assert st and st.lethal_slope_deg == 22.5

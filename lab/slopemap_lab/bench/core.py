@@ -94,7 +94,7 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     dist = grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0)
     v_new = fusion.measurement_variance(dist, params.fusion)
     state = mapper.state
-    cand = slope > math.radians(16.7)
+    cand = slope > math.radians(params.lethal.lethal_slope_deg)
     k = compiled.KERNELS
 
     def fuse(kernels):

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from slopemap import render, wire
+from slopemap.core.params import LethalParams
 from slopemap_lab.demo.planner import PlannerOptions, PlannerParticipant, PlanResult, describe
 from slopemap_lab.demo.scene_run import Options, SceneRun
 from slopemap_lab.plan.grid import disc
@@ -214,7 +215,8 @@ class LoopRun(SceneRun):
         hi = np.ceil(xy.max(axis=0) / r).astype(int) + 30
         shape = (int(hi[1] - lo[1]), int(hi[0] - lo[0]))
         lethal_deg = self.loaded.config.core.lethal.lethal_slope_deg
-        truth = scene.truth(int(lo[0]), int(lo[1]), shape, r, 16.7)
+        # lethal truth is the paper's threshold (the service's default) in every run, whatever the run's own
+        truth = scene.truth(int(lo[0]), int(lo[1]), shape, r, LethalParams().lethal_slope_deg)
         cells = np.floor(xy / r).astype(int) - lo
         rows, cols = cells[:, 1], cells[:, 0]
         entered = {(int(a), int(b)) for a, b in zip(rows, cols) if truth["lethal"][a, b]}

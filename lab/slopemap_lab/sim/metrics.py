@@ -13,6 +13,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from slopemap.core.lethal import open_close  # the method's own clean-up, for the filter-off baseline
+from slopemap.core.params import LethalParams
 
 _UNKNOWN_U8 = 255
 
@@ -69,7 +70,7 @@ def lethal_scores(lethal: np.ndarray, true_lethal: np.ndarray, mask: np.ndarray)
 
 
 def false_lethal_under_vegetation(layers: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray],
-                                  mask: np.ndarray, resolution_m: float, *, lethal_slope_deg: float = 16.7,
+                                  mask: np.ndarray, resolution_m: float, *, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
                                   kernel_cells: int | None = None) -> dict[str, float]:
     """Area (m^2) of lethal cells where the truth has canopy and no lethal slope.
 
@@ -104,7 +105,7 @@ def coverage(slope: np.ndarray, mask: np.ndarray) -> float:
 
 def evaluate(layers: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray], *, resolution_m: float,
              origin_m: tuple[float, float], vehicle_xy: tuple[float, float], radius_m: float = 20.0,
-             lethal_slope_deg: float = 16.7, min_true_slope_deg: float = 5.0,
+             lethal_slope_deg: float = LethalParams.lethal_slope_deg, min_true_slope_deg: float = 5.0,
              kernel_cells: int | None = None) -> dict[str, float]:
     """Every metric over the cells within ``radius_m`` of the vehicle, flat dict.
 

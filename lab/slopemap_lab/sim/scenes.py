@@ -27,6 +27,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from slopemap.core.params import LethalParams
+
 HeightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 #: Canopy heights below this count as bare ground in the truth's ``vegetation`` layer, m.
@@ -122,7 +124,7 @@ class Scene:
         return SurfaceGrid(values, x0, y0, res)
 
     def truth(self, origin_ix: int, origin_iy: int, shape: tuple[int, int], resolution_m: float,
-              lethal_slope_deg: float = 16.7) -> dict[str, np.ndarray]:
+              lethal_slope_deg: float = LethalParams.lethal_slope_deg) -> dict[str, np.ndarray]:
         """Ground-truth layers on the lattice of a map window.
 
         Cell ``[row, col]`` covers ``[(origin_ix + col) r, +r) x [(origin_iy + row) r, +r)``. The

@@ -51,6 +51,14 @@ def _age(meta: dict, gridmap: object) -> tuple[str, bool | None]:
     return text, None if stale is None else bool(stale)
 
 
+def _service_threshold(meta: dict, local_deg: float) -> float:
+    """The lethal slope the service decided the map with (its reply says it), else the local config's."""
+    value = meta.get("lethal_slope_deg")
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and 0 < value < 90:
+        return float(value)
+    return local_deg
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         positive("--timeout", args.timeout, "s")
@@ -112,19 +120,20 @@ def run(args: argparse.Namespace) -> int:
         vehicle_rc = render.vehicle_cell((v.position.x, v.position.y), (gridmap.origin.x, gridmap.origin.y), r)
         q = v.orientation
         yaw = quaternion_yaw((q.x, q.y, q.z, q.w))
+        lethal_slope_deg = _service_threshold(meta, cfg.core.lethal.lethal_slope_deg)
         if args.roses is not None:
             bins = meta.get("heading_bins")
             if "headings_blocked" not in layers or not isinstance(bins, int):
                 return fail(PROG, "--roses needs the headings_blocked layer of a service with core.traverse on",
                             EXIT_USAGE)
             try:
-                image = render.render_heading_roses(layers, bins, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg,
+                image = render.render_heading_roses(layers, bins, lethal_slope_deg=lethal_slope_deg,
                                                     scale=args.scale, every_cells=args.roses,
                                                     title=f"{title}: allowed headings (green)", resolution_m=r)
             except ValueError as exc:
                 return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
         elif drawn_as == "map":
-            image = render.render_map(layers, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=args.scale,
+            image = render.render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=args.scale,
                                       vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=title, legend=True,
                                       resolution_m=r)
         else:

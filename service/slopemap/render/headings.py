@@ -10,12 +10,13 @@ import numpy as np
 
 from slopemap.core.layers import HEADINGS_BLOCKED, UNKNOWN_U16
 from slopemap.render.maps import _text_strip, render_map
+from slopemap.core.params import LethalParams
 
 ALLOWED_BGR = (60, 150, 20)
 BLOCKED_BGR = (40, 30, 210)
 
 
-def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *, lethal_slope_deg: float = 16.7,
+def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
                          scale: int = 4, every_cells: int = 8, title: str | None = None,
                          resolution_m: float | None = None) -> np.ndarray:
     """The slope map (:func:`render_map`) with, every ``every_cells`` cells, a rose of spokes: a long

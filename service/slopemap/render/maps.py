@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from slopemap.core.layers import COST_FREE, COST_GRADED_MAX, COST_LETHAL, DTYPE, UNKNOWN_COST, is_known
+from slopemap.core.params import LethalParams
 
 #: BGR colours.
 LETHAL_BGR = (40, 30, 210)
@@ -33,7 +34,7 @@ CANOPY_BGR = (90, 170, 60)
 _UNKNOWN_U8 = 255
 
 
-def colour_cells(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16.7,
+def colour_cells(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
                  canopy_tint: bool = False) -> np.ndarray:
     """One BGR pixel per cell, ``(rows, cols, 3)``, in array orientation (row 0 first).
 
@@ -117,7 +118,7 @@ def colour_values(name: str, values: np.ndarray) -> tuple[np.ndarray, tuple[floa
     return img, span
 
 
-def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = 16.7, scale: int = 4,
+def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = LethalParams.lethal_slope_deg, scale: int = 4,
                vehicle_rc: tuple[float, float] | None = None, vehicle_yaw_rad: float | None = None,
                title: str | None = None, legend: bool = False, canopy_tint: bool = False,
                resolution_m: float | None = None) -> np.ndarray:
@@ -269,7 +270,7 @@ def _key_strip(items: list[tuple[str, tuple[int, ...]]], width: int, height: int
 
 
 def side_by_side(map_layers: Mapping[str, np.ndarray], truth_layers: Mapping[str, np.ndarray], *,
-                 lethal_slope_deg: float = 16.7, scale: int = 3,
+                 lethal_slope_deg: float = LethalParams.lethal_slope_deg, scale: int = 3,
                  vehicle_rc: tuple[float, float] | None = None,
                  titles: tuple[str, str] = ("map", "truth"), gap_px: int = 6) -> np.ndarray:
     """The map (paper colours) beside the truth on the same lattice (canopy tinted green)."""

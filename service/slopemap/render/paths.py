@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 import cv2
 import numpy as np
 
+from slopemap.core.params import LethalParams
 from slopemap.render.maps import _text_strip, legend_strip, render_map, scale_bar_strip
 
 TRACK_BGR = (0, 140, 255)  # orange: reads on grey, black and blue
@@ -34,7 +35,7 @@ def to_pixels(xy_m: np.ndarray, origin_m: tuple[float, float], resolution_m: flo
 
 def render_path_panel(layers: Mapping[str, np.ndarray], origin_m: tuple[float, float], resolution_m: float,
                       track_xy_m: np.ndarray, *, start_xy_m: tuple[float, float], goal_xy_m: tuple[float, float],
-                      title: str, lethal_slope_deg: float = 16.7, scale: int = 3,
+                      title: str, lethal_slope_deg: float = LethalParams.lethal_slope_deg, scale: int = 3,
                       vehicle_yaw_rad: float | None = None) -> np.ndarray:
     """The map with the driven track (orange), the start (blue ring) and the goal (green cross).
 

@@ -2,7 +2,7 @@
 
 The query callback only enqueues (a full queue drops the query, counted, and the querier times
 out); one thread replies from the latest snapshot, stale-masked like the publications, with the
-msgpack attachment ``{age_s, stale}`` (and ``heading_bins`` with the traverse layers).
+msgpack attachment ``{age_s, stale, lethal_slope_deg}`` (and ``heading_bins`` with the traverse layers).
 """
 
 from __future__ import annotations
@@ -113,7 +113,9 @@ class LatestQueries:
             self._refuse(query, "bad_parameters", f"layer {missing[0]!r} is not in the map")
             return
         frame = self.cfg.input.map_frame
-        meta: dict[str, object] = {"age_s": round(age_s, 6), "stale": stale}
+        # the service's own threshold, so that a remote tool colours the map as the service decided it
+        meta: dict[str, object] = {"age_s": round(age_s, 6), "stale": stale,
+                                   "lethal_slope_deg": self.cfg.core.lethal.lethal_slope_deg}
         if self.cfg.core.traverse.enabled:
             meta["heading_bins"] = self.cfg.core.traverse.heading_bins  # how to read headings_blocked
         attachment = msgpack.packb(meta)

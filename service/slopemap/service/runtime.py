@@ -177,6 +177,7 @@ class Service:
             "map_age_s": map_age,
             "map_stale": map_stale,
             "sources": self.sources_status(),
+            "lethal_slope_deg": self.cfg.core.lethal.lethal_slope_deg,
         })
 
     def sources_status(self) -> dict[str, dict[str, Any]]:

@@ -235,6 +235,7 @@ def status_json(status, received_s: float) -> dict:
             "update_ms": {"last": u.last, "p50": u.p50, "p95": u.p95, "max": u.max},
             "map_age_s": status.map_age_s, "map_stale": status.map_stale, "last_error": status.last_error,
             "seq": status.map.seq if status.map is not None else None,
+            "lethal_slope_deg": status.lethal_slope_deg,
             "sources": {name: {"received": src.received, "processed": src.processed, "dropped": src.dropped,
                                "rejected": sum(src.rejected.values()), "rate_hz": src.rate_hz, "stale": src.stale}
                         for name, src in (status.sources or {}).items()}}

@@ -281,6 +281,9 @@ class Status(_Model):
     map_stale: bool | None = Field(default=None, description="optional: true when map_age_s is past the stale limit")
     sources: dict[Annotated[str, Field(min_length=1, max_length=256)], SourceStatus] | None = Field(
         default=None, description="optional: per cloud source (input.clouds), by name")
+    lethal_slope_deg: float | None = Field(
+        default=None, gt=0, lt=90,
+        description="optional: the service's lethal slope threshold, deg (remote tools colour the map with it)")
 
 
 #: Top-level messages, in the order of the contract.

@@ -85,6 +85,11 @@
     const f = Math.min(1, Math.max(0, frac));
     return Math.round(P.flat_grey - (P.flat_grey - P.lethal_grey) * f);
   }
+  // The service's own threshold (its Status says it) decides the grey ramp; the palette's is the fallback.
+  function lethalRad(P) {
+    const st = S.state && S.state.status;
+    return st && Number.isFinite(st.lethal_slope_deg) ? st.lethal_slope_deg * Math.PI / 180 : P.lethal_slope_rad;
+  }
   function layerInfo(name) { return S.layers.find((l) => l.name === name); }
   function known(name, v) {
     const u = layerInfo(name).unknown;
@@ -111,7 +116,7 @@
       return { fn: (r, c, o) => {
         const s = sl(r, c);
         if (s === undefined || !Number.isFinite(s)) return false;
-        const g = grey(Math.fround(s / P.lethal_slope_rad), P); o[0] = o[1] = o[2] = g;
+        const g = grey(Math.fround(s / lethalRad(P)), P); o[0] = o[1] = o[2] = g;
         if (ve(r, c) === 1) { o[0] = P.vegetation[0]; o[1] = P.vegetation[1]; o[2] = P.vegetation[2]; }
         if (le(r, c) === 1) { o[0] = P.lethal[0]; o[1] = P.lethal[1]; o[2] = P.lethal[2]; }
         return true;
@@ -220,7 +225,7 @@
 
   function swatch(rgb) { return `<span class="swatch" style="background:rgb(${rgb.join(",")})"></span>`; }
   function legend(range) {
-    const P = S.hello.palette, g = (v) => [v, v, v], ch = S.choice, deg = (P.lethal_slope_rad * 180 / Math.PI).toFixed(1);
+    const P = S.hello.palette, g = (v) => [v, v, v], ch = S.choice, deg = (lethalRad(P) * 180 / Math.PI).toFixed(1);
     const unk = swatch(P.unknown) + "unknown (never free)";
     const rows = {
       slope: [swatch(g(P.flat_grey)) + "0 deg (flat)", swatch(g(P.lethal_grey)) + `${deg} deg and steeper`,
