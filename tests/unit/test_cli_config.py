@@ -3,6 +3,7 @@ configuration zenoh refuses and 1 for a network that fails it."""
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import re
 import socket
@@ -10,12 +11,15 @@ import subprocess
 import sys
 import tomllib
 
+import pydantic
 import pytest
 import zenoh
 
 from slopemap.cli.errors import EXIT_FAILURE, EXIT_USAGE, ToolExit
 from slopemap.cli.session import open_client_session, open_failure_code
-from slopemap.config import describe, key_patterns, load
+from slopemap.config import ServiceConfig, describe, key_patterns, load
+from slopemap.config.writer import unset_meaning
+from slopemap.core import fields
 from slopemap.service.session import endpoints_config
 
 ENV = {"PATH": "/usr/bin:/bin"}
@@ -88,13 +92,63 @@ def test_the_output_describes_a_key(annotated, key, text):
     assert text in (_described_keys(annotated)[key] or "")
 
 
-def test_a_long_docstring_entry_becomes_its_first_sentence():
-    # the Attributes entry goes on with a measurement; "(eqs. 7-8)" does not end the sentence
-    assert describe("core.instant.gradient_full_support") == (
-        "a cell's gradient is valid only if all nine smoothed inputs had all nine of their own inputs valid "
-        "(extension; the paper is silent).")
-    assert describe("core.fusion.slope_fusion").startswith('"paper" fuses magnitude and wrapped angle separately '
-                                                           '(eqs. 7-8); "vector" fuses')
+def test_a_description_is_its_fields_metadata_not_its_docstring(monkeypatch):
+    from slopemap.core.params import InstantParams
+
+    text = ("a cell's gradient is valid only if all nine smoothed inputs had all nine of their own inputs valid "
+            "(extension; the paper is silent).")
+    assert describe("core.instant.gradient_full_support") == text
+    monkeypatch.setattr(InstantParams, "__doc__", "Something.\n\nAttributes:\n    gradient_full_support: other.\n")
+    assert describe("core.instant.gradient_full_support") == text
+    assert describe("publish.express") == ServiceConfig.model_fields["publish"].annotation.model_fields[
+        "express"].description
+
+
+def _parameter_dataclasses() -> list[type]:
+    from slopemap.core import params
+    from slopemap.segment.params import SegmentationParams
+
+    found = [obj for obj in vars(params).values() if isinstance(obj, type) and dataclasses.is_dataclass(obj)]
+    return [*found, SegmentationParams]
+
+
+def test_every_parameter_field_carries_its_description_and_an_optional_one_its_unset_meaning():
+    for cls in _parameter_dataclasses():
+        for field in dataclasses.fields(cls):
+            assert field.metadata.get(fields.DESCRIPTION), f"{cls.__name__}.{field.name} has no description"
+            assert (fields.UNSET in field.metadata) == (field.default is None), f"{cls.__name__}.{field.name}"
+
+
+def test_every_optional_key_says_in_metadata_what_unset_means():
+    for pattern in key_patterns():
+        if pattern.kind != "leaf":
+            continue
+        key = ".".join(pattern.parts).replace("*", "lidar")
+        owner = pattern.owner
+        default = (owner.model_fields[pattern.name].default if issubclass(owner, pydantic.BaseModel)
+                   else next(f.default for f in dataclasses.fields(owner) if f.name == pattern.name))
+        assert (unset_meaning(key) is not None) == (default is None), key
+
+
+def test_descriptions_are_single_lines_with_what_unset_means_said_once():
+    for pattern in key_patterns():
+        key = ".".join(pattern.parts).replace("*", "lidar")
+        text = describe(key)
+        assert text and text == " ".join(text.split()) and text.isprintable() and "``" not in text, key
+        meaning = unset_meaning(key)
+        if meaning is not None:
+            assert text.endswith(f" (unset: {meaning})") and text.count("unset") == 1, key
+        else:
+            assert "(unset: " not in text and "None: " not in text, key
+
+
+def test_the_writer_parses_no_docstring():
+    import inspect
+
+    from slopemap.config import writer
+
+    source = inspect.getsource(writer)
+    assert "__doc__" not in source and "Attributes:" not in source and "inspect" not in source
 
 
 def test_an_unset_value_says_what_unset_means(annotated):
@@ -125,6 +179,33 @@ def test_the_plain_output_has_no_descriptions_and_loads_back(tmp_path):
     path = tmp_path / "plain.toml"
     path.write_text(proc.stdout)
     assert load(file=str(path), environ={}).config == load(environ={}, flags=FLAGS).config
+
+
+def test_config_checks_and_prints_the_view_table_of_the_file(tmp_path):
+    path = tmp_path / "shared.toml"
+    path.write_text("[view]\nport = 9000\n")
+    proc = _slopemap("config", "--config", str(path))
+    assert proc.returncode == 0, proc.stderr
+    assert "port = 9000  # file" in proc.stdout.split("[view]")[1]
+    path.write_text("[view]\nport = 0\n")
+    proc = _slopemap("config", "--config", str(path))
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == ["slopemap config: view.port: Input should be greater than or equal to 1, got 0"]
+
+
+def test_serve_skips_the_view_table_of_a_shared_file_and_refuses_any_other_unknown_table(tmp_path):
+    # A port out of range makes serve exit 2 before it opens a session: reaching that check shows the
+    # [view] table, bad as it is for the view, did not stop the service.
+    path = tmp_path / "shared.toml"
+    path.write_text('[zenoh]\nlisten = ["tcp/127.0.0.1:99999"]\n[view]\nport = 0\nprot = 1\n')
+    proc = _slopemap("serve", "--config", str(path), timeout=20)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == ["slopemap serve: zenoh.listen: endpoint 'tcp/127.0.0.1:99999': "
+                                        "the port must be in 1..65535, got '99999'"]
+    path.write_text("[view]\nport = 9000\n[viewer]\nport = 9000\n")
+    proc = _slopemap("serve", "--config", str(path), timeout=20)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == ["slopemap serve: unknown key: viewer (did you mean view?)"]
 
 
 def test_config_with_a_missing_zenoh_file_exits_2_naming_it(tmp_path):

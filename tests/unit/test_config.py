@@ -1,4 +1,5 @@
-"""Configuration: errors name the dotted key; file < environment < flags; TOML output round-trips."""
+"""Configuration: errors name the dotted key; numbers are strict; file < environment < flags; TOML output
+round-trips."""
 
 from __future__ import annotations
 
@@ -99,7 +100,7 @@ def test_lower_case_environment_variables_are_read():
     loaded = load(environ={"slopemap_keys__ns": "lower", "Slopemap_Core__Grid__Size_M": "30"})
     assert loaded.config.keys.ns == "lower"
     assert loaded.config.core.grid.size_m == 30.0
-    assert loaded.source_of("keys.ns") == "env"
+    assert loaded.origin_of("keys.ns") == "env"
 
 
 def test_a_lower_case_variable_that_names_no_key_is_an_error_naming_it():
@@ -184,6 +185,72 @@ def test_bad_values_name_their_key(flags, prefix):
     assert _error(flags=flags).startswith(prefix)
 
 
+@pytest.mark.parametrize(
+    ("toml", "message"),
+    [
+        ('[core.grid]\nresolution_m = "0.3"\n', "core.grid.resolution_m: must be a number, got '0.3'"),
+        ('[core.grid]\ntile_size = "128"\n', "core.grid.tile_size: must be an integer, got '128'"),
+        ("[core.grid]\ntile_size = true\n", "core.grid.tile_size: must be an integer, got True"),
+        ('[core.traverse]\nmax_speed_mps = "3"\n', "core.traverse.max_speed_mps: must be a number, got '3'"),
+        ('[core.traverse]\nspeed_table = [[0, "5"]]\n',
+         "core.traverse.speed_table: must hold numbers, got '5' in [[0, '5']]"),
+        ('[input.ground_segmentation]\nmax_range_m = "80"\n',
+         "input.ground_segmentation.max_range_m: must be a number, got '80'"),
+        ('[input.ground_segmentation]\nrings_per_zone = [4, "4", 4, 4]\n',
+         "input.ground_segmentation.rings_per_zone: must hold numbers, got '4' in [4, '4', 4, 4]"),
+        ('[input]\npose_max_gap_ms = "600"\n', "input.pose_max_gap_ms: must be a number, got '600'"),
+        ('[input.extrinsics.lidar]\ntranslation = ["1", 0, 0]\n',
+         "input.extrinsics.lidar.translation: must hold numbers, got '1' in ['1', 0, 0]"),
+        ('[publish]\nmin_period_s = "0.5"\n', "publish.min_period_s: must be a number, got '0.5'"),
+        ('[compute]\nthreads = "2"\n', "compute.threads: must be an integer, got '2'"),
+    ],
+)
+def test_a_number_given_as_a_string_is_refused_naming_its_key(tmp_path, toml, message):
+    path = tmp_path / "strings.toml"
+    path.write_text(toml)
+    assert _error(file=str(path)) == message
+
+
+def test_a_number_given_as_a_string_in_the_view_table_is_refused_naming_its_key():
+    assert _error(flags={"view.port": "9000"}, view=True) == "view.port: must be an integer, got '9000'"
+
+
+def test_an_integer_is_a_float(tmp_path):
+    path = tmp_path / "ints.toml"
+    path.write_text("[core.grid]\nresolution_m = 1\nsize_m = 40\n[core.traverse]\nspeed_table = [[0, 5], [10, 2]]\n"
+                    "[input.extrinsics.lidar]\ntranslation = [1, 0, 2]\n[publish]\nmin_period_s = 1\n")
+    cfg = load(file=str(path), environ={}).config
+    assert cfg.core.grid.resolution_m == 1.0 and isinstance(cfg.core.grid.resolution_m, float)
+    assert cfg.core.traverse.speed_table == ((0.0, 5.0), (10.0, 2.0))
+    assert cfg.input.extrinsics["lidar"].translation == (1.0, 0.0, 2.0)
+    assert cfg.publish.min_period_s == 1.0
+
+
+def test_an_environment_variable_that_is_no_number_is_refused_naming_its_key():
+    assert _error(environ={"SLOPEMAP_CORE__GRID__SIZE_M": "fifty"}) == "core.grid.size_m: must be a number, got 'fifty'"
+
+
+def test_a_core_range_error_is_named_from_the_params_error_field_not_its_wording(monkeypatch):
+    # The key comes from ParamError.field; a sentence in any wording keeps its key.
+    from slopemap.core import fields
+
+    def check(name, ok, value, requirement):
+        if not ok:
+            raise fields.ParamError(name, f"is out of bounds ({requirement}): {value!r}")
+
+    monkeypatch.setattr("slopemap.core.params.check", check)
+    assert _error(flags={"core.lethal.lethal_slope_deg": 120}) == (
+        "core.lethal.lethal_slope_deg: is out of bounds (in (0, 90) deg): 120.0")
+
+
+def test_the_origin_of_a_value_is_default_file_env_or_flag():
+    from typing import get_args
+
+    from slopemap.config import Origin
+
+    assert set(get_args(Origin)) == {"default", "file", "env", "flag"}
+
+
 def test_precedence_file_then_env_then_flag(tmp_path):
     path = tmp_path / "slopemap.toml"
     path.write_text('[keys]\nns = "from_file"\n[core.grid]\nresolution_m = 0.5\nsize_m = 40.0\n'
@@ -196,11 +263,21 @@ def test_precedence_file_then_env_then_flag(tmp_path):
     assert cfg.core.grid.size_m == 30.0
     assert cfg.core.grid.resolution_m == 0.5
     assert cfg.publish.tile_layers == ["slope", "lethal"]
-    assert loaded.source_of("keys.ns") == "flag"
-    assert loaded.source_of("core.grid.size_m") == "env"
-    assert loaded.source_of("core.grid.resolution_m") == "file"
-    assert loaded.source_of("core.grid.tile_size") == "default"
+    assert loaded.origin_of("keys.ns") == "flag"
+    assert loaded.origin_of("core.grid.size_m") == "env"
+    assert loaded.origin_of("core.grid.resolution_m") == "file"
+    assert loaded.origin_of("core.grid.tile_size") == "default"
     assert cfg.keys.resolved()["cloud"] == "from_flag/ground_cloud"
+
+
+def test_the_origin_of_a_free_table_is_the_latest_of_the_keys_set_below_it(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('[zenoh.overrides]\n"scouting/multicast/enabled" = false\n')
+    loaded = load(file=str(path), environ={"SLOPEMAP_ZENOH__OVERRIDES__TIMESTAMPING": "{}"})
+    assert loaded.origin_of("zenoh.overrides") == "env"
+    assert loaded.origin_of("zenoh.overrides.scouting/multicast/enabled") == "file"
+    assert load(file=str(path), environ={}).origin_of("zenoh.overrides") == "file"
+    assert load(environ={}).origin_of("zenoh.overrides") == "default"
 
 
 def test_config_file_from_environment(tmp_path):
@@ -272,6 +349,7 @@ def test_toml_output_round_trips_and_names_sources(tmp_path):
     text = to_toml(loaded)
     assert 'ns = "t1"  # env' in text
     assert "translation = [1.0, 0.0, 2.0]  # flag" in text
+    assert 'overrides = {"scouting/multicast/enabled" = false}  # flag' in text  # set below it, key by key
     assert "max_range_m = inf  # default" in text
     path = tmp_path / "out.toml"
     path.write_text(text)

@@ -1,10 +1,15 @@
-"""Parameters: paper defaults, and errors that name the parameter."""
+"""Parameters: paper defaults, and errors that name the parameter; one check for the core and the
+segmentation, which never takes a bool for a number."""
 
+import dataclasses
 import math
+import typing
 
 import pytest
 
+from slopemap.core.fields import ParamError
 from slopemap.core.params import CoreParams, FusionParams, GridParams, InstantParams, LethalParams, TraverseParams
+from slopemap.segment import SegmentationParams
 
 
 def test_defaults_reproduce_the_paper():
@@ -85,3 +90,69 @@ def test_a_speed_table_of_lists_becomes_a_tuple_of_float_pairs():
     assert t.speed_table == ((0.0, 4.0), (10.0, 2.0))
     assert all(isinstance(v, float) for point in t.speed_table for v in point)
     assert hash(t) == hash(TraverseParams(speed_table=((0.0, 4.0), (10.0, 2.0))))
+
+
+def _parameter_dataclasses() -> list[type]:
+    from slopemap.core import params
+    from slopemap.segment.params import SegmentationParams
+
+    found = [obj for obj in vars(params).values() if isinstance(obj, type) and dataclasses.is_dataclass(obj)]
+    return [*found, SegmentationParams]
+
+
+def _number_fields() -> list[tuple[type, str, object]]:
+    """``(class, field, annotation)`` of every field of the core's and the segmentation's parameters
+    that holds a number, or numbers."""
+    out = []
+    for cls in _parameter_dataclasses():
+        hints = typing.get_type_hints(cls)
+        for field in dataclasses.fields(cls):
+            ann = hints[field.name]
+            leaves = {ann, *typing.get_args(ann), *(a for arg in typing.get_args(ann) for a in typing.get_args(arg))}
+            if leaves & {int, float}:
+                out.append((cls, field.name, ann))
+    return out
+
+
+def test_every_parameter_dataclass_is_covered():
+    names = {cls.__name__ for cls in _parameter_dataclasses()}
+    assert names == {"CoreParams", "GridParams", "InstantParams", "FusionParams", "LethalParams", "TraverseParams",
+                     "ObstacleParams", "SegmentationParams"}
+    assert len(_number_fields()) > 40
+
+
+@pytest.mark.parametrize("cls, name, ann", _number_fields(), ids=lambda v: getattr(v, "__name__", str(v)))
+def test_a_bool_is_never_a_number(cls, name, ann):
+    default = getattr(cls(), name)
+    if isinstance(default, tuple):  # a bool among the numbers of a tuple
+        value = tuple((True, *point[1:]) if isinstance(point, tuple) else True for point in default[:1]) + default[1:]
+    else:
+        value = True
+    with pytest.raises(ParamError) as err:
+        cls(**{name: value})
+    assert err.value.field == name and err.value.message.startswith("must be ")
+
+
+def test_a_params_error_carries_the_field_and_a_sentence():
+    with pytest.raises(ParamError) as err:
+        LethalParams(lethal_slope_deg=120.0)
+    assert isinstance(err.value, ValueError)
+    assert (err.value.field, err.value.message) == ("lethal_slope_deg", "must be in (0, 90) deg, got 120.0")
+    assert str(err.value) == "lethal_slope_deg must be in (0, 90) deg, got 120.0"
+
+
+def test_the_core_and_the_segmentation_check_with_one_helper():
+    from slopemap.core import fields, params
+    from slopemap.segment import params as segment_params
+
+    assert params.check is fields.check and segment_params.check is fields.check
+    assert segment_params.finite is fields.finite and segment_params.integer is fields.integer
+    with pytest.raises(ParamError) as err:
+        SegmentationParams(num_iter=0)
+    assert err.value.field == "num_iter"
+
+
+def test_integers_are_numbers_and_floats_are_not_integers():
+    assert GridParams(resolution_m=1, size_m=40).resolution_m == 1
+    with pytest.raises(ParamError, match="^tile_size must be an integer"):
+        GridParams(tile_size=128.0)

@@ -51,7 +51,7 @@ def test_configured_sources_resolve_their_keys_and_a_wildcard_names_each_key():
 
 
 def test_bad_sources_are_refused_naming_the_key():
-    with pytest.raises(ConfigError, match="input: clouds: two sources"):
+    with pytest.raises(ConfigError, match="input.clouds: two sources"):
         load(flags={"input.clouds": [{"key": "a/b"}, {"key": "a/b"}]})
     with pytest.raises(ConfigError, match="key"):
         load(flags={"input.clouds": [{"key": "/leading/slash"}]})

@@ -1,5 +1,7 @@
 """`slopemap config`: print the effective configuration, what each key is and where its value came from.
 
+The whole file is checked and printed: the service's tables and the view's ``[view]``.
+
 The zenoh config the service would start from is built too, so a zenoh file or override that zenoh
 refuses fails here (exit 2), not only when ``slopemap serve`` starts.
 """
@@ -22,7 +24,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     try:
-        loaded = load_from_args(args)
+        loaded = load_from_args(args, view=True)
         build_zenoh_config(loaded.config.zenoh)  # ValueError naming the zenoh item zenoh refused
     except ValueError as exc:  # a ConfigError, or zenoh refusing the zenoh section
         return fail("slopemap config", str(exc), EXIT_USAGE)

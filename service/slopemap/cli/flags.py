@@ -57,9 +57,10 @@ def flags_from_args(args: argparse.Namespace) -> dict[str, Any]:
     return flags
 
 
-def load_from_args(args: argparse.Namespace) -> Loaded:
-    """Load the configuration the flags describe; raises :class:`ConfigError`."""
-    return load(file=getattr(args, "config", None), flags=flags_from_args(args))
+def load_from_args(args: argparse.Namespace, *, view: bool = False) -> Loaded:
+    """Load the configuration the flags describe, with the ``[view]`` table if ``view``
+    (:func:`slopemap.config.load`); raises :class:`ConfigError`."""
+    return load(file=getattr(args, "config", None), flags=flags_from_args(args), view=view)
 
 
 def load_client_config(args: argparse.Namespace) -> tuple[ServiceConfig, zenoh.Config]:

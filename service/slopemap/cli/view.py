@@ -11,7 +11,7 @@ import signal
 import sys
 
 from slopemap.cli.errors import EXIT_FAILURE, fail
-from slopemap.cli.flags import add_config_flags, load_client_config
+from slopemap.cli.flags import add_config_flags, client_zenoh_config, load_from_args
 from slopemap.cli.session import open_client_session
 
 PROG = "slopemap view"
@@ -39,7 +39,9 @@ def _view_flags(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     try:
         _view_flags(args)
-        cfg, conf = load_client_config(args)
+        loaded = load_from_args(args, view=True)  # the service's tables and the view's own
+        cfg, view = loaded.config, loaded.view
+        conf = client_zenoh_config(cfg)
     except ValueError as exc:
         return fail(PROG, str(exc))
     logging.basicConfig(level=cfg.log.level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -48,16 +50,16 @@ def run(args: argparse.Namespace) -> int:
     session = open_client_session(PROG, conf)
     bridge = None
     try:
-        server = ViewServer(session, cfg)
-        if cfg.view.foxglove:
+        server = ViewServer(session, cfg, view)
+        if view.foxglove:
             from slopemap.view.foxglove_bridge import FoxgloveBridge
 
             try:
-                bridge = FoxgloveBridge(server, cfg.view.host, cfg.view.foxglove_port)
+                bridge = FoxgloveBridge(server, view.host, view.foxglove_port)
             except RuntimeError as exc:
-                return fail(PROG, f"cannot start the Foxglove server on {cfg.view.host}:{cfg.view.foxglove_port}: "
+                return fail(PROG, f"cannot start the Foxglove server on {view.host}:{view.foxglove_port}: "
                                   f"{exc}", EXIT_FAILURE)
-        return asyncio.run(_main(server, cfg.view.host, cfg.view.port, bridge))
+        return asyncio.run(_main(server, view.host, view.port, bridge))
     finally:
         if bridge is not None:
             bridge.close()

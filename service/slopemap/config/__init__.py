@@ -2,10 +2,12 @@
 
 - :mod:`~slopemap.config.schema`: the frozen pydantic sections (``zenoh``, ``keys``, ``input``,
   ``publish``, ``reset``, ``compute``, ``log``) around the core's :class:`CoreParams`;
+- :mod:`~slopemap.config.view`: ``slopemap view``'s ``[view]`` table of the same file, a model of its
+  own (:class:`ViewConfig`) that the service never reads;
 - :mod:`~slopemap.config.loading`: defaults, file, ``SLOPEMAP_*`` environment and flags merged, with
-  the source of every value; the model tree's keys (:func:`key_patterns`), for "did you mean";
+  the origin of every value; the file's keys (:func:`key_patterns`), for "did you mean";
 - :mod:`~slopemap.config.writer`: the effective configuration as TOML, annotated with each key's
-  description (:func:`describe`) and source.
+  description (:func:`describe`, from field metadata) and origin.
 """
 
 from slopemap.config.errors import ConfigError
@@ -14,7 +16,7 @@ from slopemap.config.loading import (
     ENV_PREFIX,
     KeyPattern,
     Loaded,
-    Source,
+    Origin,
     env_overrides,
     find_key,
     key_patterns,
@@ -24,6 +26,7 @@ from slopemap.config.loading import (
     read_toml,
     suggest_key,
     validate,
+    validate_view,
 )
 from slopemap.config.schema import (
     KEY_NAMES,
@@ -37,6 +40,7 @@ from slopemap.config.schema import (
     ServiceConfig,
     ZenohSection,
 )
+from slopemap.config.view import ViewConfig, ViewSection
 from slopemap.config.writer import describe, to_toml
 
 __all__ = [
@@ -51,10 +55,12 @@ __all__ = [
     "KeysSection",
     "Loaded",
     "LogSection",
+    "Origin",
     "PublishSection",
     "ResetSection",
     "ServiceConfig",
-    "Source",
+    "ViewConfig",
+    "ViewSection",
     "ZenohSection",
     "describe",
     "env_overrides",
@@ -67,4 +73,5 @@ __all__ = [
     "suggest_key",
     "to_toml",
     "validate",
+    "validate_view",
 ]

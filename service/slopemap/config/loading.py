@@ -3,7 +3,11 @@
 Values are merged in this order, later wins: defaults, a TOML file, ``SLOPEMAP_*`` environment
 variables (``SLOPEMAP_CORE__LETHAL__LETHAL_SLOPE_DEG=20``: double underscore = one level of
 nesting, values read as TOML scalars, else as plain strings), then command-line flags. Every
-value remembers where it came from, so ``slopemap config`` can say so.
+value remembers where it came from (its :data:`Origin`), so ``slopemap config`` can say so.
+
+The file is shared by the service and its view: its ``[view]`` table is ``slopemap view``'s
+(:class:`~slopemap.config.view.ViewConfig`), validated only when :func:`load` is asked for it; the
+service skips that table unread (:func:`validate`) and refuses every other key it does not know.
 
 Environment variable names are read case-insensitively, prefix included: ``slopemap_keys__ns``
 sets ``keys.ns`` as ``SLOPEMAP_KEYS__NS`` does (and ``slopemap_config`` names the file), so a
@@ -14,7 +18,9 @@ different cases) are an error naming both.
 An unknown key or a bad value raises :class:`ConfigError`, whose message names the full dotted
 key (``core.lethal.lethal_slope_deg: must be in (0, 90) deg, got 120.0``); a misspelt key gets the
 closest known one (``unknown key: core.lethal.letal_slope_deg (did you mean
-core.lethal.lethal_slope_deg?)``), found in :func:`key_patterns`.
+core.lethal.lethal_slope_deg?)``), found in :func:`key_patterns`. The key comes from where pydantic
+found the error and, for a check that names its field (:class:`~slopemap.core.fields.ParamError`:
+the core's parameters, a section's check across its fields), from that field; no message is parsed.
 """
 
 from __future__ import annotations
@@ -24,7 +30,6 @@ import difflib
 import functools
 import json
 import os
-import re
 import tomllib
 import typing
 from collections.abc import Iterable, Mapping
@@ -33,28 +38,53 @@ from typing import Any, Literal, NamedTuple
 import pydantic
 
 from slopemap.config.errors import ConfigError
-from slopemap.config.schema import KEY_NAMES, ServiceConfig
+from slopemap.config.schema import ServiceConfig
+from slopemap.config.view import ViewConfig, ViewSection
+from slopemap.core.fields import ParamError
 
 ENV_PREFIX = "SLOPEMAP_"
 #: Environment variable naming the TOML file (read when ``--config`` is not given).
 ENV_CONFIG_FILE = "SLOPEMAP_CONFIG"
 
-Source = Literal["default", "file", "env", "flag"]
+#: Where a value came from.
+Origin = Literal["default", "file", "env", "flag"]
+_ORIGINS: tuple[Origin, ...] = typing.get_args(Origin)  # in the order they are merged, later wins
+#: The top-level tables of the file that are not the service's but ``slopemap view``'s.
+VIEW_TABLES = tuple(ViewConfig.model_fields)
 
 
 class Loaded:
-    """A validated config and, per dotted key of a leaf value, where it came from."""
+    """A validated config and, per dotted key of a value that was set, where it came from.
 
-    def __init__(self, config: ServiceConfig, sources: dict[str, Source]) -> None:
+    ``view_config`` is the view's :class:`ViewConfig` when :func:`load` was asked for it (``view=True``),
+    else None: the service never reads it.
+    """
+
+    def __init__(self, config: ServiceConfig, origins: dict[str, Origin], view_config: ViewConfig | None = None
+                 ) -> None:
         self.config = config
-        self.sources = sources
+        self.origins = origins
+        self.view_config = view_config
 
-    def source_of(self, dotted: str) -> Source:
-        """Source of ``dotted`` or of its nearest explicitly set parent; else ``default``."""
-        key = dotted
+    @property
+    def view(self) -> ViewSection:
+        """The ``[view]`` table; only from ``load(..., view=True)``."""
+        if self.view_config is None:
+            raise RuntimeError("the configuration was loaded without its view table: load(..., view=True)")
+        return self.view_config.view
+
+    def origin_of(self, dotted: str) -> Origin:
+        """Origin of ``dotted``; for a dict of free keys (``zenoh.overrides``) set key by key, the latest
+        layer's of those below it; else of its nearest explicitly set parent; else ``default``."""
+        if dotted in self.origins:
+            return self.origins[dotted]
+        below = [origin for key, origin in self.origins.items() if key.startswith(dotted + ".")]
+        if below:
+            return max(below, key=_ORIGINS.index)
+        key = dotted.rpartition(".")[0]
         while key:
-            if key in self.sources:
-                return self.sources[key]
+            if key in self.origins:
+                return self.origins[key]
             key = key.rpartition(".")[0]
         return "default"
 
@@ -157,8 +187,9 @@ def _walk(cls: type, prefix: tuple[str, ...]) -> Iterable[KeyPattern]:
 
 @functools.cache
 def key_patterns() -> tuple[KeyPattern, ...]:
-    """Every key of :class:`ServiceConfig`, walked from its fields and the core's dataclass fields."""
-    return tuple(_walk(ServiceConfig, ()))
+    """Every key of the file: :class:`ServiceConfig`'s, walked from its fields and the core's dataclass
+    fields, then the view's (:class:`ViewConfig`)."""
+    return tuple(_walk(ServiceConfig, ())) + tuple(_walk(ViewConfig, ()))
 
 
 def find_key(dotted: str) -> KeyPattern | None:
@@ -250,38 +281,42 @@ def _env_config_file(environ: Mapping[str, str]) -> tuple[str, str] | None:
 
 def _format_error(err: Mapping[str, Any]) -> str:
     loc = [str(part) for part in err["loc"]]
-    msg = str(err["msg"])
     kind = err["type"]
     if kind in ("extra_forbidden", "unexpected_keyword_argument"):
         return f"unknown key: {'.'.join(loc)}{_did_you_mean('.'.join(loc))}"
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
-        # core.params raise "name must be ...": move the name into the key.
-        match = re.match(r"^([a-z_][a-z0-9_]*) (must .*)$", msg, re.S)
-        if match:
-            if not loc or loc[-1] != match.group(1):
-                loc.append(match.group(1))
-            msg = match.group(2)
-        else:
-            match = re.match(r"^([a-z_][a-z0-9_]*): (.*)$", msg, re.S)
-            dotted = re.match(r"^([a-z_][a-z0-9_]*(?:\.[a-z_][a-z0-9_]*)+): (.*)$", msg, re.S)
-            if match and match.group(1) in (*KEY_NAMES, "extrinsics"):
-                loc.append(match.group(1))
-                msg = match.group(2)
-            elif dotted and not loc:  # a check across sections names its key in full
-                loc = [dotted.group(1)]
-                msg = dotted.group(2)
-    elif "input" in err and kind not in ("missing",):
-        msg = f"{msg}, got {err['input']!r}"
+    cause = (err.get("ctx") or {}).get("error")
+    if isinstance(cause, ParamError):  # a check that names its field, dotted from where pydantic found it
+        loc += cause.field.split(".")
+        msg = cause.message
+    elif isinstance(cause, Exception):  # a field validator's sentence about its own field
+        msg = str(cause)
+    elif "input" in err and kind != "missing":
+        msg = f"{err['msg']}, got {err['input']!r}"
+    else:
+        msg = str(err["msg"])
     return f"{'.'.join(loc) or '(top level)'}: {msg}"
 
 
-def validate(tree: Mapping[str, Any]) -> ServiceConfig:
-    """A :class:`ServiceConfig` from a nested dict, or :class:`ConfigError` naming the key."""
+def _validated(model: type[pydantic.BaseModel], tree: Mapping[str, Any]) -> Any:
     try:
-        return ServiceConfig.model_validate(tree)
+        return model.model_validate(tree)
     except pydantic.ValidationError as exc:
         raise ConfigError("; ".join(_format_error(e) for e in exc.errors())) from None
+
+
+def validate(tree: Mapping[str, Any]) -> ServiceConfig:
+    """A :class:`ServiceConfig` from a nested dict, or :class:`ConfigError` naming the key.
+
+    The ``[view]`` table is the view's (:func:`validate_view`), skipped here unread: the service starts
+    from the file it shares with its view, whatever that table holds. Every other unknown key is an error.
+    """
+    return _validated(ServiceConfig, {key: value for key, value in tree.items() if key not in VIEW_TABLES})
+
+
+def validate_view(tree: Mapping[str, Any]) -> ViewConfig:
+    """The view's :class:`ViewConfig` from the ``[view]`` table of a nested dict (the service's tables
+    are :func:`validate`'s), or :class:`ConfigError` naming the key."""
+    return _validated(ViewConfig, {key: value for key, value in tree.items() if key in VIEW_TABLES})
 
 
 def read_toml(path: str) -> dict[str, Any]:
@@ -311,6 +346,7 @@ def load(
     file: str | None = None,
     environ: Mapping[str, str] | None = None,
     flags: Mapping[str, Any] | None = None,
+    view: bool = False,
 ) -> Loaded:
     """Merge defaults, ``file`` (else ``$SLOPEMAP_CONFIG``), the environment and ``flags``.
 
@@ -318,15 +354,17 @@ def load(
         file: TOML file path, or None.
         environ: environment to read ``SLOPEMAP_*`` (any case) from (default: ``os.environ``).
         flags: dotted key -> value from the command line.
+        view: validate the ``[view]`` table too, into :attr:`Loaded.view` (``slopemap view`` and
+            ``slopemap config``); without it the table is skipped, as the service skips it.
 
     Raises:
         ConfigError: naming the dotted key of the first problems found.
     """
     environ = os.environ if environ is None else environ
     from_env = None if file else _env_config_file(environ)
-    sources: dict[str, Source] = {}
+    origins: dict[str, Origin] = {}
     tree: dict[str, Any] = {}
-    layers: list[tuple[Source, Mapping[str, Any]]] = []
+    layers: list[tuple[Origin, Mapping[str, Any]]] = []
     if file:
         layers.append(("file", read_toml(file)))
     elif from_env:
@@ -339,11 +377,11 @@ def load(
     for dotted, value in (flags or {}).items():
         _set_dotted(flag_tree, dotted, value)
     layers.append(("flag", flag_tree))
-    for source, layer in layers:
+    for origin, layer in layers:
         _merge(tree, layer)
         for dotted in _leaves(layer):
-            # a later layer replacing a table replaces the sources below it
-            for key in [k for k in sources if k.startswith(dotted + ".")]:
-                del sources[key]
-            sources[dotted] = source
-    return Loaded(validate(tree), sources)
+            # a later layer replacing a table replaces the origins below it
+            for key in [k for k in origins if k.startswith(dotted + ".")]:
+                del origins[key]
+            origins[dotted] = origin
+    return Loaded(validate(tree), origins, validate_view(tree) if view else None)

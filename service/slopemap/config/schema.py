@@ -1,28 +1,43 @@
 """The service's configuration: one frozen pydantic model tree, validated like every message.
 
-Each section is a model with ``extra="forbid"``, so an unknown key is an error; validators raise
-``ValueError`` with a sentence, which :func:`slopemap.config.loading.validate` turns into a
-:class:`~slopemap.config.errors.ConfigError` naming the full dotted key. Every field has a
-one-line ``description``, which ``slopemap config`` prints above the key (an optional field's says
-what unset means, as ``(unset: ...)``).
+Each section is a :class:`Section`: ``extra="forbid"``, so an unknown key is an error, and strict for
+numbers, so ``"0.3"`` is not a float (an int is). A field validator raises ``ValueError`` with a
+sentence about its field; a model validator, which judges several fields, raises
+:class:`~slopemap.core.fields.ParamError` naming the one at fault (dotted from the model, or in full
+from the root). :func:`slopemap.config.loading.validate` turns either into a
+:class:`~slopemap.config.errors.ConfigError` naming the full dotted key.
 
-The method's parameters (``core``) are :class:`slopemap.core.params.CoreParams`, embedded as is.
+Every field has a one-line ``description``, which ``slopemap config`` prints above the key; an
+optional field says what unset means in its ``json_schema_extra`` under :data:`UNSET`, and a table
+of the user's naming (a frame of ``input.extrinsics``) is described under :data:`ENTRY` of the
+field that holds the tables.
+
+The method's parameters (``core``) are :class:`slopemap.core.params.CoreParams`, embedded as is (its
+fields carry the same metadata as dataclass field metadata, :mod:`slopemap.core.fields`). The view's
+``[view]`` table is not here: it is ``slopemap view``'s (:mod:`slopemap.config.view`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
+import types
+import typing
+from collections.abc import Mapping
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from slopemap.core import layers
+from slopemap.core.fields import UNSET, ParamError
 from slopemap.core.params import CoreParams
 from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE
 from slopemap.segment import SegmentationParams
 
-_FROZEN = ConfigDict(extra="forbid", frozen=True)
+#: ``json_schema_extra`` key of a dict-of-tables field: the description of each table in it.
+ENTRY = "entry"
+
 _KEY_CHUNK = re.compile(r"^[^/*$#?\s]+$")
 #: the configurable keys of section ``keys``, besides ``ns``
 KEY_NAMES = ("cloud", "pose", "tile_prefix", "latest", "costmap", "grid_map", "speed_mask", "speed_filter_info",
@@ -36,12 +51,61 @@ def _split_list(value: Any) -> Any:
     return value
 
 
-def _check_key_expr(value: str, *, what: str) -> str:
-    chunks = value.split("/")
-    if not value or any(not _KEY_CHUNK.match(chunk) for chunk in chunks):
-        raise ValueError(f"{what} must be a key of '/'-separated non-empty chunks without "
-                         f"wildcards, '$', '#', '?' or spaces, got {value!r}")
-    return value
+def _key_expr_problem(value: str) -> str | None:
+    """What is wrong with ``value`` as a Zenoh key, or None."""
+    if not value or any(not _KEY_CHUNK.match(chunk) for chunk in value.split("/")):
+        return (f"must be a key of '/'-separated non-empty chunks without wildcards, '$', '#', '?' or spaces, "
+                f"got {value!r}")
+    return None
+
+
+def _stray(ann: Any, value: Any) -> tuple[Any, str] | None:
+    """The first string or bool in ``value`` where ``ann`` declares a number (a tuple's items too) and
+    the number it should be, e.g. ``("0.3", "a number")``; None if there is none. An int is a float;
+    every other mismatch is pydantic's to find."""
+    if ann is float or ann is int:
+        return (value, "a number" if ann is float else "an integer") if isinstance(value, (str, bool)) else None
+    origin, args = typing.get_origin(ann), typing.get_args(ann)
+    if origin in (typing.Union, types.UnionType) and value is not None:
+        found = [_stray(arg, value) for arg in args if arg is not type(None)]
+        return found[0] if found and all(found) else None
+    if origin is tuple and isinstance(value, (list, tuple)):
+        items = [args[0]] * len(value) if args[-1:] == (Ellipsis,) else list(args)
+        return next((found for item, v in zip(items, value) if (found := _stray(item, v)) is not None), None)
+    return None
+
+
+def _strict_numbers(fields: Mapping[str, Any], data: Mapping[str, Any]) -> None:
+    """Raise :class:`ParamError` naming the first of ``fields`` (name -> annotation) that ``data`` gives
+    a number as a string or a bool, dotted through nested parameter dataclasses (``grid.size_m``). A
+    nested pydantic model is not entered: it checks its own fields."""
+    for name, ann in fields.items():
+        if name not in data:
+            continue
+        value = data[name]
+        if dataclasses.is_dataclass(ann) and isinstance(value, Mapping):
+            try:
+                _strict_numbers(typing.get_type_hints(ann), value)  # the core's modules use string annotations
+            except ParamError as exc:
+                raise ParamError(f"{name}.{exc.field}", exc.message) from None
+        elif (found := _stray(ann, value)) is not None:
+            stray, kind = found
+            raise ParamError(name, f"must be {kind}, got {value!r}" if stray is value
+                             else f"must hold numbers, got {stray!r} in {value!r}")
+
+
+class Section(BaseModel):
+    """A table of the configuration: frozen; an unknown key is an error; a number given as a string
+    (``"0.3"``) or a bool is an error naming its key, though an int is a float."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _numbers_are_numbers(cls, data: Any) -> Any:
+        if isinstance(data, Mapping):
+            _strict_numbers({name: info.annotation for name, info in cls.model_fields.items()}, data)
+        return data
 
 
 #: Zenoh's link protocols whose address is ``host:port``; the others (``unixsock-stream/<path>``,
@@ -75,7 +139,7 @@ def _check_endpoint(ep: str) -> None:
         raise ValueError(f"endpoint {ep!r}: the port must be in 1..65535, got {port!r}")
 
 
-class ZenohSection(BaseModel):
+class ZenohSection(Section):
     """How to reach the Zenoh network.
 
     ``config_file`` is a standard zenoh JSON5 config (TLS, ACL, endpoints are the user's to set);
@@ -83,12 +147,11 @@ class ZenohSection(BaseModel):
     Zenoh's embedded defaults (peer mode, multicast scouting).
     """
 
-    model_config = _FROZEN
-
     config_file: str | None = Field(None, description="a zenoh JSON5 config file (TLS, access control, "
-                                    "endpoints), the keys below applied on top (unset: Zenoh's embedded defaults)")
-    mode: Literal["peer", "client", "router"] | None = Field(None, description="zenoh mode: peer, client or router "
-                                                             "(unset: Zenoh's default, peer)")
+                                    "endpoints), the keys below applied on top",
+                                    json_schema_extra={UNSET: "Zenoh's embedded defaults"})
+    mode: Literal["peer", "client", "router"] | None = Field(None, description="zenoh mode: peer, client or router",
+                                                             json_schema_extra={UNSET: "Zenoh's default, peer"})
     connect: list[str] = Field(default_factory=list,
                                description="zenoh endpoints to connect to, e.g. tcp/10.0.0.1:7447")
     listen: list[str] = Field(default_factory=list, description="zenoh endpoints to listen on, e.g. tcp/0.0.0.0:7447")
@@ -105,10 +168,8 @@ class ZenohSection(BaseModel):
         return value
 
 
-class KeysSection(BaseModel):
+class KeysSection(Section):
     """Zenoh keys (docs/design.md, section "Keys"). ``{ns}`` in a key is replaced by ``ns``."""
-
-    model_config = _FROZEN
 
     ns: str = Field("robot", description="the namespace, put for {ns} in the keys below")
     cloud: str = Field("{ns}/ground_cloud", description="in: ground clouds, msgpack GroundCloud or CDR PointCloud2")
@@ -126,7 +187,10 @@ class KeysSection(BaseModel):
     @field_validator("ns")
     @classmethod
     def _ns(cls, value: str) -> str:
-        return _check_key_expr(value, what="ns")
+        problem = _key_expr_problem(value)
+        if problem is not None:
+            raise ValueError(problem)
+        return value
 
     @model_validator(mode="after")
     def _templates(self) -> KeysSection:
@@ -135,11 +199,10 @@ class KeysSection(BaseModel):
             try:
                 key = template.format(ns=self.ns)
             except (KeyError, IndexError, ValueError) as exc:
-                raise ValueError(f"{name}: only '{{ns}}' may be substituted, got {template!r} ({exc})") from None
-            try:
-                _check_key_expr(key, what=name)
-            except ValueError as exc:
-                raise ValueError(str(exc)) from None
+                raise ParamError(name, f"only '{{ns}}' may be substituted, got {template!r} ({exc})") from None
+            problem = _key_expr_problem(key)
+            if problem is not None:
+                raise ParamError(name, problem)
         return self
 
     def resolved(self) -> dict[str, str]:
@@ -147,11 +210,9 @@ class KeysSection(BaseModel):
         return {name: getattr(self, name).format(ns=self.ns) for name in KEY_NAMES}
 
 
-class Extrinsic(BaseModel):
+class Extrinsic(Section):
     """A sensor's static pose in the vehicle frame: points in the sensor frame go to the
     vehicle frame by ``rotation`` (quaternion x, y, z, w) then ``translation`` (m)."""
-
-    model_config = _FROZEN
 
     translation: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
                                                    description="the sensor's origin in the vehicle frame (x, y, z), m")
@@ -174,18 +235,17 @@ class Extrinsic(BaseModel):
         return tuple(v / norm for v in value)  # type: ignore[return-value]
 
 
-class CloudSource(BaseModel):
+class CloudSource(Section):
     """One cloud input: a key (or a key expression, each distinct key then a source of its own)."""
-
-    model_config = _FROZEN
 
     key: str = Field("{ns}/ground_cloud", description="Zenoh key or key expression the clouds arrive on; "
                      "{ns} is keys.ns; with a wildcard (robot/lidar/*) every distinct key is a source")
-    name: str | None = Field(None, max_length=64, description="the source's name in Status (default: its key)")
+    name: str | None = Field(None, max_length=64, description="the source's name in Status",
+                             json_schema_extra={UNSET: "its key"})
     frame: str | None = Field(None, description="frame_id to read the clouds in, whatever they say (a sensor "
-                              "that stamps a wrong or empty frame); default: the cloud's own")
+                              "that stamps a wrong or empty frame)", json_schema_extra={UNSET: "the cloud's own"})
     extrinsic: Extrinsic | None = Field(None, description="the sensor's pose in the vehicle frame, for clouds in "
-                                        "its frame (default: input.extrinsics by frame_id)")
+                                        "its frame", json_schema_extra={UNSET: "input.extrinsics by frame_id"})
     kind: Literal["ground", "raw"] = Field("ground", description="ground: the cloud is ground points already; "
                                            "raw: a whole LiDAR scan, ground segmented by the service")
 
@@ -208,18 +268,18 @@ class CloudSource(BaseModel):
         return "*" in self.key
 
 
-class InputSection(BaseModel):
+class InputSection(Section):
     """How input clouds and poses are read."""
-
-    model_config = _FROZEN
 
     pose_type: Literal["auto", "PoseStamped", "Odometry"] = Field(
         "auto", description="ROS 2 CDR pose type on the pose key (auto, PoseStamped or Odometry); msgpack: PoseStamped")
     map_frame: str = Field("odom", description="frame of the poses and the map; clouds in it are used as is")
     vehicle_frame: str = Field("base_link", description="frame the poses place; clouds in it are moved by the pose "
                                "at their stamp")
-    extrinsics: dict[str, Extrinsic] = Field(default_factory=dict, description="static sensor poses in the "
-                                             "vehicle frame, by the cloud's frame_id")
+    extrinsics: dict[str, Extrinsic] = Field(
+        default_factory=dict, description="static sensor poses in the vehicle frame, by the cloud's frame_id",
+        json_schema_extra={ENTRY: "A sensor's static pose in the vehicle frame: points in the sensor frame go to "
+                           "the vehicle frame by rotation (quaternion x, y, z, w) then translation (m)."})
     pose_buffer_len: int = Field(400, ge=2, le=100_000, description="poses kept to place clouds by interpolation")
     pose_tolerance_ms: float = Field(100.0, ge=0.0, le=60_000.0, description="how far in time a cloud that no two "
                                      "poses bracket (before the first, after the last, in a gap wider than "
@@ -227,8 +287,9 @@ class InputSection(BaseModel):
     # Unset, 5 Hz odometry bridges 600 ms, two lost poses in a row; until the period is observed
     # (4 poses buffered) the gap is 2 x pose_tolerance_ms.
     pose_max_gap_ms: float | None = Field(None, ge=0.0, le=60_000.0, description="the widest gap between two poses "
-                                          "that a cloud between them is interpolated across, ms (unset: max(2 x "
-                                          "pose_tolerance_ms, 3 x the observed pose period))")
+                                          "that a cloud between them is interpolated across, ms",
+                                          json_schema_extra={UNSET: "max(2 x pose_tolerance_ms, 3 x the observed "
+                                                             "pose period)"})
     # The pose period is the observed gap between pose stamps (the max gap until observed), or
     # between pose arrivals when longer; this margin covers delivery jitter.
     pose_wait_ms: float = Field(20.0, ge=0.0, le=1_000.0, description="the most a cloud newer than every pose waits "
@@ -242,7 +303,7 @@ class InputSection(BaseModel):
                                       "latest-only slot of its own (empty: one source on keys.cloud)")
     ground_segmentation: SegmentationParams = Field(default_factory=SegmentationParams, description="how raw "
                                                     "clouds (a source of kind raw) are split into ground and the "
-                                                    "rest; sensor_height_m unset: the extrinsic's height")
+                                                    "rest; an unset sensor_height_m is the extrinsic's height")
 
     @field_validator("map_frame", "vehicle_frame")
     @classmethod
@@ -257,18 +318,16 @@ class InputSection(BaseModel):
             raise ValueError(f"map_frame and vehicle_frame must differ, both are {self.map_frame!r}")
         for frame in (self.map_frame, self.vehicle_frame):
             if frame in self.extrinsics:
-                raise ValueError(f"extrinsics: {frame!r} is the map or vehicle frame, it has no extrinsic")
+                raise ParamError("extrinsics", f"{frame!r} is the map or vehicle frame, it has no extrinsic")
         names = [c.name or c.key for c in self.clouds]
         dup = next((n for n in names if names.count(n) > 1), None)
         if dup is not None:
-            raise ValueError(f"clouds: two sources are named {dup!r}; give them distinct keys or names")
+            raise ParamError("clouds", f"two sources are named {dup!r}; give them distinct keys or names")
         return self
 
 
-class PublishSection(BaseModel):
+class PublishSection(Section):
     """What is published, and how often."""
-
-    model_config = _FROZEN
 
     tile_layers: list[str] = Field(default_factory=lambda: ["slope", "lethal", "cost"],
                                    description="layers published as msgpack tiles on {tile_prefix}/{layer}/{tx}/{ty}")
@@ -284,8 +343,9 @@ class PublishSection(BaseModel):
     speed_filter_info_period_s: float = Field(1.0, gt=0.0, le=3600.0,
                                               description="how often the speed filter info is republished, s")
     speed_mask_topic: str | None = Field(None, description="the ROS 2 topic the bridge gives the mask, named in "
-                                         "the filter info (unset: keys.speed_mask without its {ns}, as the "
-                                         "vehicle's zenoh-bridge-ros2dds with namespace = keys.ns names it)")
+                                         "the filter info", json_schema_extra={
+                                             UNSET: "keys.speed_mask without its {ns}, as the vehicle's "
+                                             "zenoh-bridge-ros2dds with namespace = keys.ns names it"})
     status_period_s: float = Field(1.0, gt=0.0, le=3600.0, description="how often the Status is published, s")
     stale_after_s: float = Field(2.0, ge=0.0, le=3600.0, description="a map whose newest cloud arrived longer "
                                  "ago than this, s, is stale: cost, lethal, headings_blocked and speed_limit are "
@@ -313,10 +373,8 @@ class PublishSection(BaseModel):
         return value
 
 
-class ResetSection(BaseModel):
+class ResetSection(Section):
     """When the map is discarded and started afresh."""
-
-    model_config = _FROZEN
 
     pose_jump_m: float = Field(5.0, gt=0.0, description="reset when consecutive poses (or a cloud's pose and "
                                "the map's last) are farther apart than this, m")
@@ -324,10 +382,8 @@ class ResetSection(BaseModel):
                                     "than the newest seen, s (a replay restarted)")
 
 
-class ComputeSection(BaseModel):
+class ComputeSection(Section):
     """How much of the computer the core may use."""
-
-    model_config = _FROZEN
 
     # 1 measured: about 10 % slower at 1M points than on two cores, the same at 100k.
     threads: int = Field(1, ge=0, le=256, description="OpenCV threads for the core's image and elementwise "
@@ -339,10 +395,8 @@ class ComputeSection(BaseModel):
                                                   "both give the same map to the bit")
 
 
-class LogSection(BaseModel):
+class LogSection(Section):
     """What the service logs."""
-
-    model_config = _FROZEN
 
     level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = Field("INFO", description="log level: DEBUG, INFO, "
                                                                 "WARNING or ERROR")
@@ -355,47 +409,22 @@ class LogSection(BaseModel):
         return value.upper() if isinstance(value, str) else value
 
 
-class ViewSection(BaseModel):
-    """``slopemap view``: the live page (and optional Foxglove server); never read by the service."""
+class ServiceConfig(Section):
+    """The whole configuration of ``slopemap serve`` (the file's ``[view]`` table is the view's:
+    :class:`slopemap.config.view.ViewConfig`)."""
 
-    model_config = _FROZEN
-
-    host: str = Field("127.0.0.1", description="address the page is served on; 0.0.0.0 opens it to the "
-                      "vehicle network")
-    port: int = Field(8090, ge=1, le=65535, description="TCP port of the page and its WebSocket")
-    foxglove: bool = Field(False, description="also run a Foxglove WebSocket server with the map, the vehicle "
-                           "and the Status")
-    foxglove_port: int = Field(8765, ge=1, le=65535, description="TCP port of the Foxglove WebSocket server "
-                               "(on view.host)")
-    track_s: float = Field(60.0, gt=0.0, le=3600.0, description="how much of the vehicle's track is drawn, s")
-    max_rate_hz: float = Field(10.0, gt=0.0, le=60.0, description="most map updates a second sent to each "
-                               "page (and to Foxglove); newer tiles replace unsent ones")
-    refresh_s: float = Field(1.0, ge=0.0, le=3600.0, description="how often layers the service does not "
-                             "publish as tiles are fetched with one latest query, s; 0 = only on connect")
-    max_clients: int = Field(64, ge=1, le=10_000, description="most pages connected at once; more are refused")
-
-    @field_validator("host")
-    @classmethod
-    def _host(cls, value: str) -> str:
-        if not value or any(c.isspace() for c in value) or "/" in value:
-            raise ValueError(f"must be a host name or address like 127.0.0.1, got {value!r}")
-        return value
-
-
-class ServiceConfig(BaseModel):
-    """The whole configuration of ``slopemap serve``."""
-
-    model_config = _FROZEN
-
-    core: CoreParams = Field(default_factory=CoreParams)
-    zenoh: ZenohSection = Field(default_factory=ZenohSection)
-    keys: KeysSection = Field(default_factory=KeysSection)
-    input: InputSection = Field(default_factory=InputSection)
-    publish: PublishSection = Field(default_factory=PublishSection)
-    reset: ResetSection = Field(default_factory=ResetSection)
-    compute: ComputeSection = Field(default_factory=ComputeSection)
-    log: LogSection = Field(default_factory=LogSection)
-    view: ViewSection = Field(default_factory=ViewSection)
+    core: CoreParams = Field(default_factory=CoreParams, description="Everything the method needs: the core's "
+                             "parameters.")
+    zenoh: ZenohSection = Field(default_factory=ZenohSection, description="How to reach the Zenoh network.")
+    keys: KeysSection = Field(default_factory=KeysSection, description='Zenoh keys (docs/design.md, section '
+                              '"Keys"). {ns} in a key is replaced by ns.')
+    input: InputSection = Field(default_factory=InputSection, description="How input clouds and poses are read.")
+    publish: PublishSection = Field(default_factory=PublishSection, description="What is published, and how often.")
+    reset: ResetSection = Field(default_factory=ResetSection, description="When the map is discarded and started "
+                                "afresh.")
+    compute: ComputeSection = Field(default_factory=ComputeSection, description="How much of the computer the core "
+                                    "may use.")
+    log: LogSection = Field(default_factory=LogSection, description="What the service logs.")
 
     @model_validator(mode="after")
     def _traverse_layers(self) -> ServiceConfig:
@@ -403,5 +432,5 @@ class ServiceConfig(BaseModel):
             for key in ("tile_layers", "grid_map_layers"):
                 wanted = [n for n in getattr(self.publish, key) if n in layers.TRAVERSE]
                 if wanted:
-                    raise ValueError(f"publish.{key}: {wanted[0]} needs core.traverse.enabled = true")
+                    raise ParamError(f"publish.{key}", f"{wanted[0]} needs core.traverse.enabled = true")
         return self

@@ -1,132 +1,73 @@
 """The effective configuration as TOML, each value annotated with where it came from and what it is.
 
-A key's description is its pydantic ``Field(description=...)`` or, for the core's dataclasses, its
-entry in the class docstring's ``Attributes:`` section (:func:`describe`); a table's is its field's
-description or its model's docstring summary. An unset optional value says what unset means, from
-the ``unset: ...`` / ``None: ...`` clause of its description.
+Everything said about a key is read from its field's metadata, never from prose (:func:`describe`):
+a pydantic field's ``description`` and, in its ``json_schema_extra``, what unset means
+(:data:`~slopemap.core.fields.UNSET`) and, for a dict of tables, what each table is
+(:data:`~slopemap.config.schema.ENTRY`); a core dataclass field's ``metadata`` holds the same under
+:data:`~slopemap.core.fields.DESCRIPTION` and :data:`~slopemap.core.fields.UNSET`
+(:func:`slopemap.core.fields.param`). An unset optional value is written as a comment saying what
+unset means.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import inspect
 import json
 import math
 import re
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import pydantic
 
-from slopemap.config.loading import KeyPattern, Loaded, find_key
+from slopemap.config.loading import Loaded, find_key
+from slopemap.config.schema import ENTRY
+from slopemap.core.fields import DESCRIPTION, UNSET
 
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-# One entry of a Google-style "Attributes:" section: "name: text", continued on deeper lines.
-_ATTRIBUTE = re.compile(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*): (.*)$")
-# A sentence ends at a period before a capital or a digit ("... tile. 128 keeps"), outside parentheses
-# ("(eqs. 4-10)").
-_SENTENCE_END = re.compile(r"(?<=[^.\s][.])\s+(?=[A-Z0-9])")
-_UNSET = re.compile(r"\b(?:unset|None)(?: means)?: ")
-# TOML allows no control character but tab in a comment.
-_CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")
 
 
-@functools.cache
-def attribute_docs(cls: type) -> dict[str, str]:
-    """``field -> text`` of the ``Attributes:`` section of ``cls``'s docstring, each entry's lines joined."""
-    lines = inspect.cleandoc(cls.__doc__ or "").splitlines()
-    try:
-        start = next(i for i, line in enumerate(lines) if line.strip() == "Attributes:")
-    except StopIteration:
-        return {}
-    base = len(lines[start]) - len(lines[start].lstrip())
-    docs: dict[str, list[str]] = {}
-    indent = None
-    current: list[str] | None = None
-    for line in lines[start + 1:]:
-        if not line.strip():
-            continue
-        depth = len(line) - len(line.lstrip())
-        if depth <= base:
-            break  # the next section
-        match = _ATTRIBUTE.match(line)
-        if match and (indent is None or depth == indent):
-            indent = depth
-            current = docs.setdefault(match.group(2), [match.group(3)])
-        elif current is not None:
-            current.append(line.strip())
-    return {name: " ".join(parts) for name, parts in docs.items()}
+class FieldDoc(NamedTuple):
+    """What a field's metadata says of it: its description, what unset means, and (a dict of tables)
+    what each of its tables is; None where it says nothing."""
+
+    description: str | None
+    unset: str | None = None
+    entry: str | None = None
 
 
-def _first_sentence(text: str) -> str:
-    for match in _SENTENCE_END.finditer(text):
-        head = text[:match.start()]
-        if head.count("(") == head.count(")"):
-            return head
-    return text
-
-
-def _one_line(text: str, *, first_sentence: bool) -> str:
-    text = " ".join(text.replace("``", "").split())
-    if first_sentence:
-        text = _first_sentence(text)
-    return _CONTROL.sub(" ", text)
-
-
-def _summary(cls: type | None) -> str | None:
-    """The first sentence of a model's own docstring (not an inherited or generated one)."""
-    doc = cls.__dict__.get("__doc__") if cls is not None else None
-    if not doc or doc.startswith(cls.__name__ + "("):  # a dataclass without a docstring gets its signature
-        return None
-    return _one_line(inspect.cleandoc(doc).split("\n\n")[0], first_sentence=True)
-
-
-def _field_doc(pattern: KeyPattern) -> str | None:
-    owner = pattern.owner
+def field_doc(owner: type, name: str) -> FieldDoc:
+    """The metadata of field ``name`` of ``owner``, a pydantic model or a parameter dataclass."""
     if isinstance(owner, type) and issubclass(owner, pydantic.BaseModel):
-        text = owner.model_fields[pattern.name].description
-        return _one_line(text, first_sentence=False) if text else None
+        info = owner.model_fields[name]
+        extra = info.json_schema_extra if isinstance(info.json_schema_extra, Mapping) else {}
+        return FieldDoc(info.description, extra.get(UNSET), extra.get(ENTRY))  # type: ignore[arg-type]
     if dataclasses.is_dataclass(owner):
-        text = attribute_docs(owner).get(pattern.name)
-        # An Attributes entry may run to a paragraph of evidence; a comment line takes its first sentence.
-        return _one_line(text, first_sentence=True) if text else None
-    return None
+        metadata = next(f.metadata for f in dataclasses.fields(owner) if f.name == name)
+        return FieldDoc(metadata.get(DESCRIPTION), metadata.get(UNSET))
+    return FieldDoc(None)
 
 
 def describe(dotted: str) -> str | None:
-    """A one-line description of the key ``dotted`` (a value or a table), or None if it has none.
-
-    A table of the user's naming (``input.extrinsics.<frame>``) is described by its model; another
-    table by its field's description, else by its model's docstring."""
+    """The one-line description of the key ``dotted`` (a value or a table) as ``slopemap config``
+    prints it, or None if it has none: its field's description, with what unset means for an optional
+    value; a table of the user's naming (``input.extrinsics.<frame>``) by the entry of the dict
+    holding it."""
     pattern = find_key(dotted)
     if pattern is None:
         return None
+    doc = field_doc(pattern.owner, pattern.name)
     if pattern.kind == "table" and pattern.parts[-1] == "*":
-        return _summary(pattern.model)
-    if pattern.kind == "table":
-        return _field_doc(pattern) or _summary(pattern.model)
-    return _field_doc(pattern)
+        return doc.entry
+    if doc.unset is not None and doc.description is not None:
+        return f"{doc.description} (unset: {doc.unset})"
+    return doc.description
 
 
-def unset_meaning(description: str | None) -> str | None:
-    """What an unset value means, from the ``unset: X`` or ``None: X`` clause of its description:
-    X up to a ';', a sentence's end or the parenthesis the clause sits in closing."""
-    text = description or ""
-    match = _UNSET.search(text)
-    if match is None:
-        return None
-    depth, end = 0, len(text)
-    for i in range(match.end(), len(text)):
-        char = text[i]
-        if char == "(":
-            depth += 1
-        elif char == ")" and depth:
-            depth -= 1
-        elif depth == 0 and (char in ");" or (char == "." and text[i + 1:i + 2] in ("", " "))):
-            end = i
-            break
-    return text[match.end():end].strip() or None
+def unset_meaning(dotted: str) -> str | None:
+    """What leaving the key ``dotted`` unset (None) means, from its field's metadata; None if it says nothing."""
+    pattern = find_key(dotted)
+    return None if pattern is None or pattern.kind != "leaf" else field_doc(pattern.owner, pattern.name).unset
 
 
 def _toml_key(key: str) -> str:
@@ -156,13 +97,16 @@ def _toml_value(value: Any) -> str:
 
 
 def to_toml(loaded: Loaded, *, annotate: bool = True) -> str:
-    """The effective configuration as TOML; with ``annotate``, each key's description as a comment
-    line above it (:func:`describe`) and each value's source as a comment after it.
+    """The effective configuration as TOML (the service's tables, then the view's when ``loaded`` has
+    them); with ``annotate``, each key's description as a comment line above it (:func:`describe`)
+    and each value's origin as a comment after it.
 
     Unset optional values (None) are written as comments, since TOML has no null, saying what
     unset means (``# mode =   (unset: Zenoh's default, peer)``).
     """
     data = loaded.config.model_dump(mode="python")
+    if loaded.view_config is not None:
+        data.update(loaded.view_config.model_dump(mode="python"))
     out: list[str] = []
 
     def emit_description(dotted: str) -> None:
@@ -180,9 +124,9 @@ def to_toml(loaded: Loaded, *, annotate: bool = True) -> str:
         for key, value in scalars:
             dotted = ".".join(path + [key])
             emit_description(dotted)
-            note = f"  # {loaded.source_of(dotted)}" if annotate else ""
+            note = f"  # {loaded.origin_of(dotted)}" if annotate else ""
             if value is None:
-                meaning = unset_meaning(describe(dotted))
+                meaning = unset_meaning(dotted)
                 out.append(f"# {_toml_key(key)} =   (unset{': ' + meaning if meaning else ''}){note}")
             else:
                 out.append(f"{_toml_key(key)} = {_toml_value(value)}{note}")

@@ -22,7 +22,7 @@ import zenoh
 from slopemap import wire
 from slopemap.client import ClientError
 from slopemap.client.query import latest_reply
-from slopemap.config import ServiceConfig
+from slopemap.config import ServiceConfig, ViewSection
 from slopemap.core import layers as L
 from slopemap.core.pose import quaternion_yaw
 from slopemap.view.model import TileKey, TileStore, Track, Window, cut_tiles, status_json, window_from_origin
@@ -63,12 +63,13 @@ class Feed:
     batch; it must only hand over (the web server's does ``call_soon_threadsafe``).
     """
 
-    def __init__(self, session: zenoh.Session, cfg: ServiceConfig, ns: str, notify: Notify) -> None:
+    def __init__(self, session: zenoh.Session, cfg: ServiceConfig, view: ViewSection, ns: str, notify: Notify) -> None:
         self.ns = ns
         self.cfg = cfg
+        self.view = view
         self.keys = cfg.keys.model_copy(update={"ns": ns}).resolved()
         self.store = TileStore(cfg.core.grid.tile_size)
-        self.track = Track(cfg.view.track_s)
+        self.track = Track(view.track_s)
         self.window: Window | None = None
         self.vehicle: dict | None = None
         self.status: dict | None = None
@@ -215,7 +216,7 @@ class Feed:
         now = time.monotonic()
         seq = self.status.get("seq") if self.status else None
         full = self._want_full
-        refresh = self.cfg.view.refresh_s
+        refresh = self.view.refresh_s
         due = refresh > 0 and now - self._last_refresh >= refresh and seq is not None and seq != self._refreshed_seq
         if not (full or due) or self.alive is False:
             return False

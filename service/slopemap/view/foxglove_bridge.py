@@ -91,7 +91,7 @@ class FoxgloveBridge:
         self.view = server
         self.map_frame = server.cfg.input.map_frame
         self.vehicle_frame = server.cfg.input.vehicle_frame
-        self.period_s = 1.0 / server.cfg.view.max_rate_hz
+        self.period_s = 1.0 / server.view.max_rate_hz
         try:
             self.ws = foxglove.start_server(name="slopemap", host=host, port=port)
         except Exception as exc:  # noqa: BLE001 - the SDK raises its own types for a port in use

@@ -21,7 +21,7 @@ import zenoh
 from aiohttp import WSMsgType, web
 
 from slopemap import wire
-from slopemap.config import ServiceConfig
+from slopemap.config import ServiceConfig, ViewSection
 from slopemap.view import palette
 from slopemap.view.feed import Feed, RateLimitedLog
 from slopemap.view.frames import MAX_REQUEST_BYTES, BadRequest, parse_request
@@ -58,11 +58,13 @@ class Page:
 
 
 class ViewServer:
-    """The pages of one ``slopemap view`` process over one Zenoh session."""
+    """The pages of one ``slopemap view`` process over one Zenoh session: ``cfg`` is the service's
+    configuration (its keys, stale limit and lethal threshold), ``view`` the view's own ``[view]`` table."""
 
-    def __init__(self, session: zenoh.Session, cfg: ServiceConfig) -> None:
+    def __init__(self, session: zenoh.Session, cfg: ServiceConfig, view: ViewSection) -> None:
         self.session = session
         self.cfg = cfg
+        self.view = view
         self.feeds: dict[str, Feed] = {}
         self.pages: set[Page] = set()
         self.counters: collections.Counter[str] = collections.Counter()
@@ -70,10 +72,10 @@ class ViewServer:
         self._log = RateLimitedLog(cfg.log.rate_limit_s)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._discovery = None
-        self._period_s = 1.0 / cfg.view.max_rate_hz
+        self._period_s = 1.0 / view.max_rate_hz
         self._hello = json.dumps(palette.hello(cfg.core.lethal.lethal_slope_deg,
                                                stale_after_s=cfg.publish.stale_after_s,
-                                               track_s=cfg.view.track_s, max_rate_hz=cfg.view.max_rate_hz))
+                                               track_s=view.track_s, max_rate_hz=view.max_rate_hz))
         self._started_s = time.monotonic()
         root = importlib.resources.files("slopemap.view") / "assets"
         self._assets = {name: (root / name).read_text(encoding="utf-8") for name in ASSETS}
@@ -111,7 +113,8 @@ class ViewServer:
         if ns not in self.feeds:
             if len(self.feeds) >= MAX_FEEDS:
                 return None
-            self.feeds[ns] = Feed(self.session, self.cfg, ns, lambda n, k, s: self._call(self._changed, n, k, s))
+            self.feeds[ns] = Feed(self.session, self.cfg, self.view, ns,
+                                  lambda n, k, s: self._call(self._changed, n, k, s))
         return self.feeds[ns]
 
     def _changed(self, ns: str, keys: list[TileKey], state: bool) -> None:
@@ -151,7 +154,7 @@ class ViewServer:
                                   "rss_bytes": psutil.Process().memory_info().rss})
 
     async def _websocket(self, request: web.Request) -> web.StreamResponse:
-        if len(self.pages) >= self.cfg.view.max_clients:
+        if len(self.pages) >= self.view.max_clients:
             self.counters["pages_refused_too_many"] += 1
             return web.Response(status=503, text="too many pages connected")
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=MAX_REQUEST_BYTES * 4)
