@@ -6,12 +6,10 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from slopemap.segment import SegmentationParams, height_above_ground
-from slopemap.segment.refine import refine_ground
+from slopemap.segment.refine import Refinement, refine_ground
 
 P = SegmentationParams()
-ARGS = dict(cell_m=P.refine_cell_m, step_m=P.elevated_step_m, max_area_m2=P.elevated_max_area_m2,
-            small_area_m2=P.fragment_max_area_m2, base_tol_m=P.base_tol_m, obstacle_min_m=P.obstacle_min_m,
-            height_cell_m=P.height_cell_m, height_fill_m=P.height_fill_m)
+SPEC = Refinement.of(P)
 
 
 def _cloud(seed: int, n: int, nonfinite: int) -> np.ndarray:
@@ -29,7 +27,7 @@ def test_refinement_only_takes_ground_away_and_its_heights_match_its_labels(seed
     xyz = _cloud(seed, n, nonfinite)
     rng = np.random.default_rng(seed + 1)
     labels = (rng.random(n) < share) & np.isfinite(xyz).all(axis=1)
-    ground, hag = refine_ground(xyz, labels, **ARGS)
+    ground, hag = refine_ground(xyz, labels, SPEC)
     assert ground.dtype == bool and ground.shape == (n,) and hag.dtype == np.float32 and hag.shape == (n,)
     assert not (ground & ~labels).any()
     assert (hag[ground] == 0).all()
@@ -51,5 +49,5 @@ def test_smooth_ground_all_labelled_ground_stays_ground(seed, gx, gy, bump_m, sp
     dz_dy, dz_dx = np.gradient(z, 0.1)
     assume(np.hypot(dz_dx, dz_dy).max() <= 1.0)
     xyz = np.column_stack([x.ravel(), y.ravel(), z.ravel() + rng.normal(0, 0.02, x.size)]).astype(np.float32)
-    ground, _ = refine_ground(xyz, np.ones(len(xyz), bool), **ARGS)
+    ground, _ = refine_ground(xyz, np.ones(len(xyz), bool), SPEC)
     assert ground.all()

@@ -15,6 +15,7 @@ from slopemap.core import tiles
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.wire import (
+    PointLayout,
     WireError,
     decode_cloud,
     decode_grid_map_msgpack,
@@ -190,7 +191,7 @@ def layouts(draw):
 @given(layouts())
 def test_any_layout_reads_back_exactly(case):
     lay, xyz, rough, types = case
-    out, r = read_points(**lay)
+    out, r = read_points(PointLayout(**lay))
     assert out.shape == xyz.shape
     assert out.dtype == (np.float64 if "f8" in (types["x"], types["y"], types["z"]) else np.float32)
     np.testing.assert_array_equal(out, xyz.astype(out.dtype))

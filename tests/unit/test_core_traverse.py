@@ -49,8 +49,8 @@ def _plane_inputs(slope_deg, azimuth_deg, shape=(9, 9)):
 
 def _blocked(gx, gy, slope, known=None, dir_known=None, lethal_mask=None, params=P, kernel_cells=3):
     known = np.isfinite(slope) if known is None else known
-    return traverse.headings_blocked(gx, gy, slope, known, known if dir_known is None else dir_known,
-                                     np.zeros(slope.shape, bool) if lethal_mask is None else lethal_mask,
+    ascent = traverse.Ascent(gx, gy, slope, known, known if dir_known is None else dir_known)
+    return traverse.headings_blocked(ascent, np.zeros(slope.shape, bool) if lethal_mask is None else lethal_mask,
                                      params, kernel_cells)
 
 
@@ -275,8 +275,9 @@ def test_headings_blocked_equals_the_plain_definition_on_random_terrain(kernel_c
         lethal_mask = known & (slope > math.radians(25.0)) & (rng.random(shape) < 0.5)
         params = TraverseParams(heading_bins=int(rng.choice([1, 5, 8, 16])))
         args = (gx, gy, slope, known, dir_known, lethal_mask, params, kernel_cells)
-        np.testing.assert_array_equal(traverse.headings_blocked(*args), _reference_headings(*args),
-                                      err_msg=f"trial {trial}")
+        got = traverse.headings_blocked(traverse.Ascent(gx, gy, slope, known, dir_known), lethal_mask, params,
+                                        kernel_cells)
+        np.testing.assert_array_equal(got, _reference_headings(*args), err_msg=f"trial {trial}")
 
 
 # --- speed limit -----------------------------------------------------------------------------

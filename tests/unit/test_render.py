@@ -31,7 +31,7 @@ def test_colours_follow_the_layers_and_row_zero_is_at_the_bottom():
     L["slope"][5, 2] = math.radians(20.0)
     L["vegetation"][5, 2] = 1
     L["slope"][3, 3] = math.radians(8.0)
-    img = render.render_map(L, scale=4)
+    img = render.render_map(L, render.Decor(scale=4))
     assert img.shape == (24, 32, 3) and img.dtype == np.uint8
     assert _px(img, 0, 0, 6, 4) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR)
     assert _px(img, 0, 1, 6, 4) == render.LETHAL_BGR
@@ -47,7 +47,7 @@ def test_colours_follow_the_layers_and_row_zero_is_at_the_bottom():
 def test_grey_darkens_with_slope_and_unknown_is_never_grey():
     L = _layers(1, 5)
     L["slope"][0] = np.radians([0.0, 4.0, 8.0, 12.0, 16.0])
-    img = render.render_map(L, scale=1)
+    img = render.render_map(L, render.Decor(scale=1))
     greys = img[0, :, 0].astype(int)
     assert np.all(np.diff(greys) < 0)
     u = np.array(render.UNKNOWN_BGR)
@@ -56,7 +56,7 @@ def test_grey_darkens_with_slope_and_unknown_is_never_grey():
 
 def test_without_slope_layer_unknown_comes_from_lethal():
     lethal = np.array([[255, 1, 0]], np.uint8)
-    img = render.render_map({"lethal": lethal}, scale=1)
+    img = render.render_map({"lethal": lethal}, render.Decor(scale=1))
     assert tuple(img[0, 0]) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR)
     assert tuple(img[0, 1]) == render.LETHAL_BGR
     with pytest.raises(ValueError, match="slope"):
@@ -65,24 +65,24 @@ def test_without_slope_layer_unknown_comes_from_lethal():
 
 def test_vehicle_marker_title_legend_and_side_by_side():
     L = _layers(20, 20)
-    plain = render.render_map(L, scale=4)
-    marked = render.render_map(L, scale=4, vehicle_rc=(2.0, 10.0), vehicle_yaw_rad=0.0)
+    plain = render.render_map(L, render.Decor(scale=4))
+    marked = render.render_map(L, render.Decor(scale=4, vehicle_rc=(2.0, 10.0), vehicle_yaw_rad=0.0))
     diff = np.any(marked != plain, axis=2)
     ys, xs = np.nonzero(diff)
     assert diff.any() and ys.mean() > 60  # row 2 is near the bottom
     assert abs(xs.min() - 42) < 12 and xs.max() > 42 + 10  # heading tick points east
-    titled = render.render_map(L, scale=4, title="t", legend=True)
+    titled = render.render_map(L, render.Decor(scale=4, title="t", legend=True))
     assert titled.shape[0] > plain.shape[0] and titled.shape[1] == plain.shape[1]
     both = render.side_by_side(L, {"slope": L["slope"], "lethal": L["lethal"]}, scale=2)
     assert both.shape[1] > 2 * 40
     with pytest.raises(ValueError, match="scale"):
-        render.render_map(L, scale=0)
+        render.render_map(L, render.Decor(scale=0))
 
 
 def test_write_png_round_trip(tmp_path):
     L = _layers()
     L["lethal"][2, 2] = 1
-    img = render.render_map(L, scale=3)
+    img = render.render_map(L, render.Decor(scale=3))
     path = tmp_path / "map.png"
     render.write_png(str(path), img)
     np.testing.assert_array_equal(cv2.imread(str(path)), img)
@@ -111,7 +111,7 @@ def test_heading_roses_leave_unknown_cells_bare_and_refuse_bad_bins():
     layers = _layers(9, 9)
     layers["slope"][:] = np.nan
     layers["headings_blocked"] = np.full((9, 9), 0xFFFF, np.uint16)
-    plain = render.render_map(layers, scale=4)
+    plain = render.render_map(layers, render.Decor(scale=4))
     assert np.array_equal(render.render_heading_roses(layers, 16, scale=4, every_cells=3), plain)
     with pytest.raises(ValueError, match="heading_bins"):
         render.render_heading_roses(layers, 17)
@@ -128,21 +128,21 @@ def _bar_run(strip):
 
 def test_a_resolution_adds_a_scale_bar_of_a_round_length_below_the_map():
     L = _layers(20, 40)  # 40 cells of 0.5 m = 20 m wide: a third is 6.7 m, so the bar is 5 m
-    img = render.render_map(L, scale=4, resolution_m=0.5)
+    img = render.render_map(L, render.Decor(scale=4, resolution_m=0.5))
     assert img.shape == (20 * 4 + 22, 40 * 4, 3)
-    assert np.array_equal(img[:80], render.render_map(L, scale=4))  # the map itself is untouched
+    assert np.array_equal(img[:80], render.render_map(L, render.Decor(scale=4)))  # the map itself is untouched
     x0, length = _bar_run(img[80:])
     assert (x0, length) == (8, 5 / 0.5 * 4)
 
 
 def test_without_a_resolution_there_is_no_scale_bar():
     L = _layers(20, 40)
-    assert render.render_map(L, scale=4, title="t", legend=True).shape[0] == 80 + 22 + 22
+    assert render.render_map(L, render.Decor(scale=4, title="t", legend=True)).shape[0] == 80 + 22 + 22
 
 
 def test_the_scale_bar_sits_between_the_map_and_the_legend():
     L = _layers(20, 40)
-    img = render.render_map(L, scale=2, title="t", legend=True, resolution_m=0.25)
+    img = render.render_map(L, render.Decor(scale=2, title="t", legend=True, resolution_m=0.25))
     bar = img[22 + 40: 22 + 40 + 22]
     assert _bar_run(bar)[1] == 2 / 0.25 * 2  # 10 m wide: the bar is 2 m
     assert np.array_equal(img[-22:], render.legend_strip(80))
@@ -155,7 +155,7 @@ def test_the_scale_bar_is_the_largest_1_2_5_step_within_a_third_of_the_width(wid
 
 def test_cost_is_unknown_checker_free_light_graded_grey_and_lethal_red():
     cost = np.array([[-1, 0, 1, 50, 99, 100]], np.int8)
-    img = render.render_layer("cost", cost, scale=1)
+    img = render.render_layer("cost", cost, render.Decor(scale=1))
     assert tuple(img[0, 0]) in (render.UNKNOWN_BGR, render.UNKNOWN_ALT_BGR)
     assert tuple(img[0, 1]) == (render.FLAT_GREY,) * 3
     graded = img[0, 2:5].astype(int)
@@ -189,7 +189,7 @@ def test_a_generic_layer_puts_its_value_range_in_the_title():
     from slopemap.render.maps import _text_strip
 
     height = np.array([[1.5, 2.25], [np.nan, 3.0]], np.float32)
-    img = render.render_layer("height", height, scale=8, title="robot seq 3")
+    img = render.render_layer("height", height, render.Decor(scale=8, title="robot seq 3"))
     assert np.array_equal(img[:22], _text_strip("height 1.5 (light) .. 3 (dark); robot seq 3", 16))
-    empty = render.render_layer("height", np.full((2, 2), np.nan, np.float32), scale=8, title="t")
+    empty = render.render_layer("height", np.full((2, 2), np.nan, np.float32), render.Decor(scale=8, title="t"))
     assert np.array_equal(empty[:22], _text_strip("height no known cells; t", 16))

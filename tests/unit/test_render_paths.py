@@ -24,8 +24,8 @@ def test_world_points_land_on_their_cells_north_up():
 
 def test_the_track_and_the_goal_are_drawn_where_they_are():
     track = np.array([[1.0, 5.0], [14.0, 5.0]])  # along row 10, x from 1 to 14 m
-    img = render.render_path_panel(_layers(), (0.0, 0.0), R, track, start_xy_m=(1.0, 5.0), goal_xy_m=(12.0, 8.0),
-                                   title="t", scale=S)
+    marks = render.PathMarks(track, start_xy_m=(1.0, 5.0), goal_xy_m=(12.0, 8.0))
+    img = render.render_path_panel(_layers(), (0.0, 0.0), R, marks, title="t", scale=S)
     top = 22  # the title strip
     assert img.shape[0] == top + 20 * S + 22 + 22 and img.shape[1] == 30 * S
     y = top + int(round((20 - 10) * S))

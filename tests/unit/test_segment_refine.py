@@ -6,22 +6,20 @@ each test holds one mistake of a plane fit and nothing else.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from slopemap.segment import SegmentationParams
-from slopemap.segment.refine import refine_ground
+from slopemap.segment.refine import Refinement, refine_ground
 
 P = SegmentationParams()
 CAR = (5.0, 9.5, 1.0, 2.8, 1.5)  # x0, x1, y0, y1 (m), height (m): a parked car's box
 
 
 def _refine(xyz: np.ndarray, ground: np.ndarray, **kw) -> tuple[np.ndarray, np.ndarray]:
-    args = dict(cell_m=P.refine_cell_m, step_m=P.elevated_step_m, max_area_m2=P.elevated_max_area_m2,
-                small_area_m2=P.fragment_max_area_m2, base_tol_m=P.base_tol_m, obstacle_min_m=P.obstacle_min_m,
-                height_cell_m=P.height_cell_m, height_fill_m=P.height_fill_m)
-    args.update(kw)
-    return refine_ground(xyz.astype(np.float32), ground, **args)
+    return refine_ground(xyz.astype(np.float32), ground, dataclasses.replace(Refinement.of(P), **kw))
 
 
 def _grid(x0, x1, y0, y1, step_m=0.1):

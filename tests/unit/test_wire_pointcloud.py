@@ -6,7 +6,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from slopemap.wire import DecodeLimits, WireError, decode_cloud, read_points
+from slopemap.wire import DecodeLimits, PointLayout, WireError, decode_cloud, read_points
 from slopemap.wire.cdr import TYPESTORE
 
 T = TYPESTORE.types
@@ -108,8 +108,8 @@ def test_layouts_read_back_exactly(name, encode):
 def test_adjacent_native_xyz_is_a_view_not_a_copy():
     xyz, rough = points()
     lay = layout(xyz, rough)
-    out, r = read_points(**{k: lay[k] for k in ("fields", "point_step", "row_step", "height", "width",
-                                                 "is_bigendian", "data")})
+    out, r = read_points(PointLayout(**{k: lay[k] for k in ("fields", "point_step", "row_step", "height", "width",
+                                                             "is_bigendian", "data")}))
     assert not out.flags.owndata and not out.flags.writeable  # a view on the payload bytes
     np.testing.assert_array_equal(out, xyz)
 

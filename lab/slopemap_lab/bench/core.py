@@ -98,8 +98,8 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     k = compiled.KERNELS
 
     def fuse(kernels):
-        return kernels.update_vector(state["grad_x"], state["grad_y"], state["grad_var"], state["grad_known"],
-                                     gx, gy, v_new, ok, params.fusion)
+        return kernels.update_vector((state["grad_x"], state["grad_y"]), state["grad_var"], state["grad_known"],
+                                     (gx, gy), v_new, ok, params.fusion)
 
     def fuse_roughness(kernels):
         return kernels.update_scalar(state["roughness"], state["roughness_var"], state["roughness_known"],

@@ -10,15 +10,14 @@ BAG`` needs no option.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 from slopemap.core.pose import Pose
 from slopemap_lab.demo.scene_run import frame_count
-from slopemap_lab.sim.bag import write_drive_bag
-from slopemap_lab.sim.drive import Drive, drive
-from slopemap_lab.sim.lidar import LidarOptions
-from slopemap_lab.sim.scenes import get_scene
+from slopemap_lab.sim.bag import BagLayout, write_drive_bag
+from slopemap_lab.sim.drive import Drive
 
 #: The cloud's frame, its pose in ``base_link`` written once to /tf_static.
 SENSOR_FRAME = "lidar"
@@ -26,35 +25,33 @@ SENSOR_FRAME = "lidar"
 START_NS = 1_704_067_200 * 1_000_000_000
 
 
-def write_scene_bag(path: str | Path, scene_name: str, *, seconds: float | None = None, speed_mps: float = 3.0,
-                    rate_hz: float = 5.0, lidar: LidarOptions = LidarOptions(), seed: int = 0,
-                    storage: str = "mcap", progress: Any = None, label: str = "") -> dict[str, int]:
-    """Drive ``scene_name``'s path (at most ``seconds`` simulated s; default the whole path) and write
-    it to the bag ``path`` (which must not exist: :class:`slopemap.bag.BagError`).
+def write_scene_bag(path: str | Path, vehicle: Drive, *, seconds: float | None = None, storage: str = "mcap",
+                    progress: Any = None, label: str = "") -> dict[str, int]:
+    """Drive ``vehicle`` along its scene's path (at most ``seconds`` simulated s; default the whole
+    path) and write it to the bag ``path`` (which must not exist: :class:`slopemap.bag.BagError`).
 
-    ``progress`` (optional) is told ``start(label, clouds)``, ``update(done)``, ``finish()`` and,
-    on an exception, ``abort()``: the ray-cast is the slow part. Returns the message count per topic.
+    The drive starts at :data:`START_NS` whatever ``vehicle.start_ns`` says. ``progress``
+    (optional) is told ``start(label, clouds)`` (``label`` defaults to the scene's name),
+    ``update(done)``, ``finish()`` and, on an exception, ``abort()``: the ray-cast is the slow
+    part. Returns the message count per topic.
     """
-    scene = get_scene(scene_name)
-    whole_s = Drive(scene, speed_mps=speed_mps, lidar_rate_hz=rate_hz).duration_s
+    whole_s = vehicle.duration_s
     seconds = whole_s if seconds is None else min(seconds, whole_s)
     # The LiDAR sits where the simulation casts from: mount_height_m above the base frame, level.
-    sensor = Pose(START_NS, (0.0, 0.0, lidar.mount_height_m), (0.0, 0.0, 0.0, 1.0))
-    frames = drive(scene, seconds=seconds, speed_mps=speed_mps, lidar=lidar, lidar_rate_hz=rate_hz, seed=seed,
-                   start_ns=START_NS)
+    sensor = Pose(START_NS, (0.0, 0.0, vehicle.lidar.mount_height_m), (0.0, 0.0, 0.0, 1.0))
+    frames = dataclasses.replace(vehicle, start_ns=START_NS).frames(seconds)
+    layout = BagLayout(pose_source="odometry", cloud_frame=SENSOR_FRAME, sensor=sensor)
     if progress is None:
-        return write_drive_bag(path, frames, storage=storage, pose_source="odometry", cloud_frame=SENSOR_FRAME,
-                               sensor=sensor)
+        return write_drive_bag(path, frames, layout, storage=storage)
 
     def counted(items: Any) -> Any:
         for k, item in enumerate(items):
             yield item
             progress.update(k + 1)
 
-    progress.start(label or scene_name, frame_count(seconds, rate_hz))
+    progress.start(label or vehicle.scene.name, frame_count(seconds, vehicle.lidar_rate_hz))
     try:
-        counts = write_drive_bag(path, counted(frames), storage=storage, pose_source="odometry",
-                                 cloud_frame=SENSOR_FRAME, sensor=sensor)
+        counts = write_drive_bag(path, counted(frames), layout, storage=storage)
     except BaseException:
         progress.abort()
         raise

@@ -253,10 +253,10 @@ class LoopRun(SceneRun):
         m = result
         figures = (f"{m['path_length_m']:.1f} m, " + (f"goal in {m['time_to_goal_s']:.1f} s" if m["reached"]
                                                        else m["end"]))
-        panel = render.render_path_panel(layers, (gridmap.origin.x, gridmap.origin.y), gridmap.resolution, xy,
-                                         start_xy_m=start_xy, goal_xy_m=goal_xy, lethal_slope_deg=lp.lethal_slope_deg,
-                                         title=f"{self.spec.title}: {figures}", scale=self.opts.scale,
-                                         vehicle_yaw_rad=track[-1].yaw_rad)
+        marks = render.PathMarks(xy, start_xy, goal_xy, vehicle_yaw_rad=track[-1].yaw_rad)
+        panel = render.render_path_panel(layers, (gridmap.origin.x, gridmap.origin.y), gridmap.resolution, marks,
+                                         title=f"{self.spec.title}: {figures}", lethal_slope_deg=lp.lethal_slope_deg,
+                                         scale=self.opts.scale)
         d = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
         roll_limit = self.loaded.config.core.traverse.max_roll_deg
         # Nose up plotted positive (ROS pitch is negative nose up): a climb reads as a rise.

@@ -96,6 +96,20 @@ def _sample(values: np.ndarray, origin: tuple[float, float], r: float, xy: np.nd
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class _Layer:
+    """A map layer on its lattice: ``values`` ``(rows, cols)``, the min corner of cell ``[0, 0]``
+    ``origin`` (m) and the cell side ``r`` (m)."""
+
+    values: np.ndarray
+    origin: tuple[float, float]
+    r: float
+
+    def at(self, xy: np.ndarray, fill: float) -> np.ndarray:
+        """:func:`_sample` of the layer at the world points ``xy``."""
+        return _sample(self.values, self.origin, self.r, xy, fill)
+
+
 class PlannerParticipant:
     """The planner's session, subscriptions and replans.
 
@@ -149,9 +163,11 @@ class PlannerParticipant:
             result = PlanResult("no_map", str(exc))
         return dataclasses.replace(result, planning_s=time.perf_counter() - t0)
 
-    def _finish(self, cells: list[tuple[int, int]], origin: tuple[float, float], r: float, x: float, y: float,
-                speed: np.ndarray | None, speed_origin: tuple[float, float], speed_r: float, cost_s: float,
-                stamp_ns: int) -> PlanResult:
+    def _finish(self, cells: list[tuple[int, int]], r: float, xy: tuple[float, float], speed: _Layer | None,
+                cost_s: float, stamp_ns: int) -> PlanResult:
+        """The plan of ``cells`` (the planner's lattice, cells ``r`` m) from the vehicle at ``xy``, m,
+        with the speed caps of ``speed`` along it (NaN: none known)."""
+        x, y = xy
         # The path is the planned steps laid from where the vehicle is, not the cells' centres: a
         # vehicle off the lattice by a fraction of a cell would otherwise steer to each centre,
         # tens of degrees off the heading the plan allows (all that matters on a hillside).
@@ -160,8 +176,7 @@ class PlannerParticipant:
         gx, gy = self.goal_xy
         if math.hypot(path[-1, 0] - gx, path[-1, 1] - gy) <= 1.5 * r:
             path = np.vstack([path, [gx, gy]])
-        caps = (np.full(len(path), np.nan) if speed is None
-                else _sample(speed, speed_origin, speed_r, path, np.nan))
+        caps = np.full(len(path), np.nan) if speed is None else speed.at(path, np.nan)
         return PlanResult("ok", "", path, caps, cost_s, 0.0, stamp_ns)
 
     def _plan_isotropic(self, x: float, y: float) -> PlanResult:
@@ -190,7 +205,8 @@ class PlannerParticipant:
                    if not math.isfinite(times[goal]) else "every way to the goal crosses a lethal cell")
             return PlanResult("no_path", why, map_stamp_ns=cm.stamp_ns)
         cells, cost_s = found
-        return self._finish(cells, cm.origin_m, r, x, y, speed, speed_origin or cm.origin_m, r, cost_s, cm.stamp_ns)
+        speed_layer = None if speed is None else _Layer(speed, speed_origin or cm.origin_m, r)
+        return self._finish(cells, r, (x, y), speed_layer, cost_s, cm.stamp_ns)
 
     def _plan_headings(self, x: float, y: float, yaw: float) -> PlanResult:
         m = latest(self.session, self.keys["latest"], layers=[HEADINGS_BLOCKED, SPEED_LIMIT], timeout_s=5.0)
@@ -217,8 +233,8 @@ class PlannerParticipant:
         if path is None:
             return PlanResult("no_path", "no sequence of allowed headings reaches the goal",
                               map_stamp_ns=m.stamp_ns)
-        return self._finish(path.cells, m.origin_m, inputs.resolution_m, x, y, inputs.speed_mps, m.origin_m,
-                            inputs.resolution_m, path.cost_s, m.stamp_ns)
+        return self._finish(path.cells, inputs.resolution_m, (x, y),
+                            _Layer(inputs.speed_mps, m.origin_m, inputs.resolution_m), path.cost_s, m.stamp_ns)
 
     def close(self) -> None:
         try:

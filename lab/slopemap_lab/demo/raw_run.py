@@ -120,14 +120,16 @@ class RawRun(SceneRun):
     def _render(self, gridmap: Any, got: dict, ref: Any, obstacle: np.ndarray, out: dict[str, Any]) -> None:
         lp = self.loaded.config.core.lethal
         scale = self.opts.scale
-        left = render.render_map(got, lethal_slope_deg=lp.lethal_slope_deg, scale=scale, legend=True,
-                                 title=f"{self.name}: raw clouds, segmented (orange: obstacles)")
+        left = render.render_map(got, render.Decor(scale=scale, legend=True,
+                                                   title=f"{self.name}: raw clouds, segmented (orange: obstacles)"),
+                                 lethal_slope_deg=lp.lethal_slope_deg)
         rows, cols = obstacle.shape
         drawn = cv2.resize(np.flipud(obstacle).astype(np.uint8), (cols * scale, rows * scale),
                            interpolation=cv2.INTER_NEAREST).astype(bool)  # north up, as the map
         left[22:22 + rows * scale][drawn] = (0, 140, 255)  # below the 22 px title strip
-        right = render.render_map(dict(ref), lethal_slope_deg=lp.lethal_slope_deg, scale=scale, legend=True,
-                                  title="the same drive, truth-labelled ground (in-process)")
+        right = render.render_map(dict(ref), render.Decor(scale=scale, legend=True,
+                                                          title="the same drive, truth-labelled ground (in-process)"),
+                                  lethal_slope_deg=lp.lethal_slope_deg)
         path = self.opts.out / f"{self.name}.png"
         render.write_png(str(path), render.hstack_panels([left, right]))
         out["png"] = str(path)

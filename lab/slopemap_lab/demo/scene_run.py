@@ -318,10 +318,10 @@ class SceneRun:
         shape = tuple(gridmap.shape)
         truth = scene.truth(ix0, iy0, shape, r, lp.lethal_slope_deg)
         vx, vy = gridmap.vehicle.position.x, gridmap.vehicle.position.y
-        on = metrics.evaluate(layers, truth, resolution_m=r, origin_m=(gridmap.origin.x, gridmap.origin.y),
-                              vehicle_xy=(vx, vy), radius_m=self.opts.radius_m,
-                              lethal_slope_deg=lp.lethal_slope_deg, kernel_cells=lp.kernel_cells(r))
-        disc = metrics.disc_mask(shape, r, (gridmap.origin.x, gridmap.origin.y), (vx, vy), self.opts.radius_m)
+        scored = metrics.Disc(r, (gridmap.origin.x, gridmap.origin.y), (vx, vy), self.opts.radius_m)
+        on = metrics.evaluate(layers, truth, scored, lethal_slope_deg=lp.lethal_slope_deg,
+                              kernel_cells=lp.kernel_cells(r))
+        disc = scored.mask(shape)
         d = metrics.direction_error_deg(layers["slope_dir"], truth["slope_dir"], truth["slope"], disc)
         off = score(twin_snap, scene, off_params, radius_m=self.opts.radius_m)
         out: dict[str, Any] = dict(on)
@@ -362,15 +362,15 @@ class SceneRun:
         scale = self.opts.scale
         iou = result["lethal_iou"]
         iou_text = f", lethal IoU {iou:.3f}" if math.isfinite(iou) else ""
+        decor = render.Decor(scale=scale, legend=True, vehicle_rc=rc, vehicle_yaw_rad=yaw)
         panels = [
-            render.render_map(self._layers, lethal_slope_deg=lp.lethal_slope_deg, scale=scale, vehicle_rc=rc,
-                              vehicle_yaw_rad=yaw, title=f"{self.name}: service map{iou_text}", legend=True),
-            render.render_map(dict(twin_snap.layers), lethal_slope_deg=lp.lethal_slope_deg, scale=scale,
-                              vehicle_rc=rc, vehicle_yaw_rad=yaw, title="vegetation filter off (in-process)",
-                              legend=True),
-            render.render_map(self._truth, lethal_slope_deg=lp.lethal_slope_deg, scale=scale, vehicle_rc=rc,
-                              vehicle_yaw_rad=yaw, title="truth (green: canopy)", legend=True,
-                              canopy_tint=True),
+            render.render_map(self._layers, dataclasses.replace(decor, title=f"{self.name}: service map{iou_text}"),
+                              lethal_slope_deg=lp.lethal_slope_deg),
+            render.render_map(dict(twin_snap.layers),
+                              dataclasses.replace(decor, title="vegetation filter off (in-process)"),
+                              lethal_slope_deg=lp.lethal_slope_deg),
+            render.render_map(self._truth, dataclasses.replace(decor, title="truth (green: canopy)"),
+                              lethal_slope_deg=lp.lethal_slope_deg, canopy_tint=True),
         ]
         path = self.opts.out / f"{self.name}.png"
         render.write_png(str(path), render.hstack_panels(panels))

@@ -182,10 +182,10 @@ class Drive:
 
 
 def drive(scene: Scene, *, seconds: float | None = None, speed_mps: float = 3.0,
-          lidar: LidarOptions = LidarOptions(), lidar_rate_hz: float = 10.0,
-          pose_noise: PoseNoise = PoseNoise(), follow_terrain: bool = True, seed: int = 0,
+          lidar: LidarOptions = LidarOptions(), lidar_rate_hz: float = 10.0, seed: int = 0,
           start_ns: int = 0) -> Iterator[Frame]:
-    """Shorthand for ``Drive(scene, ...).frames(seconds)``."""
-    return Drive(scene, speed_mps=speed_mps, lidar=lidar, lidar_rate_hz=lidar_rate_hz,
-                 follow_terrain=follow_terrain, pose_noise=pose_noise, start_ns=start_ns,
+    """Shorthand for ``Drive(scene, ...).frames(seconds)``: a vehicle following the terrain, its
+    poses reported exactly. For pose noise, a level vehicle or another wheelbase, make the
+    :class:`Drive` and call its :meth:`~Drive.frames`."""
+    return Drive(scene, speed_mps=speed_mps, lidar=lidar, lidar_rate_hz=lidar_rate_hz, start_ns=start_ns,
                  seed=seed).frames(seconds)

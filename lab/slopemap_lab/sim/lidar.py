@@ -154,15 +154,14 @@ def scan(scene: Scene, vehicle: Pose, options: LidarOptions = LidarOptions(),
     dirs = local @ rot.T
 
     grid = scene.surface_grid
-    r_start, r_end = _march_bounds(origin, dirs, grid.zmin, grid.zmax, scene.half_extent_m, options)
+    bounds = r_start, r_end = _march_bounds(origin, dirs, grid.zmin, grid.zmax, scene.half_extent_m, options)
     todo = np.flatnonzero(r_end > r_start)
 
     hit_ray: list[np.ndarray] = []
     hit_lo: list[np.ndarray] = []
     hit_hi: list[np.ndarray] = []
     for c0 in range(0, len(todo), chunk_rays):
-        ids, lo, hi = _march(origin, dirs, todo[c0 : c0 + chunk_rays], r_start, r_end, grid,
-                             options, block_samples)
+        ids, lo, hi = _march(origin, dirs, todo[c0 : c0 + chunk_rays], bounds, grid, options, block_samples)
         hit_ray.append(ids)
         hit_lo.append(lo)
         hit_hi.append(hi)
@@ -208,10 +207,11 @@ def _march_bounds(origin: np.ndarray, dirs: np.ndarray, zmin: float, zmax: float
     return start, end
 
 
-def _march(origin: np.ndarray, dirs: np.ndarray, ids: np.ndarray, r_start: np.ndarray,
-           r_end: np.ndarray, grid, options: LidarOptions,
-           block: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """March rays ``ids``; return the rays that hit and their bracketing ranges (above, below)."""
+def _march(origin: np.ndarray, dirs: np.ndarray, ids: np.ndarray, bounds: tuple[np.ndarray, np.ndarray], grid,
+           options: LidarOptions, block: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """March rays ``ids`` over their ``(start, end)`` ranges (:func:`_march_bounds`); return the
+    rays that hit and their bracketing ranges (above, below)."""
+    r_start, r_end = bounds
     step = np.float32(options.march_step_m)
     offs = (np.arange(block, dtype=np.float32) * step)[None, :]
     o = origin.astype(np.float32)

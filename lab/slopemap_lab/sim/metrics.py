@@ -7,6 +7,7 @@ uint8 with 255 unknown). Truth layers as :meth:`slopemap_lab.sim.scenes.Scene.tr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 
@@ -25,6 +26,27 @@ def disc_mask(shape: tuple[int, int], resolution_m: float, origin_m: tuple[float
     x = origin_m[0] + (np.arange(cols) + 0.5) * resolution_m
     y = origin_m[1] + (np.arange(rows) + 0.5) * resolution_m
     return (x[None, :] - centre_xy[0]) ** 2 + (y[:, None] - centre_xy[1]) ** 2 <= radius_m * radius_m
+
+
+@dataclasses.dataclass(frozen=True)
+class Disc:
+    """The cells a map is scored on: those within ``radius_m`` of the vehicle, on the map's lattice.
+
+    Attributes:
+        resolution_m: the cell side, m.
+        origin_m: the min corner of cell ``[0, 0]``, map frame, m.
+        vehicle_xy: the disc's centre, map frame, m.
+        radius_m: m.
+    """
+
+    resolution_m: float
+    origin_m: tuple[float, float]
+    vehicle_xy: tuple[float, float]
+    radius_m: float = 20.0
+
+    def mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """:func:`disc_mask` of the disc on an array of ``shape``."""
+        return disc_mask(shape, self.resolution_m, self.origin_m, self.vehicle_xy, self.radius_m)
 
 
 def wrap_rad(a: np.ndarray) -> np.ndarray:
@@ -103,11 +125,10 @@ def coverage(slope: np.ndarray, mask: np.ndarray) -> float:
     return float((mask & np.isfinite(slope)).sum()) / n if n else math.nan
 
 
-def evaluate(layers: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray], *, resolution_m: float,
-             origin_m: tuple[float, float], vehicle_xy: tuple[float, float], radius_m: float = 20.0,
+def evaluate(layers: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray], disc: Disc, *,
              lethal_slope_deg: float = LethalParams.lethal_slope_deg, min_true_slope_deg: float = 5.0,
              kernel_cells: int | None = None) -> dict[str, float]:
-    """Every metric over the cells within ``radius_m`` of the vehicle, flat dict.
+    """Every metric over the cells of ``disc`` (within its radius of the vehicle), flat dict.
 
     Keys: ``slope_rmse_deg``, ``dir_err_mean_deg``, ``dir_err_median_deg``, ``dir_err_p90_deg``,
     ``lethal_precision``, ``lethal_recall``, ``lethal_iou``, ``false_lethal_veg_m2`` (filtered),
@@ -115,7 +136,8 @@ def evaluate(layers: Mapping[str, np.ndarray], truth: Mapping[str, np.ndarray], 
     ``veg_removed_fraction``, ``coverage``, ``true_lethal_m2`` (known cells).
     """
     slope = layers["slope"]
-    mask = disc_mask(slope.shape, resolution_m, origin_m, vehicle_xy, radius_m)
+    resolution_m = disc.resolution_m
+    mask = disc.mask(slope.shape)
     d = direction_error_deg(layers["slope_dir"], truth["slope_dir"], truth["slope"], mask,
                             min_true_slope_deg=min_true_slope_deg)
     ls = lethal_scores(layers["lethal"], truth["lethal"], mask)

@@ -9,8 +9,7 @@ from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams
 from slopemap.core.snapshot import MapSnapshot
 from slopemap_lab.sim import metrics
-from slopemap_lab.sim.drive import Drive, PoseNoise
-from slopemap_lab.sim.lidar import LidarOptions
+from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.scenes import Scene, get_scene
 
 
@@ -25,28 +24,29 @@ def score(snapshot: MapSnapshot, scene: Scene, params: CoreParams, *, radius_m: 
     lp = params.lethal
     truth = truth_for(snapshot, scene, lp.lethal_slope_deg)
     x, y, _ = snapshot.vehicle.position
-    return metrics.evaluate(dict(snapshot.layers), truth, resolution_m=snapshot.resolution_m,
-                            origin_m=snapshot.origin_m, vehicle_xy=(x, y), radius_m=radius_m,
-                            lethal_slope_deg=lp.lethal_slope_deg,
+    disc = metrics.Disc(snapshot.resolution_m, snapshot.origin_m, (x, y), radius_m)
+    return metrics.evaluate(dict(snapshot.layers), truth, disc, lethal_slope_deg=lp.lethal_slope_deg,
                             kernel_cells=lp.kernel_cells(snapshot.resolution_m))
 
 
-def run_scene(name: str | Scene, params: CoreParams = CoreParams(), *, seconds: float | None = None,
-              speed_mps: float = 3.0, lidar: LidarOptions = LidarOptions(), lidar_rate_hz: float = 10.0,
-              pose_noise: PoseNoise = PoseNoise(), seed: int = 0, radius_m: float = 20.0,
-              compare_filter: bool = True,
+def run_scene(scene: str | Scene | Drive, params: CoreParams = CoreParams(), *, seconds: float | None = None,
+              radius_m: float = 20.0, compare_filter: bool = True,
               on_frame: Callable[[MapSnapshot], None] | None = None) -> tuple[MapSnapshot, dict]:
-    """Drive scene ``name`` (or a :class:`Scene`) for ``seconds`` (default: the whole path) and
-    return the final snapshot and its metrics.
+    """Drive a scene for ``seconds`` (default: the whole path) and return the final snapshot and
+    its metrics.
 
-    The mapper gets map-frame clouds with roughness and the reported pose. With
-    ``compare_filter`` the same clouds also go through a second mapper with the vegetation
-    filter off, adding ``false_lethal_veg_off_m2`` (its false-lethal area under vegetation),
+    ``scene`` is a :class:`Drive` (the scene and the vehicle: speed, LiDAR, its rate, pose noise,
+    seed), or a :class:`Scene` or its name, driven by the default ``Drive(scene)``. The mapper
+    gets map-frame clouds with roughness and the reported pose. With ``compare_filter`` the same
+    clouds also go through a second mapper with the vegetation filter off, adding
+    ``false_lethal_veg_off_m2`` (its false-lethal area under vegetation),
     ``veg_filter_removed_fraction`` (``1 - on / off``) and ``lethal_iou_filter_off``.
     """
-    scene = get_scene(name) if isinstance(name, str) else name
-    vehicle = Drive(scene, speed_mps=speed_mps, lidar=lidar, lidar_rate_hz=lidar_rate_hz,
-                    pose_noise=pose_noise, seed=seed)
+    if isinstance(scene, Drive):
+        vehicle = scene
+    else:
+        vehicle = Drive(get_scene(scene) if isinstance(scene, str) else scene)
+    scene = vehicle.scene
     mapper = SlopeMapper(params)
     off_params = dataclasses.replace(params, lethal=dataclasses.replace(params.lethal,
                                                                         vegetation_filter=False))

@@ -15,7 +15,7 @@ from slopemap_lab.demo.participants import serve_flags
 from slopemap_lab.demo.scene_run import DEMO_SCENES, LOOP_SCENES, RAW_SCENES, check_user_sets, frame_count, parse_scenes
 from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.lidar import LidarOptions
-from slopemap_lab.sim.scenes import plane
+from slopemap_lab.sim.scenes import get_scene, plane
 
 
 def scene(**kw):
@@ -144,7 +144,8 @@ def test_the_demo_bag_holds_sensor_frame_clouds_odometry_and_the_sensor_mounting
     from slopemap_lab.demo.bag import SENSOR_FRAME, START_NS, write_scene_bag
 
     lidar = LidarOptions(rings=4, azimuth_step_deg=10.0)
-    counts = write_scene_bag(tmp_path / "drive", "berms", seconds=0.4, rate_hz=5.0, lidar=lidar)
+    counts = write_scene_bag(tmp_path / "drive", Drive(get_scene("berms"), lidar=lidar, lidar_rate_hz=5.0),
+                             seconds=0.4)
     assert counts == {"/tf_static": 1, "/odom": 3, "/points_ground": 3}
     reader = open_bag(tmp_path / "drive")
     try:

@@ -72,8 +72,7 @@ def test_disc_and_coverage_and_evaluate():
     assert metrics.coverage(slope, np.ones(shape, bool)) == 0.5
     layers = {"slope": slope, "slope_dir": np.zeros(shape, np.float32),
               "lethal": np.where(np.isfinite(slope), 0, 255).astype(np.uint8)}
-    m = metrics.evaluate(layers, _truth(shape, math.radians(5.0)), resolution_m=1.0, origin_m=(0.0, 0.0),
-                         vehicle_xy=(5.0, 7.0), radius_m=2.5)
+    m = metrics.evaluate(layers, _truth(shape, math.radians(5.0)), metrics.Disc(1.0, (0.0, 0.0), (5.0, 7.0), 2.5))
     assert m["coverage"] == 1.0 and m["slope_rmse_deg"] == pytest.approx(0.0, abs=1e-5)
     assert m["dir_err_mean_deg"] == pytest.approx(0.0, abs=1e-5)
     assert math.isnan(m["lethal_iou"]) and m["false_lethal_veg_m2"] == 0.0

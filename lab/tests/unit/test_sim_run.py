@@ -5,6 +5,7 @@ import math
 import numpy as np
 
 from slopemap.core.params import CoreParams, GridParams
+from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.lidar import LidarOptions
 from slopemap_lab.sim.run import run_scene, truth_for
 from slopemap_lab.sim.scenes import plane
@@ -15,7 +16,7 @@ SMALL_GRID = CoreParams(grid=GridParams(size_m=24.0))
 
 def test_a_plane_maps_to_its_slope_and_is_not_lethal():
     scene = plane(10.0, 60.0, half_extent_m=25.0)
-    snap, m = run_scene(scene, SMALL_GRID, seconds=0.5, lidar=FAST, radius_m=8.0)
+    snap, m = run_scene(Drive(scene, lidar=FAST), SMALL_GRID, seconds=0.5, radius_m=8.0)
     assert m["frames"] == 6
     assert m["coverage"] > 0.6  # the ground within ~4 m of a 2 m mount is a blind spot
     assert m["slope_rmse_deg"] < 1.5
@@ -27,6 +28,6 @@ def test_a_plane_maps_to_its_slope_and_is_not_lethal():
 
 def test_a_steep_plane_is_lethal_where_known():
     scene = plane(25.0, 0.0, half_extent_m=25.0)
-    _, m = run_scene(scene, SMALL_GRID, seconds=0.3, lidar=FAST, radius_m=8.0)
+    _, m = run_scene(Drive(scene, lidar=FAST), SMALL_GRID, seconds=0.3, radius_m=8.0)
     assert m["lethal_recall"] > 0.95 and m["lethal_precision"] == 1.0
     assert math.isnan(m["veg_filter_removed_fraction"])  # no vegetation, nothing to remove

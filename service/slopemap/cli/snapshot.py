@@ -132,14 +132,14 @@ def run(args: argparse.Namespace) -> int:
                                                     title=f"{title}: allowed headings (green)", resolution_m=r)
             except ValueError as exc:
                 return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
-        elif drawn_as == "map":
-            image = render.render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=args.scale,
-                                      vehicle_rc=vehicle_rc, vehicle_yaw_rad=yaw, title=title, legend=True,
-                                      resolution_m=r)
         else:
-            name = "cost" if drawn_as == "cost" else next(iter(layers))
-            image = render.render_layer(name, layers[name], scale=args.scale, vehicle_rc=vehicle_rc,
-                                        vehicle_yaw_rad=yaw, title=title, legend=True, resolution_m=r)
+            decor = render.Decor(scale=args.scale, title=title, legend=True, vehicle_rc=vehicle_rc,
+                                 vehicle_yaw_rad=yaw, resolution_m=r)
+            if drawn_as == "map":
+                image = render.render_map(layers, decor, lethal_slope_deg=lethal_slope_deg)
+            else:
+                name = "cost" if drawn_as == "cost" else next(iter(layers))
+                image = render.render_layer(name, layers[name], decor)
         try:
             render.write_png(args.out, image)
         except OSError as exc:

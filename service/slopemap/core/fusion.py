@@ -107,13 +107,15 @@ def update_angle(angle: np.ndarray, variance: np.ndarray, known: np.ndarray, mea
     return _fused(angle, stepped, measured, update, first), new_var, known | observed
 
 
-def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
-                  mx: np.ndarray, my: np.ndarray, v_new: np.ndarray, observed: np.ndarray,
+def update_vector(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
+                  measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
                   params: FusionParams):
     """Kalman step for a 2-D vector whose components share one variance (eqs. 5, 7, 9 per component).
 
-    Returns ``(vx, vy, variance, known)``, new float32 / bool arrays.
+    :func:`update_scalar`'s arguments, with ``value`` and ``measured`` each an ``(x, y)`` pair of
+    arrays. Returns ``(vx, vy, variance, known)``, new float32 / bool arrays.
     """
+    (vx, vy), (mx, my) = value, measured
     gain, new_var, update, first = _step(variance, known, v_new, observed, params)
     return (_fused(vx, ops.lerp(vx, mx, gain), mx, update, first),
             _fused(vy, ops.lerp(vy, my, gain), my, update, first), new_var, known | observed)

@@ -12,6 +12,7 @@ and heading k exceeds the limits when p_k > tan(up), -p_k > tan(down) or |r_k| >
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -127,8 +128,26 @@ def open_close_cells(cells: np.ndarray, shape: tuple[int, int],
     return rows, cols, lethal.open_close(crop, kernel_cells)
 
 
-def headings_blocked(grad_x: np.ndarray, grad_y: np.ndarray, slope_rad: np.ndarray, known: np.ndarray,
-                     dir_known: np.ndarray, lethal_mask: np.ndarray, params: TraverseParams,
+@dataclasses.dataclass(frozen=True)
+class Ascent:
+    """The fused slope as :func:`headings_blocked` reads it; ``(H, W)`` arrays.
+
+    Attributes:
+        grad_x, grad_y: float32, the fused ascent as a tan-slope vector (dh/dx, dh/dy), m/m; read
+            on known cells; 0 where the direction is not known.
+        slope_rad: float32, atan(|g|) (the fused slope), rad; NaN where unknown.
+        known: bool, cells with a fused slope.
+        dir_known: bool, cells whose ascent direction is known.
+    """
+
+    grad_x: np.ndarray
+    grad_y: np.ndarray
+    slope_rad: np.ndarray
+    known: np.ndarray
+    dir_known: np.ndarray
+
+
+def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraverseParams,
                      kernel_cells: int) -> np.ndarray:
     """The headings a vehicle may not take on each cell, as a bitmask.
 
@@ -143,12 +162,8 @@ def headings_blocked(grad_x: np.ndarray, grad_y: np.ndarray, slope_rad: np.ndarr
     crop around them (:func:`open_close_cells`); the result is the full-image one.
 
     Args:
-        grad_x, grad_y: float32 ``(H, W)``, the fused ascent as a tan-slope vector (dh/dx, dh/dy),
-            m/m; read on known cells; 0 where the direction is not known.
-        slope_rad: float32 ``(H, W)``, atan(|g|) (the fused slope), rad; NaN where unknown.
-        known: bool ``(H, W)``, cells with a fused slope.
-        dir_known: bool ``(H, W)``, cells whose ascent direction is known.
-        lethal_mask: bool ``(H, W)``, lethal cells (a subset of ``known``).
+        ascent: the fused slope: the ascent vector, its slope, and where they are known.
+        lethal_mask: bool ``(H, W)``, lethal cells (a subset of ``ascent.known``).
         params: the limits and N = ``heading_bins``.
         kernel_cells: side of the opening/closing kernel, cells (:meth:`LethalParams.kernel_cells`).
 
@@ -156,6 +171,7 @@ def headings_blocked(grad_x: np.ndarray, grad_y: np.ndarray, slope_rad: np.ndarr
         uint16 ``(H, W)``: bit k set = heading psi_k blocked; bits >= N are 0 on known cells;
         lethal cells have all N bits set; unknown cells are :data:`layers.UNKNOWN_U16`.
     """
+    grad_x, grad_y, slope_rad, known = ascent.grad_x, ascent.grad_y, ascent.slope_rad, ascent.known
     # 0 unknown, 1 known, 2 lethal, then one table look-up instead of masked writes, which branch
     # per cell on the ring-shaped masks of a LiDAR map.
     code = _cell_code(known, lethal_mask)
@@ -172,7 +188,7 @@ def headings_blocked(grad_x: np.ndarray, grad_y: np.ndarray, slope_rad: np.ndarr
     if cells.size == 0:
         return out
     exceeds = exceeding(np.take(grad_x, cells), np.take(grad_y, cells), params)
-    unsure = ~np.asarray(dir_known, bool) & steep
+    unsure = ~np.asarray(ascent.dir_known, bool) & steep
     if unsure.any():  # paper fusion only: steep cells without a direction exceed in every bin
         slope_c = np.take(slope_rad, cells).astype(np.float32, copy=False)
         exceeds |= np.take(unsure, cells) & (np.tan(slope_c) > np.float32(t_min))

@@ -13,6 +13,7 @@ from slopemap.render.maps import (
     UNKNOWN_BGR,
     VEGETATION_BGR,
     VEHICLE_BGR,
+    Decor,
     colour_cells,
     colour_cost,
     colour_values,
@@ -26,9 +27,9 @@ from slopemap.render.maps import (
     vehicle_cell,
     write_png,
 )
-from slopemap.render.paths import attitude_plot, render_path_panel
+from slopemap.render.paths import PathMarks, attitude_plot, render_path_panel
 
 __all__ = ["CANOPY_BGR", "FLAT_GREY", "LETHAL_BGR", "LETHAL_GREY", "UNKNOWN_ALT_BGR", "UNKNOWN_BGR", "VEGETATION_BGR",
-           "VEHICLE_BGR", "attitude_plot", "colour_cells", "colour_cost", "colour_values", "legend_strip",
+           "VEHICLE_BGR", "Decor", "PathMarks", "attitude_plot", "colour_cells", "colour_cost", "colour_values", "legend_strip",
            "render_heading_roses", "render_layer", "render_map", "render_path_panel", "scale_bar_length_m",
            "scale_bar_strip", "hstack_panels", "side_by_side", "vehicle_cell", "write_png"]

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from slopemap.core.layers import HEADINGS_BLOCKED, UNKNOWN_U16
-from slopemap.render.maps import _text_strip, render_map
+from slopemap.render.maps import Decor, _text_strip, render_map
 from slopemap.core.params import LethalParams
 
 ALLOWED_BGR = (60, 150, 20)
@@ -42,7 +42,7 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
         raise ValueError(f"every_cells must be >= 1, got {every_cells}")
     blocked = np.asarray(layers[HEADINGS_BLOCKED])
     # The strips of render_map go below the map, so the map's pixels start at row 0 for the roses.
-    img = render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=scale, resolution_m=resolution_m)
+    img = render_map(layers, Decor(scale=scale, resolution_m=resolution_m), lethal_slope_deg=lethal_slope_deg)
     rows, _ = blocked.shape
     length = 0.45 * every_cells * scale
     half = every_cells // 2

@@ -7,11 +7,13 @@ map's row 0 (smallest y) is the image's bottom row.
 
 Any other single layer has :func:`render_layer`: ``cost`` in the same colours (free light, graded
 grey, lethal red), the rest as a grey ramp of their finite values. Given the cell size, a map
-gets a metre scale bar below it.
+gets a metre scale bar below it. What is drawn round the cells (the scale, the vehicle, the
+title, the key, the scale bar) is one :class:`Decor`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
@@ -118,40 +120,60 @@ def colour_values(name: str, values: np.ndarray) -> tuple[np.ndarray, tuple[floa
     return img, span
 
 
-def render_map(layers: Mapping[str, np.ndarray], *, lethal_slope_deg: float = LethalParams.lethal_slope_deg, scale: int = 4,
-               vehicle_rc: tuple[float, float] | None = None, vehicle_yaw_rad: float | None = None,
-               title: str | None = None, legend: bool = False, canopy_tint: bool = False,
-               resolution_m: float | None = None) -> np.ndarray:
+def _check_scale(scale: int) -> None:
+    if not (isinstance(scale, (int, np.integer)) and scale >= 1):
+        raise ValueError(f"scale must be an integer >= 1, got {scale!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class Decor:
+    """What :func:`render_map` and :func:`render_layer` draw round a map's cells.
+
+    Attributes:
+        scale: pixels per cell side (integer >= 1).
+        title: text in a strip above the map.
+        legend: add a colour key strip below the map.
+        vehicle_rc: the vehicle's ``(row, col)`` in the array (fractional allowed, see
+            :func:`vehicle_cell`); drawn as a ring, with a heading tick when ``vehicle_yaw_rad``
+            is given (ENU, from +x).
+        vehicle_yaw_rad: the vehicle's heading, rad.
+        resolution_m: the cell size, m; when given, a metre scale bar strip goes below the map.
+    """
+
+    scale: int = 4
+    title: str | None = None
+    legend: bool = False
+    vehicle_rc: tuple[float, float] | None = None
+    vehicle_yaw_rad: float | None = None
+    resolution_m: float | None = None
+
+    def __post_init__(self) -> None:
+        _check_scale(self.scale)
+
+
+def render_map(layers: Mapping[str, np.ndarray], decor: Decor = Decor(), *,
+               lethal_slope_deg: float = LethalParams.lethal_slope_deg, canopy_tint: bool = False) -> np.ndarray:
     """Render a map window as a BGR image ``(rows * scale [+ strips], cols * scale, 3)`` uint8.
 
     Args:
         layers: layer name -> array, see :func:`colour_cells`.
+        decor: the scale, the vehicle marker, the title, key and scale bar strips.
         lethal_slope_deg: slope drawn darkest, deg.
-        scale: pixels per cell side (integer >= 1).
-        vehicle_rc: the vehicle's ``(row, col)`` in the array (fractional allowed); drawn as a
-            ring, with a heading tick when ``vehicle_yaw_rad`` is given (ENU, from +x).
-        title: text in a strip above the map.
-        legend: add a colour key strip below the map.
         canopy_tint: read ``vegetation`` as canopy presence (for truth layers).
-        resolution_m: the cell size, m; when given, a metre scale bar strip goes below the map.
     """
-    _check_scale(scale)
     cells = colour_cells(layers, lethal_slope_deg=lethal_slope_deg, canopy_tint=canopy_tint)
-    key = legend_strip(cells.shape[1] * scale, canopy_tint=canopy_tint) if legend else None
-    return _compose(cells, scale=scale, vehicle_rc=vehicle_rc, vehicle_yaw_rad=vehicle_yaw_rad, title=title,
-                    key=key, resolution_m=resolution_m)
+    key = legend_strip(cells.shape[1] * decor.scale, canopy_tint=canopy_tint) if decor.legend else None
+    return _compose(cells, decor, key)
 
 
-def render_layer(name: str, values: np.ndarray, *, scale: int = 4, vehicle_rc: tuple[float, float] | None = None,
-                 vehicle_yaw_rad: float | None = None, title: str | None = None, legend: bool = False,
-                 resolution_m: float | None = None) -> np.ndarray:
+def render_layer(name: str, values: np.ndarray, decor: Decor = Decor()) -> np.ndarray:
     """Render one layer that :func:`render_map` cannot (it needs ``slope`` or ``lethal``).
 
     ``cost`` in :func:`colour_cost`'s colours; any other layer as :func:`colour_values`' grey
-    ramp, its value range appended to the title (a grey alone does not say what it measures).
-    The other arguments are :func:`render_map`'s.
+    ramp, its value range put before the title (a grey alone does not say what it measures).
+    ``decor`` is :func:`render_map`'s.
     """
-    _check_scale(scale)
+    title, scale = decor.title, decor.scale
     if name == "cost":
         cells = colour_cost(values)
         items = [("free", (FLAT_GREY,) * 3), ("graded", ((FLAT_GREY + LETHAL_GREY) // 2,) * 3),
@@ -164,20 +186,14 @@ def render_layer(name: str, values: np.ndarray, *, scale: int = 4, vehicle_rc: t
         title = f"{name} {rng}; {title}" if title else f"{name} {rng}"
         items = ([(f"{lo:.4g}", (FLAT_GREY,) * 3), (f"{hi:.4g}", (LETHAL_GREY,) * 3)] if span is not None
                  else []) + [("unknown", UNKNOWN_BGR)]
-    key = _key_strip(items, cells.shape[1] * scale) if legend else None
-    return _compose(cells, scale=scale, vehicle_rc=vehicle_rc, vehicle_yaw_rad=vehicle_yaw_rad, title=title,
-                    key=key, resolution_m=resolution_m)
+    key = _key_strip(items, cells.shape[1] * scale) if decor.legend else None
+    return _compose(cells, dataclasses.replace(decor, title=title), key)
 
 
-def _check_scale(scale: int) -> None:
-    if not (isinstance(scale, (int, np.integer)) and scale >= 1):
-        raise ValueError(f"scale must be an integer >= 1, got {scale!r}")
-
-
-def _compose(cells: np.ndarray, *, scale: int, vehicle_rc: tuple[float, float] | None,
-             vehicle_yaw_rad: float | None, title: str | None, key: np.ndarray | None,
-             resolution_m: float | None) -> np.ndarray:
-    """Cells (array orientation) to the image: north up, scaled, the vehicle, then the strips."""
+def _compose(cells: np.ndarray, decor: Decor, key: np.ndarray | None) -> np.ndarray:
+    """Cells (array orientation) to the image: north up, scaled, the vehicle, then the strips (the
+    title above; the scale bar, then ``key`` when given, below)."""
+    scale, vehicle_rc, vehicle_yaw_rad = decor.scale, decor.vehicle_rc, decor.vehicle_yaw_rad
     rows, cols = cells.shape[:2]
     img = np.ascontiguousarray(np.flipud(cells))  # row 0 (min y) at the bottom: north up
     if scale > 1:
@@ -193,11 +209,11 @@ def _compose(cells: np.ndarray, *, scale: int, vehicle_rc: tuple[float, float] |
                    int(round(py - 2.5 * radius * math.sin(vehicle_yaw_rad))))
             cv2.line(img, (px, py), tip, VEHICLE_BGR, max(1, scale // 2), cv2.LINE_AA)
     parts = []
-    if title:
-        parts.append(_text_strip(title, img.shape[1]))
+    if decor.title:
+        parts.append(_text_strip(decor.title, img.shape[1]))
     parts.append(img)
-    if resolution_m is not None:
-        parts.append(scale_bar_strip(img.shape[1], resolution_m, scale))
+    if decor.resolution_m is not None:
+        parts.append(scale_bar_strip(img.shape[1], decor.resolution_m, scale))
     if key is not None:
         parts.append(key)
     return np.vstack(parts) if len(parts) > 1 else img
@@ -274,10 +290,10 @@ def side_by_side(map_layers: Mapping[str, np.ndarray], truth_layers: Mapping[str
                  vehicle_rc: tuple[float, float] | None = None,
                  titles: tuple[str, str] = ("map", "truth"), gap_px: int = 6) -> np.ndarray:
     """The map (paper colours) beside the truth on the same lattice (canopy tinted green)."""
-    left = render_map(map_layers, lethal_slope_deg=lethal_slope_deg, scale=scale,
-                      vehicle_rc=vehicle_rc, title=titles[0], legend=True)
-    right = render_map(truth_layers, lethal_slope_deg=lethal_slope_deg, scale=scale,
-                       vehicle_rc=vehicle_rc, title=titles[1], legend=True, canopy_tint=True)
+    left = render_map(map_layers, Decor(scale=scale, title=titles[0], legend=True, vehicle_rc=vehicle_rc),
+                      lethal_slope_deg=lethal_slope_deg)
+    right = render_map(truth_layers, Decor(scale=scale, title=titles[1], legend=True, vehicle_rc=vehicle_rc),
+                       lethal_slope_deg=lethal_slope_deg, canopy_tint=True)
     return hstack_panels([left, right], gap_px)
 
 

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 
@@ -14,7 +15,7 @@ import cv2
 import numpy as np
 
 from slopemap.core.params import LethalParams
-from slopemap.render.maps import _text_strip, legend_strip, render_map, scale_bar_strip
+from slopemap.render.maps import Decor, _text_strip, legend_strip, render_map, scale_bar_strip
 
 TRACK_BGR = (0, 140, 255)  # orange: reads on grey, black and blue
 GOAL_BGR = (0, 170, 0)
@@ -33,40 +34,53 @@ def to_pixels(xy_m: np.ndarray, origin_m: tuple[float, float], resolution_m: flo
     return np.stack([np.round(px), np.round(py)], axis=1).astype(np.int32)
 
 
+@dataclasses.dataclass(frozen=True)
+class PathMarks:
+    """What :func:`render_path_panel` draws on the map, map frame.
+
+    Attributes:
+        track_xy_m: ``(M, 2)`` the driven positions, m.
+        start_xy_m, goal_xy_m: m.
+        vehicle_yaw_rad: the vehicle's final heading (an arrow at the track's end), rad; None: no arrow.
+    """
+
+    track_xy_m: np.ndarray
+    start_xy_m: tuple[float, float]
+    goal_xy_m: tuple[float, float]
+    vehicle_yaw_rad: float | None = None
+
+
 def render_path_panel(layers: Mapping[str, np.ndarray], origin_m: tuple[float, float], resolution_m: float,
-                      track_xy_m: np.ndarray, *, start_xy_m: tuple[float, float], goal_xy_m: tuple[float, float],
-                      title: str, lethal_slope_deg: float = LethalParams.lethal_slope_deg, scale: int = 3,
-                      vehicle_yaw_rad: float | None = None) -> np.ndarray:
+                      marks: PathMarks, *, title: str, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
+                      scale: int = 3) -> np.ndarray:
     """The map with the driven track (orange), the start (blue ring) and the goal (green cross).
 
     Args:
         layers: the map's layers (``slope``, ``lethal``...), ``(rows, cols)``, row 0 at min y.
         origin_m: min corner of cell ``[0, 0]``, m.
         resolution_m: cell side, m.
-        track_xy_m: ``(M, 2)`` the driven positions, m.
-        start_xy_m, goal_xy_m: m.
+        marks: the track, the start, the goal and the final heading.
         title: the strip above the map.
         lethal_slope_deg, scale: as :func:`slopemap.render.render_map`.
-        vehicle_yaw_rad: the vehicle's final heading (a tick at the track's end), rad.
 
     Returns:
         BGR uint8 image: title, map, scale bar, legend.
     """
-    img = render_map(layers, lethal_slope_deg=lethal_slope_deg, scale=scale)
+    img = render_map(layers, Decor(scale=scale), lethal_slope_deg=lethal_slope_deg)
     rows = next(iter(layers.values())).shape[0]
     thick = max(2, scale // 2 + 1)
-    pts = to_pixels(track_xy_m, origin_m, resolution_m, rows, scale)
+    pts = to_pixels(marks.track_xy_m, origin_m, resolution_m, rows, scale)
     if len(pts) > 1:
         cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, TRACK_BGR, thick, cv2.LINE_AA)
-    s = to_pixels(np.array([start_xy_m]), origin_m, resolution_m, rows, scale)[0]
-    g = to_pixels(np.array([goal_xy_m]), origin_m, resolution_m, rows, scale)[0]
+    s = to_pixels(np.array([marks.start_xy_m]), origin_m, resolution_m, rows, scale)[0]
+    g = to_pixels(np.array([marks.goal_xy_m]), origin_m, resolution_m, rows, scale)[0]
     size = 3 * scale + 2
     cv2.circle(img, tuple(int(v) for v in s), size, START_BGR, thick, cv2.LINE_AA)
     cv2.drawMarker(img, tuple(int(v) for v in g), GOAL_BGR, cv2.MARKER_CROSS, 3 * size, thick + 1, cv2.LINE_AA)
-    if len(pts) and vehicle_yaw_rad is not None:
+    yaw = marks.vehicle_yaw_rad
+    if len(pts) and yaw is not None:
         end = pts[-1]
-        tip = (int(round(end[0] + 2 * size * math.cos(vehicle_yaw_rad))),
-               int(round(end[1] - 2 * size * math.sin(vehicle_yaw_rad))))
+        tip = (int(round(end[0] + 2 * size * math.cos(yaw))), int(round(end[1] - 2 * size * math.sin(yaw))))
         cv2.arrowedLine(img, (int(end[0]), int(end[1])), tip, TRACK_BGR, thick, cv2.LINE_AA, tipLength=0.4)
     width = img.shape[1]
     return np.vstack([_text_strip(title, width), img, scale_bar_strip(width, resolution_m, scale),

@@ -10,7 +10,7 @@ import numpy as np
 
 from slopemap.segment.height import height_above_ground
 from slopemap.segment.params import SegmentationParams
-from slopemap.segment.refine import refine_ground
+from slopemap.segment.refine import Refinement, refine_ground
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,11 +79,7 @@ def finish(xyz: np.ndarray, ground: np.ndarray, params: SegmentationParams, meth
     above the ground they give."""
     if params.refine:
         labelled = int(np.count_nonzero(ground))
-        ground, hag = refine_ground(xyz, ground, cell_m=params.refine_cell_m, step_m=params.elevated_step_m,
-                                    max_area_m2=params.elevated_max_area_m2,
-                                    small_area_m2=params.fragment_max_area_m2, base_tol_m=params.base_tol_m,
-                                    obstacle_min_m=params.obstacle_min_m, height_cell_m=params.height_cell_m,
-                                    height_fill_m=params.height_fill_m)
+        ground, hag = refine_ground(xyz, ground, Refinement.of(params))
         return Segmentation(ground, hag, method, labelled - int(np.count_nonzero(ground)))
     hag = height_above_ground(xyz, ground, cell_m=params.height_cell_m, fill_m=params.height_fill_m)
     return Segmentation(ground, hag, method)

@@ -26,9 +26,15 @@ numpy and scipy's graph components only.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from slopemap.segment.height import MAX_CELLS, height_above_ground
+
+if TYPE_CHECKING:
+    from slopemap.segment.params import SegmentationParams
 
 #: Neighbour offsets ``(rows, cols)`` within two cells, one of each +/- pair: a gap of one cell
 #: (an object's side, whose points are not ground) still links, or steps between, its two sides.
@@ -115,14 +121,11 @@ def elevated_cells(grid: _LowestGround, step_m: float, max_area_m2: float, small
     return out[0], out[1]
 
 
-def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m: float, max_area_m2: float,
-                  small_area_m2: float, base_tol_m: float, obstacle_min_m: float, height_cell_m: float,
-                  height_fill_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """The segmentation's ground labels without elevated tops and object bases, and the heights.
+@dataclasses.dataclass(frozen=True)
+class Refinement:
+    """How :func:`refine_ground` refines (see the module).
 
-    Args:
-        xyz: float32 ``(N, 3)``, m, z up (the sensor frame); non-finite points are never ground.
-        ground: bool ``(N,)``, the segmentation's labels.
+    Attributes:
         cell_m: side of the refinement grid, m.
         step_m: the largest height difference that links two cells, m.
         max_area_m2: the largest top that is taken off, m^2.
@@ -133,17 +136,46 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, step_m:
         obstacle_min_m: a non-ground point this high above the ground is an obstacle, m.
         height_cell_m, height_fill_m: the heights-above-ground grid
             (:func:`~slopemap.segment.height.height_above_ground`).
+    """
+
+    cell_m: float
+    step_m: float
+    max_area_m2: float
+    small_area_m2: float
+    base_tol_m: float
+    obstacle_min_m: float
+    height_cell_m: float
+    height_fill_m: float
+
+    @classmethod
+    def of(cls, params: SegmentationParams) -> Refinement:
+        """The refinement a segmentation's parameters configure."""
+        return cls(cell_m=params.refine_cell_m, step_m=params.elevated_step_m,
+                   max_area_m2=params.elevated_max_area_m2, small_area_m2=params.fragment_max_area_m2,
+                   base_tol_m=params.base_tol_m, obstacle_min_m=params.obstacle_min_m,
+                   height_cell_m=params.height_cell_m, height_fill_m=params.height_fill_m)
+
+
+def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tuple[np.ndarray, np.ndarray]:
+    """The segmentation's ground labels without elevated tops and object bases, and the heights.
+
+    Args:
+        xyz: float32 ``(N, 3)``, m, z up (the sensor frame); non-finite points are never ground.
+        ground: bool ``(N,)``, the segmentation's labels.
+        spec: the grid, the step, the areas and tolerances of the refinement.
 
     Returns:
         ``(ground bool (N,), height_above_ground_m float32 (N,))``: a subset of ``ground``, and
         the heights as :func:`~slopemap.segment.height.height_above_ground` gives them from it.
     """
+    cell_m, step_m, base_tol_m, obstacle_min_m = spec.cell_m, spec.step_m, spec.base_tol_m, spec.obstacle_min_m
+    height_cell_m, height_fill_m = spec.height_cell_m, spec.height_fill_m
     ground = ground.copy()
     if not ground.any():
         return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
     g = np.flatnonzero(ground)
     grid = _LowestGround(np.take(xyz, g, axis=0), cell_m)  # take: a row gather, faster than xyz[g]
-    top, small = elevated_cells(grid, step_m, max_area_m2, small_area_m2)
+    top, small = elevated_cells(grid, step_m, spec.max_area_m2, spec.small_area_m2)
     z = grid.z
     # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
     ground[g[top[grid.cell_of] | (z > grid.z_min[grid.cell_of] + step_m)]] = False

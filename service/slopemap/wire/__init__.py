@@ -49,7 +49,7 @@ from slopemap.wire.msgpack_codec import (
     header,
     map_summary,
 )
-from slopemap.wire.pointcloud import pack_points, read_points
+from slopemap.wire.pointcloud import PointLayout, pack_points, read_points
 
 __all__ = [
     "Cloud",
@@ -60,6 +60,7 @@ __all__ = [
     "FORMAT_MSGPACK",
     "GridMap",
     "GroundCloud",
+    "PointLayout",
     "PoseMessage",
     "Status",
     "Tile",

@@ -29,7 +29,7 @@ from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
 from slopemap.wire.messages import INT32_MAX, NSEC_PER_SEC
-from slopemap.wire.pointcloud import pack_points, read_points
+from slopemap.wire.pointcloud import PointLayout, pack_points, read_points
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
@@ -194,9 +194,7 @@ def decode_cloud_cdr(payload: bytes | memoryview, *, limits: DecodeLimits = DEFA
     """``(stamp_ns, frame_id, xyz, roughness)`` of a CDR sensor_msgs/PointCloud2."""
     msg = deserialize(payload, POINTCLOUD2)
     stamp_ns = stamp_of(msg.header, "PointCloud2")
-    xyz, roughness = read_points(
-        msg.fields, point_step=msg.point_step, row_step=msg.row_step, height=msg.height, width=msg.width,
-        is_bigendian=bool(msg.is_bigendian), data=msg.data, roughness_field=roughness_field, limits=limits)
+    xyz, roughness = read_points(PointLayout.of(msg), roughness_field=roughness_field, limits=limits)
     return stamp_ns, msg.header.frame_id, xyz, roughness
 
 

@@ -17,7 +17,7 @@ from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE, Pose
 from slopemap.wire import cdr
 from slopemap.wire import msgpack_codec
 from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
-from slopemap.wire.pointcloud import read_points
+from slopemap.wire.pointcloud import PointLayout, read_points
 
 #: The two payload formats :func:`detect_format` tells apart.
 FORMAT_MSGPACK = "msgpack"
@@ -120,9 +120,7 @@ def decode_cloud(payload: bytes | memoryview, encoding: str | None = None, *,
                                                                   roughness_field=roughness_field)
         return Cloud(stamp_ns, frame_id, xyz, roughness)
     msg = msgpack_codec.decode_ground_cloud(payload, limits=limits)
-    xyz, roughness = read_points(
-        msg.fields, point_step=msg.point_step, row_step=msg.row_step, height=msg.height, width=msg.width,
-        is_bigendian=msg.is_bigendian, data=msg.data, roughness_field=roughness_field, limits=limits)
+    xyz, roughness = read_points(PointLayout.of(msg), roughness_field=roughness_field, limits=limits)
     return Cloud(msgpack_codec.stamp_ns_of(msg.header), msg.header.frame_id, xyz, roughness)
 
 

@@ -8,6 +8,7 @@ the payload (no copy at all); otherwise it is one vectorised copy.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections.abc import Iterable
 from typing import Any
@@ -33,24 +34,37 @@ def _field_tuple(f: Any) -> tuple[str, int, int, int]:
     return str(name), int(offset), int(datatype), int(count)
 
 
-def read_points(
-    fields: Iterable[Any],
-    *,
-    point_step: int,
-    row_step: int,
-    height: int,
-    width: int,
-    is_bigendian: bool,
-    data: bytes | memoryview | np.ndarray,
-    roughness_field: str | None = "roughness",
-    limits: DecodeLimits = DEFAULT_LIMITS,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Points of a PointCloud2 layout as ``(xyz, roughness)``.
+@dataclasses.dataclass(frozen=True)
+class PointLayout:
+    """The points of a sensor_msgs/PointCloud2 (or a GroundCloud): their layout and their bytes.
 
-    Args:
+    Attributes:
         fields: PointField-like objects (``name, offset, datatype, count`` attributes), dicts or tuples.
         point_step, row_step, height, width, is_bigendian: as in sensor_msgs/PointCloud2.
         data: the point bytes, ``height * row_step`` long.
+    """
+
+    fields: Iterable[Any]
+    point_step: int
+    row_step: int
+    height: int
+    width: int
+    is_bigendian: bool
+    data: bytes | memoryview | np.ndarray
+
+    @classmethod
+    def of(cls, msg: Any) -> PointLayout:
+        """The layout of a decoded cloud message: anything with PointCloud2's attributes."""
+        return cls(msg.fields, msg.point_step, msg.row_step, msg.height, msg.width, bool(msg.is_bigendian),
+                   msg.data)
+
+
+def read_points(layout: PointLayout, *, roughness_field: str | None = "roughness",
+                limits: DecodeLimits = DEFAULT_LIMITS) -> tuple[np.ndarray, np.ndarray | None]:
+    """Points of a PointCloud2 layout as ``(xyz, roughness)``.
+
+    Args:
+        layout: the fields, the steps and shape, the byte order and the bytes.
         roughness_field: name of the optional roughness field; None to ignore roughness.
         limits: ``max_points`` is checked first, before anything else is looked at.
 
@@ -63,6 +77,8 @@ def read_points(
         WireError: ``too_many_points``, ``bad_point_step``, ``bad_row_step``, ``bad_data_length``,
             ``missing_field``, ``bad_field``, ``bad_count``, ``bad_datatype``.
     """
+    fields, is_bigendian, data = layout.fields, layout.is_bigendian, layout.data
+    height, width, point_step, row_step = layout.height, layout.width, layout.point_step, layout.row_step
     n = limits.check_points(height, width)
     height, width, point_step, row_step = int(height), int(width), int(point_step), int(row_step)
     if n and point_step <= 0:
