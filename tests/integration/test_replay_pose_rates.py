@@ -20,7 +20,7 @@ from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
-from slopemap_lab.sim.bag import write_drive_bag
+from slopemap_lab.sim.bag import BagLayout, write_drive_bag
 from slopemap_lab.sim.drive import drive
 from test_replay_publish import NS, service_endpoint, warm_up
 
@@ -52,7 +52,7 @@ def publish_bag(service, tmp_path, pose_hz: int, rate: str, status_period_s: flo
     cloud_hz, pose_rate_div, _ = POSE_STREAMS[pose_hz]
     frames = list(drive(get_scene("slopes"), seconds=DRIVE_S, lidar=LIDAR, lidar_rate_hz=cloud_hz, seed=11))
     bag = tmp_path / "drive"
-    write_drive_bag(bag, frames, pose_rate_div=pose_rate_div)
+    write_drive_bag(bag, frames, BagLayout(pose_rate_div=pose_rate_div))
     # Never stale: the cost layer is compared as mapped, not as the stale view of it.
     proc, session = service("--set", f"publish.status_period_s={status_period_s}", "--set", "publish.stale_after_s=0")
     status = svc.Collector()

@@ -10,7 +10,7 @@ import pytest
 
 import svc
 from slopemap import cli, wire
-from slopemap_lab.sim.bag import write_drive_bag
+from slopemap_lab.sim.bag import BagLayout, write_drive_bag
 from slopemap.core import layers
 from slopemap.config import ServiceConfig
 from slopemap.recording.replay import replay_offline
@@ -44,7 +44,7 @@ def test_published_bag_maps_in_the_service_as_offline(service, tmp_path, frames,
     warm = warm_up(proc, session, status, frames[0])
 
     bag = tmp_path / "drive"
-    write_drive_bag(bag, frames, storage="mcap", pose_source=pose_source, cloud_latency_s=0.05)
+    write_drive_bag(bag, frames, BagLayout(pose_source=pose_source, cloud_latency_s=0.05), storage="mcap")
     # Half real time: a loaded CI machine must still keep up, or drops would change the map.
     code = cli.main(["replay", str(bag), "--publish", "--rate", "0.5", "-q", "--mode", "peer",
                      "--connect", service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}", *extra])

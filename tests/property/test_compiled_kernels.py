@@ -77,8 +77,8 @@ def test_fusion_steps_agree_to_the_bit(data, floor):
     var, v_new = grid(np.float32(1e-6), 5), grid(np.float32(1e-4), 5)
     var[~known] = np.nan  # as the state holds unknown cells
     p = FusionParams(variance_floor=floor)
-    for x, y in zip(fusion.update_vector(vx, vy, var, known, mx, my, v_new, observed, p),
-                    compiled.KERNELS.update_vector(vx, vy, var, known, mx, my, v_new, observed, p)):
+    for x, y in zip(fusion.update_vector((vx, vy), var, known, (mx, my), v_new, observed, p),
+                    compiled.KERNELS.update_vector((vx, vy), var, known, (mx, my), v_new, observed, p)):
         assert _same(x, y)
     for x, y in zip(fusion.update_scalar(vx, var, known, mx, v_new, observed, p),
                     compiled.KERNELS.update_scalar(vx, var, known, mx, v_new, observed, p)):

@@ -13,7 +13,7 @@ import pytest
 
 from slopemap import cli, wire
 from slopemap.bag import BagError, BagWriter, ODOMETRY, POINTCLOUD2, POSE_STAMPED, TF_MESSAGE, tf_message_cdr
-from slopemap_lab.sim.bag import write_drive_bag
+from slopemap_lab.sim.bag import BagLayout, write_drive_bag
 from slopemap.config import ServiceConfig, load
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.pose import Pose, compose, interpolate, transform_points, yaw_quaternion
@@ -83,7 +83,7 @@ def replay(path, cfg: ServiceConfig = ServiceConfig(), **kwargs):
 @pytest.mark.parametrize("pose_source", ["odometry", "pose", "tf"])
 def test_replayed_map_equals_core_fed_directly(tmp_path, frames, storage, pose_source):
     bag = tmp_path / "drive"
-    counts = write_drive_bag(bag, frames, storage=storage, pose_source=pose_source)
+    counts = write_drive_bag(bag, frames, BagLayout(pose_source=pose_source), storage=storage)
     assert counts["/points_ground"] == len(frames)
     source, result = replay(bag)
     assert source.selection.cloud_topic == "/points_ground"
@@ -99,7 +99,7 @@ def test_replayed_map_equals_core_fed_directly(tmp_path, frames, storage, pose_s
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_sensor_frame_clouds_use_tf_static(tmp_path, frames, storage):
     bag = tmp_path / "drive"
-    write_drive_bag(bag, frames, storage=storage, pose_source="tf", cloud_frame="lidar", sensor=SENSOR)
+    write_drive_bag(bag, frames, BagLayout(pose_source="tf", cloud_frame="lidar", sensor=SENSOR), storage=storage)
     source, result = replay(bag)
     assert set(source.extrinsics) == {"lidar"}
     assert result.metrics["static_frames"] == ["lidar"]
@@ -109,7 +109,7 @@ def test_sensor_frame_clouds_use_tf_static(tmp_path, frames, storage):
 
 def test_map_frame_clouds_and_storage_file_path(tmp_path, frames):
     bag = tmp_path / "drive"
-    write_drive_bag(bag, frames, storage="mcap", cloud_frame="odom")
+    write_drive_bag(bag, frames, BagLayout(cloud_frame="odom"), storage="mcap")
     _, result = replay(bag / "drive.mcap")  # the storage file alone reads too
     assert_same_map(result.snapshot, expected_map(frames, "odom"))
 
@@ -268,7 +268,7 @@ def test_clouds_without_a_close_pose_are_counted_not_guessed(tmp_path, frames):
     """Poses on every 5th frame only (0.5 s apart) with a max gap of 0.2 s, tolerance 0.1 s: clouds
     far from both are rejected. (The derived max gap, 3 periods once observed, would bridge them.)"""
     bag = tmp_path / "sparse"
-    write_drive_bag(bag, frames, pose_rate_div=5)
+    write_drive_bag(bag, frames, BagLayout(pose_rate_div=5))
     _, result = replay(bag, load(environ={}, flags={"input.pose_max_gap_ms": 200.0}).config)
     clouds = result.metrics["clouds"]
     assert clouds["processed"] >= 3  # frames 0, 5, 10 have their own pose
@@ -280,7 +280,7 @@ def test_clouds_between_5_hz_poses_are_interpolated_like_the_service_would(tmp_p
     """Poses on every 2nd frame (5 Hz): each cloud between two is held until the next pose is read,
     then placed by interpolation, as the service does when it waits for that pose."""
     bag = tmp_path / "slow-poses"
-    write_drive_bag(bag, frames, pose_rate_div=2)
+    write_drive_bag(bag, frames, BagLayout(pose_rate_div=2))
     _, result = replay(bag)
     clouds = result.metrics["clouds"]
     assert clouds == {"received": len(frames), "processed": len(frames), "rejected": {}, "dropped": 0}

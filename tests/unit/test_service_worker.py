@@ -87,7 +87,7 @@ def test_map_frame_cloud_is_used_as_is_with_the_interpolated_pose():
     assert rough is None
     assert vehicle.position[0] == pytest.approx(0.5)
     assert counters.get("clouds_processed") == 1
-    assert p.latest is snap
+    assert p.latest.snapshot is snap
 
 
 def test_vehicle_and_sensor_frames_are_transformed():

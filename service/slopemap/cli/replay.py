@@ -155,7 +155,7 @@ def _ms(value: float | None) -> str:
 def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, progress: Progress,
                  logger: logging.Logger) -> int:
     from slopemap.bag import BagError
-    from slopemap.recording.publish import HANDLED_TIMEOUT_S, publish
+    from slopemap.recording.publish import HANDLED_TIMEOUT_S, PublishOptions, publish
 
     try:
         conf = client_zenoh_config(cfg)
@@ -164,8 +164,9 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
     with stop_on_signals() as stop:
         session = open_client_session(PROG, conf)
         try:
-            counts = publish(source, session, cfg.keys.resolved(), rate=args.rate, tf_format=args.tf_format,
-                             wait_s=args.wait, stop=stop, progress=progress, logger=logger)
+            options = PublishOptions(rate=args.rate, tf_format=args.tf_format, wait_s=args.wait)
+            counts = publish(source, session, cfg.keys.resolved(), options, stop=stop, progress=progress,
+                             logger=logger)
         except BagError as exc:
             return _fail(str(exc))
         finally:

@@ -1,7 +1,7 @@
 """The cloud sources (``input.clouds``): each a name, a key or key expression, and how to read it.
 
 A source whose key has a wildcard (``robot/lidar/*``) stands for every distinct key that matches
-it: :meth:`Source.for_key` makes the concrete source of one, so each sensor on the expression
+it: :meth:`CloudInput.for_key` makes the concrete source of one, so each sensor on the expression
 gets its own slot and counters.
 """
 
@@ -16,8 +16,9 @@ from slopemap.core.pose import Pose
 
 
 @dataclasses.dataclass(frozen=True)
-class Source:
-    """One cloud source.
+class CloudInput:
+    """One cloud source, resolved (a configured :class:`~slopemap.config.schema.CloudSource`, or the one
+    on ``keys.cloud``).
 
     Attributes:
         name: its name in Status.
@@ -35,7 +36,7 @@ class Source:
     extrinsic: Pose | None = None
     wildcard: bool = False
 
-    def for_key(self, key: str) -> Source:
+    def for_key(self, key: str) -> CloudInput:
         """The concrete source of ``key`` (one that matched this source's expression)."""
         if not self.wildcard:
             return self
@@ -43,16 +44,16 @@ class Source:
         return dataclasses.replace(self, name=name, key=key, wildcard=False)
 
 
-def sources_of(cfg: ServiceConfig) -> list[Source]:
+def sources_of(cfg: ServiceConfig) -> list[CloudInput]:
     """The configured sources, resolved: ``input.clouds``, or one source on ``keys.cloud``."""
     keys = cfg.keys.resolved()
     if not cfg.input.clouds:
-        return [Source(name=keys["cloud"], key=keys["cloud"])]
+        return [CloudInput(name=keys["cloud"], key=keys["cloud"])]
     out = []
     for c in cfg.input.clouds:
         key = c.key.format(ns=cfg.keys.ns)
         e = c.extrinsic
-        out.append(Source(name=c.name or key, key=key, kind=c.kind, frame=c.frame, wildcard=c.wildcard,
+        out.append(CloudInput(name=c.name or key, key=key, kind=c.kind, frame=c.frame, wildcard=c.wildcard,
                           extrinsic=None if e is None else Pose(0, tuple(e.translation), tuple(e.rotation))))
     return out
 

@@ -11,9 +11,11 @@ before the next goes out.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -21,7 +23,9 @@ import zenoh
 from slopemap import wire
 from slopemap.bag import cdr_stamp_ns, messages
 from slopemap.client.status import StatusWatch
-from slopemap.pipeline import Counters, Pipeline, UpdateTimes
+from slopemap.config import ServiceConfig
+from slopemap.pipeline import PoseTrack
+from slopemap.pipeline.decode import read_pose
 from slopemap.recording.replay import BagClock, CloudHold, tf_transforms
 from slopemap.recording.opened import OpenBag, bag_span
 
@@ -30,10 +34,26 @@ from slopemap.recording.opened import OpenBag, bag_span
 HANDLED_TIMEOUT_S = 10.0
 
 
-def publish(source: OpenBag, session: zenoh.Session, keys: dict[str, str], *, rate: float = 1.0,
-            tf_format: str = "msgpack", wait_s: float = 5.0, stop: threading.Event | None = None,
-            progress: Any = None, logger: logging.Logger | None = None) -> dict[str, int]:
-    """Put the bag's clouds and poses on ``keys["cloud"]`` / ``keys["pose"]`` at ``rate`` x real time.
+@dataclasses.dataclass(frozen=True)
+class PublishOptions:
+    """How a bag goes out.
+
+    Attributes:
+        rate: x real time; 0 paces to the service's Status.
+        tf_format: ``"msgpack"`` or ``"cdr"``, the format of poses taken from /tf.
+        wait_s: how long to wait for the service's subscribers before the first sample, s.
+    """
+
+    rate: float = 1.0
+    tf_format: str = "msgpack"
+    wait_s: float = 5.0
+
+
+def publish(source: OpenBag, session: zenoh.Session, keys: dict[str, str], options: PublishOptions = PublishOptions(),
+            *, stop: threading.Event | None = None, progress: Any = None,
+            logger: logging.Logger | None = None) -> dict[str, int]:
+    """Put the bag's clouds and poses on ``keys["cloud"]`` / ``keys["pose"]`` at ``options.rate`` x
+    real time.
 
     ``rate`` 0: as fast as the service takes them. After each cloud, wait (at most
     :data:`HANDLED_TIMEOUT_S`) until the service's Status on ``keys["status"]`` shows it handled;
@@ -46,123 +66,220 @@ def publish(source: OpenBag, session: zenoh.Session, keys: dict[str, str], *, ra
     """
     log = logger or logging.getLogger("slopemap.replay")
     stop = stop or threading.Event()
-    opts = {"congestion_control": zenoh.CongestionControl.BLOCK}
-    cloud_pub = session.declare_publisher(keys["cloud"], **opts)
-    pose_pub = session.declare_publisher(keys["pose"], **opts)
-    watch = StatusWatch() if rate == 0 else None
-    alive = lambda: not stop.is_set()  # noqa: E731
-    status_sub = session.declare_subscriber(keys["status"], watch) if watch is not None else None
+    outbox = _Outbox(session, keys, source, options.tf_format, log)
+    pacer = _StatusPacer(session, keys["status"], stop, log) if options.rate == 0 else None
     try:
+        outbox.wait_for_subscribers(options.wait_s, stop)
+        if pacer is not None:
+            pacer.start()
+        _Playback(source, outbox, pacer, stop).run(options.rate, progress)
+        return outbox.counts if pacer is None else {**outbox.counts, "unconfirmed": pacer.unconfirmed}
+    finally:
+        if pacer is not None:
+            pacer.close()
+        outbox.close()
+
+
+class _Outbox:
+    """The bag's samples on the service's keys, counted per kind (:attr:`counts`).
+
+    Clouds and poses go out as the bag holds them (raw CDR, no encoding, as the ROS 2 bridge
+    carries them); poses taken from /tf as msgpack Pose, or CDR PoseStamped with ``tf_format="cdr"``.
+    """
+
+    def __init__(self, session: zenoh.Session, keys: dict[str, str], source: OpenBag, tf_format: str,
+                 log: logging.Logger) -> None:
+        opts = {"congestion_control": zenoh.CongestionControl.BLOCK}
+        self._cloud_key, self._pose_key = keys["cloud"], keys["pose"]
+        self._cloud_pub = session.declare_publisher(self._cloud_key, **opts)
+        self._pose_pub = session.declare_publisher(self._pose_key, **opts)
+        self._source = source
+        self._tf_format = tf_format
+        self._log = log
+        self._msgpack = zenoh.Encoding(wire.ENCODING_MSGPACK)
+        self.counts = {"clouds": 0, "poses": 0}
+
+    def wait_for_subscribers(self, wait_s: float, stop: threading.Event) -> None:
+        """Wait up to ``wait_s`` for a subscriber on both keys; warn and go on without."""
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline and not stop.is_set():
-            if cloud_pub.matching_status.matching and pose_pub.matching_status.matching:
-                break
+            if self._cloud_pub.matching_status.matching and self._pose_pub.matching_status.matching:
+                return
             time.sleep(0.05)
-        else:
-            if not stop.is_set():
-                log.warning("no subscriber on %s and %s after %.1f s; publishing anyway", keys["cloud"],
-                            keys["pose"], wait_s)
+        if not stop.is_set():
+            self._log.warning("no subscriber on %s and %s after %.1f s; publishing anyway", self._cloud_key,
+                              self._pose_key, wait_s)
+
+    def put_cloud(self, raw: bytes) -> None:
+        if self.counts["clouds"] == 0:
+            _note_cloud_frame(raw, self._source, self._log)
+        self._cloud_pub.put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
+        self.counts["clouds"] += 1
+
+    def put_poses(self, conn: Any, raw: bytes) -> list[bytes]:
+        """Put one pose message's poses (one, or a /tf message's for the vehicle); returns them as the
+        service's pipeline takes them (the raw message, or msgpack Pose)."""
+        poser = self._source.tf_poser
+        if poser is None:
+            self._pose_pub.put(raw)
+            self.counts["poses"] += 1
+            return [raw]
+        out = []
+        for pose in poser.poses(tf_transforms(raw, conn.topic)):
+            msgpack_pose = wire.encode_pose_msgpack(pose, poser.parent)
+            if self._tf_format == "cdr":
+                self._pose_pub.put(wire.encode_pose_cdr(pose, poser.parent))
+            else:
+                self._pose_pub.put(msgpack_pose, encoding=self._msgpack)
+            self.counts["poses"] += 1
+            out.append(msgpack_pose)
+        return out
+
+    def close(self) -> None:
+        self._cloud_pub.undeclare()
+        self._pose_pub.undeclare()
+
+
+class _StatusPacer:
+    """At ``rate`` 0: after each cloud, wait until the service's Status shows it handled.
+
+    The service keeps only the newest cloud while it works on one; waiting for each to be handled
+    (processed, refused or dropped) is what lets the next one go out without overwriting it.
+    :attr:`unconfirmed` counts the clouds no Status showed handled within :data:`HANDLED_TIMEOUT_S`.
+    """
+
+    def __init__(self, session: zenoh.Session, status_key: str, stop: threading.Event, log: logging.Logger) -> None:
+        self._watch = StatusWatch()
+        self._key = status_key
+        self._stop = stop
+        self._log = log
+        self._sub = session.declare_subscriber(status_key, self._watch)
+        self._target: int | None = None  # the handled count that shows the last cloud; None: no Status
+        self.unconfirmed = 0
+
+    def _alive(self) -> bool:
+        return not self._stop.is_set()
+
+    def start(self) -> None:
+        """Wait for the first Status: the handled count to pace from."""
+        first = self._watch.wait_first(HANDLED_TIMEOUT_S, self._alive)
+        self._target = None if first is None else StatusWatch.handled(first)
+        if self._target is None and not self._stop.is_set():
+            self._log.warning("no Status on %s after %.0f s; publishing as fast as possible, so clouds may be "
+                              "dropped", self._key, HANDLED_TIMEOUT_S)
+
+    def after_cloud(self, number: int) -> None:
+        """Wait until the Status shows one more cloud handled: the ``number``-th put (from 1)."""
+        if self._target is None:  # no Status to pace to
+            self.unconfirmed += 1
+            return
+        self._target += 1
+        if self._watch.wait_handled(self._target, HANDLED_TIMEOUT_S, self._alive) is None and not self._stop.is_set():
+            self.unconfirmed += 1
+            self._log.warning("the service's Status did not show cloud %d handled within %.0f s; going on",
+                              number, HANDLED_TIMEOUT_S)
+            latest = self._watch.latest
+            self._target = StatusWatch.handled(latest) if latest is not None else self._target
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+class _PoseHold:
+    """At ``rate`` 0: each cloud held back, in bag time, as long as the service would wait for the
+    pose after it (:class:`CloudHold`), judged from the poses put so far.
+
+    The poses go into a pose track of its own; a pose it refuses is the service's to count and
+    tell, so here it is dropped without a word.
+    """
+
+    def __init__(self, cfg: ServiceConfig, release: Callable[[bytes], None]) -> None:
+        self._clock = BagClock()
+        self._poses = PoseTrack.of(cfg, self._clock)
+        self._input = cfg.input
+        self._limits = wire.DecodeLimits(max_points=cfg.input.max_points,
+                                         max_payload_bytes=cfg.input.max_payload_bytes)
+        self._hold = CloudHold(self._poses, self._clock, release)
+
+    def flush(self, now_ns: int | None) -> None:
+        """Release the clouds the service would have taken by bag time ``now_ns`` (None: all)."""
+        if now_ns is not None:
+            self._clock.now = now_ns
+        self._hold.flush(now_ns)
+
+    def cloud(self, log_ns: int, raw: bytes) -> None:
+        self._hold.add(log_ns, cdr_stamp_ns(raw), raw)
+
+    def pose(self, payload: bytes) -> None:
+        try:
+            self._poses.add(read_pose(payload, None, self._input, self._limits))
+        except wire.WireError:
+            pass
+
+
+class _Unheld:
+    """At a ``rate`` above 0: each cloud goes out as it is read; the service's own wait places it."""
+
+    def __init__(self, release: Callable[[bytes], None]) -> None:
+        self._release = release
+
+    def flush(self, now_ns: int | None) -> None:
+        pass
+
+    def cloud(self, log_ns: int, raw: bytes) -> None:
+        self._release(raw)
+
+    def pose(self, payload: bytes) -> None:
+        pass
+
+
+class _Playback:
+    """The bag read once in log-time order: each message out at its time (``rate`` > 0) or as fast as
+    the service takes it (``rate`` 0, with a :class:`_StatusPacer`)."""
+
+    def __init__(self, source: OpenBag, outbox: _Outbox, pacer: _StatusPacer | None, stop: threading.Event) -> None:
+        self._source = source
+        self._outbox = outbox
+        self._pacer = pacer
+        self._stop = stop
+
+    def run(self, rate: float, progress: Any) -> None:
+        source, stop, counts = self._source, self._stop, self._outbox.counts
         sel = source.selection
         cloud_ids = {c.id for c in sel.cloud}
         start_ns, _ = bag_span(source.reader)
-        counts = {"clouds": 0, "poses": 0}
-        wall0 = time.monotonic()
-        msgpack_enc = zenoh.Encoding(wire.ENCODING_MSGPACK)
-        first_cloud = True
-        pace: dict[str, int | None] = {"target": None}  # the handled count that shows the last cloud
-        if watch is not None:
-            counts["unconfirmed"] = 0
-            first = watch.wait_first(HANDLED_TIMEOUT_S, alive)
-            pace["target"] = None if first is None else StatusWatch.handled(first)
-            if pace["target"] is None and not stop.is_set():
-                log.warning("no Status on %s after %.0f s; publishing as fast as possible, so clouds may be "
-                            "dropped", keys["status"], HANDLED_TIMEOUT_S)
-
-        def put_cloud(raw: bytes) -> None:
-            nonlocal first_cloud
-            if first_cloud:
-                first_cloud = False
-                _note_cloud_frame(raw, source, log)
-            cloud_pub.put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
-            counts["clouds"] += 1
-            if watch is None:
-                return
-            if pace["target"] is None:  # no Status to pace to
-                counts["unconfirmed"] += 1
-                return
-            pace["target"] += 1
-            if watch.wait_handled(pace["target"], HANDLED_TIMEOUT_S, alive) is None and not stop.is_set():
-                counts["unconfirmed"] += 1
-                log.warning("the service's Status did not show cloud %d handled within %.0f s; going on",
-                            counts["clouds"], HANDLED_TIMEOUT_S)
-                pace["target"] = StatusWatch.handled(watch.latest) if watch.latest is not None else pace["target"]
-
-        def put_poses(conn: Any, raw: bytes) -> list[bytes]:
-            """Put one pose message's poses; returns them as the pipeline takes them."""
-            if source.tf_poser is None:
-                pose_pub.put(raw)
-                counts["poses"] += 1
-                return [raw]
-            out = []
-            for pose in source.tf_poser.poses(tf_transforms(raw, conn.topic)):
-                msgpack_pose = wire.encode_pose_msgpack(pose, source.tf_poser.parent)
-                if tf_format == "cdr":
-                    pose_pub.put(wire.encode_pose_cdr(pose, source.tf_poser.parent))
-                else:
-                    pose_pub.put(msgpack_pose, encoding=msgpack_enc)
-                counts["poses"] += 1
-                out.append(msgpack_pose)
-            return out
-
-        # At rate 0, the poses put so far, in a pipeline of their own, decide how long each cloud is
-        # held: as long as the service would wait for the pose after it, in bag time. Its warnings
-        # (a pose refused, a reset) are the service's to give, so it logs nowhere.
-        clock = BagClock()
-        shadow = Pipeline(source.cfg, Counters(), UpdateTimes(), _silent_logger(), wall_ns=clock,
-                          block_for_poses=False) if rate == 0 else None
-        hold = CloudHold(shadow, clock, put_cloud) if shadow is not None else None
+        clouds: _PoseHold | _Unheld = _PoseHold(source.cfg, self._put_cloud) if rate == 0 else _Unheld(self._put_cloud)
+        wall0_s = time.monotonic()
         for conn, log_ns, raw in messages(source.reader, list(sel.cloud) + list(sel.pose)):
             if stop.is_set():
                 break
             bag_s = (log_ns - start_ns) / 1e9
-            if rate > 0:
-                delay = wall0 + bag_s / rate - time.monotonic()
-                if delay > 0 and stop.wait(delay):
-                    break
-            clock.now = log_ns
-            if hold is not None:
-                hold.flush(log_ns)
+            if rate > 0 and not _sleep_until(wall0_s + bag_s / rate, stop):
+                break
+            clouds.flush(log_ns)  # the clouds whose wait ran out before this message
             if conn.id in cloud_ids:
-                if hold is None:
-                    put_cloud(raw)
-                else:
-                    hold.add(log_ns, cdr_stamp_ns(raw), raw)
+                clouds.cloud(log_ns, raw)
             else:
-                for pose in put_poses(conn, raw):
-                    if shadow is not None:
-                        shadow.on_pose(pose)
-            if hold is not None:
-                hold.flush(log_ns)
+                for pose in self._outbox.put_poses(conn, raw):
+                    clouds.pose(pose)
+            clouds.flush(log_ns)
             if progress is not None:
                 progress.update(bag_s, f"{counts['clouds']} clouds")
-        if hold is not None and not stop.is_set():
-            hold.flush(None)
+        if not stop.is_set():
+            clouds.flush(None)
         if progress is not None:
             progress.finish(f"{counts['clouds']} clouds" + (" (interrupted)" if stop.is_set() else ""))
-        return counts
-    finally:
-        if status_sub is not None:
-            status_sub.undeclare()
-        cloud_pub.undeclare()
-        pose_pub.undeclare()
+
+    def _put_cloud(self, raw: bytes) -> None:
+        self._outbox.put_cloud(raw)
+        if self._pacer is not None:
+            self._pacer.after_cloud(self._outbox.counts["clouds"])
 
 
-def _silent_logger() -> logging.Logger:
-    log = logging.getLogger("slopemap.replay.pose-hold")
-    log.propagate = False
-    if not log.handlers:
-        log.addHandler(logging.NullHandler())
-    return log
+def _sleep_until(monotonic_s: float, stop: threading.Event) -> bool:
+    """Wait until ``time.monotonic()`` reaches ``monotonic_s``; False if stopped meanwhile."""
+    delay_s = monotonic_s - time.monotonic()
+    return not (delay_s > 0 and stop.wait(delay_s))
 
 
 def _note_cloud_frame(raw: bytes, source: OpenBag, log: logging.Logger) -> None:

@@ -28,7 +28,7 @@ from slopemap.config import ServiceConfig
 from slopemap.core.layers import LETHAL, SLOPE
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.pipeline import Counters, Pipeline, UpdateTimes
+from slopemap.pipeline import Counters, Pipeline, PoseTrack, UpdateTimes
 from slopemap.recording.opened import OpenBag, bag_span
 
 
@@ -66,27 +66,30 @@ class CloudHold:
     """Clouds held in bag time until the running service would place them, in arrival order.
 
     The service's worker takes one cloud at a time; a cloud newer than every pose waits (wall
-    clock) for the next pose, for :meth:`Pipeline.pose_wait_ns`. Read from a bag as fast as
+    clock) for the next pose, for :meth:`PoseTrack.wait_ns`. Read from a bag as fast as
     possible, the same cloud is held here instead: from when the service would take it (its
     arrival, or when the cloud before it was done) until a pose at or after its stamp has been
     read, or until that wait would have run out. Released clouds go to ``release(raw)``, in order,
     each before the next one's wait is judged.
 
     Args:
-        pipeline: the pipeline the bag's poses are fed to (its pose buffer decides the waits).
-        clock: the pipeline's wall clock, set to the bag's log time by the caller.
+        poses: the pose track the bag's poses are fed to (its buffer decides the waits).
+        clock: the pose track's wall clock, set to the bag's log time by the caller.
         release: called with each released cloud's raw CDR.
+        counters: where ``clouds_waited_for_pose`` and ``clouds_pose_wait_timeouts`` are counted
+            (None: nowhere).
     """
 
-    def __init__(self, pipeline: Pipeline, clock: BagClock, release: Callable[[bytes], None]) -> None:
-        self._pipeline = pipeline
+    def __init__(self, poses: PoseTrack, clock: BagClock, release: Callable[[bytes], None],
+                 counters: Counters | None = None) -> None:
+        self._poses = poses
         self._clock = clock
         self._release = release
+        self._counters = counters
         self._pending: deque[tuple[int, int | None, bytes]] = deque()  # (log time, stamp, raw)
         self._deadline_ns: int | None = None  # the head's, once its wait has been judged
         self._waits = False  # the head's wait is longer than 0
         self._free_ns = -1  # when the service's worker would be done with the last released cloud
-        self._pose_tolerance_ns = int(round(pipeline.cfg.input.pose_tolerance_ms * 1e6))
 
     def add(self, log_ns: int, stamp_ns: int | None, raw: bytes) -> None:
         self._pending.append((log_ns, stamp_ns, raw))
@@ -102,22 +105,20 @@ class CloudHold:
                 start_ns = max(log_ns, self._free_ns)
                 if self._deadline_ns is None:
                     self._clock.now = start_ns  # judged as the service's worker would, on taking it
-                    wait_ns = self._pipeline.pose_wait_ns(stamp)
+                    wait_ns = self._poses.wait_ns(stamp)
                     self._clock.now = now_ns
-                    if wait_ns == 0 and self._pipeline.last_pose_stamp_ns is None:
+                    if wait_ns == 0 and self._poses.last_arrival_ns is None:
                         # Before the bag's first pose the live service has nothing to wait on and
                         # refuses; a recorder often logs the first cloud a moment before the first
                         # pose, so offline it waits the pose tolerance for it (the one difference).
-                        wait_ns = self._pose_tolerance_ns
+                        wait_ns = self._poses.tolerance_ns
                     self._deadline_ns, self._waits = start_ns + wait_ns, wait_ns > 0
-                if self._pipeline.has_pose_at_or_after(stamp):
+                if self._poses.has_pose_at_or_after(stamp):
                     released_ns = max(start_ns, now_ns)
-                    if self._waits:
-                        self._pipeline.counters.add("clouds_waited_for_pose")
+                    self._count_wait("clouds_waited_for_pose")
                 elif not self._waits or now_ns > self._deadline_ns:
                     released_ns = self._deadline_ns
-                    if self._waits:
-                        self._pipeline.counters.add("clouds_pose_wait_timeouts")
+                    self._count_wait("clouds_pose_wait_timeouts")
                 else:
                     return
             self._pending.popleft()
@@ -125,6 +126,11 @@ class CloudHold:
             if released_ns is not None:
                 self._free_ns = released_ns
             self._release(raw)
+
+    def _count_wait(self, name: str) -> None:
+        """Count how the head's wait ended, if it waited at all."""
+        if self._waits and self._counters is not None:
+            self._counters.add(name)
 
 
 def replay_offline(source: OpenBag, *, out_dir: str | Path | None = None, png_every_s: float = 0.0,
@@ -160,7 +166,7 @@ def replay_offline(source: OpenBag, *, out_dir: str | Path | None = None, png_ev
             state["snapshot"] = snap
         state["processed"] += 1
 
-    hold = CloudHold(pipeline, clock, process)
+    hold = CloudHold(pipeline.poses, clock, process, counters)
 
     for conn, log_ns, raw in messages(reader, list(sel.cloud) + list(sel.pose)):
         clock.now = log_ns
@@ -174,7 +180,7 @@ def replay_offline(source: OpenBag, *, out_dir: str | Path | None = None, png_ev
             except BagError as exc:
                 counters.add("poses_received")
                 counters.add("poses_rejected_bad_cdr")
-                pipeline.last_error = str(exc)
+                pipeline.refusals.note(str(exc))
                 continue
             for pose in poses:
                 pipeline.on_pose(wire.encode_pose_msgpack(pose, source.tf_poser.parent))
@@ -261,9 +267,10 @@ def run_metrics(counters: Counters, times: UpdateTimes, pipeline: Pipeline, snap
 def write_map_png(snapshot: MapSnapshot, path: str | Path, cfg: ServiceConfig, *, scale: int = 3,
                   title: str | None = None) -> None:
     x, y, _ = snapshot.vehicle.position
-    image = render.render_map(dict(snapshot.layers), lethal_slope_deg=cfg.core.lethal.lethal_slope_deg, scale=scale,
-                              vehicle_rc=render.vehicle_cell((x, y), snapshot.origin_m, snapshot.resolution_m),
-                              vehicle_yaw_rad=snapshot.vehicle.yaw_rad, title=title, legend=True)
+    decor = render.Decor(scale=scale, title=title, legend=True,
+                         vehicle_rc=render.vehicle_cell((x, y), snapshot.origin_m, snapshot.resolution_m),
+                         vehicle_yaw_rad=snapshot.vehicle.yaw_rad)
+    image = render.render_map(dict(snapshot.layers), decor, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg)
     render.write_png(str(path), image)
 
 
