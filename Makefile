@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install test demo bench clean schemas
+.PHONY: install test image-test demo bench clean schemas
 
 install: $(STAMP)
 
@@ -16,6 +16,10 @@ $(STAMP): pyproject.toml lab/pyproject.toml
 
 test: $(STAMP)
 	$(PY) -m pytest -q
+
+# Build the image from the Dockerfile with podman and run it as a vehicle would (tests/image).
+image-test: $(STAMP)
+	$(PY) -m pytest -q -s -p no:cacheprovider tests/image
 
 demo: $(STAMP)
 	$(VENV)/bin/slopemap demo

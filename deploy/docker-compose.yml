@@ -30,6 +30,11 @@ services:
     network_mode: host
     restart: unless-stopped
     init: true
+    # as `make image-test` runs it: nothing on the root file system is written; the shipped kernel
+    # cache is copied to /tmp at start
+    read_only: true
+    tmpfs:
+      - /tmp
     depends_on:
       - router
     environment:

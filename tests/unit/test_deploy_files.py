@@ -78,22 +78,29 @@ def test_makefile_and_dockerfile_both_install_the_pyproject_set():
     runs = " && ".join(args for word, args in steps if word == "RUN")
     installs = [seg.strip() for seg in re.split(r"&&|;", runs) if "pip install" in seg]
     assert installs, "the Dockerfile runs pip install"
+    # The dependencies come from pyproject.toml's own list (a layer of their own), the project
+    # without dependencies after it: no second, hand-kept list of packages.
+    assert re.search(r"tomllib\.load\(open\(\"pyproject\.toml\", \"rb\"\)\)\[\"project\"\]\[\"dependencies\"\]"
+                     r"[^&]*> requirements\.txt", runs), "requirements.txt is written from pyproject's dependencies"
     for seg in installs:
         argv = shlex.split(seg)
         targets = [a for a in argv[argv.index("install") + 1:] if not a.startswith("-")]
-        # nothing named besides the project itself: no second, unpinned list of packages
-        assert targets == ["."], f"the Dockerfile must install only '.', got {seg!r}"
-        assert "-r" not in argv and "--requirement" not in argv
+        assert targets in (["."], ["requirements.txt"]), f"the Dockerfile installs only pyproject's set, got {seg!r}"
+        if targets == ["."]:
+            assert "--no-deps" in argv, seg
+        else:
+            assert argv[argv.index("requirements.txt") - 1] == "-r", seg
     copies = " ".join(args for word, args in steps if word == "COPY")
-    assert "pyproject.toml" in copies and "service" in copies
+    assert "pyproject.toml" in copies and "service" in copies and "lab" not in copies
 
 
-def test_dockerfile_base_is_a_pinned_slim_python_3_11():
-    bases = [args for word, args in _dockerfile() if word == "FROM"]
-    assert bases
-    for base in bases:
-        image = base.split()[0]
-        assert re.fullmatch(r"python:3\.11(\.\d+)?-slim-[a-z]+(@sha256:[0-9a-f]{64})?", image), image
+def test_dockerfile_base_is_a_pinned_slim_python_3_11_by_default():
+    steps = _dockerfile()
+    bases = [args for word, args in steps if word == "FROM"]
+    assert bases == ["${BASE}"], "one stage, its base a build argument (an offline build passes a local one)"
+    default = next(args for word, args in steps if word == "ARG" and args.startswith("BASE="))
+    image = default.split("=", 1)[1]
+    assert re.fullmatch(r"python:3\.11(\.\d+)?-slim-[a-z]+(@sha256:[0-9a-f]{64})?", image), image
 
 
 def test_dockerfile_runs_serve_as_non_root_with_a_health_check():

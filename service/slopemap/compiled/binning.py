@@ -11,10 +11,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from slopemap.compiled import cache
 from slopemap.core.stages import Binned
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, count, z_sum,
                 r_sum):  # pragma: no cover - compiled
     """Per-point cell, count and float64 sums; returns ``(kept, nonfinite)``."""
@@ -38,7 +39,7 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
     return kept, nonfinite
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _means(count, sums, out, min_points):  # pragma: no cover - compiled
     for cell in range(count.shape[0]):
         n = count[cell]

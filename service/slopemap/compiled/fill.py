@@ -14,11 +14,13 @@ import cv2
 import numba
 import numpy as np
 
+from slopemap.compiled import cache
+
 #: Distance that stands for "no filled cell in reach": beyond any window side the fill accepts.
 _FAR = 1 << 30
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_row,
               last_row):  # pragma: no cover - compiled
     """One pass, in place: holes of ``valid`` with a pair get their value in ``values`` and True in

@@ -11,10 +11,16 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from slopemap.compiled import cache
 from slopemap.core.params import FusionParams
 
+# The nopython kernels of this package (here, in binning.py and fill.py) take every array and scalar
+# as its own parameter, flat: numba compiles plain arrays and numbers, not dataclasses or tuples of
+# arrays, so their long parameter lists stay (tests/unit/test_signatures.py allows them by name).
+# The Python functions that call them take the core's grouped arguments.
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy", inline="always")
 def _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known):  # pragma: no cover
     """Cell ``k``'s variance and known flag after the step, and what its value does: ``(0, _)``
     keep (not observed), ``(1, _)`` take the measurement (a first observation), ``(2, gain)`` the
@@ -39,7 +45,7 @@ def _variance_step(k, variance, known, v_new, observed, floor, out_var, out_know
     return case, gain
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy", inline="always")
 def _blend(case, gain, value, measured):  # pragma: no cover - compiled
     """The value after :func:`_variance_step`'s case: x, m, or x + k (m - x) in the reference's order."""
     if case == 2:
@@ -47,7 +53,7 @@ def _blend(case, gain, value, measured):  # pragma: no cover - compiled
     return measured if case == 1 else value
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var,
             out_known):  # pragma: no cover - compiled
     for k in range(vx.shape[0]):
@@ -56,7 +62,7 @@ def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_
         out_y[k] = _blend(case, gain, vy[k], my[k])
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known):  # pragma: no cover
     for k in range(v.shape[0]):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
@@ -77,10 +83,11 @@ def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, me
     return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
 
-def update_vector(vx: np.ndarray, vy: np.ndarray, variance: np.ndarray, known: np.ndarray,
-                  mx: np.ndarray, my: np.ndarray, v_new: np.ndarray, observed: np.ndarray,
+def update_vector(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
+                  measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
                   params: FusionParams):
     """:func:`slopemap.core.fusion.update_vector`, compiled: same arguments, same result to the bit."""
+    (vx, vy), (mx, my) = value, measured
     shape = np.shape(vx)
     flat = [np.ascontiguousarray(a, np.float32).reshape(-1) for a in (vx, vy, variance, mx, my, v_new)]
     kn = np.ascontiguousarray(known, bool).reshape(-1)
@@ -97,5 +104,5 @@ def warm_up() -> None:
     """Compile (or load from the on-disk cache) before the first real cloud needs it."""
     a = np.zeros((2, 2), np.float32)
     m = np.ones((2, 2), bool)
-    update_vector(a, a, a + 1, m, a, a, a + 1, m, FusionParams())
+    update_vector((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
     update_scalar(a, a + 1, m, a, a + 1, m, FusionParams())

@@ -25,8 +25,8 @@ class Kernels:
     fill_holes: Callable[..., tuple]
     update_vector: Callable[..., tuple]
     update_scalar: Callable[..., tuple]
-    #: prepares the set before the first cloud (a compiled set compiles, or loads its cache)
-    warm_up: Callable[[], None] = lambda: None
+    #: prepares the set before the first cloud (a compiled set compiles, or loads its cache); says how
+    warm_up: Callable[[], str | None] = lambda: None
 
 
 NUMPY = Kernels("numpy", stages.bin_points, stages.fill_holes, fusion.update_vector, fusion.update_scalar)

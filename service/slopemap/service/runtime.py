@@ -30,8 +30,9 @@ import zenoh
 from slopemap import __version__, wire
 from slopemap.config import ServiceConfig
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.pipeline import (Counters, Pipeline, RawSample, Source, SourceSlots, SourceStats, UpdateTimes, sources_of,
-                               stale_view)
+from slopemap.pipeline import (CloudInput, Counters, Pipeline, RawSample, SourceSlots, SourceStats, UpdateTimes,
+                               sources_of, stale_view)
+from slopemap.service import kernels
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
 from slopemap.service.publisher import MapPublisher, speed_mask_enabled, speed_mask_topic
 from slopemap.service.queries import LatestQueries
@@ -54,7 +55,7 @@ class Service:
         self.times = UpdateTimes()
         self.pipeline = Pipeline(cfg, self.counters, self.times, logger)
         self.sources = sources_of(cfg)  # as configured; a wildcard source stands for each key it matches
-        self._concrete: dict[str, Source] = {}  # concrete source by name, as their clouds arrive
+        self._concrete: dict[str, CloudInput] = {}  # concrete source by name, as their clouds arrive
         self.clouds = SourceSlots()
         self.source_stats = SourceStats()
         self.queries = LatestQueries(cfg, self.counters, self.current_map, logger)
@@ -70,13 +71,13 @@ class Service:
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
 
-    def _cloud_callback(self, source: Source) -> Callable[[zenoh.Sample], None]:
+    def _cloud_callback(self, source: CloudInput) -> Callable[[zenoh.Sample], None]:
         def on_cloud(sample: zenoh.Sample) -> None:
             self._on_cloud(source.for_key(str(sample.key_expr)) if source.wildcard else source, sample)
 
         return on_cloud
 
-    def _on_cloud(self, source: Source, sample: zenoh.Sample) -> None:
+    def _on_cloud(self, source: CloudInput, sample: zenoh.Sample) -> None:
         t = time.perf_counter_ns()
         self._concrete.setdefault(source.name, source)
         payload, encoding = sample.payload.to_bytes(), str(sample.encoding)
@@ -114,11 +115,11 @@ class Service:
         ``age_s`` is the time since the cloud of the snapshot arrived (monotonic clock, so message
         stamps and wall-clock jumps do not change it).
         """
-        timed = self.pipeline.latest_timed  # one object = one update
-        if timed is None:
+        latest = self.pipeline.latest  # one object = one update
+        if latest is None:
             return None
-        snapshot, received_ns = timed
-        age_s = max(0.0, (time.perf_counter_ns() - received_ns) / 1e9)
+        snapshot = latest.snapshot
+        age_s = max(0.0, (time.perf_counter_ns() - latest.received_ns) / 1e9)
         limit = self.cfg.publish.stale_after_s
         if limit <= 0 or age_s <= limit:
             return snapshot, age_s, False
@@ -131,7 +132,8 @@ class Service:
         current = self.current_map()
         if current is None or not current[2]:
             return
-        snapshot = self.pipeline.latest
+        latest = self.pipeline.latest
+        snapshot = None if latest is None else latest.snapshot
         if snapshot is None or snapshot is self._stale_published or not publisher.due():
             return  # already told, or the rate limit says later (checked again on the next idle turn)
         self._stale_published = snapshot
@@ -159,7 +161,8 @@ class Service:
     def status_payload(self) -> bytes:
         counters = self.counters.snapshot()
         counters["clouds_received"], counters["clouds_dropped_overload"] = self.clouds.totals()
-        snap = self.pipeline.latest
+        latest = self.pipeline.latest
+        snap = None if latest is None else latest.snapshot
         cloud_age, pose_age = self.pipeline.ages_s()
         current = self.current_map()
         map_age, map_stale = (None, None) if current is None else current[1:]
@@ -209,7 +212,7 @@ class Service:
         if self.cfg.compute.threads:
             cv2.setNumThreads(self.cfg.compute.threads)
         wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
-        self.pipeline.mapper.kernels.warm_up()  # compiled, or loaded from numba's disk cache, before ready
+        kernels_note = kernels.warm_up(self.pipeline.mapper, self.log)  # compiled, loaded, or numpy: before ready
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys
@@ -238,9 +241,9 @@ class Service:
             self._threads.append(thread)
         self._token = session.liveliness().declare_token(keys["alive"])
         self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s, "
-                      "%d OpenCV threads", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
+                      "%d OpenCV threads, kernels %s", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
                       ", ".join(s.key for s in self.sources), keys["pose"], keys["tile_prefix"], keys["alive"],
-                      cv2.getNumThreads())
+                      cv2.getNumThreads(), kernels_note)
 
     def close(self) -> None:
         self.stop.set()

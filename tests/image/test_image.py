@@ -1,0 +1,162 @@
+"""The container image as it runs on the autonomy computer: built from the repository's Dockerfile
+with podman, run as its own non-root user on a read-only root file system with a tmpfs /tmp, on
+the host's network, in client mode through a Zenoh router (a Python session in router mode), and
+checked from outside over Zenoh. ``make image-test``; ``.ci/run`` runs it after ``make test``.
+
+The build and the times to ready are printed (``-s``); README's figures come from these lines.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+import svc
+import zenoh
+
+import podman as pm
+from slopemap import wire
+from slopemap.core import layers
+
+NS = "imagetest"
+SLOPE_DEG = 10.0
+
+
+def _required():
+    missing = pm.missing_tools()
+    if missing:
+        reason = f"no {', '.join(missing)} on PATH (apt-get install podman runc debootstrap)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"{reason}, and CI=true: the image test must run in CI (.ci/run installs them)")
+        pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def image():
+    _required()
+    base = os.environ.get("IMAGE_BASE") or pm.ensure_local_base()
+    seconds = pm.build(base)
+    print(f"\nimage built from {base} in {seconds:.0f} s; size {pm.size_bytes() / 1e6:.0f} MB")
+    return pm.IMAGE
+
+
+@pytest.fixture(scope="module")
+def router():
+    """``(endpoint, a client session of the router)``: the vehicle's router, on loopback."""
+    endpoint = svc.endpoint(svc.free_port())
+    router = svc.peer_session(mode="router", listen=[endpoint])
+    client = svc.peer_session(mode="client", connect=[endpoint])
+    yield endpoint, client
+    client.close()
+    router.close()
+
+
+def _alive(session: zenoh.Session) -> bool:
+    return any(r.ok is not None for r in session.liveliness().get(f"{NS}/slope_map/alive", timeout=1.0))
+
+
+def _start(name: str, endpoint: str, *args: str) -> pm.Container:
+    return pm.Container(name, {"SLOPEMAP_ZENOH__CONNECT": endpoint, "SLOPEMAP_KEYS__NS": NS}, *args)
+
+
+def _ready_s(container: pm.Container, session: zenoh.Session, timeout_s: float = 60.0) -> float:
+    """Seconds from ``podman run`` until the token is seen from outside."""
+    if not svc.wait_for(lambda: _alive(session) or container.state() == "exited", timeout=timeout_s, interval=0.02) \
+            or not _alive(session):
+        raise AssertionError(f"the container never came alive:\n{container.logs()}")
+    return time.monotonic() - container.started
+
+
+@pytest.fixture
+def running(image, router, request):
+    endpoint, session = router
+    container = _start(f"slopemap-{request.node.name[:40]}", endpoint)
+    try:
+        ready = _ready_s(container, session)
+        yield container, session, ready
+    finally:
+        container.remove()
+        svc.wait_for(lambda: not _alive(session), timeout=10)
+
+
+def test_the_image_holds_the_service_alone(image):
+    run = pm.podman("run", "--rm", "--entrypoint", "python3", image, "-c",
+                    "import importlib.util as u, subprocess; "
+                    "print([m for m in ('slopemap_lab', 'skimage') if u.find_spec(m)]); "
+                    "print(subprocess.run(['slopemap', '--help'], capture_output=True, text=True).stdout)")
+    found, _, help_text = run.stdout.partition("\n")
+    assert found == "[]", run.stdout
+    assert "serve" in help_text and "demo" not in help_text and "bench" not in help_text, help_text
+
+
+def test_a_cold_start_loads_the_shipped_kernels_as_the_image_user(image, router):
+    endpoint, session = router
+    times = []
+    for attempt in ("cold", "warm"):  # a new container each: nothing of the first is left for the second
+        container = _start(f"slopemap-start-{attempt}", endpoint)
+        try:
+            times.append(_ready_s(container, session))
+            logs = container.logs()
+            assert "kernels compiled, loaded from the cache" in logs, logs
+            uid = pm.podman("exec", container.name, "python3", "-c", "import os; print(os.getuid())").stdout.strip()
+            assert uid == "10001"
+        finally:
+            container.remove()
+            svc.wait_for(lambda: not _alive(session), timeout=10)
+    print(f"\ntime to ready, podman run to token seen: cold {times[0]:.2f} s, warm {times[1]:.2f} s")
+
+
+def test_a_drive_through_the_router_is_mapped_and_counted(image, router):
+    endpoint, session = router
+    container = _start("slopemap-drive", endpoint, "--set", "publish.status_period_s=0.2")
+    try:
+        _ready_s(container, session)
+        _drive_and_check(container, session)
+    finally:
+        container.remove()
+        svc.wait_for(lambda: not _alive(session), timeout=10)
+
+
+def _drive_and_check(container: pm.Container, session: zenoh.Session) -> None:
+    status = svc.Collector()
+    status.subscriber = session.declare_subscriber(f"{NS}/slope_map/status", status)
+    xyz = svc.ramp_cloud(slope_deg=SLOPE_DEG, step_m=0.15)
+    for k in range(5):  # paced as a replay is: the next scan once the service has mapped this one
+        svc.put_scan(session, NS, xyz, x=0.1 * k)
+        st = svc.wait_for(lambda: (s := status.latest_status()) and s.counters.get("clouds_processed", 0) > k and s,
+                          timeout=15)
+        assert st, (getattr(status.latest_status(), "counters", None), container.logs())
+    assert st.counters["clouds_received"] == 5 and st.counters["poses_received"] == 10
+    assert st.counters["clouds_dropped_overload"] == 0
+    assert not [k for k, v in st.counters.items() if "rejected" in k and v], st.counters
+    print(f"\nupdate in the container: p50 {st.update_ms.p50:.1f} ms, max {st.update_ms.max:.1f} ms "
+          f"({xyz.shape[0]} points); resident memory {st.rss_bytes / 1e6:.0f} MB")
+    replies = [r for r in svc.get_latest(session, f"{NS}/slope_map/latest", "layers=slope,lethal") if r.ok]
+    assert replies, container.logs()
+    arrays = wire.grid_map_arrays(wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes()))
+    slope = arrays[layers.SLOPE]
+    known = np.isfinite(slope)
+    assert known.sum() > 1000
+    assert abs(float(np.median(slope[known])) - math.radians(SLOPE_DEG)) < math.radians(0.5)
+    assert not (arrays[layers.LETHAL] == 1).any()  # 10 deg is under the 16.7 deg threshold
+
+
+def test_the_images_healthcheck_passes_while_the_service_runs(running):
+    container, _, _ = running
+    run = pm.podman("healthcheck", "run", container.name, check=False)
+    assert run.returncode == 0, run.stdout + run.stderr + container.logs()
+
+
+def test_sigterm_ends_it_cleanly_within_two_seconds_and_the_token_goes(running):
+    container, session, _ = running
+    sent = time.monotonic()
+    pm.podman("kill", "--signal", "TERM", container.name)
+    assert svc.wait_for(lambda: container.state() == "exited", timeout=5, interval=0.02)
+    took = time.monotonic() - sent
+    assert took < 2.0, (took, container.logs())
+    assert container.exit_code() == 0, container.logs()
+    assert not _alive(session)
+    assert "SIGTERM received, stopping" in container.logs()
