@@ -9,6 +9,8 @@ import inspect
 import json
 import sys
 
+from slopemap.cli.signals import interrupt_on_signals
+
 #: suite name -> module exposing ``run(*, quick: bool) -> list[Result]``
 SUITES = {
     "core": "slopemap_lab.bench.core",
@@ -37,11 +39,7 @@ def _fmt(value: float | None, spec: str = ".3f") -> str:
     return "-" if value is None else format(value, spec)
 
 
-def run(args: argparse.Namespace) -> int:
-    unknown = [s for s in args.suites if s not in SUITES]
-    if unknown:
-        print(f"slopemap bench: unknown suite {unknown[0]!r}; choose from {', '.join(SUITES)}", file=sys.stderr)
-        return 2
+def _run_suites(args: argparse.Namespace) -> list:
     results = []
     for suite in args.suites or list(SUITES):
         try:
@@ -56,6 +54,20 @@ def run(args: argparse.Namespace) -> int:
             results.extend(module.run(quick=args.quick, plots=args.plots))
         else:
             results.extend(module.run(quick=args.quick))
+    return results
+
+
+def run(args: argparse.Namespace) -> int:
+    unknown = [s for s in args.suites if s not in SUITES]
+    if unknown:
+        print(f"slopemap bench: unknown suite {unknown[0]!r}; choose from {', '.join(SUITES)}", file=sys.stderr)
+        return 2
+    try:
+        with interrupt_on_signals():  # SIGTERM or SIGHUP as Ctrl-C: a suite's service stops with the bench
+            results = _run_suites(args)
+    except KeyboardInterrupt:
+        print("[bench] interrupted", file=sys.stderr)
+        return 130
     if args.json != "-":
         print(f"{'benchmark':<52} {'median ms':>10} {'p95 ms':>9} {'ratio':>7}  baseline / target / extra")
         for r in results:

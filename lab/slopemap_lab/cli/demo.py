@@ -18,6 +18,7 @@ from pathlib import Path
 from slopemap.cli.errors import EXIT_FAILURE, fail
 from slopemap.cli.numbers import at_least, positive
 from slopemap.cli.progress import Progress
+from slopemap.cli.signals import interrupt_on_signals
 
 PROG = "slopemap demo"
 #: The scene ``--bag`` writes when ``--scenes`` is not given: lethal berms either side of the path,
@@ -99,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
                    lidar=lidar, cdr=args.wire_format == "cdr", radius_m=args.radius, seed=args.seed,
                    scale=args.scale, startup_timeout_s=args.startup_timeout, config_file=args.config,
                    user_sets=list(args.set_values), out=out)
-    outcome = run_demo(scenes, opts, Progress(sys.stderr))
+    with interrupt_on_signals():  # SIGTERM or SIGHUP as Ctrl-C: each run's service stops with the demo
+        outcome = run_demo(scenes, opts, Progress(sys.stderr))
     if outcome.error is not None:
         return fail(PROG, outcome.error, outcome.code)
     print(outcome.text)
@@ -109,14 +111,16 @@ def run(args: argparse.Namespace) -> int:
 def _write_bag(args: argparse.Namespace, scenes: list[str], lidar: object) -> int:
     from slopemap.bag import BagError
     from slopemap_lab.demo.bag import write_scene_bag
+    from slopemap_lab.sim import Drive, get_scene
 
     if Path(args.bag).exists():  # said before the ray-cast starts, not after
         return fail(PROG, f"--bag: {args.bag} exists already; rosbag2 bags are never overwritten")
     if len(scenes) > 1:
         print(f"{PROG}: --bag writes one scene: {scenes[0]} (not {', '.join(scenes[1:])})", file=sys.stderr)
     try:
-        counts = write_scene_bag(args.bag, scenes[0], seconds=args.seconds, speed_mps=args.speed,
-                                 rate_hz=args.rate, lidar=lidar, seed=args.seed, progress=Progress(sys.stderr),
+        vehicle = Drive(get_scene(scenes[0]), speed_mps=args.speed, lidar=lidar, lidar_rate_hz=args.rate,
+                        seed=args.seed)
+        counts = write_scene_bag(args.bag, vehicle, seconds=args.seconds, progress=Progress(sys.stderr),
                                  label=scenes[0])
     except BagError as exc:  # OUT exists, or cannot be created: the user's choice of OUT
         return fail(PROG, f"--bag: {exc}")
