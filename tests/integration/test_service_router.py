@@ -51,3 +51,30 @@ def test_client_mode_survives_a_router_restart(tmp_path):
             client.close()
         router.close()
         proc.close()
+
+
+def test_a_second_service_on_a_taken_namespace_refuses_naming_the_first(service, tmp_path):
+    first, session = service(ns="shared")
+    listen = [a for a in first.proc.args if a.startswith("tcp/")][0]
+    first_zid = str(session.info.peers_zid()[0])
+    second = svc.start_service(["--mode", "peer", "--connect", listen, "--ns", "shared"], tmp_path / "second.log")
+    try:
+        assert second.proc.wait(30) == 1
+        lines = [line for line in second.log_text().splitlines() if line.strip()]
+        assert len(lines) == 1 and "already runs on this namespace" in lines[0] and first_zid in lines[0], lines
+    finally:
+        second.close()
+    assert svc.wait_alive(session, "shared/slope_map/alive")  # the first one untouched
+
+
+def test_a_second_service_shares_the_namespace_when_told_to(service, tmp_path):
+    first, session = service(ns="shared")
+    listen = [a for a in first.proc.args if a.startswith("tcp/")][0]
+    second = svc.start_service(["--mode", "peer", "--connect", listen, "--ns", "shared", "--share-namespace"],
+                               tmp_path / "second.log")
+    try:
+        assert svc.wait_for(lambda: "sharing namespace shared with service" in second.log_text(), timeout=30), \
+            second.log_text()
+        assert second.proc.poll() is None
+    finally:
+        second.close()

@@ -54,6 +54,8 @@ def flags_from_args(args: argparse.Namespace) -> dict[str, Any]:
         value = getattr(args, attr, None)
         if value is not None:
             flags[dotted] = value
+    if getattr(args, "share_namespace", False):
+        flags["keys.exclusive"] = False
     return flags
 
 

@@ -18,6 +18,7 @@ from slopemap.cli.session import open_failure_code
 from slopemap.cli.signals import stop_on_signals
 from slopemap.config import ConfigError
 from slopemap.service.runtime import Service
+from slopemap.service.exclusive import NamespaceTaken
 from slopemap.service.session import zenoh_error_text
 
 PROG = "slopemap serve"
@@ -25,6 +26,9 @@ PROG = "slopemap serve"
 
 def configure(parser: argparse.ArgumentParser) -> None:
     add_config_flags(parser)
+    parser.add_argument("--share-namespace", action="store_true",
+                        help="start even while another service's token is up on this namespace (keys.exclusive = "
+                             "false); both then publish on the same keys")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -40,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
                 service.start()
             except ValueError as exc:  # a zenoh override zenoh refused
                 return fail(PROG, str(exc), EXIT_USAGE)
+            except NamespaceTaken as exc:
+                return fail(PROG, str(exc), EXIT_FAILURE)
             except zenoh.ZError as exc:
                 text = zenoh_error_text(exc)
                 if open_failure_code(exc) == EXIT_USAGE:  # zenoh refused a value: an edit cures it

@@ -183,6 +183,8 @@ class KeysSection(Section):
                                    description="out: CDR nav2_msgs/CostmapFilterInfo naming the speed mask")
     status: str = Field("{ns}/slope_map/status", description="out: msgpack Status every publish.status_period_s")
     alive: str = Field("{ns}/slope_map/alive", description="liveliness token, declared while the service runs")
+    exclusive: bool = Field(True, description="refuse to start while another service's token is up on alive "
+                            "(false, or serve --share-namespace: share the namespace deliberately)")
 
     @field_validator("ns")
     @classmethod

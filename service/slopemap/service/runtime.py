@@ -32,7 +32,7 @@ from slopemap.config import ServiceConfig
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import (CloudInput, Counters, Pipeline, RawSample, SourceSlots, SourceStats, UpdateTimes,
                                sources_of, stale_view)
-from slopemap.service import kernels
+from slopemap.service import exclusive, kernels
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
 from slopemap.service.publisher import MapPublisher, speed_mask_enabled, speed_mask_topic
 from slopemap.service.queries import LatestQueries
@@ -216,6 +216,15 @@ class Service:
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys
+        # before any subscriber: a second service must not fuse the first one's clouds
+        try:
+            other = exclusive.claim(session, keys["alive"], keys["latest"], exclusive=self.cfg.keys.exclusive)
+        except exclusive.NamespaceTaken:
+            session.close()  # nothing declared yet: the refusal is the one line said
+            self.session = None
+            raise
+        if other is not None:
+            self.log.warning("sharing namespace %s with service %s (keys.exclusive = false)", self.cfg.keys.ns, other)
         for source in self.sources:
             self._declared.append(session.declare_subscriber(source.key, self._cloud_callback(source)))
         self._declared.append(session.declare_subscriber(keys["pose"], self._on_pose))
