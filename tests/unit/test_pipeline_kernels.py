@@ -5,10 +5,13 @@ from __future__ import annotations
 
 import logging
 
+import numpy as np
 import pytest
 
+from slopemap import wire
 from slopemap.config import ConfigError, load
 from slopemap.core.kernels import NUMPY
+from slopemap.core.pose import Pose
 from slopemap.pipeline import Counters, Pipeline, UpdateTimes
 from slopemap.pipeline.pipeline import kernels_named
 
@@ -28,3 +31,26 @@ def test_a_bad_kernels_name_names_the_key():
         load(flags={"compute.kernels": "fortran"})
     with pytest.raises(ValueError, match="compute.kernels"):
         kernels_named("fortran")
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("with_roughness", [False, True])
+@pytest.mark.parametrize("frame", ["odom", "base_link"])
+def test_after_the_warm_up_a_cloud_compiles_nothing(dtype, with_roughness, frame):
+    # A specialisation first compiled by a real cloud costs its first update about half a second,
+    # on a service that said it was ready: the warm-up must cover what clouds bring.
+    from slopemap import compiled
+
+    p = _pipeline()
+    compiled.warm_up()
+    signatures = {d.__name__: len(d.signatures) for d in compiled._dispatchers()}
+    x, y = np.meshgrid(np.arange(-10.0, 10.0, 0.2), np.arange(-10.0, 10.0, 0.2))
+    xyz = np.column_stack([x.ravel(), y.ravel(), 0.1 * x.ravel()]).astype(dtype)
+    rough = np.zeros(len(xyz), dtype) if with_roughness else None
+    stamp = 1_700_000_000_000_000_000
+    for k in range(2):
+        for dt in (-50_000_000, 50_000_000):
+            p.on_pose(wire.encode_pose_msgpack(Pose(stamp + k * 10**8 + dt, (0.0, 0.0, 0.0)), "odom"))
+        p.process_cloud(wire.encode_cloud_msgpack(xyz, rough, stamp + k * 10**8, frame))
+    assert p.counters.snapshot().get("clouds_processed") == 2
+    assert {d.__name__: len(d.signatures) for d in compiled._dispatchers()} == signatures

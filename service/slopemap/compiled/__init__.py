@@ -23,6 +23,26 @@ def _dispatchers() -> list:
 def _warm_all() -> None:
     for module in _MODULES:
         module.warm_up()
+    _through_the_mapper()
+
+
+def _through_the_mapper() -> None:
+    """Two clouds through a small map, as a service runs them: the fused state reaches the kernels
+    read-only, and numba compiles read-only arrays apart from writable ones."""
+    import numpy as np
+
+    from slopemap.core.mapper import SlopeMapper
+    from slopemap.core.params import CoreParams, GridParams
+    from slopemap.core.pose import Pose
+
+    x, y = np.meshgrid(np.arange(-4.0, 4.0, 0.25), np.arange(-4.0, 4.0, 0.25))
+    plane = np.column_stack([x.ravel(), y.ravel(), 0.1 * x.ravel()])
+    for dtype in (np.float32, np.float64):
+        xyz = np.frombuffer(plane.astype(dtype).tobytes(), dtype).reshape(-1, 3)  # read-only, as decoded
+        for rough in (None, np.frombuffer(np.zeros(len(xyz), dtype).tobytes(), dtype)):
+            mapper = SlopeMapper(CoreParams(grid=GridParams(resolution_m=0.5, size_m=10.0)), KERNELS)
+            for k in range(2):
+                mapper.update(xyz, rough, Pose(k * 100_000_000, (0.0, 0.0, 0.0)))
 
 
 def warm_up() -> str:

@@ -67,7 +67,8 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     # The numpy path's arithmetic in the points' own precision: x * (1 / r), minus the origin.
     scale, ox, oy = dtype(1.0 / resolution_m), dtype(origin_ix), dtype(origin_iy)
     has_rough = roughness is not None
-    rough = np.asarray(roughness, dtype) if has_rough else np.empty(0, dtype)
+    # contiguous, as the points are: a strided field of a cloud's record would be compiled for apart
+    rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
     count = np.zeros(cells, np.int64)
     z_sum = np.zeros(cells, np.float64)
     r_sum = np.zeros(cells if has_rough else 0, np.float64)
@@ -86,8 +87,14 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
 
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) for float32 and float64 clouds, with and without
-    roughness, before the first real cloud needs it."""
+    roughness, writable (a transformed cloud) and read-only (a map-frame cloud read in place from
+    its message: numba compiles each apart), before the first real cloud needs it."""
     for dtype in (np.float32, np.float64):
-        xyz = np.array([[0.5, 0.5, 1.0], [9.0, 9.0, 1.0]], dtype)
-        for rough in (None, np.zeros(2, dtype)):
-            bin_points(xyz, rough, origin_ix=0, origin_iy=0, shape=(2, 2), resolution_m=1.0)
+        for xyz_writable in (True, False):
+            xyz = np.array([[0.5, 0.5, 1.0], [9.0, 9.0, 1.0]], dtype)
+            xyz.setflags(write=xyz_writable)
+            for rough_writable in (None, True, False):
+                rough = None if rough_writable is None else np.zeros(2, dtype)
+                if rough is not None:
+                    rough.setflags(write=rough_writable)
+                bin_points(xyz, rough, origin_ix=0, origin_iy=0, shape=(2, 2), resolution_m=1.0)
