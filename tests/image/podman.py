@@ -55,14 +55,25 @@ def ensure_local_base() -> str:
     return LOCAL_BASE
 
 
+def image_id(image: str = IMAGE) -> str | None:
+    run = podman("image", "inspect", image, "--format", "{{.Id}}", check=False)
+    return run.stdout.strip() or None if run.returncode == 0 else None
+
+
 def build(base: str) -> float:
-    """Build the image from the repository's Dockerfile; the seconds it took."""
+    """Build the image from the repository's Dockerfile; the seconds it took. The previous build's
+    image goes (its layers stay while the new build uses them), so runs on one machine do not pile
+    up images."""
     args = ["build", "--format", "docker", "--network", "host", "--build-arg", f"BASE={base}", "-t", IMAGE]
     if HOST_CA.is_file():  # the package index is reached through the host's certificate authorities
         args += ["-v", f"{HOST_CA}:{HOST_CA}:ro"]
+    previous = image_id()
     started = time.monotonic()
     podman(*args, str(REPO), timeout_s=1200)
-    return time.monotonic() - started
+    took = time.monotonic() - started
+    if previous is not None and previous != image_id():
+        podman("rmi", previous, check=False)
+    return took
 
 
 def size_bytes(image: str = IMAGE) -> int:
