@@ -208,3 +208,60 @@ def test_gradient_border_and_cells_next_to_invalid_are_invalid():
     assert not valid[2:5, 2:5].any()  # the 3 x 3 around the hole
     assert valid[1, 1] and valid[1, 4] and valid[4, 1]
     assert stages.SOBEL_DIVISOR == 8.0
+
+
+def _flat(n=9, z=1.0):
+    return np.full((n, n), z, np.float32), np.ones((n, n), bool)
+
+
+def test_a_cell_far_above_all_its_neighbours_is_a_spike():
+    h, v = _flat()
+    h[4, 4] = 1e6
+    assert np.argwhere(stages.spike_cells(h, v, 0.5)).tolist() == [[4, 4]]
+
+
+def test_a_cell_far_below_all_its_neighbours_is_a_spike_too():
+    h, v = _flat()
+    h[2, 6] = -50.0
+    assert np.argwhere(stages.spike_cells(h, v, 0.5)).tolist() == [[2, 6]]
+
+
+def test_a_small_bump_is_terrain_not_a_spike():
+    h, v = _flat()
+    h[4, 4] += 0.3
+    assert not stages.spike_cells(h, v, 0.5).any()
+
+
+def test_a_step_edge_has_cells_on_its_own_side_and_is_no_spike():
+    h, v = _flat()
+    h[:, 5:] += 2.0
+    assert not stages.spike_cells(h, v, 0.5).any()
+
+
+def test_a_steep_plane_is_no_spike_anywhere():
+    x = np.arange(9, dtype=np.float32)
+    h = np.tile(x * 0.3 * np.tan(np.radians(60.0)), (9, 1)).astype(np.float32)
+    assert not stages.spike_cells(h, np.ones((9, 9), bool), 0.5).any()
+
+
+def test_a_cell_with_no_observed_neighbour_is_never_a_spike():
+    h, v = _flat()
+    v[:] = False
+    h[:] = np.nan
+    v[4, 4] = True
+    h[4, 4] = 1e6
+    assert not stages.spike_cells(h, v, 0.5).any()
+
+
+def test_unobserved_cells_do_not_count_as_neighbours():
+    h, v = _flat()
+    h[3:6, 3:6] = np.nan  # nothing observed
+    v[3:6, 3:6] = False
+    v[4, 4], h[4, 4] = True, 1e6
+    assert np.argwhere(stages.spike_cells(h, v, 0.5)).tolist() == [[4, 4]]
+
+
+def test_a_spike_step_of_zero_turns_the_test_off():
+    h, v = _flat()
+    h[4, 4] = 1e6
+    assert not stages.spike_cells(h, v, 0.0).any()

@@ -108,6 +108,7 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     # (name, numpy reference, compiled twin or None); the compiled column is what the service runs.
     stage_fns = {
         "bin": (bin_, lambda: bin_(k)),
+        "spike_test": (lambda: stages.spike_cells(binned.height, binned.valid, params.instant.spike_max_m), None),
         "fill_holes": (lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
                        lambda: k.fill_holes(channels, binned.valid, max_cells=max_cells)),
         "smooth": (lambda: stages.smooth_masked(filled[0], valid), None),
@@ -119,7 +120,7 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
         "morphology": (lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)), None),
         "move_window": (lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2), None),
     }
-    in_update = ("bin", "fill_holes", "smooth", "sobel", "fuse_vector", "fuse_roughness", "morphology")
+    in_update = ("bin", "spike_test", "fill_holes", "smooth", "sobel", "fuse_vector", "fuse_roughness", "morphology")
     stage_ms = 0.0
     for name, (ref, twin) in stage_fns.items():
         ref_result = timed(f"core.{name}[{tag}]", ref, repeats=repeats, baseline=floor)

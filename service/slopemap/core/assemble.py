@@ -93,7 +93,8 @@ def snapshot_layers(instant: Instant, slope: Slope, rough: Roughness, lethal_map
                                    for k, v in arrays.items()})
 
 
-def update_stats(points_in: int, instant: Instant, observed: np.ndarray, moved: tuple[int, int]) -> UpdateStats:
+def update_stats(points_in: int, instant: Instant, observed: np.ndarray, moved: tuple[int, int],
+                 cells_spiked: int = 0) -> UpdateStats:
     """Step 5: what the update did with its points."""
     binned = instant.binned
     cells_observed = int(np.count_nonzero(binned.valid))
@@ -104,5 +105,6 @@ def update_stats(points_in: int, instant: Instant, observed: np.ndarray, moved: 
         cells_observed=cells_observed,
         cells_filled=int(np.count_nonzero(instant.valid)) - cells_observed,
         cells_fused=int(np.count_nonzero(observed)),
+        cells_spiked=cells_spiked,
         moved_cells=moved,
     )

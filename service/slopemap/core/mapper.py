@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from slopemap.core import assemble, fusion, grid, layers, lethal
+from slopemap.core import assemble, fusion, grid, layers, lethal, stages
 from slopemap.core.fuse import fuse_roughness, fuse_slope, within_range
 from slopemap.core.instant import bin_cloud, instant_map
 from slopemap.core.kernels import NUMPY, Kernels
@@ -92,6 +92,9 @@ class SlopeMapper:
 
         # Step 1, with the obstacles before the fill, which they may bar.
         binned = bin_cloud(xyz_map, roughness, ix0, iy0, p, self.kernels)
+        # a wild return's cell is a hole, not ground, before anything reads the cloud's cells
+        spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m)
+        binned = stages.without_cells(binned, spikes)
         barrier = None
         if p.obstacles.enabled:
             state, obstacle, obstacle_known = update_obstacles(state, obstacle_xyz_map, binned, ix0, iy0, p)
@@ -131,7 +134,8 @@ class SlopeMapper:
             vehicle=vehicle,
             layers=assemble.snapshot_layers(instant, slope, rough, lethal_map, {**traverse_layers, **obstacle_layers},
                                             lethal_known),
-            stats=assemble.update_stats(int(np.shape(xyz_map)[0]), instant, observed, moved),
+            stats=assemble.update_stats(int(np.shape(xyz_map)[0]), instant, observed, moved,
+                                        int(np.count_nonzero(spikes))),
         )
         return self._snapshot
 

@@ -63,6 +63,11 @@ class InstantParams:
     # a 20 deg plane: slope RMSE 0.90 -> 0.35 deg for 4 % less coverage.
     gradient_full_support: bool = param(True, "a cell's gradient is valid only if all nine smoothed inputs had "
                                         "all nine of their own inputs valid (extension; the paper is silent).")
+    # Real sensors return wild points (multipath, rain, dust, retro-reflectors): one at z = 1e6 made a
+    # 5 x 5 ring of 89.9 deg slope that fusion kept for good. Terrain has no cell above (or below)
+    # everything within 0.6 m of it by half a metre; a wild return has.
+    spike_max_m: float = param(0.5, "a cell higher, or lower, than every observed cell within two cells of it by "
+                               "more than this, m, is a wild return: a hole for this cloud (extension; 0: off).")
 
     def __post_init__(self) -> None:
         check("hole_fill_max_m", finite(self.hole_fill_max_m) and self.hole_fill_max_m >= 0,
@@ -71,6 +76,7 @@ class InstantParams:
               self.hole_fill_passes, "an integer in [0, 8]")
         check("min_points_per_cell", integer(self.min_points_per_cell) and self.min_points_per_cell >= 1,
               self.min_points_per_cell, "an integer >= 1")
+        check("spike_max_m", finite(self.spike_max_m) and self.spike_max_m >= 0, self.spike_max_m, ">= 0 m")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,6 +21,7 @@ class UpdateStats:
         cells_observed: cells with at least ``min_points_per_cell`` points.
         cells_filled: empty cells given a height by the hole fill.
         cells_fused: cells whose slope state took a measurement.
+        cells_spiked: observed cells emptied as wild returns (``core.instant.spike_max_m``).
         moved_cells: ``(dx, dy)`` whole-cell shift of the window before this update.
     """
 
@@ -30,6 +31,7 @@ class UpdateStats:
     cells_observed: int = 0
     cells_filled: int = 0
     cells_fused: int = 0
+    cells_spiked: int = 0
     moved_cells: tuple[int, int] = (0, 0)
 
 

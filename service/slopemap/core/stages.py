@@ -44,6 +44,73 @@ class Binned:
     channels: np.ndarray
 
 
+def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
+    """Observed cells that stand out of their neighbourhood: wild returns, not ground.
+
+    Parameters
+    ----------
+    height : ndarray, shape (H, W), float32
+        Per-cell height, m; NaN where nothing was observed, as :class:`Binned` has it.
+    valid : ndarray, shape (H, W), bool
+        Observed cells (those with a finite height).
+    max_step_m : float
+        How far, m, a cell may rise above the highest (or sink below the lowest) observed cell
+        within ``radius_cells`` of it, the cell itself not counted. 0 turns the test off.
+    radius_cells : int
+        Half the side of the square neighbourhood, cells.
+
+    Returns
+    -------
+    ndarray, shape (H, W), bool
+        The cells past the step. A cell with no observed neighbour is never one: nothing says it is
+        wrong. On a slope every cell has a neighbour uphill and one downhill, and at a step edge
+        its own side, so only a lone peak or pit is a spike.
+    """
+    if max_step_m <= 0:
+        return np.zeros(valid.shape, bool)
+    side = 2 * radius_cells + 1
+    square = np.ones((side, side), np.uint8)
+    h = height.astype(np.float32, copy=False)
+    # fmax/fmin turn NaN (unobserved) into the value no extreme picks; the square, the cell included,
+    # keeps OpenCV on its fast separable path, and only a cell that is its square's extreme while the
+    # square spans more than the step is looked at cell by cell.
+    high = np.fmax(h, np.float32(-np.inf))
+    low = np.fmin(h, np.float32(np.inf))
+    top, bottom = cv2.dilate(high, square), cv2.erode(low, square)
+    with np.errstate(invalid="ignore"):
+        candidates = valid & (top - bottom > max_step_m) & ((high >= top) | (low <= bottom))
+    spikes = np.zeros(valid.shape, bool)
+    if not candidates.any():  # the usual cloud: cheaper than finding no index
+        return spikes
+    rows, cols = np.nonzero(candidates)
+    d = np.arange(-radius_cells, radius_cells + 1)
+    dr, dc = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
+    ring = (dr != 0) | (dc != 0)
+    r2, c2 = rows[:, None] + dr[ring][None], cols[:, None] + dc[ring][None]
+    inside = (r2 >= 0) & (r2 < h.shape[0]) & (c2 >= 0) & (c2 < h.shape[1])
+    r2, c2 = np.clip(r2, 0, h.shape[0] - 1), np.clip(c2, 0, h.shape[1] - 1)
+    seen = inside & valid[r2, c2]
+    around = h[r2, c2]
+    highest = np.where(seen, around, -np.inf).max(axis=1)
+    lowest = np.where(seen, around, np.inf).min(axis=1)
+    mine = h[rows, cols]
+    hit = seen.any(axis=1) & ((mine > highest + max_step_m) | (mine < lowest - max_step_m))
+    spikes[rows[hit], cols[hit]] = True
+    return spikes
+
+
+def without_cells(binned: Binned, cells: np.ndarray) -> Binned:
+    """``binned`` with ``cells`` (bool ``(H, W)``) empty, as if no point had fallen in them."""
+    if not cells.any():
+        return binned
+    channels = binned.channels.copy()
+    channels[:, cells] = np.nan
+    count = binned.count.copy()
+    count[cells] = 0
+    return dataclasses.replace(binned, height=channels[0], roughness=channels[1] if binned.roughness is not None
+                               else None, valid=binned.valid & ~cells, count=count, channels=channels)
+
+
 def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int, origin_iy: int,
                shape: tuple[int, int], resolution_m: float, min_points: int = 1) -> Binned:
     """Mean height and roughness per cell of the points ``xyz`` ``(N, 3)`` (map frame, m).

@@ -200,6 +200,8 @@ class Pipeline:
             return None
         self.times.add((time.perf_counter() - started_s) * 1e3)
         self.counters.add("clouds_processed", source=None if source is None else source.name)
+        if snapshot.stats.cells_spiked:  # wild returns, kept out of the map
+            self.counters.add("cells_rejected_spike", snapshot.stats.cells_spiked)
         self.latest = Latest(snapshot, received_ns)
         return snapshot
 
