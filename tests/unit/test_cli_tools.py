@@ -110,3 +110,11 @@ def test_snapshot_refuses_to_draw_several_layers_with_no_one_picture_before_quer
     assert result.returncode == 2
     assert result.stderr.strip() == ("slopemap snapshot: --out draws slope or lethal, or cost, or any one layer; "
                                      "got roughness, height")
+
+
+@pytest.mark.parametrize("cmd", ["serve", "config", "health"])
+def test_an_unknown_flag_is_refused_with_the_subcommands_own_usage(cmd):
+    result = _cli(cmd, "--bogus")
+    assert result.returncode == 2
+    assert f"usage: slopemap {cmd} " in result.stderr and f"slopemap {cmd}: error: unrecognized arguments: --bogus" \
+        in result.stderr, result.stderr

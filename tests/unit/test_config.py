@@ -92,6 +92,12 @@ def test_did_you_mean_suggests_nothing_for_a_key_like_no_other(key):
     assert loading.suggest_key(key) is None
 
 
+@pytest.mark.parametrize("name", ["SLOPEMAP_CONFG", "SLOPEMAP_CONIFG", "slopemap_confi"])
+def test_a_misspelt_config_file_variable_gets_the_variable_meant(name):
+    meant = "SLOPEMAP_CONFIG" if name.isupper() else "slopemap_config"
+    assert _error(environ={name: "x.toml"}).endswith(f"(did you mean {meant}, the configuration file?)")
+
+
 def test_an_unknown_environment_variable_is_named():
     assert _error(environ={"SLOPEMAP_FOO": "1"}) == "environment variable SLOPEMAP_FOO: unknown key foo"
 

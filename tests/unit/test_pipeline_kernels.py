@@ -54,3 +54,15 @@ def test_after_the_warm_up_a_cloud_compiles_nothing(dtype, with_roughness, frame
         p.process_cloud(wire.encode_cloud_msgpack(xyz, rough, stamp + k * 10**8, frame))
     assert p.counters.snapshot().get("clouds_processed") == 2
     assert {d.__name__: len(d.signatures) for d in compiled._dispatchers()} == signatures
+
+
+def test_a_cloud_with_no_finite_point_is_refused_with_its_reason_not_mapped():
+    p = _pipeline()
+    stamp = 1_700_000_000_000_000_000
+    for dt in (-50_000_000, 50_000_000):
+        p.on_pose(wire.encode_pose_msgpack(Pose(stamp + dt, (0.0, 0.0, 0.0)), "odom"))
+    nan = np.full((500, 3), np.nan, np.float32)
+    assert p.process_cloud(wire.encode_cloud_msgpack(nan, None, stamp, "odom")) is None
+    counts = p.counters.snapshot()
+    assert counts.get("clouds_rejected_no_finite_points") == 1 and not counts.get("clouds_processed")
+    assert "no_finite_points" in p.last_error and p.latest is None

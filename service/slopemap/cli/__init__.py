@@ -56,14 +56,16 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module, help_text in _commands():
         cmd = sub.add_parser(name, help=help_text, description=help_text)
         module.configure(cmd)
-        cmd.set_defaults(_run=module.run)
+        cmd.set_defaults(_run=module.run, _parser=cmd)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     from slopemap.cli.errors import ToolExit
 
-    args = build_parser().parse_args(argv)
+    args, extra = build_parser().parse_known_args(argv)
+    if extra:  # said by the subcommand, with its own usage, not the top level's
+        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return int(args._run(args) or 0)
     except ToolExit as exc:

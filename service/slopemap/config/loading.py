@@ -263,6 +263,10 @@ def env_overrides(environ: Mapping[str, str]) -> dict[str, Any]:
             raise ConfigError(f"environment variable {name}: empty key part")
         if find_key(dotted) is None:
             hint = _did_you_mean(dotted, prefix, rest == rest.upper())
+            if not hint and difflib.get_close_matches(name.upper(), [ENV_CONFIG_FILE], n=1, cutoff=0.8):
+                # SLOPEMAP_CONFG: the file's variable misspelt, not a key
+                file_var = f"{prefix}{ENV_CONFIG_FILE[len(ENV_PREFIX):] if rest == rest.upper() else 'config'}"
+                hint = f" (did you mean {file_var}, the configuration file?)"
             raise ConfigError(f"environment variable {name}: unknown key {dotted}{hint}")
         if dotted in by_key:
             raise ConfigError(f"environment variables {by_key[dotted]} and {name} both set {dotted}: keep one")

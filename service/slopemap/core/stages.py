@@ -77,7 +77,7 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     high = np.fmax(h, np.float32(-np.inf))
     low = np.fmin(h, np.float32(np.inf))
     top, bottom = cv2.dilate(high, square), cv2.erode(low, square)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf, FLT_MAX - -FLT_MAX
         candidates = valid & (top - bottom > max_step_m) & ((high >= top) | (low <= bottom))
     spikes = np.zeros(valid.shape, bool)
     if not candidates.any():  # the usual cloud: cheaper than finding no index

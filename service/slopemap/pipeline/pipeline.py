@@ -21,6 +21,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from slopemap import wire
 from slopemap.config import ServiceConfig
 from slopemap.core.kernels import NUMPY, Kernels
@@ -180,6 +182,8 @@ class Pipeline:
         try:
             cloud = wire.decode_cloud(payload, encoding_text(encoding), limits=self._limits,
                                       roughness_field=self.cfg.input.roughness_field)
+            if not np.isfinite(cloud.xyz[:, 2]).any():  # nothing to map: the map must age, not look fresh
+                raise Rejected("no_finite_points", f"none of the cloud's {len(cloud.xyz)} points has a finite z")
             self._cloud_wall_ns = self._wall_ns()
             self._reset_if_due(cloud.stamp_ns)
             frame = cloud_frame(cloud.frame_id, source, self._frames)
