@@ -118,3 +118,18 @@ def test_an_unknown_flag_is_refused_with_the_subcommands_own_usage(cmd):
     assert result.returncode == 2
     assert f"usage: slopemap {cmd} " in result.stderr and f"slopemap {cmd}: error: unrecognized arguments: --bogus" \
         in result.stderr, result.stderr
+
+
+@pytest.mark.parametrize(("argv", "said"), [
+    (["snapshot", "--out", "run/"], "--out run/: is a folder"),
+    (["snapshot", "--out", "noext"], "--out noext: must end in .png"),
+    (["snapshot", "--out", "/no/such/folder/map.png"], "no folder /no/such/folder"),
+    (["snapshot", "--scale", "1000"], "--scale must be <= 32"),
+    (["schemas", "--out", "README.md"], "--out README.md: is a file"),
+    (["bench", "core", "--json", "/no/such/folder/x.json"], "no folder /no/such/folder"),
+])
+def test_an_output_a_command_cannot_write_is_refused_in_one_line_before_any_work(argv, said):
+    result = _cli(*argv, "--timeout", "0.1") if argv[0] == "snapshot" else _cli(*argv)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and said in lines[0] and "Traceback" not in result.stderr, result.stderr

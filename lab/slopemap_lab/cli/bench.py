@@ -9,6 +9,7 @@ import inspect
 import json
 import sys
 
+from slopemap.cli.numbers import output_file
 from slopemap.cli.signals import interrupt_on_signals
 
 #: suite name -> module exposing ``run(*, quick: bool) -> list[Result]``
@@ -58,6 +59,11 @@ def _run_suites(args: argparse.Namespace) -> list:
 
 
 def run(args: argparse.Namespace) -> int:
+    try:
+        output_file("--json", args.json, (".json",))
+    except ValueError as exc:
+        print(f"slopemap bench: {exc}", file=sys.stderr)
+        return 2
     unknown = [s for s in args.suites if s not in SUITES]
     if unknown:
         print(f"slopemap bench: unknown suite {unknown[0]!r}; choose from {', '.join(SUITES)}", file=sys.stderr)

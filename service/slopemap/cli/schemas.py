@@ -29,8 +29,15 @@ def run(args: argparse.Namespace) -> int:
         if bad:
             print("regenerate with: slopemap schemas --out " + str(directory), file=sys.stderr)
         return 1 if bad else 0
-    directory.mkdir(parents=True, exist_ok=True)
-    for name, text in generate().items():
-        (directory / name).write_text(text, encoding="utf-8")
-        print(directory / name)
+    if directory.exists() and not directory.is_dir():
+        print(f"slopemap schemas: --out {directory}: is a file; give a folder", file=sys.stderr)
+        return 2
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        for name, text in generate().items():
+            (directory / name).write_text(text, encoding="utf-8")
+            print(directory / name)
+    except OSError as exc:
+        print(f"slopemap schemas: --out {directory}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     return 0

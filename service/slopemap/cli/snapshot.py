@@ -14,7 +14,7 @@ import numpy as np
 from slopemap import wire
 from slopemap.cli.errors import EXIT_FAILURE, EXIT_USAGE, fail
 from slopemap.cli.flags import add_config_flags, load_client_config
-from slopemap.cli.numbers import at_least, positive
+from slopemap.cli.numbers import at_least, at_most, output_file, positive
 from slopemap.cli.session import open_client_session
 from slopemap.core.pose import quaternion_yaw
 
@@ -63,7 +63,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         positive("--timeout", args.timeout, "s")
         at_least("--scale", args.scale, 1)
+        # 1000 x 1000 cells at 32 px is a 1 GB picture already
+        at_most("--scale", args.scale, 32, why="pixels per cell")
         at_least("--roses", args.roses, 1)
+        output_file("--out", args.out, (".png",))
+        output_file("--raw", args.raw)
         cfg, conf = load_client_config(args)
     except ValueError as exc:
         return fail(PROG, str(exc))
