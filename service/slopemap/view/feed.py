@@ -88,6 +88,7 @@ class Feed:
         self._tiled_at: dict[str, float] = {}
         self._map_layers: set[str] = set()
         self._uptime_s = -1.0
+        self._map_epoch: tuple[int, int] | None = None  # (resets counted, map seq) of the last Status
         self._stop = threading.Event()
         prefix = self.keys["tile_prefix"]
         self._subs = [
@@ -182,6 +183,8 @@ class Feed:
             status = wire.decode_status_msgpack(payload)
             if status.uptime_s < self._uptime_s:  # restarted without us seeing its token go
                 self._restarted()
+            elif self._map_reset(status):  # the same service began a new map: its tiles' seq starts again
+                self._restarted()
             self._uptime_s = status.uptime_s
             self.status = status_json(status, time.time())
             stale_pose = time.monotonic() - self._pose_at > POSE_FRESH_S
@@ -203,11 +206,20 @@ class Feed:
             self.store.clear()  # a service with another lattice: nothing held is valid
         self.store.resolution_m = resolution_m
 
+    def _map_reset(self, status) -> bool:
+        """True when ``status`` shows a new map since the last one: a reset counted, or the map's
+        seq gone back (another service on the namespace)."""
+        resets = sum(v for k, v in status.counters.items() if k.startswith("map_resets_"))
+        seq = status.map.seq if status.map is not None else -1
+        previous, self._map_epoch = self._map_epoch, (resets, seq)
+        return previous is not None and (resets > previous[0] or seq < previous[1])
+
     def _restarted(self) -> None:
         """The service came back: a new map from seq 0, fetched whole."""
         self.store.clear()
         self.track.clear()
         self._uptime_s = -1.0
+        self._map_epoch = None
         self._want_full = True
         self._refreshed_seq = None
 
