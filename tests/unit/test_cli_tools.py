@@ -133,3 +133,16 @@ def test_an_output_a_command_cannot_write_is_refused_in_one_line_before_any_work
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and said in lines[0] and "Traceback" not in result.stderr, result.stderr
+
+
+def test_replay_refuses_a_busy_out_folder_before_it_opens_the_bag(tmp_path):
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "notes.txt").write_text("mine")
+    result = _cli("replay", str(tmp_path / "no-such-bag"), "--out", str(tmp_path / "busy"))
+    assert result.returncode == 2
+    assert "holds files replay did not write (notes.txt)" in result.stderr and "no-such-bag" not in result.stderr
+
+
+def test_demo_refuses_an_azimuth_step_finer_than_any_lidar():
+    result = _cli("demo", "--azimuth-step", "1e-6")
+    assert result.returncode == 2 and "--azimuth-step must be" in result.stderr and "MemoryError" not in result.stderr

@@ -84,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
             positive(flag, value, unit)
         at_least("--seconds", args.seconds, 0, "s")
         at_least("--rings", args.rings, 1)
+        # 0.05 deg is 7200 rays a ring already, finer than any LiDAR; 1e-6 would ask for 172 GiB
+        at_least("--azimuth-step", args.azimuth_step, 0.05, "deg")
         at_least("--seed", args.seed, 0)
         at_least("--scale", args.scale, 1)
         lidar = LidarOptions(rings=args.rings, azimuth_step_deg=args.azimuth_step)

@@ -88,6 +88,10 @@ def run(args: argparse.Namespace) -> int:
         at_least("--scale", args.scale, 1)
     except ValueError as exc:
         return _fail(str(exc))
+    if not args.publish:
+        problem = _check_out(Path(args.out or f"replay-{Path(args.bag).resolve().name}"), force=args.force)
+        if problem is not None:
+            return _fail(problem)
     logger = setup_logging("WARNING" if args.quiet else cfg.log.level)
     try:
         source = open_for_replay(args.bag, cfg, cloud_topic=args.cloud_topic, pose_topic=args.pose_topic, tf=args.tf)
@@ -124,6 +128,25 @@ def run(args: argparse.Namespace) -> int:
         source.close()
 
 
+def _check_out(out: Path, *, force: bool) -> str | None:
+    """Why ``out`` cannot take this replay's files, or None; changes nothing, so it runs before the
+    bag is opened: a folder of someone else's files is refused before any work."""
+    from slopemap.recording.replay import is_replay_output
+
+    if out.exists() and not out.is_dir():
+        return f"--out {out}: is a file; give a folder"
+    try:
+        entries = sorted(out.iterdir()) if out.is_dir() else []
+    except OSError as exc:
+        return f"--out {out}: {exc.strerror or exc}"
+    others = [e.name for e in entries if not (e.is_file() and is_replay_output(e.name))]
+    if others and not force:
+        shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
+        return (f"--out {out} holds files replay did not write ({shown}); choose an empty folder, or give "
+                f"--force to write there anyway")
+    return None
+
+
 def _prepare_out(out: Path, *, force: bool) -> str | None:
     """Make ``out`` a folder holding none of an earlier replay's files; the reason it cannot be, or None.
 
@@ -132,14 +155,12 @@ def _prepare_out(out: Path, *, force: bool) -> str | None:
     """
     from slopemap.recording.replay import is_replay_output
 
+    problem = _check_out(out, force=force)
+    if problem is not None:
+        return problem
     try:
         out.mkdir(parents=True, exist_ok=True)
         entries = sorted(out.iterdir())
-        others = [e.name for e in entries if not (e.is_file() and is_replay_output(e.name))]
-        if others and not force:
-            shown = ", ".join(others[:3]) + (f" and {len(others) - 3} more" if len(others) > 3 else "")
-            return (f"--out {out} holds files replay did not write ({shown}); choose an empty folder, or give "
-                    f"--force to write there anyway")
         for entry in entries:
             if entry.is_file() and is_replay_output(entry.name):
                 entry.unlink()
