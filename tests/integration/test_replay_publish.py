@@ -96,3 +96,16 @@ def service_endpoint(proc) -> str:
     """The endpoint the fixture made the service listen on (its command line)."""
     args = proc.proc.args
     return args[args.index("--listen") + 1]
+
+
+def test_publish_into_a_service_that_refuses_the_clouds_exits_1_saying_why(service, tmp_path, frames, capsys):
+    # The service knows no frame base_link (its vehicle frame is named otherwise): every cloud is refused.
+    proc, session = service("--set", "publish.status_period_s=0.1", "--set", "input.vehicle_frame=chassis")
+    bag = tmp_path / "drive"
+    write_drive_bag(bag, frames, BagLayout(cloud_latency_s=0.05), storage="mcap")
+    code = cli.main(["replay", str(bag), "--publish", "--rate", "0", "-q", "--mode", "peer",
+                     "--connect", service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}"])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    n = len(frames)
+    assert f"the service refused {n} of the {n} clouds (unknown_frame {n}) and mapped 0" in err, err

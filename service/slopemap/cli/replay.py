@@ -12,7 +12,8 @@ Two modes:
 Poses come from ``--pose-topic`` (PoseStamped or Odometry) or ``--tf PARENT CHILD``; with neither,
 from the bag's one Odometry/PoseStamped topic, else from /tf (:mod:`slopemap.recording.opened`).
 
-Exit codes: 0 done, 1 a Zenoh failure, 2 a bad bag, option or configuration (one line on stderr).
+Exit codes: 0 done, 1 a Zenoh failure or, with --publish, a service that refused clouds it was sent (said
+with the reasons from its Status), 2 a bad bag, option or configuration (one line on stderr).
 """
 
 from __future__ import annotations
@@ -23,13 +24,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from slopemap.cli.errors import EXIT_INTERRUPTED, EXIT_USAGE, fail
+from slopemap.cli.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, fail
 from slopemap.cli.flags import add_config_flags, client_zenoh_config, load_from_args
 from slopemap.cli.logs import setup_logging
 from slopemap.cli.numbers import at_least
 from slopemap.cli.progress import Progress
 from slopemap.cli.session import open_client_session
 from slopemap.cli.signals import stop_on_signals
+from slopemap.client.status import StatusWatch
 from slopemap.config import ConfigError, ServiceConfig
 
 PROG = "slopemap replay"
@@ -182,17 +184,23 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
         conf = client_zenoh_config(cfg)
     except ValueError as exc:
         return _fail(str(exc))
+    keys = cfg.keys.resolved()
+    watch = StatusWatch()
     with stop_on_signals() as stop:
         session = open_client_session(PROG, conf)
         try:
+            status_sub = session.declare_subscriber(keys["status"], watch)
+            # the service's counts before the first cloud, so that what it made of ours can be told
+            before = watch.wait_first(STATUS_WAIT_S)
             options = PublishOptions(rate=args.rate, tf_format=args.tf_format, wait_s=args.wait)
-            counts = publish(source, session, cfg.keys.resolved(), options, stop=stop, progress=progress,
-                             logger=logger)
+            counts = publish(source, session, keys, options, stop=stop, progress=progress, logger=logger)
+            after = None if stop.is_set() else watch.wait_handled(
+                StatusWatch.handled(before) + counts["clouds"], STATUS_WAIT_S + HANDLED_TIMEOUT_S)
+            status_sub.undeclare()
         except BagError as exc:
             return _fail(str(exc))
         finally:
             session.close()
-    keys = cfg.keys.resolved()
     paced = ""
     if args.rate == 0:
         unconfirmed = counts.get("unconfirmed", 0)
@@ -201,4 +209,32 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
              else " (each cloud handled before the next)")
     print(f"{PROG}: published {counts['clouds']} clouds on {keys['cloud']} and {counts['poses']} poses on "
           f"{keys['pose']}{paced}" + (" (interrupted)" if stop.is_set() else ""), file=sys.stderr)
-    return EXIT_INTERRUPTED if stop.is_set() else 0
+    if stop.is_set():
+        return EXIT_INTERRUPTED
+    return _service_verdict(before, watch.latest if after is None else after, counts["clouds"], keys["status"])
+
+
+#: how long to wait for the service's Status (published every publish.status_period_s, 1 s by default), s
+STATUS_WAIT_S = 2.5
+
+
+def _service_verdict(before: Any, after: Any, sent: int, status_key: str) -> int:
+    """0 when the service's Status shows it took the clouds sent; else one line with what it said of
+    them (refused, by reason, with its last error), and exit 1."""
+    if after is None:
+        print(f"{PROG}: no Status on {status_key}: cannot tell what the service made of the clouds", file=sys.stderr)
+        return 0 if sent == 0 else EXIT_FAILURE
+
+    def delta(name: str) -> int:
+        return after.counters.get(name, 0) - (before.counters.get(name, 0) if before is not None else 0)
+
+    refused = {k[len("clouds_rejected_"):]: delta(k) for k in after.counters
+               if k.startswith("clouds_rejected_") and delta(k) > 0}
+    processed = delta("clouds_processed")
+    if not refused:
+        print(f"{PROG}: the service mapped {processed} of them", file=sys.stderr)
+        return 0
+    reasons = ", ".join(f"{reason} {n}" for reason, n in sorted(refused.items(), key=lambda kv: -kv[1]))
+    print(f"{PROG}: the service refused {sum(refused.values())} of the {sent} clouds ({reasons}) and mapped "
+          f"{processed}; its last error: {after.last_error}", file=sys.stderr)
+    return EXIT_FAILURE
