@@ -200,8 +200,9 @@ def test_record_of_nothing_fails_and_names_the_keys_that_saw_no_sample(tmp_path)
     assert proc.returncode == 1, err
     assert err.strip().splitlines()[-1] == (
         f"slopemap record: nothing recorded: no sample on robot/ground_cloud, robot/pose (wrong --ns or "
-        f"--connect?); {out} is an empty bag")
+        f"--connect?); no bag left at {out}")
     assert "Traceback" not in err
+    assert not out.exists()  # so that the same command runs once the cause is fixed
 
 
 def test_record_warns_about_a_key_that_saw_no_sample_and_keeps_what_it_got(tmp_path, frames):
@@ -222,3 +223,37 @@ def test_record_warns_about_a_key_that_saw_no_sample_and_keeps_what_it_got(tmp_p
     lines = err.strip().splitlines()
     assert f"/robot/ground_cloud 0, /robot/pose {len(frames)}" in lines[-2]
     assert lines[-1] == "slopemap record: warning: no sample on robot/ground_cloud"
+
+
+def test_a_recording_holds_the_sensor_extrinsics_and_replays_without_the_config(tmp_path, frames):
+    """Clouds in a sensor frame, recorded with the service's extrinsic: the bag's /tf_static carries
+    it, so replay places every cloud with a bare configuration."""
+    cfg = ServiceConfig.model_validate({"input": {"extrinsics": {"lidar": {"translation": [0.0, 0.0, 1.5]}}}})
+    port = svc.free_port()
+    pub_session = svc.peer_session(listen=[svc.endpoint(port)])
+    rec_session = svc.peer_session(connect=[svc.endpoint(port)])
+    bag_path = tmp_path / "rec"
+    recorder = Recorder(rec_session, cfg, bag_path, "mcap")
+    try:
+        recorder.start()
+        cloud_pub = pub_session.declare_publisher(f"{NS}/ground_cloud")
+        pose_pub = pub_session.declare_publisher(f"{NS}/pose")
+        assert _wait_matching([cloud_pub, pose_pub])
+        for f in frames:
+            pose_pub.put(wire.encode_pose_msgpack(f.pose, "odom"), encoding="application/msgpack")
+            xyz = to_frame(f.xyz, f.pose).astype(np.float32) - np.float32([0.0, 0.0, 1.5])
+            cloud_pub.put(wire.encode_cloud_msgpack(xyz, None, f.stamp_ns, "lidar"), encoding="application/msgpack")
+            time.sleep(0.01)
+        assert svc.wait_for(lambda: recorder.written["cloud"] + recorder._queue.qsize() >= len(frames), 3.0)
+        time.sleep(0.2)
+    finally:
+        recorder.stop()
+        rec_session.close()
+        pub_session.close()
+    assert recorder.written_static == 1
+    source = open_for_replay(bag_path, ServiceConfig())
+    try:
+        result = replay_offline(source)
+    finally:
+        source.close()
+    assert result.metrics["clouds"]["processed"] == len(frames), result.metrics

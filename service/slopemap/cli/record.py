@@ -12,6 +12,7 @@ recorded at all or the bag could not be written, 2 a bad option or configuration
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -53,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
     with stop_on_signals() as stop:
         if Path(args.out).exists():
             return _fail(f"{args.out} exists already; rosbag2 bags are never overwritten")
+        parent = Path(args.out).resolve().parent
+        if not parent.is_dir():
+            return _fail(f"{args.out}: no folder {parent}")
         try:
             storage_plugin(args.storage)
         except BagError as exc:
@@ -75,6 +79,8 @@ def run(args: argparse.Namespace) -> int:
             recorder.stop()
             session.close()
     counts = ", ".join(f"{recorder.topics[k]} {n}" for k, n in recorder.written.items())
+    if recorder.written_static:
+        counts += f", /tf_static {recorder.written_static} sensor extrinsic{'s' if recorder.written_static > 1 else ''}"
     extra = ""
     if recorder.skipped:
         extra += "; skipped " + ", ".join(f"{k} {v}" for k, v in recorder.skipped.items())
@@ -91,8 +97,10 @@ def run(args: argparse.Namespace) -> int:
         why = [f"no sample on {', '.join(silent)}"] if silent else []
         if recorder.skipped:
             why.append(f"{sum(recorder.skipped.values())} undecodable samples skipped")
+        # An empty bag would only block the same command, run again once the cause is fixed.
+        shutil.rmtree(args.out, ignore_errors=True)
         return fail(PROG, f"nothing recorded: {'; '.join(why) or 'no sample arrived'} (wrong --ns or --connect?); "
-                          f"{args.out} is an empty bag", EXIT_FAILURE)
+                          f"no bag left at {args.out}", EXIT_FAILURE)
     if silent:
         # Some data is worth keeping (a bag without poses still holds the clouds), but say what is missing.
         print(f"{PROG}: warning: no sample on {', '.join(silent)}", file=sys.stderr)

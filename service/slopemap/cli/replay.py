@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         rejected = ", ".join(f"{k} {v}" for k, v in m["clouds"]["rejected"].items()) or "none"
         print(f"{PROG}: {m['clouds']['processed']}/{m['clouds']['received']} clouds mapped (rejected: {rejected}); "
               f"update p50 {_ms(m['update_ms']['p50'])} p95 {_ms(m['update_ms']['p95'])} ms; "
-              f"wrote {len(written) + len(result.pngs)} files to {out}", file=sys.stderr)
+              f"wrote {_files(len(written) + len(result.pngs))} to {out}", file=sys.stderr)
         if result.snapshot is None:
             return _fail(f"no map: no cloud could be placed ({m['last_error'] or 'no clouds'})")
         return 0
@@ -169,6 +169,10 @@ def _prepare_out(out: Path, *, force: bool) -> str | None:
     except OSError as exc:
         return f"--out {out}: {exc.strerror or exc}"
     return None
+
+
+def _files(n: int) -> str:
+    return f"{n} file{'' if n == 1 else 's'}"
 
 
 def _ms(value: float | None) -> str:

@@ -21,8 +21,10 @@ import time
 from typing import Any
 
 from slopemap import wire
-from slopemap.bag import ODOMETRY, POINTCLOUD2, POSE_STAMPED, BagError, BagWriter, deserialize
+from slopemap.bag import (ODOMETRY, POINTCLOUD2, POSE_STAMPED, TF_MESSAGE, TF_STATIC_TOPIC, BagError, BagWriter,
+                          deserialize, tf_message_cdr)
 from slopemap.config import ServiceConfig
+from slopemap.core.pose import Pose
 from slopemap.pipeline import RateLimiter
 from slopemap.wire import cdr
 
@@ -73,6 +75,7 @@ class Recorder:
         self._subs: list[Any] = []
         self._thread: threading.Thread | None = None
         self.written = dict.fromkeys(self.keys, 0)
+        self.written_static = 0  # sensor extrinsics written to /tf_static
         self.skipped: dict[str, int] = {}
         self.dropped = 0
         self.error: BaseException | None = None
@@ -119,6 +122,7 @@ class Recorder:
     def _write_loop(self) -> None:
         try:
             self.bag = BagWriter(self.out, self.storage)
+            self._write_extrinsics()
         except BagError as exc:
             self.error = exc
             return
@@ -143,6 +147,20 @@ class Recorder:
                 self.error = exc
                 self.log.error("writing the bag failed: %s: %s", type(exc).__name__, exc)
                 return
+
+    def _write_extrinsics(self) -> None:
+        """The configured sensor extrinsics on /tf_static, once, so that the bag replays on its own
+        (a cloud in a sensor frame is placed with them)."""
+        inputs = self.cfg.input
+        static = dict(inputs.extrinsics)
+        static.update({s.frame: s.extrinsic for s in inputs.clouds if s.frame is not None and s.extrinsic is not None})
+        if not static:
+            return
+        now_ns = time.time_ns()
+        transforms = [(inputs.vehicle_frame, frame, Pose(now_ns, tuple(e.translation), tuple(e.rotation)))
+                      for frame, e in sorted(static.items())]
+        self.bag.write(TF_STATIC_TOPIC, TF_MESSAGE, now_ns, tf_message_cdr(transforms))
+        self.written_static = len(transforms)
 
     # ------------------------------------------------------------------ conversion
 
