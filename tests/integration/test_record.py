@@ -50,14 +50,13 @@ def _wait_matching(publishers, timeout=5.0):
     return False
 
 
-def test_record_then_replay_round_trip(tmp_path, frames):
-    """msgpack clouds (vehicle frame) and msgpack poses recorded as CDR; the replayed map equals the
-    core fed the same clouds and poses."""
+def _record_msgpack(cfg: ServiceConfig, bag_path, frames, cloud_of) -> Recorder:
+    """Record ``frames`` as a robot would send them (msgpack poses, and the clouds ``cloud_of(frame)``
+    encodes) with a :class:`Recorder` on ``cfg``; the stopped recorder."""
     port = svc.free_port()
     pub_session = svc.peer_session(listen=[svc.endpoint(port)])
     rec_session = svc.peer_session(connect=[svc.endpoint(port)])
-    bag_path = tmp_path / "rec"
-    recorder = Recorder(rec_session, ServiceConfig(), bag_path, "mcap")
+    recorder = Recorder(rec_session, cfg, bag_path, "mcap")
     try:
         recorder.start()
         cloud_pub = pub_session.declare_publisher(f"{NS}/ground_cloud")
@@ -65,9 +64,7 @@ def test_record_then_replay_round_trip(tmp_path, frames):
         assert _wait_matching([cloud_pub, pose_pub])
         for f in frames:
             pose_pub.put(wire.encode_pose_msgpack(f.pose, "odom"), encoding="application/msgpack")
-            xyz = to_frame(f.xyz, f.pose).astype(np.float32)
-            cloud_pub.put(wire.encode_cloud_msgpack(xyz, f.roughness, f.stamp_ns, "base_link"),
-                          encoding="application/msgpack")
+            cloud_pub.put(cloud_of(f), encoding="application/msgpack")
             time.sleep(0.01)
         assert svc.wait_for(lambda: recorder.written["cloud"] + recorder._queue.qsize() >= len(frames), 3.0)
         time.sleep(0.2)
@@ -75,6 +72,15 @@ def test_record_then_replay_round_trip(tmp_path, frames):
         recorder.stop()
         rec_session.close()
         pub_session.close()
+    return recorder
+
+
+def test_record_then_replay_round_trip(tmp_path, frames):
+    """msgpack clouds (vehicle frame) and msgpack poses recorded as CDR; the replayed map equals the
+    core fed the same clouds and poses."""
+    bag_path = tmp_path / "rec"
+    recorder = _record_msgpack(ServiceConfig(), bag_path, frames, lambda f: (
+        wire.encode_cloud_msgpack(to_frame(f.xyz, f.pose).astype(np.float32), f.roughness, f.stamp_ns, "base_link")))
     assert recorder.written == {"cloud": len(frames), "pose": len(frames)}
     assert recorder.bag.types == {"/robot/ground_cloud": POINTCLOUD2, "/robot/pose": POSE_STAMPED}
 
@@ -229,27 +235,10 @@ def test_a_recording_holds_the_sensor_extrinsics_and_replays_without_the_config(
     """Clouds in a sensor frame, recorded with the service's extrinsic: the bag's /tf_static carries
     it, so replay places every cloud with a bare configuration."""
     cfg = ServiceConfig.model_validate({"input": {"extrinsics": {"lidar": {"translation": [0.0, 0.0, 1.5]}}}})
-    port = svc.free_port()
-    pub_session = svc.peer_session(listen=[svc.endpoint(port)])
-    rec_session = svc.peer_session(connect=[svc.endpoint(port)])
     bag_path = tmp_path / "rec"
-    recorder = Recorder(rec_session, cfg, bag_path, "mcap")
-    try:
-        recorder.start()
-        cloud_pub = pub_session.declare_publisher(f"{NS}/ground_cloud")
-        pose_pub = pub_session.declare_publisher(f"{NS}/pose")
-        assert _wait_matching([cloud_pub, pose_pub])
-        for f in frames:
-            pose_pub.put(wire.encode_pose_msgpack(f.pose, "odom"), encoding="application/msgpack")
-            xyz = to_frame(f.xyz, f.pose).astype(np.float32) - np.float32([0.0, 0.0, 1.5])
-            cloud_pub.put(wire.encode_cloud_msgpack(xyz, None, f.stamp_ns, "lidar"), encoding="application/msgpack")
-            time.sleep(0.01)
-        assert svc.wait_for(lambda: recorder.written["cloud"] + recorder._queue.qsize() >= len(frames), 3.0)
-        time.sleep(0.2)
-    finally:
-        recorder.stop()
-        rec_session.close()
-        pub_session.close()
+    lidar_z = np.float32([0.0, 0.0, 1.5])
+    recorder = _record_msgpack(cfg, bag_path, frames, lambda f: (
+        wire.encode_cloud_msgpack(to_frame(f.xyz, f.pose).astype(np.float32) - lidar_z, None, f.stamp_ns, "lidar")))
     assert recorder.written_static == 1
     source = open_for_replay(bag_path, ServiceConfig())
     try:
