@@ -84,13 +84,10 @@ def test_record_then_replay_round_trip(tmp_path, frames):
     assert recorder.written == {"cloud": len(frames), "pose": len(frames)}
     assert recorder.bag.types == {"/robot/ground_cloud": POINTCLOUD2, "/robot/pose": POSE_STAMPED}
 
-    source = open_for_replay(bag_path, ServiceConfig())
-    try:
+    with open_for_replay(bag_path, ServiceConfig()) as source:
         assert source.selection.cloud_topic == "/robot/ground_cloud"
         assert source.selection.pose_topic == "/robot/pose"
         result = replay_offline(source)
-    finally:
-        source.close()
     assert result.metrics["clouds"]["processed"] == len(frames)
     mapper = SlopeMapper(ServiceConfig().core)
     for f in frames:
@@ -170,12 +167,9 @@ def test_record_command_stops_on_sigint_and_replays(tmp_path, frames):
         _end(proc, pub_session)
     assert proc.returncode == 0, err
     assert f"/robot/ground_cloud {len(frames)}, /robot/pose {len(frames)}" in err
-    source = open_for_replay(out, ServiceConfig())
-    try:
+    with open_for_replay(out, ServiceConfig()) as source:
         assert source.cfg.input.pose_type == "Odometry"
         result = replay_offline(source)
-    finally:
-        source.close()
     assert result.metrics["clouds"]["processed"] == len(frames)
 
 
@@ -240,9 +234,6 @@ def test_a_recording_holds_the_sensor_extrinsics_and_replays_without_the_config(
     recorder = _record_msgpack(cfg, bag_path, frames, lambda f: (
         wire.encode_cloud_msgpack(to_frame(f.xyz, f.pose).astype(np.float32) - lidar_z, None, f.stamp_ns, "lidar")))
     assert recorder.written_static == 1
-    source = open_for_replay(bag_path, ServiceConfig())
-    try:
+    with open_for_replay(bag_path, ServiceConfig()) as source:
         result = replay_offline(source)
-    finally:
-        source.close()
     assert result.metrics["clouds"]["processed"] == len(frames), result.metrics

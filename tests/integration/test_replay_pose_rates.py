@@ -39,11 +39,8 @@ def replay_cli(*argv: str, timeout_s: float = 60.0) -> subprocess.CompletedProce
 
 
 def offline_snapshot(bag):
-    source = open_for_replay(bag, ServiceConfig())
-    try:
+    with open_for_replay(bag, ServiceConfig()) as source:
         return replay_offline(source)
-    finally:
-        source.close()
 
 
 def publish_bag(service, tmp_path, pose_hz: int, rate: str, status_period_s: float):

@@ -28,11 +28,8 @@ def frames():
 
 
 def offline(bag):
-    source = open_for_replay(bag, ServiceConfig())
-    try:
+    with open_for_replay(bag, ServiceConfig()) as source:
         return replay_offline(source).snapshot
-    finally:
-        source.close()
 
 
 @pytest.mark.parametrize(("pose_source", "extra"), [("odometry", []), ("tf", ["--tf-format", "cdr"])],

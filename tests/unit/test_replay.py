@@ -72,11 +72,8 @@ def assert_same_map(a, b):
 
 
 def replay(path, cfg: ServiceConfig = ServiceConfig(), **kwargs):
-    source = open_for_replay(path, cfg, **kwargs)
-    try:
+    with open_for_replay(path, cfg, **kwargs) as source:
         return source, replay_offline(source)
-    finally:
-        source.close()
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
@@ -339,9 +336,6 @@ def test_a_first_cloud_logged_just_before_the_first_pose_is_still_placed(tmp_pat
             pose_log = f.stamp_ns + (5_000_000 if k == 0 else 0)  # the first pose logged 5 ms late
             w.write("/odom", ODOMETRY, pose_log, pose)
             w.write("/points", POINTCLOUD2, f.stamp_ns + 1, cloud)
-    source = open_for_replay(bag, ServiceConfig())
-    try:
+    with open_for_replay(bag, ServiceConfig()) as source:
         result = replay_offline(source)
-    finally:
-        source.close()
     assert result.metrics["clouds"]["processed"] == len(frames), result.metrics

@@ -90,8 +90,9 @@ def run(args: argparse.Namespace) -> int:
         at_least("--scale", args.scale, 1)
     except ValueError as exc:
         return _fail(str(exc))
+    out = Path(args.out or f"replay-{Path(args.bag).resolve().name}")
     if not args.publish:
-        problem = _check_out(Path(args.out or f"replay-{Path(args.bag).resolve().name}"), force=args.force)
+        problem = _check_out(out, force=args.force)
         if problem is not None:
             return _fail(problem)
     logger = setup_logging("WARNING" if args.quiet else cfg.log.level)
@@ -108,8 +109,7 @@ def run(args: argparse.Namespace) -> int:
         progress.start("replay", float(total_s), "s")
         if args.publish:
             return _run_publish(args, cfg, source, progress, logger)
-        out = Path(args.out or f"replay-{Path(args.bag).resolve().name}")
-        problem = _prepare_out(out, force=args.force)
+        problem = _prepare_out(out)
         if problem is not None:
             return _fail(problem)
         try:
@@ -149,17 +149,12 @@ def _check_out(out: Path, *, force: bool) -> str | None:
     return None
 
 
-def _prepare_out(out: Path, *, force: bool) -> str | None:
-    """Make ``out`` a folder holding none of an earlier replay's files; the reason it cannot be, or None.
-
-    An earlier run's ``map_*.png`` left beside this run's would read as part of it, so they go;
-    a folder with anything else in it is someone else's, written into only with ``force``.
-    """
+def _prepare_out(out: Path) -> str | None:
+    """Make ``out`` (passed by :func:`_check_out`) a folder holding none of an earlier replay's
+    files; the reason it cannot be, or None. An earlier run's ``map_*.png`` left beside this run's
+    would read as part of it, so they go."""
     from slopemap.recording.replay import is_replay_output
 
-    problem = _check_out(out, force=force)
-    if problem is not None:
-        return problem
     try:
         out.mkdir(parents=True, exist_ok=True)
         entries = sorted(out.iterdir())

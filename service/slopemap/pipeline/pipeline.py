@@ -40,6 +40,12 @@ from slopemap.pipeline.resets import ResetRule
 from slopemap.pipeline.sources import CloudInput
 
 
+def _any_finite_z(xyz: np.ndarray) -> bool:
+    """Whether any point of ``xyz`` ``(N, 3)`` has a finite z; the first points settle it for almost
+    every cloud, so the whole column is read only when they are all NaN (an organized scan's sky rows)."""
+    return bool(np.isfinite(xyz[:1024, 2]).any() or np.isfinite(xyz[1024:, 2]).any())
+
+
 def kernels_named(name: str) -> Kernels:
     """The core's loops by their ``compute.kernels`` name; ``"compiled"`` imports numba (and builds
     nothing yet: :func:`slopemap.compiled.warm_up` compiles)."""
@@ -182,7 +188,7 @@ class Pipeline:
         try:
             cloud = wire.decode_cloud(payload, encoding_text(encoding), limits=self._limits,
                                       roughness_field=self.cfg.input.roughness_field)
-            if not np.isfinite(cloud.xyz[:, 2]).any():  # nothing to map: the map must age, not look fresh
+            if not _any_finite_z(cloud.xyz):  # nothing to map: the map must age, not look fresh
                 raise Rejected("no_finite_points", f"none of the cloud's {len(cloud.xyz)} points has a finite z")
             self._cloud_wall_ns = self._wall_ns()
             self._reset_if_due(cloud.stamp_ns)

@@ -46,6 +46,12 @@ class OpenBag:
         except Exception:
             pass
 
+    def __enter__(self) -> OpenBag:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
 
 def _first_message(reader: Any, connections: list[Any], msgtype: str, topic: str) -> Any | None:
     for _, _, raw in messages(reader, connections):
