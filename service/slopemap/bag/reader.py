@@ -61,8 +61,8 @@ def messages(reader: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int
 class Selection:
     """Where clouds and poses come from in a bag."""
 
-    cloud: Any  # rosbags Connection(s) of the cloud topic: list
-    cloud_topic: str
+    cloud: Any  # rosbags Connection(s) of the cloud topics: list
+    cloud_topic: str  # the cloud topics, comma-separated
     pose_topic: str | None  # a PoseStamped or Odometry topic, or None for /tf
     pose_type: str | None  # its message type
     pose: Any  # list of connections (the pose topic, or /tf)
@@ -90,11 +90,11 @@ def _check_type(reader: Any, topic: str, allowed: Sequence[str], option: str) ->
     return next(iter(types))
 
 
-def select_topics(reader: Any, *, cloud_topic: str | None = None, pose_topic: str | None = None,
+def select_topics(reader: Any, *, cloud_topic: str | Sequence[str] | None = None, pose_topic: str | None = None,
                   tf: Sequence[str] | None = None, default_frames: tuple[str, str] | None = None) -> Selection:
     """The cloud and pose sources.
 
-    ``cloud_topic`` default: the one sensor_msgs/PointCloud2 topic. Poses: ``pose_topic``
+    ``cloud_topic``: a topic or several; default: the one sensor_msgs/PointCloud2 topic. Poses: ``pose_topic``
     (PoseStamped or Odometry), or ``tf = (parent, child)`` from /tf; neither: the one
     Odometry/PoseStamped topic, else /tf between ``default_frames`` if that chain exists, else the
     one moving edge in /tf. Raises :class:`BagError` naming what is missing or ambiguous.
@@ -106,9 +106,13 @@ def select_topics(reader: Any, *, cloud_topic: str | None = None, pose_topic: st
             what = "no sensor_msgs/msg/PointCloud2 topic" if not clouds else \
                 f"{len(clouds)} PointCloud2 topics ({', '.join(clouds)}); choose one with --cloud-topic"
             raise BagError(f"{reader.path}: {what}; it has {_describe(reader)}")
-        cloud_topic = clouds[0]
+        cloud_topics = [clouds[0]]
     else:
-        _check_type(reader, cloud_topic, (POINTCLOUD2,), "--cloud-topic")
+        cloud_topics = [cloud_topic] if isinstance(cloud_topic, str) else list(cloud_topic)
+        for topic in cloud_topics:
+            _check_type(reader, topic, (POINTCLOUD2,), "--cloud-topic")
+    cloud_conns = [c for t in cloud_topics for c in _connections(reader, t)]
+    cloud_topic = ", ".join(cloud_topics)
     tf_static = _connections(reader, TF_STATIC_TOPIC)
     if pose_topic is not None and tf is not None:
         raise BagError("--pose-topic and --tf are exclusive: poses come from one source")
@@ -124,7 +128,7 @@ def select_topics(reader: Any, *, cloud_topic: str | None = None, pose_topic: st
                            f"geometry_msgs/msg/PoseStamped topic and no /tf; it has {_describe(reader)}")
     if pose_topic is not None:
         pose_type = _check_type(reader, pose_topic, POSE_TYPES, "--pose-topic")
-        return Selection(_connections(reader, cloud_topic), cloud_topic, pose_topic, pose_type,
+        return Selection(cloud_conns, cloud_topic, pose_topic, pose_type,
                          _connections(reader, pose_topic), None, tf_static)
     tf_conns = _connections(reader, TF_TOPIC)
     if not tf_conns:
@@ -144,7 +148,7 @@ def select_topics(reader: Any, *, cloud_topic: str | None = None, pose_topic: st
                 raise BagError(f"{reader.path}: cannot tell the vehicle pose in /tf: {len(edges)} moving "
                                f"transforms ({listed}); choose one with --tf PARENT CHILD")
             frames = edges[0]
-    return Selection(_connections(reader, cloud_topic), cloud_topic, None, None, tf_conns, frames, tf_static)
+    return Selection(cloud_conns, cloud_topic, None, None, tf_conns, frames, tf_static)
 
 
 def read_tf_tree(reader: Any, tf_static: Sequence[Any], tf: Sequence[Any] = ()) -> TfTree:

@@ -206,7 +206,8 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
         paced = f", paced to the service's Status on {keys['status']}" + \
             (f" ({unconfirmed} clouds not shown handled within {HANDLED_TIMEOUT_S:g} s)" if unconfirmed
              else " (each cloud handled before the next)")
-    print(f"{PROG}: published {counts['clouds']} clouds on {keys['cloud']} and {counts['poses']} poses on "
+    cloud_keys = ", ".join(dict.fromkeys(r.key for r in source.routes.values()))
+    print(f"{PROG}: published {counts['clouds']} clouds on {cloud_keys} and {counts['poses']} poses on "
           f"{keys['pose']}{paced}" + (" (interrupted)" if stop.is_set() else ""), file=sys.stderr)
     if stop.is_set():
         return EXIT_INTERRUPTED

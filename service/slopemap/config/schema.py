@@ -250,12 +250,23 @@ class CloudSource(Section):
                                         "its frame", json_schema_extra={UNSET: "input.extrinsics by frame_id"})
     kind: Literal["ground", "raw"] = Field("ground", description="ground: the cloud is ground points already; "
                                            "raw: a whole LiDAR scan, ground segmented by the service")
+    topic: str | None = Field(None, description="the ROS 2 topic its clouds are recorded on, which a replayed bag's "
+                              "clouds of that topic come from", json_schema_extra={
+                                  UNSET: "the topic zenoh-bridge-ros2dds maps to its key (the key, or the key "
+                                         "without {ns}/, with a leading /)"})
 
     @field_validator("key")
     @classmethod
     def _key(cls, value: str) -> str:
         if not value.strip() or value != value.strip() or value.startswith("/") or value.endswith("/"):
             raise ValueError(f"must be a Zenoh key expression like {{ns}}/lidar/front, got {value!r}")
+        return value
+
+    @field_validator("topic")
+    @classmethod
+    def _topic(cls, value: str | None) -> str | None:
+        if value is not None and not re.fullmatch(r"/?[A-Za-z0-9_~{}/]+", value):
+            raise ValueError(f"must be a ROS 2 topic name like /lidar/points, got {value!r}")
         return value
 
     @field_validator("name")

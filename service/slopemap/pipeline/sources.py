@@ -27,6 +27,7 @@ class CloudInput:
         frame: frame_id to read its clouds in (None: the cloud's own).
         extrinsic: the sensor's pose in the vehicle frame (None: ``input.extrinsics`` by frame).
         wildcard: the key is an expression standing for several sensors.
+        topic: the ROS 2 topic its clouds are recorded on, when configured (a bag's replay reads it).
     """
 
     name: str
@@ -35,6 +36,7 @@ class CloudInput:
     frame: str | None = None
     extrinsic: Pose | None = None
     wildcard: bool = False
+    topic: str | None = None
 
     def for_key(self, key: str) -> CloudInput:
         """The concrete source of ``key`` (one that matched this source's expression)."""
@@ -54,7 +56,8 @@ def sources_of(cfg: ServiceConfig) -> list[CloudInput]:
         key = c.key.format(ns=cfg.keys.ns)
         e = c.extrinsic
         out.append(CloudInput(name=c.name or key, key=key, kind=c.kind, frame=c.frame, wildcard=c.wildcard,
-                          extrinsic=None if e is None else Pose(0, tuple(e.translation), tuple(e.rotation))))
+                              extrinsic=None if e is None else Pose(0, tuple(e.translation), tuple(e.rotation)),
+                              topic=None if c.topic is None else c.topic.format(ns=cfg.keys.ns)))
     return out
 
 

@@ -25,16 +25,21 @@ from slopemap.bag import (
     select_topics,
     strip_frame,
 )
+from slopemap.bag.reader import POINTCLOUD2
 from slopemap.config import Extrinsic, ServiceConfig
 from slopemap.core.pose import Pose
+from slopemap.pipeline import CloudInput, sources_of
+from slopemap.recording.routes import route_clouds
 
 
 @dataclasses.dataclass
 class OpenBag:
-    """A bag opened for replay: the reader, the chosen topics, the frames and the static sensors."""
+    """A bag opened for replay: the reader, the chosen topics, the cloud source of each cloud topic,
+    the frames and the static sensors."""
 
     reader: Any
     selection: Selection
+    routes: dict[str, CloudInput]  # cloud topic -> the source its clouds are (kind, frame, extrinsic)
     cfg: ServiceConfig  # with the bag's frames, pose type and /tf_static extrinsics
     tf_poser: TfPoser | None  # poses from /tf, when the bag has no pose topic
     extrinsics: dict[str, Pose]  # frame -> sensor pose in the vehicle frame, from /tf_static
@@ -65,9 +70,19 @@ def open_for_replay(path: str | Path, cfg: ServiceConfig, *, cloud_topic: str | 
     reader = open_bag(path)
     try:
         inp = cfg.input
-        sel = select_topics(reader, cloud_topic=cloud_topic, pose_topic=pose_topic, tf=tf,
-                                  default_frames=(inp.map_frame, inp.vehicle_frame))
         notes: list[str] = []
+        if inp.clouds:  # each cloud topic to its configured source, as the live service reads them
+            topics = sorted(t for t, info in reader.topics.items() if info.msgtype == POINTCLOUD2)
+            if cloud_topic is not None and cloud_topic not in topics:
+                topics = [cloud_topic]  # select_topics says what is wrong with it
+            routes, notes = route_clouds(cfg, topics, chosen=cloud_topic)
+            chosen: Any = list(routes)
+        else:
+            routes, chosen = {}, cloud_topic
+        sel = select_topics(reader, cloud_topic=chosen, pose_topic=pose_topic, tf=tf,
+                            default_frames=(inp.map_frame, inp.vehicle_frame))
+        if not routes:
+            routes = {sel.cloud_topic: sources_of(cfg)[0]}
         map_frame, vehicle_frame = inp.map_frame, inp.vehicle_frame
         pose_type = inp.pose_type
         tf_poser = None
@@ -100,10 +115,11 @@ def open_for_replay(path: str | Path, cfg: ServiceConfig, *, cloud_topic: str | 
         extrinsics.pop(vehicle_frame, None)
         new_input = inp.model_copy(update={"map_frame": map_frame, "vehicle_frame": vehicle_frame,
                                            "pose_type": pose_type, "extrinsics": extrinsics})
-        notes.insert(0, f"clouds: {sel.cloud_topic}")
+        notes.insert(0, f"clouds: {sel.cloud_topic}" if not inp.clouds else
+                     "clouds: " + ", ".join(f"{t} -> {r.name} ({r.kind})" for t, r in routes.items()))
         if statics:
             notes.append("static sensor frames: " + ", ".join(sorted(statics)))
-        return OpenBag(reader, sel, cfg.model_copy(update={"input": new_input}), tf_poser, statics, notes)
+        return OpenBag(reader, sel, routes, cfg.model_copy(update={"input": new_input}), tf_poser, statics, notes)
     except BaseException:
         reader.close()
         raise

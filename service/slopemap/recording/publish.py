@@ -24,7 +24,7 @@ from slopemap import wire
 from slopemap.bag import cdr_stamp_ns, messages
 from slopemap.client.status import StatusWatch
 from slopemap.config import ServiceConfig
-from slopemap.pipeline import PoseTrack
+from slopemap.pipeline import CloudInput, PoseTrack
 from slopemap.pipeline.decode import read_pose
 from slopemap.recording.replay import BagClock, CloudHold, tf_transforms
 from slopemap.recording.opened import OpenBag, bag_span
@@ -52,13 +52,14 @@ class PublishOptions:
 def publish(source: OpenBag, session: zenoh.Session, keys: dict[str, str], options: PublishOptions = PublishOptions(),
             *, stop: threading.Event | None = None, progress: Any = None,
             logger: logging.Logger | None = None) -> dict[str, int]:
-    """Put the bag's clouds and poses on ``keys["cloud"]`` / ``keys["pose"]`` at ``options.rate`` x
-    real time.
+    """Put the bag's clouds on their sources' keys (``source.routes``) and its poses on ``keys["pose"]``,
+    at ``options.rate`` x real time.
 
     ``rate`` 0: as fast as the service takes them. After each cloud, wait (at most
     :data:`HANDLED_TIMEOUT_S`) until the service's Status on ``keys["status"]`` shows it handled;
     and hold each cloud back, as the offline replay does (:class:`CloudHold`), until the pose
-    after it has gone out, since no pose goes out while a cloud is waited on.
+    after it has gone out: no pose goes out while a cloud is waited on, so the service's own wait
+    for it (in wall time) would run out.
 
     Returns the number of samples put per kind (``clouds``, ``poses``) and, at ``rate`` 0,
     ``unconfirmed``: clouds whose handling no Status showed in time.
@@ -90,8 +91,10 @@ class _Outbox:
     def __init__(self, session: zenoh.Session, keys: dict[str, str], source: OpenBag, tf_format: str,
                  log: logging.Logger) -> None:
         opts = {"congestion_control": zenoh.CongestionControl.BLOCK}
-        self._cloud_key, self._pose_key = keys["cloud"], keys["pose"]
-        self._cloud_pub = session.declare_publisher(self._cloud_key, **opts)
+        self._pose_key = keys["pose"]
+        # One publisher per source key the bag's cloud topics go to (keys.cloud with no input.clouds).
+        self._cloud_pubs = {r.key: session.declare_publisher(r.key, **opts) for r in source.routes.values()}
+        self._cloud_key = ", ".join(self._cloud_pubs)
         self._pose_pub = session.declare_publisher(self._pose_key, **opts)
         self._source = source
         self._tf_format = tf_format
@@ -103,17 +106,18 @@ class _Outbox:
         """Wait up to ``wait_s`` for a subscriber on both keys; warn and go on without."""
         deadline = time.monotonic() + wait_s
         while time.monotonic() < deadline and not stop.is_set():
-            if self._cloud_pub.matching_status.matching and self._pose_pub.matching_status.matching:
+            if all(p.matching_status.matching for p in self._cloud_pubs.values()) and \
+                    self._pose_pub.matching_status.matching:
                 return
             time.sleep(0.05)
         if not stop.is_set():
             self._log.warning("no subscriber on %s and %s after %.1f s; publishing anyway", self._cloud_key,
                               self._pose_key, wait_s)
 
-    def put_cloud(self, raw: bytes) -> None:
+    def put_cloud(self, raw: bytes, cloud_source: CloudInput) -> None:
         if self.counts["clouds"] == 0:
             _note_cloud_frame(raw, self._source, self._log)
-        self._cloud_pub.put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
+        self._cloud_pubs[cloud_source.key].put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
         self.counts["clouds"] += 1
 
     def put_poses(self, conn: Any, raw: bytes) -> list[bytes]:
@@ -136,7 +140,8 @@ class _Outbox:
         return out
 
     def close(self) -> None:
-        self._cloud_pub.undeclare()
+        for pub in self._cloud_pubs.values():
+            pub.undeclare()
         self._pose_pub.undeclare()
 
 
@@ -193,13 +198,13 @@ class _PoseHold:
     tell, so here it is dropped without a word.
     """
 
-    def __init__(self, cfg: ServiceConfig, release: Callable[[bytes], None]) -> None:
+    def __init__(self, cfg: ServiceConfig, release: Callable[[bytes, CloudInput], None]) -> None:
         self._clock = BagClock()
         self._poses = PoseTrack.of(cfg, self._clock)
         self._input = cfg.input
         self._limits = wire.DecodeLimits(max_points=cfg.input.max_points,
                                          max_payload_bytes=cfg.input.max_payload_bytes)
-        self._hold = CloudHold(self._poses, self._clock, release)
+        self._hold = CloudHold(self._poses, release)
 
     def flush(self, now_ns: int | None) -> None:
         """Release the clouds the service would have taken by bag time ``now_ns`` (None: all)."""
@@ -207,8 +212,8 @@ class _PoseHold:
             self._clock.now = now_ns
         self._hold.flush(now_ns)
 
-    def cloud(self, log_ns: int, raw: bytes) -> None:
-        self._hold.add(log_ns, cdr_stamp_ns(raw), raw)
+    def cloud(self, log_ns: int, raw: bytes, source: CloudInput) -> None:
+        self._hold.add(log_ns, cdr_stamp_ns(raw), raw, source)
 
     def pose(self, payload: bytes) -> None:
         try:
@@ -220,14 +225,14 @@ class _PoseHold:
 class _Unheld:
     """At a ``rate`` above 0: each cloud goes out as it is read; the service's own wait places it."""
 
-    def __init__(self, release: Callable[[bytes], None]) -> None:
+    def __init__(self, release: Callable[[bytes, CloudInput], None]) -> None:
         self._release = release
 
     def flush(self, now_ns: int | None) -> None:
         pass
 
-    def cloud(self, log_ns: int, raw: bytes) -> None:
-        self._release(raw)
+    def cloud(self, log_ns: int, raw: bytes, source: CloudInput) -> None:
+        self._release(raw, source)
 
     def pose(self, payload: bytes) -> None:
         pass
@@ -246,7 +251,7 @@ class _Playback:
     def run(self, rate: float, progress: Any) -> None:
         source, stop, counts = self._source, self._stop, self._outbox.counts
         sel = source.selection
-        cloud_ids = {c.id for c in sel.cloud}
+        cloud_of = {c.id: source.routes[c.topic] for c in sel.cloud}
         start_ns, _ = bag_span(source.reader)
         clouds: _PoseHold | _Unheld = _PoseHold(source.cfg, self._put_cloud) if rate == 0 else _Unheld(self._put_cloud)
         wall0_s = time.monotonic()
@@ -257,8 +262,8 @@ class _Playback:
             if rate > 0 and not _sleep_until(wall0_s + bag_s / rate, stop):
                 break
             clouds.flush(log_ns)  # the clouds whose wait ran out before this message
-            if conn.id in cloud_ids:
-                clouds.cloud(log_ns, raw)
+            if conn.id in cloud_of:
+                clouds.cloud(log_ns, raw, cloud_of[conn.id])
             else:
                 for pose in self._outbox.put_poses(conn, raw):
                     clouds.pose(pose)
@@ -270,8 +275,8 @@ class _Playback:
         if progress is not None:
             progress.finish(f"{counts['clouds']} clouds" + (" (interrupted)" if stop.is_set() else ""))
 
-    def _put_cloud(self, raw: bytes) -> None:
-        self._outbox.put_cloud(raw)
+    def _put_cloud(self, raw: bytes, cloud_source: CloudInput) -> None:
+        self._outbox.put_cloud(raw, cloud_source)
         if self._pacer is not None:
             self._pacer.after_cloud(self._outbox.counts["clouds"])
 

@@ -28,7 +28,7 @@ from slopemap.config import ServiceConfig
 from slopemap.core.layers import LETHAL, SLOPE
 from slopemap.core.pose import Pose
 from slopemap.core.snapshot import MapSnapshot
-from slopemap.pipeline import Counters, Pipeline, PoseTrack, UpdateTimes
+from slopemap.pipeline import CloudInput, Counters, Pipeline, PoseTrack, UpdateTimes
 from slopemap.recording.opened import OpenBag, bag_span
 
 
@@ -63,73 +63,54 @@ class BagClock:
 
 
 class CloudHold:
-    """Clouds held in bag time until the running service would place them, in arrival order.
+    """Clouds held in bag time until the poses that place them have been read, in arrival order.
 
-    The service's worker takes one cloud at a time; a cloud newer than every pose waits (wall
-    clock) for the next pose, for :meth:`PoseTrack.wait_ns`. Read from a bag as fast as
-    possible, the same cloud is held here instead: from when the service would take it (its
-    arrival, or when the cloud before it was done) until a pose at or after its stamp has been
-    read, or until that wait would have run out. Released clouds go to ``release(raw)``, in order,
-    each before the next one's wait is judged.
+    Read as fast as possible (offline, or published at ``--rate 0``), a bag has no real time for
+    the service's wait for a late pose to run in: a cloud is held instead until a pose at or after
+    its stamp has been read (so it is placed by interpolation), or until the bag has gone the
+    widest interpolation gap (``input.pose_max_gap_ms``) past it, when no pose can bracket it any
+    more. Released clouds go to ``release(raw, source)``, in order, each before the next one is judged.
 
     Args:
-        poses: the pose track the bag's poses are fed to (its buffer decides the waits).
-        clock: the pose track's wall clock, set to the bag's log time by the caller.
-        release: called with each released cloud's raw CDR.
-        counters: where ``clouds_waited_for_pose`` and ``clouds_pose_wait_timeouts`` are counted
-            (None: nowhere).
+        poses: the pose track the bag's poses are fed to.
+        release: called with each released cloud's raw CDR and its source.
+        counters: where ``clouds_waited_for_pose`` (held until its pose was read) and
+            ``clouds_pose_wait_timeouts`` (released without one) are counted (None: nowhere).
     """
 
-    def __init__(self, poses: PoseTrack, clock: BagClock, release: Callable[[bytes], None],
+    def __init__(self, poses: PoseTrack, release: Callable[[bytes, CloudInput], None],
                  counters: Counters | None = None) -> None:
         self._poses = poses
-        self._clock = clock
         self._release = release
         self._counters = counters
-        self._pending: deque[tuple[int, int | None, bytes]] = deque()  # (log time, stamp, raw)
-        self._deadline_ns: int | None = None  # the head's, once its wait has been judged
-        self._waits = False  # the head's wait is longer than 0
-        self._free_ns = -1  # when the service's worker would be done with the last released cloud
+        self._pending: deque[tuple[int, int | None, bytes, CloudInput]] = deque()  # (log time, stamp, raw, source)
+        self._held = False  # the head has been judged and had to wait
 
-    def add(self, log_ns: int, stamp_ns: int | None, raw: bytes) -> None:
-        self._pending.append((log_ns, stamp_ns, raw))
+    def add(self, log_ns: int, stamp_ns: int | None, raw: bytes, source: CloudInput) -> None:
+        self._pending.append((log_ns, stamp_ns, raw, source))
 
     def flush(self, now_ns: int | None) -> None:
-        """Release every cloud the service would have placed by bag time ``now_ns`` (None: all,
-        at the end of the bag). Call it before and after feeding each message read at ``now_ns``."""
+        """Release every cloud whose poses have been read by bag time ``now_ns`` (None: all, at the
+        end of the bag). Call it before and after feeding each message read at ``now_ns``."""
         while self._pending:
-            log_ns, stamp, raw = self._pending[0]
-            if now_ns is None or stamp is None:
-                released_ns = now_ns
-            else:
-                start_ns = max(log_ns, self._free_ns)
-                if self._deadline_ns is None:
-                    self._clock.now = start_ns  # judged as the service's worker would, on taking it
-                    wait_ns = self._poses.wait_ns(stamp)
-                    self._clock.now = now_ns
-                    if wait_ns == 0 and self._poses.last_arrival_ns is None:
-                        # Before the bag's first pose the live service has nothing to wait on and
-                        # refuses; a recorder often logs the first cloud a moment before the first
-                        # pose, so offline it waits the pose tolerance for it (the one difference).
-                        wait_ns = self._poses.tolerance_ns
-                    self._deadline_ns, self._waits = start_ns + wait_ns, wait_ns > 0
+            log_ns, stamp, raw, source = self._pending[0]
+            if now_ns is not None and stamp is not None:
                 if self._poses.has_pose_at_or_after(stamp):
-                    released_ns = max(start_ns, now_ns)
                     self._count_wait("clouds_waited_for_pose")
-                elif not self._waits or now_ns > self._deadline_ns:
-                    released_ns = self._deadline_ns
-                    self._count_wait("clouds_pose_wait_timeouts")
-                else:
+                elif now_ns <= max(log_ns, stamp) + self._poses.max_gap_ns:
+                    self._held = True
                     return
+                else:
+                    self._count_wait("clouds_pose_wait_timeouts")
+            elif now_ns is None:
+                self._count_wait("clouds_pose_wait_timeouts")
             self._pending.popleft()
-            self._deadline_ns, self._waits = None, False
-            if released_ns is not None:
-                self._free_ns = released_ns
-            self._release(raw)
+            self._held = False
+            self._release(raw, source)
 
     def _count_wait(self, name: str) -> None:
-        """Count how the head's wait ended, if it waited at all."""
-        if self._waits and self._counters is not None:
+        """Count how the head's hold ended, if it was held at all."""
+        if self._held and self._counters is not None:
             self._counters.add(name)
 
 
@@ -137,9 +118,10 @@ def replay_offline(source: OpenBag, *, out_dir: str | Path | None = None, png_ev
                    png_scale: int = 3, progress: Any = None, logger: logging.Logger | None = None) -> Result:
     """Every cloud of the bag through the service's pipeline, as fast as possible.
 
-    A cloud newer than every pose is held (in bag time, :class:`CloudHold`) as long as the
-    service would wait for the next pose, so offline and a ``replay --publish`` at real time place
-    every cloud alike: by interpolation rather than by the newest pose alone.
+    Each cloud topic is read as its configured source (``OpenBag.routes``: raw ones are segmented,
+    each in its sensor's frame). A cloud newer than every pose is held (in bag time,
+    :class:`CloudHold`) until the pose after it has been read, so offline and a ``replay --publish
+    --rate 0`` place every cloud alike: by interpolation rather than by the newest pose alone.
     ``progress``, if given, is told ``update(bag_s, note)`` as the bag is read and ``finish(note)``
     (a started :class:`slopemap.cli.progress.Progress`, say).
     """
@@ -153,27 +135,27 @@ def replay_offline(source: OpenBag, *, out_dir: str | Path | None = None, png_ev
     sel = source.selection
     reader = source.reader
     start_ns, total_s = bag_span(reader)
-    cloud_ids = {c.id for c in sel.cloud}
+    cloud_of = {c.id: source.routes[c.topic] for c in sel.cloud}
     out = Path(out_dir) if out_dir is not None else None
     pngs: list[str] = []
     next_png = png_every_s if png_every_s > 0 else math.inf
     state = {"snapshot": None, "processed": 0}
     t_wall = time.perf_counter()
 
-    def process(raw: bytes) -> None:
-        snap = pipeline.process_cloud(raw)
+    def process(raw: bytes, cloud_source: CloudInput) -> None:
+        snap = pipeline.process_cloud(raw, source=cloud_source)
         if snap is not None:
             state["snapshot"] = snap
         state["processed"] += 1
 
-    hold = CloudHold(pipeline.poses, clock, process, counters)
+    hold = CloudHold(pipeline.poses, process, counters)
 
     for conn, log_ns, raw in messages(reader, list(sel.cloud) + list(sel.pose)):
         clock.now = log_ns
         hold.flush(log_ns)  # the clouds whose wait ran out before this message
-        if conn.id in cloud_ids:
+        if conn.id in cloud_of:
             counters.add("clouds_received")
-            hold.add(log_ns, cdr_stamp_ns(raw), raw)
+            hold.add(log_ns, cdr_stamp_ns(raw), raw, cloud_of[conn.id])
         elif source.tf_poser is not None:
             try:
                 poses = source.tf_poser.poses(tf_transforms(raw, conn.topic))
