@@ -157,3 +157,22 @@ def test_a_low_rock_stands_as_high_as_it_is_once_its_base_is_trimmed():
     refined, hag = _refine(xyz, labels)
     assert refined[: len(ground)].all()
     assert np.median(hag[-len(top) :]) == pytest.approx(h, abs=0.05)
+
+
+def test_a_canopy_over_the_floor_trims_no_ground_beneath_it():
+    # A rough floor (ground points up to 0.1 m above each cell's lowest) under a crown 6 m up:
+    # crown points are no obstacle (above obstacle_max_m), so no cell holds a base to trim.
+    rng = np.random.default_rng(1)
+    x, y = _grid(-6.0, 6.0, -6.0, 6.0)
+    floor = np.column_stack([x, y, rng.uniform(0.0, 0.1, len(x))])
+    cx, cy = _grid(-4.0, 4.0, -4.0, 4.0, step_m=0.3)
+    crown = np.column_stack([cx, cy, np.full(len(cx), 6.0)])
+    xyz = np.vstack([floor, crown])
+    labels = np.r_[np.ones(len(floor), bool), np.zeros(len(crown), bool)]
+    refined, _ = _refine(xyz, labels, obstacle_max_m=P.obstacle_max_m)
+    assert refined[:len(floor)].all()
+    # The same crown down at 1.5 m, in the way, stands on the floor: the bases under it go.
+    low = crown.copy()
+    low[:, 2] = 1.5
+    refined, _ = _refine(np.vstack([floor, low]), labels, obstacle_max_m=P.obstacle_max_m)
+    assert not refined[:len(floor)].all()

@@ -196,7 +196,7 @@ class Pipeline:
             vehicle = self._vehicle_at(cloud.stamp_ns)
             points = CloudPoints(cloud.xyz, cloud.roughness)
             if source is not None and source.kind == "raw":
-                points = self._raw.ground_of(source, frame, points)
+                points = self._raw.ground_of(source, frame, points, vehicle)
             placed = to_map(points, frame, vehicle)
             newest_ns = self._newest_cloud_stamp_ns
             self._newest_cloud_stamp_ns = cloud.stamp_ns if newest_ns is None else max(newest_ns, cloud.stamp_ns)

@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from slopemap.core.pose import Pose, quaternion_to_matrix
 from slopemap.pipeline.counters import Counters
 from slopemap.pipeline.errors import Rejected
 from slopemap.pipeline.placement import CloudFrame, CloudPoints
@@ -24,8 +25,8 @@ class RawGround:
 
     Args:
         params: ``input.ground_segmentation``.
-        counters: where ``points_segmented_ground``, ``points_segmented_other`` and
-            ``points_refined_off`` are counted, for each source.
+        counters: where ``points_segmented_ground``, ``points_segmented_other``,
+            ``points_refined_off`` and ``points_no_return`` are counted, for each source.
         obstacles: keep the obstacle points (``core.obstacles.enabled``).
         make_segmenter: builds a segmenter (default: :func:`slopemap.segment.make_segmenter`).
     """
@@ -38,13 +39,19 @@ class RawGround:
         self._make = make_segmenter
         self._segmenters: dict[str, GroundSegmenter] = {}
 
-    def ground_of(self, source: CloudInput, frame: CloudFrame, points: CloudPoints) -> CloudPoints:
+    def ground_of(self, source: CloudInput, frame: CloudFrame, points: CloudPoints, vehicle: Pose) -> CloudPoints:
         """The ground points of a raw cloud (in its sensor's ``frame``) and their roughness, and its
-        obstacle points (non-ground, at least ``obstacle_min_m`` above the ground) when kept.
+        obstacle points (non-ground, from ``obstacle_min_m`` to ``obstacle_max_m`` above the ground,
+        outside ``min_range_m``) when kept.
+
+        Segmented levelled (``gravity_aligned``): rotated by the extrinsic and the roll and pitch of
+        ``vehicle`` (the pose at the cloud's stamp), so that z is up whatever the mount's tilt or the
+        slope the vehicle stands on. Points at exactly (0, 0, 0) are a driver's no-returns: never
+        ground, never obstacles, counted in ``points_no_return``.
 
         Raises:
             Rejected: ``raw_not_in_sensor_frame`` (no extrinsic: the cloud is in the map or vehicle
-                frame), ``raw_no_sensor_height`` (the sensor is not above the vehicle frame and
+                frame), ``raw_no_sensor_height`` (the sensor is not above the ground and
                 ``sensor_height_m`` is unset).
         """
         if frame.extrinsic is None:
@@ -52,17 +59,28 @@ class RawGround:
                                                       "frame: a raw cloud must be in its sensor's frame, with an "
                                                       "extrinsic")
         params = self._params
-        height_m = params.sensor_height_m if params.sensor_height_m is not None else float(frame.extrinsic.position[2])
+        xyz = np.asarray(points.xyz_m, np.float32)
+        level = levelling(frame.extrinsic, vehicle) if params.gravity_aligned else None
+        mounted_m = float(frame.extrinsic.position[2]) if level is None else float(level[1])
+        height_m = params.sensor_height_m if params.sensor_height_m is not None else mounted_m
         if not height_m > 0:
             raise Rejected("raw_no_sensor_height", f"the sensor of {source.name} is {height_m:g} m above the vehicle "
                                                    "frame; set input.ground_segmentation.sensor_height_m")
-        xyz = points.xyz_m
-        seg = self._segmenter(source.name).segment(np.asarray(xyz, np.float32), height_m)
+        no_return = ~xyz.any(axis=1)  # (0, 0, 0); NaN rows are any()-true and stay non-finite
+        seen = xyz if level is None else xyz @ level[0].T
+        if no_return.any():
+            seen = np.where(no_return[:, None], np.float32(np.nan), seen)
+            self._counters.add("points_no_return", int(no_return.sum()), source=source.name)
+        seg = self._segmenter(source.name).segment(np.ascontiguousarray(seen, np.float32), height_m)
         self._counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
         self._counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
         self._counters.add("points_refined_off", seg.refined_off, source=source.name)
-        # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
-        obstacles = np.compress(seg.obstacles(params.obstacle_min_m), xyz, axis=0) if self._obstacles else None
+        obstacles = None
+        if self._obstacles:
+            near = np.square(seen[:, :2]).sum(axis=1) < np.float32(params.min_range_m) ** 2  # the vehicle itself
+            keep = seg.obstacles(params.obstacle_min_m, params.obstacle_max_m) & ~near
+            # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
+            obstacles = np.compress(keep, xyz, axis=0)
         roughness = None if points.roughness is None else points.roughness[seg.ground]
         return CloudPoints(np.compress(seg.ground, xyz, axis=0), roughness, obstacles)
 
@@ -74,3 +92,17 @@ class RawGround:
                 from slopemap.segment import make_segmenter as make  # Patchwork++ only where raw clouds are configured
             segmenter = self._segmenters[name] = make(self._params)
         return segmenter
+
+
+def levelling(extrinsic: Pose, vehicle: Pose) -> tuple[np.ndarray, float]:
+    """The rotation (float32 ``(3, 3)``) that takes sensor-frame points to a frame with the sensor's
+    origin whose z is up (the map's), and the sensor's height above the vehicle frame's origin
+    along that z, m: the extrinsic, then the vehicle's roll and pitch, its heading left out."""
+    r_vehicle = quaternion_to_matrix(vehicle.orientation)
+    yaw = np.arctan2(r_vehicle[1, 0], r_vehicle[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    unyaw = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    tilt = unyaw @ r_vehicle  # roll and pitch alone
+    rotation = tilt @ quaternion_to_matrix(extrinsic.orientation)
+    height_m = float((tilt @ np.asarray(extrinsic.position, np.float64))[2])
+    return rotation.astype(np.float32), height_m

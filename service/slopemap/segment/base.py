@@ -34,11 +34,13 @@ class Segmentation:
     def __len__(self) -> int:
         return len(self.ground)
 
-    def obstacles(self, min_m: float) -> np.ndarray:
-        """bool ``(N,)``: the points that are not ground and stand at least ``min_m`` (m) above it;
-        a point with no ground known near it (NaN height) is none."""
+    def obstacles(self, min_m: float, max_m: float = np.inf) -> np.ndarray:
+        """bool ``(N,)``: the points that are not ground and stand from ``min_m`` to ``max_m`` (m)
+        above it; a point with no ground known near it (NaN height) is none, and one higher up
+        (a canopy) is overhead, not in the way."""
+        hag = self.height_above_ground_m
         with np.errstate(invalid="ignore"):
-            return ~self.ground & (self.height_above_ground_m >= np.float32(min_m))
+            return ~self.ground & (hag >= np.float32(min_m)) & (hag <= np.float32(max_m))
 
 
 @runtime_checkable

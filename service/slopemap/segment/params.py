@@ -63,6 +63,12 @@ class SegmentationParams:
                                  "heights above ground of non-ground points, m.")
     height_fill_m: float = param(4.0, "how far a cell without ground takes the ground height of its neighbours, m.")
     obstacle_min_m: float = param(0.3, "a non-ground point this high above the ground or higher is an obstacle, m.")
+    obstacle_max_m: float = param(2.5, "and this high or lower: above it (a canopy, branches, wires, a bridge) "
+                                  "a point is overhead, no obstacle to a vehicle that passes under it, and "
+                                  "hides no ground, m; the vehicle's height with a margin.")
+    gravity_aligned: bool = param(True, "segment in the sensor's frame levelled by its extrinsic and the pose's "
+                                  "roll and pitch (a tilted mount, a vehicle on a slope); false: as the sensor "
+                                  "is mounted.")
     refine: bool = param(True, "refine the segmentation's labels (slopemap.segment.refine): take off elevated "
                          "tops (car roofs) and trim object bases.")
     refine_cell_m: float = param(0.3, "side of the refinement grid, m.")
@@ -114,6 +120,9 @@ class SegmentationParams:
               self.height_fill_m, ">= 0 m")
         check("obstacle_min_m", finite(self.obstacle_min_m) and self.obstacle_min_m >= 0,
               self.obstacle_min_m, ">= 0 m")
+        check("obstacle_max_m", finite(self.obstacle_max_m) and self.obstacle_max_m > self.obstacle_min_m,
+              self.obstacle_max_m, f"finite and > obstacle_min_m ({self.obstacle_min_m!r} m)")
+        check("gravity_aligned", isinstance(self.gravity_aligned, bool), self.gravity_aligned, "true or false")
         check("refine_cell_m", finite(self.refine_cell_m) and 0.05 <= self.refine_cell_m <= 5,
               self.refine_cell_m, "in [0.05, 5] m")
         check("elevated_step_m", finite(self.elevated_step_m) and self.elevated_step_m > 0,

@@ -133,7 +133,8 @@ class Refinement:
             ``step_m`` above the ground of the others.
         base_tol_m: how far above its cell's lowest ground point a ground point in an
             obstacle's cell may lie, m.
-        obstacle_min_m: a non-ground point this high above the ground is an obstacle, m.
+        obstacle_min_m, obstacle_max_m: a non-ground point this high above the ground is an
+            obstacle, m (higher: overhead, and no base under it).
         height_cell_m, height_fill_m: the heights-above-ground grid
             (:func:`~slopemap.segment.height.height_above_ground`).
     """
@@ -146,6 +147,7 @@ class Refinement:
     obstacle_min_m: float
     height_cell_m: float
     height_fill_m: float
+    obstacle_max_m: float = np.inf
 
     @classmethod
     def of(cls, params: SegmentationParams) -> Refinement:
@@ -153,7 +155,8 @@ class Refinement:
         return cls(cell_m=params.refine_cell_m, step_m=params.elevated_step_m,
                    max_area_m2=params.elevated_max_area_m2, small_area_m2=params.fragment_max_area_m2,
                    base_tol_m=params.base_tol_m, obstacle_min_m=params.obstacle_min_m,
-                   height_cell_m=params.height_cell_m, height_fill_m=params.height_fill_m)
+                   height_cell_m=params.height_cell_m, height_fill_m=params.height_fill_m,
+                   obstacle_max_m=params.obstacle_max_m)
 
 
 def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tuple[np.ndarray, np.ndarray]:
@@ -187,7 +190,8 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
     with np.errstate(invalid="ignore"):
         floating = fragment & (hag > np.float32(step_m))
         ground &= ~floating
-        tall = ~ground & (hag >= np.float32(obstacle_min_m))
+        # A canopy over the floor stands on nothing there: only what is in the way has a base.
+        tall = ~ground & (hag >= np.float32(obstacle_min_m)) & (hag <= np.float32(spec.obstacle_max_m))
     # Object bases: in a cell holding an obstacle point, the ground points above base_tol_m over
     # the cell's lowest go (a top's cells held only their own points: the lowest is unchanged).
     cells = grid.cells(np.compress(tall, xyz[:, :2], axis=0))
