@@ -250,6 +250,10 @@ class CloudSource(Section):
                                         "its frame", json_schema_extra={UNSET: "input.extrinsics by frame_id"})
     kind: Literal["ground", "raw"] = Field("ground", description="ground: the cloud is ground points already; "
                                            "raw: a whole LiDAR scan, ground segmented by the service")
+    deskew: bool | None = Field(None, description="move each point by the sensor's motion between the cloud's "
+                                "stamp and the point's own time (a scan taken while moving or turning)",
+                                json_schema_extra={UNSET: "on when the cloud has a per-point time field (t, time, "
+                                                          "timestamp, time_stamp or offset_time)"})
     topic: str | None = Field(None, description="the ROS 2 topic its clouds are recorded on, which a replayed bag's "
                               "clouds of that topic come from", json_schema_extra={
                                   UNSET: "the topic zenoh-bridge-ros2dds maps to its key (the key, or the key "

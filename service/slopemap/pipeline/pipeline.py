@@ -27,12 +27,13 @@ from slopemap import wire
 from slopemap.config import ServiceConfig
 from slopemap.core.kernels import NUMPY, Kernels
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.pose import Pose
+from slopemap.core.deskew import deskew, slice_times
+from slopemap.core.pose import Pose, compose, quaternion_to_matrix
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline.counters import Counters, UpdateTimes
 from slopemap.pipeline.decode import encoding_text, read_pose, screen_cloud_bytes
 from slopemap.pipeline.errors import Rejected
-from slopemap.pipeline.placement import CloudPoints, Frames, cloud_frame, to_map
+from slopemap.pipeline.placement import CloudFrame, CloudPoints, Frames, cloud_frame, to_map
 from slopemap.pipeline.poses import PoseTrack
 from slopemap.pipeline.raw import RawGround
 from slopemap.pipeline.refusals import Refusals
@@ -186,8 +187,9 @@ class Pipeline:
         started_s = time.perf_counter()
         received_ns = time.perf_counter_ns() if received_ns is None else received_ns
         try:
+            want_times = source is None or source.deskew is not False
             cloud = wire.decode_cloud(payload, encoding_text(encoding), limits=self._limits,
-                                      roughness_field=self.cfg.input.roughness_field)
+                                      roughness_field=self.cfg.input.roughness_field, point_times=want_times)
             if not _any_finite_z(cloud.xyz):  # nothing to map: the map must age, not look fresh
                 raise Rejected("no_finite_points", f"none of the cloud's {len(cloud.xyz)} points has a finite z")
             self._cloud_wall_ns = self._wall_ns()
@@ -195,6 +197,8 @@ class Pipeline:
             frame = cloud_frame(cloud.frame_id, source, self._frames)
             vehicle = self._vehicle_at(cloud.stamp_ns)
             points = CloudPoints(cloud.xyz, cloud.roughness)
+            if cloud.time_s is not None and frame.kind != "map":
+                points = self._deskewed(points, cloud.time_s, cloud.stamp_ns, frame, vehicle)
             if source is not None and source.kind == "raw":
                 points = self._raw.ground_of(source, frame, points, vehicle)
             placed = to_map(points, frame, vehicle)
@@ -214,6 +218,29 @@ class Pipeline:
             self.counters.add("cells_rejected_spike", snapshot.stats.cells_spiked)
         self.latest = Latest(snapshot, received_ns)
         return snapshot
+
+    def _deskewed(self, points: CloudPoints, time_s: np.ndarray, stamp_ns: int, frame: CloudFrame,
+                  vehicle: Pose) -> CloudPoints:
+        """``points`` moved into the frame their sensor had at ``stamp_ns`` (:mod:`slopemap.core.deskew`),
+        by the poses over the sweep; a slice past the buffered poses takes the nearest one."""
+        slices = slice_times(time_s)
+        if slices is None:
+            return points
+        slice_of, middles_s = slices
+        mount = frame.extrinsic if frame.kind == "sensor" else None
+        ref = vehicle if mount is None else compose(vehicle, mount)
+        r_ref = quaternion_to_matrix(ref.orientation)
+        p_ref = np.asarray(ref.position, np.float64)
+        rotations = np.empty((len(middles_s), 3, 3))
+        translations = np.empty((len(middles_s), 3))
+        for k, middle_s in enumerate(middles_s):
+            at = self.poses.lookup(stamp_ns + int(round(middle_s * 1e9)))[0] or vehicle
+            sensor = at if mount is None else compose(at, mount)
+            rotations[k] = r_ref.T @ quaternion_to_matrix(sensor.orientation)
+            translations[k] = r_ref.T @ (np.asarray(sensor.position, np.float64) - p_ref)
+        self.counters.add("clouds_deskewed")
+        return CloudPoints(deskew(points.xyz_m, slice_of, rotations, translations), points.roughness,
+                           points.obstacle_xyz_m)
 
     def _reset_if_due(self, stamp_ns: int) -> None:
         """Reset the map for what a pose asked, else if this cloud's stamp went back in time."""

@@ -28,6 +28,7 @@ class CloudInput:
         extrinsic: the sensor's pose in the vehicle frame (None: ``input.extrinsics`` by frame).
         wildcard: the key is an expression standing for several sensors.
         topic: the ROS 2 topic its clouds are recorded on, when configured (a bag's replay reads it).
+        deskew: move each point by the sensor's motion to its own time (None: when the cloud has times).
     """
 
     name: str
@@ -37,6 +38,7 @@ class CloudInput:
     extrinsic: Pose | None = None
     wildcard: bool = False
     topic: str | None = None
+    deskew: bool | None = None
 
     def for_key(self, key: str) -> CloudInput:
         """The concrete source of ``key`` (one that matched this source's expression)."""
@@ -57,7 +59,7 @@ def sources_of(cfg: ServiceConfig) -> list[CloudInput]:
         e = c.extrinsic
         out.append(CloudInput(name=c.name or key, key=key, kind=c.kind, frame=c.frame, wildcard=c.wildcard,
                               extrinsic=None if e is None else Pose(0, tuple(e.translation), tuple(e.rotation)),
-                              topic=None if c.topic is None else c.topic.format(ns=cfg.keys.ns)))
+                              topic=None if c.topic is None else c.topic.format(ns=cfg.keys.ns), deskew=c.deskew))
     return out
 
 

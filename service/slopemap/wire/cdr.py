@@ -163,6 +163,47 @@ def encode_cloud_cdr(xyz: np.ndarray, roughness: np.ndarray | None, stamp_ns: in
     return serialize(msg, POINTCLOUD2, little_endian=little_endian)
 
 
+#: numpy dtype kind and size -> PointField datatype
+_DATATYPE_OF = {(kind, size): code for code, (kind, size) in {
+    1: ("i", 1), 2: ("u", 1), 3: ("i", 2), 4: ("u", 2), 5: ("i", 4), 6: ("u", 4), 7: ("f", 4), 8: ("f", 8)}.items()}
+
+
+def encode_points_cdr(points: np.ndarray, stamp_ns: int, frame_id: str, *, little_endian: bool = True) -> bytes:
+    """sensor_msgs/PointCloud2 of a numpy structured array, laid out as the array is: its fields
+    (scalars of PointField's eight types), offsets and padding (``itemsize`` is the point step).
+
+    Args:
+        points: structured ``(N,)`` (one row) or ``(H, W)`` (an organized cloud, as a driver
+            sends it), little-endian fields.
+        stamp_ns: header stamp, ns.
+        frame_id: header frame.
+
+    Raises:
+        ValueError: a field that PointCloud2 cannot hold.
+    """
+    points = np.asarray(points)
+    if points.dtype.names is None or points.ndim not in (1, 2):
+        raise ValueError(f"points must be a structured array of 1 or 2 dimensions, got {points.dtype} {points.shape}")
+    pf = _T["sensor_msgs/msg/PointField"]
+    fields = []
+    for name in points.dtype.names:
+        ftype, offset = points.dtype.fields[name][:2]
+        code = _DATATYPE_OF.get((ftype.kind, ftype.itemsize))
+        if code is None or ftype.shape or ftype.byteorder == ">":
+            raise ValueError(f"field {name!r} of dtype {ftype} is not a little-endian PointField scalar")
+        fields.append(pf(name=name, offset=offset, datatype=code, count=1))
+    height, width = (1, points.shape[0]) if points.ndim == 1 else points.shape
+    step = points.dtype.itemsize
+    xyz_names = [n for n in ("x", "y", "z") if n in points.dtype.names]
+    dense = all(bool(np.isfinite(points[n]).all()) for n in xyz_names)
+    msg = _T[POINTCLOUD2](
+        header=header_cdr(stamp_ns, frame_id), height=height, width=width, fields=fields, is_bigendian=False,
+        point_step=step, row_step=step * width, data=np.frombuffer(np.ascontiguousarray(points).tobytes(), np.uint8),
+        is_dense=dense,
+    )
+    return serialize(msg, POINTCLOUD2, little_endian=little_endian)
+
+
 def encode_pose_cdr(pose: Pose, frame_id: str, *, little_endian: bool = True) -> bytes:
     """geometry_msgs/PoseStamped."""
     msg = _T[POSE_STAMPED](header=header_cdr(pose.stamp_ns, frame_id), pose=_pose(pose.position, pose.orientation))

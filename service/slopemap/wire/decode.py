@@ -17,7 +17,7 @@ from slopemap.core.pose import UNIT_QUATERNION_TOLERANCE, Pose
 from slopemap.wire import cdr
 from slopemap.wire import msgpack_codec
 from slopemap.wire.errors import DEFAULT_LIMITS, DecodeLimits, WireError
-from slopemap.wire.pointcloud import PointLayout, read_points
+from slopemap.wire.pointcloud import PointLayout, read_point_times, read_points
 
 #: The two payload formats :func:`detect_format` tells apart.
 FORMAT_MSGPACK = "msgpack"
@@ -44,12 +44,15 @@ class Cloud:
         frame_id: frame of the points.
         xyz: ``(N, 3)`` float32 or float64 points, m; may be a read-only view on the payload.
         roughness: ``(N,)`` float roughness, or None when the cloud has no roughness field.
+        time_s: float32 ``(N,)``, each point's time from ``stamp_ns``, s, when asked for and the
+            cloud has a per-point time field (:data:`~slopemap.wire.pointcloud.TIME_FIELDS`); else None.
     """
 
     stamp_ns: int
     frame_id: str
     xyz: np.ndarray
     roughness: np.ndarray | None
+    time_s: np.ndarray | None = None
 
 
 def detect_format(payload: bytes | memoryview, encoding: str | None = None) -> str:
@@ -112,16 +115,21 @@ def _msgpack_stamp_ns(unpacker: msgpack.Unpacker) -> int | None:
 
 
 def decode_cloud(payload: bytes | memoryview, encoding: str | None = None, *,
-                 limits: DecodeLimits = DEFAULT_LIMITS, roughness_field: str = "roughness") -> Cloud:
-    """A GroundCloud (msgpack) or sensor_msgs/PointCloud2 (CDR) payload as a :class:`Cloud`."""
+                 limits: DecodeLimits = DEFAULT_LIMITS, roughness_field: str = "roughness",
+                 point_times: bool = False) -> Cloud:
+    """A GroundCloud (msgpack) or sensor_msgs/PointCloud2 (CDR) payload as a :class:`Cloud`;
+    ``point_times``: read the per-point times too, when the cloud has them."""
     limits.check_payload(payload)
     if detect_format(payload, encoding) == FORMAT_CDR:
-        stamp_ns, frame_id, xyz, roughness = cdr.decode_cloud_cdr(payload, limits=limits,
-                                                                  roughness_field=roughness_field)
-        return Cloud(stamp_ns, frame_id, xyz, roughness)
-    msg = msgpack_codec.decode_ground_cloud(payload, limits=limits)
-    xyz, roughness = read_points(PointLayout.of(msg), roughness_field=roughness_field, limits=limits)
-    return Cloud(msgpack_codec.stamp_ns_of(msg.header), msg.header.frame_id, xyz, roughness)
+        msg = cdr.deserialize(payload, cdr.POINTCLOUD2)
+        stamp_ns = cdr.stamp_of(msg.header, "PointCloud2")
+    else:
+        msg = msgpack_codec.decode_ground_cloud(payload, limits=limits)
+        stamp_ns = msgpack_codec.stamp_ns_of(msg.header)
+    layout = PointLayout.of(msg)
+    xyz, roughness = read_points(layout, roughness_field=roughness_field, limits=limits)
+    times = read_point_times(layout, stamp_ns) if point_times else None
+    return Cloud(stamp_ns, msg.header.frame_id, xyz, roughness, None if times is None else times[1])
 
 
 def _vehicle_pose(stamp_ns: int, body: Any, what: str) -> Pose:

@@ -189,3 +189,45 @@ def pack_points(xyz: np.ndarray, roughness: np.ndarray | None, *,
     fields = [{"name": n, "offset": i * size, "datatype": code if i < 3 else 7, "count": 1}
               for i, n in enumerate(names)]
     return fields, dtype.itemsize, points.tobytes()
+
+
+#: Per-point time fields of LiDAR drivers, in the order they are looked for: ``t`` (Ouster: uint32
+#: ns from the stamp), ``time`` (Velodyne: float32 s from the stamp), ``timestamp`` (Hesai, Robosense:
+#: float64 s, absolute), ``time_stamp``, ``offset_time`` (Livox: uint32 ns from the stamp).
+TIME_FIELDS = ("t", "time", "timestamp", "time_stamp", "offset_time")
+#: A float time above this many seconds is absolute (seconds since the epoch), not from the stamp.
+_ABSOLUTE_S = 1e6
+
+
+def read_point_times(layout: PointLayout, stamp_ns: int) -> tuple[str, np.ndarray] | None:
+    """Each point's time from the cloud's stamp, if the cloud carries a per-point time field.
+
+    Integer fields are nanoseconds, float fields seconds; a float time past 1e6 s is absolute and
+    the stamp is taken off it. Call after :func:`read_points` has checked the layout.
+
+    Returns:
+        ``(field name, time_s)``: float32 ``(N,)`` s from ``stamp_ns`` (NaN where not finite), or
+        None when the cloud has no such field of count 1.
+    """
+    fields = {name: (offset, datatype, count) for name, offset, datatype, count in map(_field_tuple, layout.fields)}
+    name = next((f for f in TIME_FIELDS if f in fields and fields[f][2] == 1), None)
+    if name is None:
+        return None
+    offset, datatype, _ = fields[name]
+    n = int(layout.height) * int(layout.width)
+    code = POINTFIELD_DTYPES[datatype]
+    dtype = np.dtype(("<" if not layout.is_bigendian else ">") + code)
+    if n == 0:
+        return name, np.empty(0, np.float32)
+    data = layout.data if not isinstance(layout.data, np.ndarray) else layout.data.reshape(-1).view(np.uint8)
+    height, width = int(layout.height), int(layout.width)
+    point_step, row_step = int(layout.point_step), int(layout.row_step)
+    raw = np.ndarray(shape=(height, width), dtype=dtype, buffer=data, offset=offset,
+                     strides=(row_step, point_step)).reshape(n)
+    if dtype.kind in "iu":
+        return name, (raw.astype(np.float64) * 1e-9).astype(np.float32)
+    values = raw.astype(np.float64)
+    finite = np.isfinite(values)
+    if finite.any() and np.median(values[finite]) > _ABSOLUTE_S:
+        values = values - stamp_ns * 1e-9
+    return name, values.astype(np.float32)
