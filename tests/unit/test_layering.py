@@ -7,6 +7,7 @@ module level or inside a function), so a lazy import cannot slip past. The servi
 bottom up:
 
     core <- wire <- config <- pipeline <- service <- view <- cli
+    core, wire, config <- ros2 (rmw_zenoh's keys, tokens, attachments, type hashes; no session) <- service
     core <- segment (ground segmentation of raw clouds) <- config, pipeline
     core <- compiled (numba twins of the core's loops, same bits) <- pipeline, service
     core, wire <- bag <- recording (offline replay runs the pipeline, renders, reads Status)
@@ -48,11 +49,12 @@ SERVICE_MAY_IMPORT: dict[str, frozenset[str]] = {
     "client": frozenset({"core", "wire"}),
     "bag": frozenset({"core", "wire"}),
     "pipeline": frozenset({"core", "wire", "config", "compiled", "segment"}),
-    "service": frozenset({"core", "wire", "config", "pipeline", "compiled"}),
+    "ros2": frozenset({"core", "wire", "config"}),
+    "service": frozenset({"core", "wire", "config", "pipeline", "compiled", "ros2"}),
     "recording": frozenset({"core", "wire", "config", "pipeline", "bag", "render", "client"}),
     "view": frozenset({"core", "wire", "config", "render", "client", "service"}),
     "cli": frozenset({"core", "wire", "config", "pipeline", "service", "bag", "render", "recording",
-                      "client", "view", "compiled", "segment"}),
+                      "client", "view", "compiled", "segment", "ros2"}),
 }
 #: lab package (or loose module) -> the other parts of the lab it may import; the whole service is below it.
 LAB_MAY_IMPORT: dict[str, frozenset[str]] = {
@@ -64,7 +66,7 @@ LAB_MAY_IMPORT: dict[str, frozenset[str]] = {
     "cli": frozenset({"sim", "demo", "bench"}),
 }
 #: Service packages that must work without a Zenoh session: the method, its codecs and everything offline.
-NO_ZENOH = ("core", "wire", "config", "render", "bag", "pipeline", "compiled", "segment")
+NO_ZENOH = ("core", "wire", "config", "render", "bag", "pipeline", "compiled", "segment", "ros2")
 #: The entry points, which alone may import the service's CLI: ``python -m slopemap`` and the lab's commands.
 ENTRY_POINTS = ("slopemap.__main__",)
 #: Libraries a service that maps ground clouds never needs: each loads only with the feature that uses it.

@@ -375,6 +375,39 @@ class PublishSection(Section):
         return value
 
 
+_ROS_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class Ros2Section(Section):
+    """ROS 2 without a bridge: the service as an rmw_zenoh participant (README, "ROS 2 without a bridge")."""
+
+    enabled: bool = Field(False, description="speak rmw_zenoh's dialect too: the CDR outputs as ROS 2 topics "
+                          "/{key} (transient local where Nav2 asks for it), the cloud and pose keys read as "
+                          "ROS 2 topics, /tf_static read for extrinsics, and a node with liveliness tokens; "
+                          "the plain keys stay as they are")
+    domain_id: int | None = Field(None, ge=0, le=232, description="the ROS domain of the keys and tokens",
+                                  json_schema_extra={UNSET: "ROS_DOMAIN_ID, else 0"})
+    node_name: str = Field("slopemap", description="the node's name in the ROS 2 graph")
+    namespace: str = Field("/", description="the node's namespace ('/' or '/a/b'); the topics keep their own names")
+    tf_static: bool = Field(True, description="read sensor extrinsics from /tf_static (input.extrinsics and a "
+                            "source's extrinsic win over it)")
+
+    @field_validator("node_name")
+    @classmethod
+    def _node_name(cls, value: str) -> str:
+        if not _ROS_NAME.match(value):
+            raise ValueError(f"a ROS 2 node name is letters, digits and '_', not starting with a digit, got {value!r}")
+        return value
+
+    @field_validator("namespace")
+    @classmethod
+    def _namespace(cls, value: str) -> str:
+        if value != "/" and (not value.startswith("/") or value.endswith("/")
+                             or not all(_ROS_NAME.match(p) for p in value.split("/")[1:])):
+            raise ValueError(f"a ROS 2 namespace is '/' or '/a/b' (letters, digits, '_'), got {value!r}")
+        return value
+
+
 class ResetSection(Section):
     """When the map is discarded and started afresh."""
 
@@ -427,6 +460,24 @@ class ServiceConfig(Section):
     compute: ComputeSection = Field(default_factory=ComputeSection, description="How much of the computer the core "
                                     "may use.")
     log: LogSection = Field(default_factory=LogSection, description="What the service logs.")
+    ros2: Ros2Section = Field(default_factory=Ros2Section, description="ROS 2 without a bridge: the service as "
+                              "an rmw_zenoh participant.")
+
+    @model_validator(mode="after")
+    def _ros2_topics(self) -> ServiceConfig:
+        if self.ros2.enabled:
+            keys = self.keys.resolved()
+            named = [("keys.pose", keys["pose"])] + [(f"keys.{k}", keys[k]) for k in
+                                                    ("costmap", "grid_map", "speed_mask", "speed_filter_info")]
+            if self.input.clouds:
+                named += [("input.clouds", c.key.format(ns=self.keys.ns)) for c in self.input.clouds]
+            else:
+                named.append(("keys.cloud", keys["cloud"]))
+            for where, key in named:
+                if not all(_ROS_NAME.match(p) for p in key.split("/")):
+                    raise ParamError(where, f"{key!r} is no ROS 2 topic with ros2.enabled: '/'-separated tokens "
+                                     "of letters, digits and '_', none starting with a digit, no wildcards")
+        return self
 
     @model_validator(mode="after")
     def _traverse_layers(self) -> ServiceConfig:
