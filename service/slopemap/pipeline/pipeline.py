@@ -18,7 +18,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -111,12 +111,19 @@ class Pipeline:
         inp = cfg.input
         self._limits = wire.DecodeLimits(max_points=inp.max_points, max_payload_bytes=inp.max_payload_bytes)
         self._frames = Frames.of(inp)
+        self._configured_extrinsics = dict(self._frames.extrinsics)
         self._raw = RawGround(inp.ground_segmentation, counters, obstacles=cfg.core.obstacles.enabled)
         self._resets = ResetRule.of(cfg.reset)
         self._wall_ns = wall_ns
         self._block_for_poses = block_for_poses
         self._newest_cloud_stamp_ns: int | None = None  # of the clouds placed since the last reset
         self._cloud_wall_ns: int | None = None  # wall-clock arrival of the newest decoded cloud
+
+    def use_extrinsics(self, extrinsics: Mapping[str, Pose]) -> None:
+        """Sensor extrinsics learnt at run time (``/tf_static``), by frame; ``input.extrinsics`` wins.
+        The next cloud placed sees them (one reference swapped, safe against the cloud thread)."""
+        merged = {**extrinsics, **self._configured_extrinsics}
+        self._frames = dataclasses.replace(self._frames, extrinsics=merged)
 
     # ---------------------------------------------------------------- poses (callback thread)
 

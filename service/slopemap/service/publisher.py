@@ -1,9 +1,11 @@
-"""Publishing one map snapshot: msgpack tiles of every configured layer, the CDR costmap and GridMap."""
+"""Publishing one map snapshot: msgpack tiles of every configured layer, the CDR costmap and GridMap
+(on the plain keys, and with ``ros2.enabled`` on their ROS 2 topics too, encoded once)."""
 
 from __future__ import annotations
 
 import logging
 import time
+from typing import TYPE_CHECKING
 
 import zenoh
 
@@ -13,6 +15,9 @@ from slopemap.core.layers import SPEED_LIMIT
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import Counters
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
+
+if TYPE_CHECKING:
+    from slopemap.service.ros2_node import Ros2Node
 
 
 def speed_mask_enabled(cfg: ServiceConfig) -> bool:
@@ -30,12 +35,20 @@ def speed_mask_topic(cfg: ServiceConfig) -> str:
     return key[len(ns):] if key.startswith(ns + "/") else "/" + key
 
 
+def ros2_speed_mask_topic(cfg: ServiceConfig) -> str:
+    """The mask's topic named in the filter info sent on ROS 2 itself (``ros2.enabled``): its key with a
+    leading slash (``/robot/slope_map/speed_mask``), unless ``publish.speed_mask_topic`` says otherwise."""
+    return cfg.publish.speed_mask_topic or "/" + cfg.keys.resolved()["speed_mask"]
+
+
 class MapPublisher:
     """Publishes one snapshot: tiles of every configured layer, then the CDR costmap, the Nav2 speed
     mask (with the traverse layers) and the GridMap."""
 
-    def __init__(self, session: zenoh.Session, cfg: ServiceConfig, counters: Counters, logger: logging.Logger) -> None:
+    def __init__(self, session: zenoh.Session, cfg: ServiceConfig, counters: Counters, logger: logging.Logger,
+                 ros2: Ros2Node | None = None) -> None:
         self.session = session
+        self.ros2 = ros2
         self.cfg = cfg
         self.counters = counters
         self.log = logger
@@ -71,14 +84,19 @@ class MapPublisher:
                 for suffix, payload in tiles:
                     self.session.put(f"{self.tile_prefix}/{suffix}", payload, encoding=MSGPACK_ENCODING, **self._opts)
             if self.costmap is not None:
-                self.costmap.put(wire.encode_occupancy_grid_cdr(snapshot, frame))
+                self._put("costmap", self.costmap, wire.encode_occupancy_grid_cdr(snapshot, frame))
             if self.speed_mask is not None and SPEED_LIMIT in snapshot.layers:
-                self.speed_mask.put(wire.encode_speed_mask_cdr(snapshot, frame, self._max_speed_mps))
+                self._put("speed_mask", self.speed_mask, wire.encode_speed_mask_cdr(snapshot, frame, self._max_speed_mps))
             if self.grid_map is not None:
-                self.grid_map.put(wire.encode_grid_map_cdr(snapshot, pub.grid_map_layers, frame))
+                self._put("grid_map", self.grid_map, wire.encode_grid_map_cdr(snapshot, pub.grid_map_layers, frame))
         except zenoh.ZError as exc:
             self.counters.add("publish_errors")
             self.log.warning("publication of map seq %d failed: %s", snapshot.seq, exc)
             return False
         self.counters.add("publications")
         return True
+
+    def _put(self, name: str, publisher: zenoh.Publisher, payload: bytes) -> None:
+        publisher.put(payload)
+        if self.ros2 is not None and self.ros2.has(name):
+            self.ros2.put(name, payload)

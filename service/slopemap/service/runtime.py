@@ -12,6 +12,11 @@ Threads:
   CostmapFilterInfo of the speed mask every ``publish.speed_filter_info_period_s``.
 - the caller's: :meth:`Service.start` declares everything, then the liveliness token (ready);
   :meth:`Service.close` undeclares the token first, then stops the threads and the session.
+
+With ``ros2.enabled`` the service is also a node of an rmw_zenoh graph
+(:class:`~slopemap.service.ros2_node.Ros2Node`): the CDR outputs go to their ROS 2 topics as well, the
+cloud and pose topics and ``/tf_static`` are read, and the node's tokens go up just before the
+service's own and down with it.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from slopemap.pipeline import (CloudInput, Counters, Pipeline, RawSample, Source
                                sources_of, stale_view)
 from slopemap.service import exclusive, kernels
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
-from slopemap.service.publisher import MapPublisher, speed_mask_enabled, speed_mask_topic
+from slopemap.service.publisher import MapPublisher, ros2_speed_mask_topic, speed_mask_enabled, speed_mask_topic
 from slopemap.service.queries import LatestQueries
 from slopemap.service.session import build_zenoh_config
 
@@ -68,6 +73,8 @@ class Service:
         self._proc = psutil.Process(os.getpid())
         self._stale_published: MapSnapshot | None = None  # the snapshot last published as stale
         self._stale_cache: tuple[MapSnapshot, MapSnapshot] | None = None  # (snapshot, its stale view)
+        self.ros2: Any = None  # the Ros2Node with ros2.enabled, once started
+        self._tf_static: Any = None  # its /tf_static tree
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
 
@@ -91,6 +98,19 @@ class Service:
 
     def _on_pose(self, sample: zenoh.Sample) -> None:
         self.pipeline.on_pose(sample.payload.to_bytes(), str(sample.encoding))
+
+    def _on_tf_static(self, sample: zenoh.Sample) -> None:
+        try:
+            self._tf_static.add(sample.payload.to_bytes())
+        except wire.WireError as exc:
+            self.counters.add("tf_static_rejected")
+            self.log.warning("a /tf_static message was refused: %s", exc)
+            return
+        self.counters.add("tf_static_received")
+        extrinsics = self._tf_static.extrinsics(self.cfg.input.vehicle_frame)
+        self.pipeline.use_extrinsics(extrinsics)
+        self.log.info("/tf_static: extrinsics of %s", ", ".join(sorted(extrinsics)) or "no frame below "
+                      + self.cfg.input.vehicle_frame)
 
     # ------------------------------------------------------------------ threads
 
@@ -143,20 +163,47 @@ class Service:
                          self.cfg.publish.stale_after_s)
         publisher.publish(current[0])
 
-    def _periodic(self, publisher: zenoh.Publisher, period_s: float, payload: Callable[[], bytes], what: str) -> None:
-        """Put ``payload()`` every ``period_s`` until stopped (the status, the speed filter info)."""
+    def _periodic(self, put: Callable[[], None], period_s: float, what: str) -> None:
+        """Call ``put()`` every ``period_s`` until stopped (the status, the speed filter info)."""
         while not self.stop.wait(period_s):
             try:
-                publisher.put(payload())
+                put()
             except zenoh.ZError as exc:
                 self.log.debug("%s publication failed: %s", what, exc)
             except Exception:
                 self.log.exception("%s encoding failed", what)
 
-    def filter_info_payload(self) -> bytes:
-        """nav2_msgs/CostmapFilterInfo naming the speed mask's topic (percent, base 0, multiplier 1)."""
-        return wire.encode_costmap_filter_info_cdr(time.time_ns(), self.cfg.input.map_frame,
-                                                   speed_mask_topic(self.cfg))
+    def filter_info_payload(self, *, ros2: bool = False) -> bytes:
+        """nav2_msgs/CostmapFilterInfo naming the speed mask's topic (percent, base 0, multiplier 1): as the
+        bridge names it, or (``ros2``) as it is on ROS 2 itself."""
+        topic = ros2_speed_mask_topic(self.cfg) if ros2 else speed_mask_topic(self.cfg)
+        return wire.encode_costmap_filter_info_cdr(time.time_ns(), self.cfg.input.map_frame, topic)
+
+    def _put_filter_info(self, info_pub: zenoh.Publisher) -> None:
+        info_pub.put(self.filter_info_payload())
+        if self.ros2 is not None and self.ros2.has("speed_filter_info"):
+            self.ros2.put("speed_filter_info", self.filter_info_payload(ros2=True))
+
+    def _start_ros2(self, session: zenoh.Session) -> Any:
+        """The rmw_zenoh node (``ros2.enabled``): its publishers and subscriptions declared, tokens not yet."""
+        from slopemap.ros2 import StaticTree, plan
+        from slopemap.service.ros2_node import Ros2Node
+
+        pub = self.cfg.publish
+        outputs = [name for name, on in (("costmap", pub.costmap), ("grid_map", pub.grid_map),
+                                         ("speed_mask", speed_mask_enabled(self.cfg)),
+                                         ("speed_filter_info", speed_mask_enabled(self.cfg))) if on]
+        the_plan = plan(self.cfg, [s.key for s in self.sources], outputs=outputs)
+        node = Ros2Node(session, the_plan, self.log)
+        node.declare_publishers(express=pub.express)
+        for source in self.sources:
+            node.subscribe(the_plan.clouds[source.key], self._cloud_callback(source))
+        for endpoint in the_plan.poses:
+            node.subscribe(endpoint, self._on_pose)
+        if the_plan.tf_static is not None:
+            self._tf_static = StaticTree()
+            node.subscribe(the_plan.tf_static, self._on_tf_static)
+        return node
 
     def status_payload(self) -> bytes:
         counters = self.counters.snapshot()
@@ -231,23 +278,30 @@ class Service:
         self._declared.append(session.declare_queryable(keys["latest"], self.queries.on_query))
         status_pub = session.declare_publisher(keys["status"], encoding=MSGPACK_ENCODING)
         self._declared.append(status_pub)
-        publisher = MapPublisher(session, self.cfg, self.counters, self.log)
+        if self.cfg.ros2.enabled:
+            self.ros2 = self._start_ros2(session)
+        publisher = MapPublisher(session, self.cfg, self.counters, self.log, ros2=self.ros2)
         threads = [("worker", self._worker, (publisher,)),
                    ("queries", self.queries.run, (self.stop,)),
-                   ("status", self._periodic, (status_pub, self.cfg.publish.status_period_s, self.status_payload,
-                                               "status"))]
+                   ("status", self._periodic, (lambda: status_pub.put(self.status_payload()),
+                                               self.cfg.publish.status_period_s, "status"))]
         if speed_mask_enabled(self.cfg):
             info_pub = session.declare_publisher(keys["speed_filter_info"], encoding=CDR_ENCODING)
             self._declared.append(info_pub)
-            info_pub.put(self.filter_info_payload())  # at once, so Nav2 need not wait a period
-            threads.append(("filter-info", self._periodic, (info_pub, self.cfg.publish.speed_filter_info_period_s,
-                                                             self.filter_info_payload, "speed filter info")))
+            self._put_filter_info(info_pub)  # at once, so Nav2 need not wait a period
+            threads.append(("filter-info", self._periodic, (lambda: self._put_filter_info(info_pub),
+                                                             self.cfg.publish.speed_filter_info_period_s,
+                                                             "speed filter info")))
         elif self.cfg.publish.speed_mask:
             self.log.info("no Nav2 speed mask: core.traverse.enabled = false")
         for name, target, args in threads:
             thread = threading.Thread(target=target, args=args, name=f"slopemap-{name}", daemon=True)
             thread.start()
             self._threads.append(thread)
+        if self.ros2 is not None:
+            self.ros2.declare_tokens()
+            self.log.info("ROS 2 node %s on domain %d (rmw_zenoh), zid %s", self.ros2.plan.node.fully_qualified,
+                          self.ros2.plan.domain_id, self.ros2.zid)
         self._token = session.liveliness().declare_token(keys["alive"])
         self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s, "
                       "%d OpenCV threads, kernels %s", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
@@ -262,10 +316,14 @@ class Service:
                 self._token.undeclare()
             except zenoh.ZError:
                 pass
+        if self.ros2 is not None:
+            self.ros2.withdraw()  # the graph forgets the node before anything of it stops answering
         for thread in self._threads:
             thread.join(timeout=1.0)
             if thread.is_alive():
                 self.log.warning("thread %s did not stop within 1 s", thread.name)
+        if self.ros2 is not None:
+            self.ros2.close()
         if self.session is not None:
             self.session.close()
         self.log.info("stopped: %s", " ".join(f"{k}={v}" for k, v in sorted(self.counters.snapshot().items()) if v))
