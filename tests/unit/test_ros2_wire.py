@@ -181,3 +181,22 @@ def test_the_attachment_is_what_zenohs_serializer_reads_as_int64_int64_bytes():
 def test_the_gid_is_the_one_rmw_zenoh_puts_in_its_samples():
     assert attachment.entity_gid(TALKER_CHATTER) == CHATTER_ATTACHMENT[17:]
     assert attachment.entity_gid(LYRICAL_CAM2IMAGE).hex() == LYRICAL_CAM2IMAGE_GID
+
+
+# ------------------------------------------------------------------ configuration
+
+
+def test_ros2_keys_are_checked_and_errors_name_the_key(tmp_path):
+    from slopemap.config import ConfigError, load
+
+    assert load(environ={}).config.ros2.enabled is False
+    assert load(environ={"SLOPEMAP_ROS2__ENABLED": "true"}).config.ros2.node_name == "slopemap"
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[ros2]\nenabled = true\n[[input.clouds]]\nkey = "{ns}/lidar/*"\n')
+    with pytest.raises(ConfigError, match="input.clouds"):
+        load(file=str(bad), environ={})
+    for key, value, where in (("node_name", '"slope-map"', "ros2.node_name"), ("namespace", '"robot"', "ros2.namespace"),
+                              ("domain_id", "300", "ros2.domain_id")):
+        bad.write_text(f"[ros2]\n{key} = {value}\n")
+        with pytest.raises(ConfigError, match=where):
+            load(file=str(bad), environ={})
