@@ -44,8 +44,8 @@ PUBLISHED_HASHES = {
     # PlutoXXIV/repoams build/nav2_msgs/rosidl_generator_c/nav2_msgs/msg/detail/costmap_filter_info__description.c
     "nav2_msgs/msg/CostmapFilterInfo": "RIHS01_61ce391bf7690f76a331c01c9d5ce8ca71e6c99273b9fb75e48380f05c6dfdc8",
     # rosidl_generator_c's space_msgs/msg/TraversabilityScore __description.c, which refers to the type:
-    # grid_map_msgs__msg__GridMap__EXPECTED_HASH (found by its bytes in the public index; the index
-    # names no repository for that file)
+    # grid_map_msgs__msg__GridMap__EXPECTED_HASH (a public generated file whose repository could not
+    # be identified; see README, Known limits)
     "grid_map_msgs/msg/GridMap": "RIHS01_343b0e72887541beda6b035cc053f2d6fffaad9d6dcb2773c15a808dfca31fde",
 }
 
