@@ -44,7 +44,7 @@ def test_binning_agrees_to_the_bit(data, dtype, with_rough, min_points, resoluti
     kw = dict(origin_ix=data.draw(st.integers(-60, 10)), origin_iy=data.draw(st.integers(-60, 10)), shape=shape,
               resolution_m=resolution, min_points=min_points)
     a, b = stages.bin_points(xyz, rough, **kw), compiled.KERNELS.bin_points(xyz, rough, **kw)
-    for name in ("height", "valid", "count", "channels"):
+    for name in ("height", "valid", "count", "channels", "spread_m"):
         assert _same(getattr(a, name), getattr(b, name)), name
     assert (a.roughness is None) == (b.roughness is None)
     assert (a.points_nonfinite, a.points_outside) == (b.points_nonfinite, b.points_outside)

@@ -265,3 +265,34 @@ def test_a_spike_step_of_zero_turns_the_test_off():
     h, v = _flat()
     h[4, 4] = 1e6
     assert not stages.spike_cells(h, v, 0.0).any()
+
+
+def test_a_cluster_of_three_wild_cells_is_three_spikes():
+    h, v = _flat()
+    h[4, 4] = h[4, 5] = h[5, 4] = 1e6
+    assert np.argwhere(stages.spike_cells(h, v, 0.5)).tolist() == [[4, 4], [4, 5], [5, 4]]
+
+
+def test_a_block_of_four_raised_cells_is_an_object_not_a_spike():
+    h, v = _flat()
+    h[4:6, 4:6] += 1.5
+    assert not stages.spike_cells(h, v, 0.5).any()
+
+
+def test_a_wild_return_among_ground_returns_makes_its_cell_mixed():
+    # Eleven ground returns and one 8 m up in one 0.5 m cell: their mean, 0.67 m up, is no surface.
+    xy = np.random.default_rng(0).uniform(0.0, 0.5, (12, 2))
+    z = np.zeros(12)
+    z[5] = 8.0
+    binned = stages.bin_points(np.column_stack([xy, z]), None, origin_ix=0, origin_iy=0, shape=(1, 1),
+                               resolution_m=0.5)
+    assert binned.spread_m[0, 0] == pytest.approx(np.std(z), rel=1e-6)
+    assert stages.mixed_cells(binned, 0.5)[0, 0]
+
+
+def test_ground_steep_within_a_cell_is_not_mixed():
+    # A 60 deg face across a 0.3 m cell spreads its returns over 0.52 m: one surface.
+    x = np.linspace(0.0, 0.299, 30)
+    xyz = np.column_stack([x, np.full(30, 0.1), x * np.tan(np.radians(60.0))])
+    binned = stages.bin_points(xyz, None, origin_ix=0, origin_iy=0, shape=(1, 1), resolution_m=0.3)
+    assert not stages.mixed_cells(binned, 0.5).any()

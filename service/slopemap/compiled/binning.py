@@ -12,13 +12,14 @@ import numba
 import numpy as np
 
 from slopemap.compiled import cache
+from slopemap.core import stages
 from slopemap.core.stages import Binned
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, count, z_sum,
-                r_sum):  # pragma: no cover - compiled
-    """Per-point cell, count and float64 sums; returns ``(kept, nonfinite)``."""
+                z2_sum, r_sum):  # pragma: no cover - compiled
+    """Per-point cell, count and float64 sums (of z, z squared and roughness); returns ``(kept, nonfinite)``."""
     kept = 0
     nonfinite = 0
     for k in range(xyz.shape[0]):
@@ -31,6 +32,8 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
             cell = int(fy) * cols + int(fx)
             count[cell] += 1
             z_sum[cell] += z
+            z64 = np.float64(z)
+            z2_sum[cell] += z64 * z64
             if has_rough:
                 r_sum[cell] += r
             kept += 1
@@ -71,9 +74,10 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
     count = np.zeros(cells, np.int64)
     z_sum = np.zeros(cells, np.float64)
+    z2_sum = np.zeros(cells, np.float64)
     r_sum = np.zeros(cells if has_rough else 0, np.float64)
     kept, nonfinite = _accumulate(np.ascontiguousarray(xyz), rough, has_rough, scale, ox, oy, rows, cols,
-                                  count, z_sum, r_sum)
+                                  count, z_sum, z2_sum, r_sum)
     channels = np.empty((2 if has_rough else 1, cells), np.float32)
     _means(count, z_sum, channels[0], min_points)
     if has_rough:
@@ -82,7 +86,7 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     valid = (count >= min_points).reshape(shape)
     n_outside = xyz.shape[0] - kept - nonfinite
     return Binned(channels[0], channels[1] if has_rough else None, valid, count.reshape(shape), nonfinite,
-                  n_outside, channels)
+                  n_outside, channels, stages.spread_of(count, z_sum, z2_sum).reshape(shape))
 
 
 def warm_up() -> None:

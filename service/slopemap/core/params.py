@@ -65,9 +65,10 @@ class InstantParams:
                                         "all nine of their own inputs valid (extension; the paper is silent).")
     # Real sensors return wild points (multipath, rain, dust, retro-reflectors): one at z = 1e6 made a
     # 5 x 5 ring of 89.9 deg slope that fusion kept for good. Terrain has no cell above (or below)
-    # everything within 0.6 m of it by half a metre; a wild return has.
-    spike_max_m: float = param(0.5, "a cell higher, or lower, than every observed cell within two cells of it by "
-                               "more than this, m, is a wild return: a hole for this cloud (extension; 0: off).")
+    # everything within 0.6 m of it by half a metre; a wild return, or a small cluster of them, has.
+    spike_max_m: float = param(0.5, "a cell higher, or lower, than every observed cell within two cells of it "
+                               "(but the two of its own cluster) by more than this, m, is a wild return: a hole "
+                               "for this cloud (extension; 0: off).")
 
     def __post_init__(self) -> None:
         check("hole_fill_max_m", finite(self.hole_fill_max_m) and self.hole_fill_max_m >= 0,

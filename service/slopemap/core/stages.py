@@ -33,6 +33,8 @@ class Binned:
         points_outside: finite points dropped for falling outside the window.
         channels: ``(C, H, W)`` float32, height then roughness if any; ``height`` and
             ``roughness`` are views of it.
+        spread_m: ``(H, W)`` float32 standard deviation of z in each cell, m (0 with one point,
+            NaN where empty); None when not computed.
     """
 
     height: np.ndarray
@@ -42,6 +44,45 @@ class Binned:
     points_nonfinite: int
     points_outside: int
     channels: np.ndarray
+    spread_m: np.ndarray | None = None
+
+
+def spread_of(count: np.ndarray, z_sum: np.ndarray, z2_sum: np.ndarray) -> np.ndarray:
+    """float32 standard deviation of z per cell from float64 ``count``, sum and sum of squares."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = z_sum / count
+        return np.sqrt(np.maximum(z2_sum / count - mean * mean, 0.0)).astype(np.float32)
+
+
+def mixed_cells(binned: Binned, max_step_m: float) -> np.ndarray:
+    """Cells whose points spread too far up and down to be one surface: a wild return among
+    ground returns (its mean would be neither), or an object's side.
+
+    Parameters
+    ----------
+    binned : Binned
+        One cloud's cells, with ``spread_m``.
+    max_step_m : float
+        The spike step, m: a cell whose z has a standard deviation above half of it (a uniform
+        spread over 1.7 of it) is mixed. 0 turns the test off.
+
+    Returns
+    -------
+    ndarray, shape (H, W), bool
+        The mixed cells (none when ``spread_m`` is None).
+    """
+    if max_step_m <= 0 or binned.spread_m is None:
+        return np.zeros(binned.valid.shape, bool)
+    with np.errstate(invalid="ignore"):
+        return binned.valid & (binned.spread_m > np.float32(max_step_m / 2))
+
+
+#: A wild return may fill this many neighbouring cells (a burst of rain or a retro-reflector's ghost
+#: spans a few): a cell counts as standing out even when the rest of such a cluster stands with it...
+SPIKE_CLUSTER_CELLS = 3
+#: ... when at least this many observed neighbours lie that far below (or above) it, on more sides
+#: than the corner of a steep slope's edge has.
+SPIKE_CLUSTER_NEIGHBOURS = 8
 
 
 def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
@@ -54,17 +95,19 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     valid : ndarray, shape (H, W), bool
         Observed cells (those with a finite height).
     max_step_m : float
-        How far, m, a cell may rise above the highest (or sink below the lowest) observed cell
-        within ``radius_cells`` of it, the cell itself not counted. 0 turns the test off.
+        How far, m, a cell may rise above (or sink below) the observed cells within
+        ``radius_cells`` of it. 0 turns the test off.
     radius_cells : int
         Half the side of the square neighbourhood, cells.
 
     Returns
     -------
     ndarray, shape (H, W), bool
-        The cells past the step. A cell with no observed neighbour is never one: nothing says it is
-        wrong. On a slope every cell has a neighbour uphill and one downhill, and at a step edge
-        its own side, so only a lone peak or pit is a spike.
+        The cells more than ``max_step_m`` above (below) every observed neighbour, or every one
+        but the ``SPIKE_CLUSTER_CELLS - 1`` others of a wild cluster when at least
+        ``SPIKE_CLUSTER_NEIGHBOURS`` lie that far below (above). A cell with no observed neighbour
+        is never one: nothing says it is wrong. On a slope every cell has neighbours uphill and
+        downhill, and at a step edge its own side, so only a peak or pit of a few cells is a spike.
     """
     if max_step_m <= 0:
         return np.zeros(valid.shape, bool)
@@ -72,13 +115,12 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     square = np.ones((side, side), np.uint8)
     h = height.astype(np.float32, copy=False)
     # fmax/fmin turn NaN (unobserved) into the value no extreme picks; the square, the cell included,
-    # keeps OpenCV on its fast separable path, and only a cell that is its square's extreme while the
-    # square spans more than the step is looked at cell by cell.
-    high = np.fmax(h, np.float32(-np.inf))
-    low = np.fmin(h, np.float32(np.inf))
-    top, bottom = cv2.dilate(high, square), cv2.erode(low, square)
-    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf, FLT_MAX - -FLT_MAX
-        candidates = valid & (top - bottom > max_step_m) & ((high >= top) | (low <= bottom))
+    # keeps OpenCV on its fast separable path, and only a cell with a neighbour more than the step
+    # below or above it is looked at cell by cell.
+    top = cv2.dilate(np.fmax(h, np.float32(-np.inf)), square)
+    bottom = cv2.erode(np.fmin(h, np.float32(np.inf)), square)
+    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf
+        candidates = valid & ((h - bottom > max_step_m) | (top - h > max_step_m))
     spikes = np.zeros(valid.shape, bool)
     if not candidates.any():  # the usual cloud: cheaper than finding no index
         return spikes
@@ -91,10 +133,16 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     r2, c2 = np.clip(r2, 0, h.shape[0] - 1), np.clip(c2, 0, h.shape[1] - 1)
     seen = inside & valid[r2, c2]
     around = h[r2, c2]
-    highest = np.where(seen, around, -np.inf).max(axis=1)
-    lowest = np.where(seen, around, np.inf).min(axis=1)
-    mine = h[rows, cols]
-    hit = seen.any(axis=1) & ((mine > highest + max_step_m) | (mine < lowest - max_step_m))
+    mine = h[rows, cols][:, None]
+    seen_n = seen.sum(axis=1)
+    step = np.float32(max_step_m)
+    below = (seen & (around < mine - step)).sum(axis=1)
+    above = (seen & (around > mine + step)).sum(axis=1)
+    allowed = SPIKE_CLUSTER_CELLS - 1
+    many = SPIKE_CLUSTER_NEIGHBOURS
+    hit = (seen_n > 0) & ((below == seen_n) | (above == seen_n)
+                          | ((below >= many) & (seen_n - below <= allowed))
+                          | ((above >= many) & (seen_n - above <= allowed)))
     spikes[rows[hit], cols[hit]] = True
     return spikes
 
@@ -160,16 +208,22 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
 
     weights = [z] if roughness is None else [z, np.asarray(roughness)]
     channels = np.empty((len(weights), cells), np.float32)
+    z_sum = np.bincount(flat, weights=z, minlength=cells + cols)[:cells]
+    z64 = z.astype(np.float64)
+    z2_sum = np.bincount(flat, weights=z64 * z64, minlength=cells + cols)[:cells]
     with np.errstate(invalid="ignore"):  # empty cells: 0 / 0 = NaN, as wanted
-        for out, w in zip(channels, weights):
-            np.divide(np.bincount(flat, weights=w, minlength=cells + cols)[:cells], count, out=out)
+        np.divide(z_sum, count, out=channels[0])
+        if roughness is not None:
+            np.divide(np.bincount(flat, weights=weights[1], minlength=cells + cols)[:cells], count, out=channels[1])
+    spread = spread_of(count, z_sum, z2_sum).reshape(shape)
     if min_points > 1:
         channels[:, ~valid] = np.nan
     channels = channels.reshape(len(weights), rows, cols)
     height = channels[0]
     rough = None if roughness is None else channels[1]
     n_outside = n - n_kept - n_nonfinite
-    return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside, channels)
+    return Binned(height, rough, valid.reshape(shape), count.reshape(shape), n_nonfinite, n_outside, channels,
+                  spread)
 
 
 _NONE_BEFORE, _NONE_AFTER = -(2**15), 2**15 - 1  # int16 "no valid cell" markers
