@@ -146,3 +146,19 @@ def test_replay_refuses_a_busy_out_folder_before_it_opens_the_bag(tmp_path):
 def test_demo_refuses_an_azimuth_step_finer_than_any_lidar():
     result = _cli("demo", "--azimuth-step", "1e-6")
     assert result.returncode == 2 and "--azimuth-step must be" in result.stderr and "MemoryError" not in result.stderr
+
+
+def test_schemas_check_outside_the_repository_says_the_files_are_missing_not_drifted(tmp_path):
+    result = _cli("schemas", "--check", cwd=tmp_path)
+    assert result.returncode == 1
+    assert "drifted" not in result.stderr and "no folder schemas" in result.stderr, result.stderr
+    assert "slopemap schemas --out schemas" in result.stderr
+
+
+def test_schemas_check_names_a_deleted_file_missing(tmp_path):
+    assert _cli("schemas", "--out", "s", cwd=tmp_path).returncode == 0
+    (tmp_path / "s" / "Tile.schema.json").unlink()
+    result = _cli("schemas", "--check", "--out", "s", cwd=tmp_path)
+    assert result.returncode == 1
+    assert result.stderr.splitlines() == [f"schema missing: {Path('s') / 'Tile.schema.json'}",
+                                          "write them with: slopemap schemas --out s"], result.stderr

@@ -1,7 +1,8 @@
 """`slopemap schemas`: write the JSON Schema of every message, or check the checked-in ones.
 
-``--check`` writes nothing and exits 1 listing the files that differ from the models (or are
-missing).
+``--check`` writes nothing and exits 1 listing the files that differ from the models and, apart,
+the files that are missing (all of them when the folder is not there: run outside the repository,
+where ``schemas/`` is not, it says so and how to write them).
 """
 
 from __future__ import annotations
@@ -10,25 +11,41 @@ import argparse
 import sys
 from pathlib import Path
 
-from slopemap.wire.schemas import drifted, generate
+from slopemap.wire.schemas import check, generate
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="DIR", default="schemas",
                         help="directory of the schema files (default: schemas)")
     parser.add_argument("--check", action="store_true",
-                        help="write nothing; exit 1 listing the files that differ from the models")
+                        help="write nothing; exit 1 listing the files that are missing or differ "
+                             "from the models")
+
+
+def _check(directory: Path) -> int:
+    """Exit 0 when every schema file in ``directory`` matches the models; else 1, one line per file
+    (missing, or drifted) and the command that writes them."""
+    if not directory.is_dir():
+        print(f"slopemap schemas: --check: no folder {directory}, so no schema file to check (the repository's "
+              f"are in its schemas/ folder; run from its top, or give --out DIR); write them with: "
+              f"slopemap schemas --out {directory}", file=sys.stderr)
+        return 1
+    found = check(directory)
+    for name in found["missing"]:
+        print(f"schema missing: {directory / name}", file=sys.stderr)
+    for name in found["drifted"]:
+        print(f"schema drifted from the models: {directory / name}", file=sys.stderr)
+    if found["missing"] or found["drifted"]:
+        verb = "regenerate" if found["drifted"] else "write them"
+        print(f"{verb} with: slopemap schemas --out {directory}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
     directory = Path(args.out)
     if args.check:
-        bad = drifted(directory)
-        for name in bad:
-            print(f"schema drifted from the models: {directory / name}", file=sys.stderr)
-        if bad:
-            print("regenerate with: slopemap schemas --out " + str(directory), file=sys.stderr)
-        return 1 if bad else 0
+        return _check(directory)
     if directory.exists() and not directory.is_dir():
         print(f"slopemap schemas: --out {directory}: is a file; give a folder", file=sys.stderr)
         return 2

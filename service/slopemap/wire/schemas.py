@@ -28,9 +28,17 @@ def generate() -> dict[str, str]:
 
 def drifted(directory: Path) -> list[str]:
     """Schema files in ``directory`` that are missing or differ from the models."""
-    out = []
+    return sorted(name for names in check(directory).values() for name in names)
+
+
+def check(directory: Path) -> dict[str, list[str]]:
+    """The schema files of ``directory`` that do not match the models, by what is wrong:
+    ``{"missing": [file name, ...], "drifted": [...]}`` (each list in contract order, maybe empty)."""
+    out: dict[str, list[str]] = {"missing": [], "drifted": []}
     for name, text in generate().items():
         path = directory / name
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
-            out.append(name)
+        if not path.is_file():
+            out["missing"].append(name)
+        elif path.read_text(encoding="utf-8") != text:
+            out["drifted"].append(name)
     return out
