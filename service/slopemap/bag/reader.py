@@ -1,6 +1,7 @@
 """Reading rosbag2 bags (.db3 or .mcap, no ROS install): the reader, the messages, the topics.
 
 - :func:`open_bag` / :func:`messages`: a rosbags reader whose failures come out as :class:`BagError`;
+  opening checks the chunk CRCs of an MCAP bag (:func:`check_chunks`) and refuses a damaged one;
 - :func:`select_topics`: the cloud and pose sources, given or auto-detected;
 - :func:`read_tf_tree`: the bag's static (and, when asked, moving) transforms as a :class:`TfTree`.
 """
@@ -13,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from slopemap.bag.errors import BagError, why
+from slopemap.bag.mcap_check import describe, scan
 from slopemap.bag.tf import TF_MESSAGE, TF_STATIC_TOPIC, TF_TOPIC, TfTree, strip_frame
 from slopemap.wire import cdr
 
@@ -23,7 +25,8 @@ POSE_TYPES = (ODOMETRY, POSE_STAMPED)
 
 
 def open_bag(path: str | Path) -> Any:
-    """An open :class:`rosbags.rosbag2.Reader` of a rosbag2 folder, or of one ``.db3``/``.mcap`` file."""
+    """An open :class:`rosbags.rosbag2.Reader` of a rosbag2 folder, or of one ``.db3``/``.mcap`` file,
+    whose MCAP chunks passed their CRC check (:func:`check_chunks`)."""
     from rosbags.rosbag2 import Reader
 
     path = Path(path)
@@ -38,7 +41,40 @@ def open_bag(path: str | Path) -> Any:
         reader.open()
     except Exception as exc:  # rosbags raises ReaderError, sqlite3 and yaml their own
         raise BagError(f"{path}: cannot open as a rosbag2 bag: {why(exc)}") from None
+    try:
+        check_chunks(path, int(reader.start_time) if reader.message_count else 0)
+    except BaseException:
+        reader.close()
+        raise
     return reader
+
+
+def mcap_files(path: Path) -> list[Path]:
+    """The MCAP storage files of a bag: ``path`` itself, or the ``.mcap`` files of its folder."""
+    if path.is_dir():
+        return sorted(p for p in path.iterdir() if p.suffix == ".mcap" and p.is_file())
+    return [path] if path.suffix == ".mcap" else []
+
+
+def check_chunks(path: Path, bag_start_ns: int) -> None:
+    """Check the chunk CRCs of the bag's MCAP files (:mod:`slopemap.bag.mcap_check`): one read of
+    each file. Raises :class:`BagError` naming the first damaged chunk and the messages it holds
+    (topic, log time from ``bag_start_ns``). SQLite bags and chunks written with CRC 0 are not checked."""
+    from rosbags.rosbag2.storage_mcap import DECOMPRESSORS
+
+    def decompress(data: bytes, compression: str, size: int) -> bytes:
+        return DECOMPRESSORS[compression](data, size)
+
+    for file in mcap_files(path):
+        try:
+            with file.open("rb") as stream:
+                found = scan(stream, decompress)
+        except OSError as exc:
+            raise BagError(f"{file}: cannot read: {exc.strerror or exc}") from None
+        if found.damaged:
+            raise BagError(f"{file}: {describe(found.damaged[0], bag_start_ns, len(found.damaged) - 1)}")
+        if found.broken is not None:
+            raise BagError(f"{file}: damaged or truncated: {found.broken}")
 
 
 def messages(reader: Any, connections: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,33 @@ STORAGES = ("mcap", "sqlite3")
 _T = cdr.TYPESTORE.types
 
 
+@functools.cache
+def _crc_writer() -> Any:
+    """rosbags' Writer whose MCAP storage writes each chunk's CRC32 (rosbags writes 0, "none"), so a
+    damaged chunk is told on reading (:mod:`slopemap.bag.mcap_check`) instead of mapped."""
+    from binascii import crc32
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    from slopemap.bag.mcap_check import CHUNK_CRC_AT_BYTES
+
+    class CrcMcapWriter(McapWriter):  # type: ignore[misc]
+        def close_chunk(self) -> None:
+            crc = crc32(self.chunk.bio.getbuffer())  # of the chunk's uncompressed records, as MCAP asks
+            chunk_at = self.bio.tell()
+            super().close_chunk()
+            end = self.bio.tell()
+            self.bio.seek(chunk_at + CHUNK_CRC_AT_BYTES)
+            self.bio.write(crc.to_bytes(4, "little"))
+            self.bio.seek(end)
+
+    class CrcWriter(Writer):  # type: ignore[misc]
+        STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: CrcMcapWriter}
+
+    return CrcWriter
+
+
 def storage_plugin(name: str) -> Any:
     from rosbags.rosbag2 import StoragePlugin
 
@@ -26,17 +54,17 @@ def storage_plugin(name: str) -> Any:
 
 
 class BagWriter:
-    """A rosbag2 bag being written; a topic is added on its first message (one type per topic)."""
+    """A rosbag2 bag being written; a topic is added on its first message (one type per topic).
+    MCAP chunks carry their CRC32, checked when the bag is opened (:func:`slopemap.bag.open_bag`)."""
 
     def __init__(self, path: str | Path, storage: str = "mcap") -> None:
-        from rosbags.rosbag2 import Writer
-
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f"{self.path} exists already; rosbag2 bags are never overwritten")
         plugin = storage_plugin(storage)
         try:
-            self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=plugin)
+            writer_type = _crc_writer()
+            self._writer = writer_type(self.path, version=writer_type.VERSION_LATEST, storage_plugin=plugin)
             self._writer.open()
         except Exception as exc:
             raise BagError(f"{self.path}: cannot create the bag: {why(exc)}") from None
