@@ -13,6 +13,7 @@ from slopemap import cli, wire
 from slopemap_lab.sim.bag import BagLayout, write_drive_bag
 from slopemap.core import layers
 from slopemap.config import ServiceConfig
+from slopemap.core.pose import Pose
 from slopemap.recording.replay import replay_offline
 from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
@@ -106,3 +107,32 @@ def test_publish_into_a_service_that_refuses_the_clouds_exits_1_saying_why(servi
     assert code == 1, err
     n = len(frames)
     assert f"the service refused {n} of the {n} clouds (unknown_frame {n}) and mapped 0" in err, err
+
+
+SENSOR = Pose(0, (0.6, -0.1, 1.9), (0.0, 0.0, 0.0, 1.0))
+
+
+def publish_sensor_bag(service, tmp_path, frames, capsys, *serve_flags: str) -> tuple[int, str]:
+    """A bag whose clouds are in the sensor frame ``lidar`` (its extrinsic on /tf_static) published
+    at ``--rate 0`` into a service started with ``serve_flags``: ``(exit code, stderr)``."""
+    proc, _ = service("--set", "publish.status_period_s=0.1", *serve_flags)
+    bag = tmp_path / "drive"
+    write_drive_bag(bag, frames, BagLayout(cloud_frame="lidar", sensor=SENSOR, cloud_latency_s=0.05), storage="mcap")
+    code = cli.main(["replay", str(bag), "--publish", "--rate", "0", "-q", "--mode", "peer",
+                     "--connect", service_endpoint(proc), "--set", f"zenoh.overrides={svc.NO_SCOUTING}"])
+    return code, capsys.readouterr().err
+
+
+def test_publish_into_a_service_that_has_the_extrinsic_says_nothing_of_extrinsics(service, tmp_path, frames, capsys):
+    toml = tmp_path / "service.toml"
+    toml.write_text("[input.extrinsics.lidar]\ntranslation = [0.6, -0.1, 1.9]\n")
+    code, err = publish_sensor_bag(service, tmp_path, frames, capsys, "--config", str(toml))
+    assert code == 0, err
+    assert "extrinsic" not in err and "sensor frame" not in err, err
+
+
+def test_publish_into_a_service_without_the_extrinsic_gives_it_from_the_bag(service, tmp_path, frames, capsys):
+    code, err = publish_sensor_bag(service, tmp_path, frames, capsys)
+    assert code == 1, err
+    assert "unknown_frame" in err and "[input.extrinsics.lidar]" in err, err
+    assert "translation = [0.6, -0.1, 1.9]" in err, err

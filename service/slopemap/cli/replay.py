@@ -22,6 +22,7 @@ import argparse
 import logging
 import sys
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from slopemap.cli.errors import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE, fail
@@ -177,7 +178,7 @@ def _ms(value: float | None) -> str:
 def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, progress: Progress,
                  logger: logging.Logger) -> int:
     from slopemap.bag import BagError
-    from slopemap.recording.publish import HANDLED_TIMEOUT_S, PublishOptions, publish
+    from slopemap.recording.publish import HANDLED_TIMEOUT_S, PublishOptions, frame_advice, publish
 
     try:
         conf = client_zenoh_config(cfg)
@@ -210,16 +211,20 @@ def _run_publish(args: argparse.Namespace, cfg: ServiceConfig, source: Any, prog
           f"{keys['pose']}{paced}" + (" (interrupted)" if stop.is_set() else ""), file=sys.stderr)
     if stop.is_set():
         return EXIT_INTERRUPTED
-    return _service_verdict(before, watch.latest if after is None else after, counts["clouds"], keys["status"])
+    return _service_verdict(before, watch.latest if after is None else after, counts["clouds"], keys["status"],
+                            lambda: frame_advice(source))
 
 
 #: how long to wait for the service's Status (published every publish.status_period_s, 1 s by default), s
 STATUS_WAIT_S = 2.5
 
 
-def _service_verdict(before: Any, after: Any, sent: int, status_key: str) -> int:
+def _service_verdict(before: Any, after: Any, sent: int, status_key: str,
+                     frame_advice: Callable[[], list[str]] = list) -> int:
     """0 when the service's Status shows it took the clouds sent; else one line with what it said of
-    them (refused, by reason, with its last error), and exit 1."""
+    them (refused, by reason, with its last error), and exit 1. When it refused clouds as
+    ``unknown_frame``, the lines of ``frame_advice()`` follow (the extrinsic and frames it needs):
+    only then, since a service that places the clouds needs no advice."""
     if after is None:
         print(f"{PROG}: no Status on {status_key}: cannot tell what the service made of the clouds", file=sys.stderr)
         return 0 if sent == 0 else EXIT_FAILURE
@@ -236,4 +241,7 @@ def _service_verdict(before: Any, after: Any, sent: int, status_key: str) -> int
     reasons = ", ".join(f"{reason} {n}" for reason, n in sorted(refused.items(), key=lambda kv: -kv[1]))
     print(f"{PROG}: the service refused {sum(refused.values())} of the {sent} clouds ({reasons}) and mapped "
           f"{processed}; its last error: {after.last_error}", file=sys.stderr)
+    if "unknown_frame" in refused:
+        for line in frame_advice():
+            print(f"{PROG}: {line}" if not line.startswith(" ") else line, file=sys.stderr)
     return EXIT_FAILURE

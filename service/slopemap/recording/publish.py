@@ -111,8 +111,6 @@ class _Outbox:
                               self._pose_key, wait_s)
 
     def put_cloud(self, raw: bytes) -> None:
-        if self.counts["clouds"] == 0:
-            _note_cloud_frame(raw, self._source, self._log)
         self._cloud_pub.put(raw)  # as the ROS 2 bridge: raw CDR with its header, no encoding
         self.counts["clouds"] += 1
 
@@ -282,18 +280,26 @@ def _sleep_until(monotonic_s: float, stop: threading.Event) -> bool:
     return not (delay_s > 0 and stop.wait(delay_s))
 
 
-def _note_cloud_frame(raw: bytes, source: OpenBag, log: logging.Logger) -> None:
-    """Say what the running service must be configured with to place these clouds."""
+def frame_advice(source: OpenBag) -> list[str]:
+    """What a service that refused the bag's clouds as ``unknown_frame`` must be configured with to
+    place them (lines; empty when the first cloud does not decode): the sensor's extrinsic from the
+    bag's /tf_static as a TOML block when the clouds are in a sensor frame, and the frames."""
+    first = next(iter(messages(source.reader, list(source.selection.cloud))), None)
+    if first is None:
+        return []
     try:
-        frame = wire.decode_cloud(raw).frame_id
-    except wire.WireError as exc:
-        log.warning("the first cloud does not decode: %s", exc)
-        return
+        frame = wire.decode_cloud(first[2]).frame_id
+    except wire.WireError:
+        return []
     inp = source.cfg.input
+    lines = []
     if frame in source.extrinsics:
         e = source.extrinsics[frame]
-        log.warning("clouds are in the sensor frame %r; the service needs its extrinsic from /tf_static:\n"
-                    "  [input.extrinsics.%s]\n  translation = [%s]\n  rotation = [%s]", frame, frame,
-                    ", ".join(f"{v:.9g}" for v in e.position), ", ".join(f"{v:.9g}" for v in e.orientation))
-    log.info("the service must use map_frame %r and vehicle_frame %r (clouds in %r)", inp.map_frame,
-             inp.vehicle_frame, frame)
+        lines += [f"clouds are in the sensor frame {frame!r}; give the service its extrinsic, from the bag's "
+                  f"/tf_static:", f"  [input.extrinsics.{frame}]",
+                  f"  translation = [{', '.join(f'{v:.9g}' for v in e.position)}]",
+                  f"  rotation = [{', '.join(f'{v:.9g}' for v in e.orientation)}]"]
+    lines.append(f"the bag's poses are {inp.map_frame!r} -> {inp.vehicle_frame!r}: the service needs "
+                 f"input.map_frame = {inp.map_frame!r} and input.vehicle_frame = {inp.vehicle_frame!r} "
+                 f"(clouds in {frame!r})")
+    return lines
