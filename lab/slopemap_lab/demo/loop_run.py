@@ -111,6 +111,9 @@ class LoopRun(SceneRun):
         self.run_sets = spec.sets
 
     @property
+    def picture_name(self) -> str:
+        return f"{self.name}-loop.png"
+
     def what(self) -> str:
         return f"run {self.spec.name}"
 

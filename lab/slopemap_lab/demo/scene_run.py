@@ -77,6 +77,19 @@ def check_user_sets(items: list[str]) -> None:
             raise ValueError(f"--set {key}: the demo sets zenoh.* and keys.* itself")
 
 
+def live_hint(label: str, scene: str, picture: Path, mount_height_m: float) -> str:
+    """What a user can do to see a scene, said as its run starts: its service lives only for this
+    run, on a port of its own, so the hint names the picture it leaves and the commands that drive
+    the same scene into a service of the user's own, watched live: the drive as a bag
+    (``demo --bag``, clouds in the LiDAR frame ``lidar``, ``mount_height_m`` above ``base_link``),
+    a service with that extrinsic, ``view``, and ``replay --publish``."""
+    bag = f"{scene}-drive"
+    return (f"{label}: this run's service lives only while it runs; its map goes to {picture}. To watch the "
+            f"drive live, in three terminals: `slopemap demo --scenes {scene} --bag {bag}` once, then "
+            f"`slopemap serve --set 'input.extrinsics.lidar.translation=[0, 0, {mount_height_m:g}]'`, "
+            f"`slopemap view` (open http://127.0.0.1:8090/) and `slopemap replay {bag} --publish`")
+
+
 def frame_count(seconds: float, rate_hz: float) -> int:
     """Clouds in a drive of ``seconds`` (as :meth:`slopemap_lab.sim.drive.Drive.frames` counts them)."""
     period = int(round(1e9 / rate_hz))
@@ -129,6 +142,10 @@ class SceneRun:
         return serve_flags(self.ns, port, [*self.run_sets, *self.opts.user_sets], self.opts.config_file,
                            STATUS_PERIOD_S)
 
+    def picture_name(self) -> str:
+        """The file name of the picture this run leaves in the output folder."""
+        return f"{self.name}.png"
+
     def load_config(self, port: int) -> Any:
         """The service's configuration, loaded here the way ``serve`` loads it from its flags."""
         flags = self.service_flags(port)
@@ -169,8 +186,8 @@ class SceneRun:
                     continue
                 raise
         startup_s = time.monotonic() - t0
-        self.progress.note(f"{self.label}: watch it live with `slopemap view --connect {loopback_endpoint(port)} "
-                           f"--ns {self.ns}`, then open http://127.0.0.1:8090/")
+        self.progress.note(live_hint(self.label, self.name, self.opts.out / self.picture_name(),
+                                     self.opts.lidar.mount_height_m))
         try:
             if local_error is not None:
                 raise DemoError(f"the service accepted a configuration the demo cannot load: {local_error}")

@@ -12,7 +12,9 @@ from slopemap.cli.flags import load_from_args
 from slopemap_lab.demo import report
 from slopemap.client.status import StatusWatch
 from slopemap_lab.demo.participants import serve_flags
-from slopemap_lab.demo.scene_run import DEMO_SCENES, LOOP_SCENES, RAW_SCENES, check_user_sets, frame_count, parse_scenes
+from slopemap.config import load, parse_set
+from slopemap_lab.demo.scene_run import (DEMO_SCENES, LOOP_SCENES, RAW_SCENES, check_user_sets, frame_count, live_hint,
+                                         parse_scenes)
 from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.lidar import LidarOptions
 from slopemap_lab.sim.scenes import get_scene, plane
@@ -184,3 +186,26 @@ def test_raw_cloud_goals_are_checked_and_tabled():
 def test_a_raw_cloud_goal_missed_fails_its_check_alone(kw, failing):
     checks = report.raw_checks({"street_objects": _raw_metrics(**kw)})
     assert [c.failed for c in checks] == [k == failing for k in range(3)]
+
+
+def test_a_scenes_live_hint_names_its_picture_and_commands_that_outlive_it(tmp_path):
+    hint = live_hint("berms [3/6]", "berms", tmp_path / "berms.png", 1.9)
+    assert "--connect" not in hint and str(tmp_path / "berms.png") in hint
+    assert "`slopemap demo --scenes berms --bag berms-drive`" in hint and "`slopemap view`" in hint
+    assert "`slopemap replay berms-drive --publish`" in hint
+
+
+def test_the_live_hints_service_places_the_demo_bags_clouds(tmp_path):
+    # The extrinsic the hint gives `serve` is the one `demo --bag` writes to /tf_static.
+    from slopemap.recording.opened import open_for_replay
+    from slopemap_lab.demo.bag import SENSOR_FRAME, write_scene_bag
+
+    lidar = LidarOptions(rings=4, azimuth_step_deg=10.0)
+    hint = live_hint("berms", "berms", tmp_path / "berms.png", lidar.mount_height_m)
+    serve = hint.split("`slopemap serve --set '")[1].split("'`")[0]
+    key, value = serve.split("=", 1)
+    cfg = load(flags=dict([parse_set(f"{key}={value}")]))
+    write_scene_bag(tmp_path / "drive", Drive(get_scene("berms"), lidar=lidar), seconds=0.2)
+    with open_for_replay(tmp_path / "drive", load().config) as source:
+        bag_sensor = source.extrinsics[SENSOR_FRAME]
+    assert cfg.config.input.extrinsics[SENSOR_FRAME].translation == pytest.approx(tuple(bag_sensor.position))
