@@ -1,9 +1,11 @@
 """`slopemap view --foxglove`: a Foxglove WebSocket client subscribes to the Grid channel, decodes a
-message with the schema the server advertised, and finds latest's cells in it.
+message with the schema the server advertised, and finds latest's cells in it; the official client
+(``@foxglove/ws-protocol``, from the npm registry, run by node), offering only the protocol's
+``foxglove.websocket.v1``, gets the grid, the transform, the vehicle and the Status; the view's
+log lines read like the service's.
 
-The client offers both subprotocols: the Foxglove WebSocket protocol's ``foxglove.websocket.v1``
-and ``foxglove.sdk.v1``, the name foxglove-sdk 0.30.3's server accepts (it refuses a handshake
-offering only the former); the messages used here are the same in both.
+The first client offers both subprotocols, the protocol's ``foxglove.websocket.v1`` and the SDK's
+``foxglove.sdk.v1``; the view accepts either (the messages are the same in both).
 """
 
 from __future__ import annotations
@@ -11,13 +13,18 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import os
+import re
+import shutil
 import struct
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 import aiohttp
 import numpy as np
+import pytest
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "browser"))
@@ -116,3 +123,107 @@ def test_foxglove_client_gets_the_grid_of_latest(tmp_path):
         assert view.proc.poll() is None
     finally:
         h.close_all(drive, view, session, proc)
+
+
+#: The official client and the WebSocket it runs on, pinned: installed once into a cache folder.
+NODE_PACKAGES = ("@foxglove/ws-protocol@0.8.0", "ws@8.23.4")
+CLIENT_JS = Path(__file__).parent / "foxglove" / "client.js"
+
+
+@pytest.fixture(scope="module")
+def official_client():
+    """``(node, node_modules folder)`` of the official Foxglove client, installed with npm into
+    ``$XDG_CACHE_HOME/slopemap-tests`` (default ``~/.cache``) on first use. Skips without node or
+    npm, except under ``CI=true`` (.ci/run installs them)."""
+    node, npm = shutil.which("node"), shutil.which("npm")
+    if node is None or npm is None:
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail("no node or npm on PATH, and CI=true: .ci/run installs them (apt-get install nodejs npm)")
+        pytest.skip("no node or npm on PATH (apt-get install nodejs npm): the official Foxglove client cannot run")
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "slopemap-tests"
+    root = cache / ("node-" + "-".join(p.strip("@").replace("/", "_").replace("@", "") for p in NODE_PACKAGES))
+    modules = root / "node_modules"
+    if not (modules / "@foxglove" / "ws-protocol" / "package.json").is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        subprocess.run([npm, "install", "--no-audit", "--no-fund", "--loglevel=error", "--prefix", str(root),
+                        *NODE_PACKAGES], check=True, timeout=300, capture_output=True)
+    return node, modules
+
+
+@pytest.fixture(scope="module")
+def foxglove_view(tmp_path_factory):
+    """``(view, session)``: ``slopemap view --foxglove`` of a service fed a simulated drive."""
+    tmp = tmp_path_factory.mktemp("foxglove")
+    port, proc, session = h.serve(tmp / "service.log")
+    view = drive = None
+    try:
+        view = h.ViewProcess(port, tmp / "view.log", "--foxglove", "--foxglove-port", str(svc.free_port()))
+        drive = h.Drive(session, h.sim_frames())
+        drive.start()
+        assert svc.wait_for(lambda: (view.stats() or {}).get("feeds", {}).get(h.NS, {}).get("tiles", 0) > 0,
+                            timeout=15), view.log_text()
+        yield view, session
+    finally:
+        h.close_all(drive, view, session, proc)
+
+
+def _foxglove_port(view) -> int:
+    found = re.search(r"Foxglove on ws://[^:]+:(\d+)", view.log_text())
+    assert found, view.log_text()
+    return int(found.group(1))
+
+
+def _run_official_client(official_client, port: int, topics: list[str]) -> list[dict]:
+    node, modules = official_client
+    env = {**os.environ, "NODE_PATH": str(modules)}
+    done = subprocess.run([node, str(CLIENT_JS), f"ws://127.0.0.1:{port}/", *topics], capture_output=True,
+                          text=True, timeout=60, env=env)
+    events = [json.loads(line) for line in done.stdout.splitlines() if line.strip()]
+    assert done.returncode == 0, (done.stdout, done.stderr)
+    return events
+
+
+def test_the_official_client_offering_foxglove_websocket_v1_gets_grid_transform_vehicle_and_status(
+        official_client, foxglove_view):
+    view, session = foxglove_view
+    topics = [f"/{h.NS}/slope_map/grid", f"/{h.NS}/tf", f"/{h.NS}/vehicle", f"/{h.NS}/slope_map/status"]
+    events = _run_official_client(official_client, _foxglove_port(view), topics)
+    assert events[0] == {"open": "foxglove.websocket.v1"}, events[:1]
+    channels = {e["channel"]["topic"]: e["channel"] for e in events if "channel" in e}
+    data = {e["topic"]: base64.b64decode(e["data"]) for e in events if "topic" in e}
+    grid = _message_class(channels[topics[0]]).FromString(data[topics[0]])
+    assert grid.frame_id == "odom" and grid.column_count > 0 and {"slope", "lethal"} <= {f.name for f in grid.fields}
+    assert np.isfinite(_layer(grid, "slope")).sum() > 100
+    tf = _message_class(channels[topics[1]]).FromString(data[topics[1]])
+    assert (tf.parent_frame_id, tf.child_frame_id) == ("odom", "base_link")
+    vehicle = _message_class(channels[topics[2]]).FromString(data[topics[2]])
+    assert vehicle.entities[0].id == "vehicle" and len(vehicle.entities[0].cubes) == 1
+    assert channels[topics[3]]["schemaName"] == "slopemap.Status"
+
+
+def test_the_status_channel_advertises_the_slopemap_status_json_schema_its_messages_meet(
+        official_client, foxglove_view):
+    view, _ = foxglove_view
+    topic = f"/{h.NS}/slope_map/status"
+    events = _run_official_client(official_client, _foxglove_port(view), [topic])
+    channel = next(e["channel"] for e in events if "channel" in e)
+    assert (channel["schemaName"], channel["schemaEncoding"], channel["encoding"]) == \
+        ("slopemap.Status", "jsonschema", "json")
+    schema = json.loads(channel["schema"])
+    assert schema["title"] == "slopemap.Status" and schema["properties"]["schema"]["const"] == "slopemap.Status/1"
+    status = json.loads(base64.b64decode(next(e["data"] for e in events if "data" in e)))
+    try:
+        import jsonschema
+    except ImportError:
+        assert set(schema["required"]) <= set(status) and set(status) <= set(schema["properties"]), status
+        assert status["alive"] is True and status["counters"]["clouds_processed"] >= 1
+    else:
+        jsonschema.validate(status, schema)
+
+
+def test_the_views_log_lines_have_the_services_format(foxglove_view):
+    view, _ = foxglove_view
+    line = re.compile(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{3} (DEBUG|INFO|WARNING|ERROR|CRITICAL) [\w.]+: ")
+    logged = [x for x in view.log_text().splitlines() if x and not x.startswith("slopemap view: ")]
+    assert any("foxglove" in x for x in logged), logged
+    assert logged and all(line.match(x) for x in logged), logged

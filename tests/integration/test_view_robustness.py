@@ -156,3 +156,16 @@ def test_an_hour_open_in_short_keeps_memory_bounded(live):
     assert feed["tiles"] <= 13 * 16  # every layer over the window and a margin, no more
     assert stats["rss_bytes"] - rss0 < 40e6
     assert drive.is_alive()
+
+
+def test_the_page_icon_is_served_where_browsers_ask_for_it(live):
+    import urllib.request
+
+    view, _, _ = live
+    with urllib.request.urlopen(view.url, timeout=5) as resp:
+        page = resp.read().decode()
+    assert '<link rel="icon" href="favicon.svg"' in page
+    for path in ("favicon.ico", "favicon.svg"):
+        with urllib.request.urlopen(view.url + path, timeout=5) as resp:
+            assert resp.status == 200 and resp.headers["Content-Type"].startswith("image/svg+xml")
+            assert resp.read().startswith(b"<svg")

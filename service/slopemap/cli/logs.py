@@ -24,15 +24,22 @@ class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]
         pass
 
 
-def setup_logging(level: str) -> logging.Logger:
-    """Log lines ``<time> <level> slopemap: <message>`` to stderr, at ``level``."""
-    logger = logging.getLogger(LOGGER_NAME)
-    logger.setLevel(level)
-    if not any(getattr(h, "_slopemap", False) for h in logger.handlers):
-        handler = _StderrHandler()
-        handler.setFormatter(logging.Formatter("%(asctime)s.%(msecs)03d %(levelname)s %(name)s: %(message)s",
-                                               "%Y-%m-%dT%H:%M:%S"))
-        handler._slopemap = True  # type: ignore[attr-defined]
-        logger.addHandler(handler)
-        logger.propagate = False
-    return logger
+#: ``2026-01-01T12:00:00.123 WARNING slopemap.view: message``: every command's log line.
+LOG_FORMAT = "%(asctime)s.%(msecs)03d %(levelname)s %(name)s: %(message)s"
+LOG_DATE_FORMAT = "%Y-%m-%dT%H:%M:%S"
+
+
+def setup_logging(level: str, *others: str) -> logging.Logger:
+    """Log lines ``<time> <level> <logger>: <message>`` (:data:`LOG_FORMAT`) to stderr, at ``level``,
+    from the ``slopemap`` loggers and those named in ``others`` (a library's, e.g. ``"foxglove"``,
+    so that its lines read like the service's)."""
+    for name in (LOGGER_NAME, *others):
+        logger = logging.getLogger(name)
+        logger.setLevel(level)
+        if not any(getattr(h, "_slopemap", False) for h in logger.handlers):
+            handler = _StderrHandler()
+            handler.setFormatter(logging.Formatter(LOG_FORMAT, LOG_DATE_FORMAT))
+            handler._slopemap = True  # type: ignore[attr-defined]
+            logger.addHandler(handler)
+            logger.propagate = False
+    return logging.getLogger(LOGGER_NAME)

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import logging
 import signal
 import sys
 
 from slopemap.cli.errors import EXIT_FAILURE, fail
 from slopemap.cli.flags import add_config_flags, client_zenoh_config, load_from_args
+from slopemap.cli.logs import setup_logging
 from slopemap.cli.session import open_client_session
 
 PROG = "slopemap view"
@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         conf = client_zenoh_config(cfg)
     except ValueError as exc:
         return fail(PROG, str(exc))
-    logging.basicConfig(level=cfg.log.level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    setup_logging(cfg.log.level, "foxglove")  # the SDK's server logs through Python logging
     from slopemap.view.server import ViewServer
 
     session = open_client_session(PROG, conf)

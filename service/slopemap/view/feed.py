@@ -16,6 +16,7 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import zenoh
 
@@ -72,7 +73,8 @@ class Feed:
         self.track = Track(view.track_s)
         self.window: Window | None = None
         self.vehicle: dict | None = None
-        self.status: dict | None = None
+        self.status: dict | None = None  # the status panel's fields (status_json)
+        self.status_message: Any = None  # the latest wire Status itself (slopemap.wire.Status)
         self.alive: bool | None = None  # None: not seen yet
         self.rejected: collections.Counter[str] = collections.Counter()
         self.latest_queries = 0
@@ -187,6 +189,7 @@ class Feed:
                 self._restarted()
             self._uptime_s = status.uptime_s
             self.status = status_json(status, time.time())
+            self.status_message = status
             stale_pose = time.monotonic() - self._pose_at > POSE_FRESH_S
             if status.map is not None and (self.window is None or stale_pose):
                 r = self.store.resolution_m

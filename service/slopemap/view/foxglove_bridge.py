@@ -9,13 +9,19 @@ Channels, per namespace ``ns`` (map frame ``input.map_frame``, vehicle frame
   unknown); its pose is the min corner of cell [0, 0] in the map frame, rows along +y;
 - ``/{ns}/tf``: ``foxglove.FrameTransform`` map frame -> vehicle frame;
 - ``/{ns}/vehicle``: ``foxglove.SceneUpdate``, the vehicle as a box with a heading arrow;
-- ``/{ns}/slope_map/status``: the status panel's JSON (counters, update times, map age, last error).
+- ``/{ns}/slope_map/status``: the service's Status as JSON, and ``alive`` (the liveliness token
+  seen), with the JSON Schema ``slopemap.Status`` (:func:`status_schema`).
+
+The SDK's server listens on a loopback port of its own; the Foxglove port is a relay that
+accepts the protocol's ``foxglove.websocket.v1`` as well as the SDK's ``foxglove.sdk.v1``
+(:mod:`slopemap.view.foxglove_proxy`).
 
 At most ``view.max_rate_hz`` grids a second per namespace, and only when a tile changed.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import threading
 import time
@@ -43,6 +49,7 @@ from foxglove.messages import (
 
 from slopemap import wire
 from slopemap.core import layers as L
+from slopemap.view.foxglove_proxy import SubprotocolRelay
 
 log = logging.getLogger("slopemap.view")
 _NUMERIC = {"float32": PackedElementFieldNumericType.Float32, "uint8": PackedElementFieldNumericType.Uint8,
@@ -73,12 +80,40 @@ def grid_message(arrays: dict[str, np.ndarray], origin_m: tuple[float, float], r
                 row_stride=cols * dtype.itemsize, cell_stride=dtype.itemsize, fields=fields, data=packed.tobytes())
 
 
+#: The status channel's schema name (and its JSON Schema's title).
+STATUS_SCHEMA_NAME = "slopemap.Status"
+
+
+def status_schema() -> dict:
+    """The JSON Schema of the status channel's messages: the wire Status's (as in
+    ``schemas/Status.schema.json``) with ``alive`` (bool: the service's liveliness token seen),
+    titled :data:`STATUS_SCHEMA_NAME`."""
+    from slopemap.wire.messages import Status
+    from slopemap.wire.schemas import schema_of
+
+    schema = schema_of(Status)
+    schema["title"] = STATUS_SCHEMA_NAME
+    schema["properties"] = {**schema["properties"], "alive": {
+        "anyOf": [{"type": "boolean"}, {"type": "null"}], "title": "Alive",
+        "description": "the service's liveliness token seen by the view (null: not yet known)"}}
+    schema["required"] = [*schema.get("required", []), "alive"]
+    return schema
+
+
+def status_message(status, alive: bool | None) -> dict:
+    """A wire Status as the status channel's JSON message (:func:`status_schema`)."""
+    return wire.json_safe(status.model_dump(mode="json", by_alias=True)) | {"alive": alive}
+
+
 class _Channels:
     def __init__(self, ns: str) -> None:
         self.grid = GridChannel(f"/{ns}/slope_map/grid")
         self.tf = FrameTransformChannel(f"/{ns}/tf")
         self.scene = SceneUpdateChannel(f"/{ns}/vehicle")
-        self.status = foxglove.Channel(f"/{ns}/slope_map/status", message_encoding="json")
+        self.status = foxglove.Channel(
+            f"/{ns}/slope_map/status", message_encoding="json",
+            schema=foxglove.Schema(name=STATUS_SCHEMA_NAME, encoding="jsonschema",
+                                   data=json.dumps(status_schema()).encode()))
         self.grid_version = -1
         self.vehicle_stamp = None
         self.status_at = None
@@ -93,21 +128,29 @@ class FoxgloveBridge:
         self.vehicle_frame = server.cfg.input.vehicle_frame
         self.period_s = 1.0 / server.view.max_rate_hz
         try:
-            self.ws = foxglove.start_server(name="slopemap", host=host, port=port)
-        except Exception as exc:  # noqa: BLE001 - the SDK raises its own types for a port in use
+            self.relay = SubprotocolRelay(host, port, 0)
+        except OSError as exc:
+            raise RuntimeError(exc.strerror or str(exc)) from None
+        try:  # the SDK's server behind the relay, on loopback only
+            self.ws = foxglove.start_server(name="slopemap", host="127.0.0.1", port=0)
+        except Exception as exc:  # noqa: BLE001 - the SDK raises its own types
+            self.relay.close()
             raise RuntimeError(str(exc)) from None
-        self.port = self.ws.port
+        self.relay.upstream_port = self.ws.port
+        self.port = self.relay.port
         self._channels: dict[str, _Channels] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="view-foxglove", daemon=True)
 
     def start(self) -> None:
+        self.relay.start()
         self._thread.start()
 
     def close(self) -> None:
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(5)
+        self.relay.close()
         self.ws.stop()
 
     def _run(self) -> None:
@@ -146,6 +189,6 @@ class FoxgloveBridge:
                 arrows=[ArrowPrimitive(pose=pose, shaft_length=length, shaft_diameter=0.15, head_length=0.6,
                                        head_diameter=0.4, color=colour)])]))
         s = feed.status
-        if s is not None and s.get("received_s") != ch.status_at:
+        if s is not None and feed.status_message is not None and s.get("received_s") != ch.status_at:
             ch.status_at = s.get("received_s")
-            ch.status.log(wire.json_safe(s) | {"alive": feed.alive})
+            ch.status.log(status_message(feed.status_message, feed.alive))

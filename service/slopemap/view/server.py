@@ -32,6 +32,12 @@ log = logging.getLogger("slopemap.view")
 MAX_FEEDS = 16
 ASSETS = ("index.html", "view.js", "view.css")
 _CONTENT_TYPES = {"html": "text/html", "js": "text/javascript", "css": "text/css"}
+#: The page's icon (a slope over a lethal red cell), SVG; also served on /favicon.ico, which
+#: browsers ask for whatever the page links.
+FAVICON_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 16 16">'
+               '<rect width="16" height="16" rx="2" fill="#3a3f44"/>'
+               '<path d="M1 14 L10 5 L15 5 L15 14 Z" fill="#b9bec4"/>'
+               '<rect x="10" y="5" width="5" height="9" fill="#d62728"/></svg>')
 
 
 class Page:
@@ -134,6 +140,8 @@ class ViewServer:
         app.router.add_get("/", self._asset)
         for name in ASSETS:
             app.router.add_get(f"/{name}", self._asset)
+        app.router.add_get("/favicon.ico", self._favicon)
+        app.router.add_get("/favicon.svg", self._favicon)
         app.router.add_get("/ws", self._websocket)
         app.router.add_get("/stats", self._stats)
         return app
@@ -142,6 +150,10 @@ class ViewServer:
         name = request.path.strip("/") or "index.html"
         return web.Response(text=self._assets[name], content_type=_CONTENT_TYPES[name.rsplit(".", 1)[1]],
                             headers={"Cache-Control": "no-cache"})
+
+    async def _favicon(self, request: web.Request) -> web.Response:
+        return web.Response(text=FAVICON_SVG, content_type="image/svg+xml",
+                            headers={"Cache-Control": "max-age=86400"})
 
     async def _stats(self, request: web.Request) -> web.Response:
         """The view's own health, JSON: pages, refusals by reason, memory."""
