@@ -108,7 +108,8 @@ def test_snapshot_png_has_a_metre_scale_bar_below_the_map(service, tmp_path):
     rows, cols = (int(n) for n in re.search(r"(\d+)x(\d+) cells of", snap.stdout).groups())
     resolution = float(re.search(r"cells of ([\d.]+) m", snap.stdout).group(1))
     image = cv2.imread(str(png))
-    assert image.shape == (22 + rows * 2 + 22 + 22, cols * 2, 3)  # title, map, scale bar, legend
+    key_px = render.legend_strip(cols * 2).shape[0]  # the key takes the rows it needs
+    assert image.shape == (22 + rows * 2 + 22 + key_px, cols * 2, 3)  # title, map, scale bar, legend
     bar_m = render.scale_bar_length_m(cols * resolution)
     assert _black_run(image[22 + rows * 2 + 11]) == round(bar_m / resolution * 2)
 

@@ -96,7 +96,7 @@ def test_heading_roses_draw_allowed_spokes_long_and_green_blocked_short_and_red(
     layers["headings_blocked"] = np.zeros((rows, cols), np.uint16)
     layers["headings_blocked"][4, 4] = 0b0000_0001  # heading 0 (east) blocked, 4 bins
     scale, every = 8, 9  # one rose, at cell (4, 4)
-    img = render.render_heading_roses(layers, 4, scale=scale, every_cells=every)
+    img = render.render_heading_roses(layers, 4, scale=scale, every_cells=every)[22:]  # below the title
     cx, cy = int(4.5 * scale), int((rows - 1 - 4 + 0.5) * scale)
     reach = int(0.45 * every * scale)
     north = img[cy - reach + 2, cx].astype(int)  # heading 1 (north, up in the image): allowed, long
@@ -112,7 +112,8 @@ def test_heading_roses_leave_unknown_cells_bare_and_refuse_bad_bins():
     layers["slope"][:] = np.nan
     layers["headings_blocked"] = np.full((9, 9), 0xFFFF, np.uint16)
     plain = render.render_map(layers, render.Decor(scale=4))
-    assert np.array_equal(render.render_heading_roses(layers, 16, scale=4, every_cells=3), plain)
+    roses = render.render_heading_roses(layers, 16, scale=4, every_cells=3)
+    assert np.array_equal(roses[22:], plain)  # no rose, and no key promising them
     with pytest.raises(ValueError, match="heading_bins"):
         render.render_heading_roses(layers, 17)
     with pytest.raises(ValueError, match="every_cells"):
@@ -137,7 +138,8 @@ def test_a_resolution_adds_a_scale_bar_of_a_round_length_below_the_map():
 
 def test_without_a_resolution_there_is_no_scale_bar():
     L = _layers(20, 40)
-    assert render.render_map(L, render.Decor(scale=4, title="t", legend=True)).shape[0] == 80 + 22 + 22
+    key = render.legend_strip(160)
+    assert render.render_map(L, render.Decor(scale=4, title="t", legend=True)).shape[0] == 80 + 22 + key.shape[0]
 
 
 def test_the_scale_bar_sits_between_the_map_and_the_legend():
@@ -145,7 +147,8 @@ def test_the_scale_bar_sits_between_the_map_and_the_legend():
     img = render.render_map(L, render.Decor(scale=2, title="t", legend=True, resolution_m=0.25))
     bar = img[22 + 40: 22 + 40 + 22]
     assert _bar_run(bar)[1] == 2 / 0.25 * 2  # 10 m wide: the bar is 2 m
-    assert np.array_equal(img[-22:], render.legend_strip(80))
+    key = render.legend_strip(80)
+    assert np.array_equal(img[-key.shape[0]:], key)
 
 
 @pytest.mark.parametrize(("width_m", "bar_m"), [(50.0, 10.0), (20.0, 5.0), (6.0, 2.0), (2.9, 0.5), (3.0, 1.0)])
@@ -193,3 +196,54 @@ def test_a_generic_layer_puts_its_value_range_in_the_title():
     assert np.array_equal(img[:22], _text_strip("height 1.5 (light) .. 3 (dark); robot seq 3", 16))
     empty = render.render_layer("height", np.full((2, 2), np.nan, np.float32), render.Decor(scale=8, title="t"))
     assert np.array_equal(empty[:22], _text_strip("height no known cells; t", 16))
+
+
+# --- what the pictures say --------------------------------------------------------------------
+
+
+def _swatches(strip: np.ndarray) -> set[tuple[int, int, int]]:
+    """The fill colours of a key strip's swatches (the pixel inside each 12 px box)."""
+    return {tuple(int(v) for v in strip[y + 11, x + 6]) for y in range(0, strip.shape[0], 22)
+            for x in range(strip.shape[1] - 12) if tuple(strip[y + 5, x]) == (0, 0, 0) and
+            tuple(strip[y + 5, x + 12]) == (0, 0, 0) and tuple(strip[y + 16, x]) == (0, 0, 0)}
+
+
+def test_the_slope_key_states_the_degrees_of_its_greys_up_to_the_lethal_threshold():
+    key = render.maps.slope_key(16.7)
+    assert [label for label, _ in key] == ["flat 0 deg", "5 deg", "10 deg", "steep 15 deg", "lethal > 16.7 deg"]
+    # each swatch is the ramp's grey at its slope: a 5 deg plane shows the "5 deg" grey, not flat's
+    plane = render.colour_cells({"slope": np.full((2, 2), math.radians(5.0), np.float32)}, lethal_slope_deg=16.7)
+    assert tuple(int(v) for v in plane[0, 0]) == key[1][1] and key[1][1] != key[0][1]
+
+
+def test_a_legend_shows_the_entries_a_caller_drew_over_the_map():
+    orange = (0, 140, 255)
+    img = render.render_map(_layers(20, 60), render.Decor(scale=4, legend=True, key_extra=(("obstacle", orange),)))
+    key = img[20 * 4:]
+    assert orange in _swatches(key) and render.LETHAL_BGR in _swatches(key)
+
+
+def test_blocked_spokes_stay_visible_on_lethal_red():
+    rows = cols = 9
+    layers = _layers(rows, cols)
+    layers["lethal"][:] = 1
+    layers["headings_blocked"] = np.full((rows, cols), 0xFF, np.uint16)  # 8 bins, every heading blocked
+    scale = 8
+    img = render.render_heading_roses(layers, 8, scale=scale, every_cells=9, legend=False)[22:]
+    cx, cy = int(4.5 * scale), int((rows - 1 - 4 + 0.5) * scale)
+    reach = int(0.45 * 9 * scale * 0.35)
+    spoke = [tuple(int(v) for v in img[cy, cx + d]) for d in range(2, reach)]  # heading 0, east
+    assert all(p != render.LETHAL_BGR for p in spoke)
+    edge = [tuple(int(v) for v in img[cy - 1, cx + d]) for d in range(2, reach)]  # its dark edge
+    assert all(max(p) < 120 for p in edge), edge
+
+
+def test_a_roses_picture_of_a_map_with_no_known_headings_says_so_and_draws_no_key():
+    layers = _layers(9, 9)
+    layers["slope"][:] = np.nan
+    layers["headings_blocked"] = np.full((9, 9), 0xFFFF, np.uint16)
+    img = render.render_heading_roses(layers, 16, scale=4, every_cells=3, title="seq 3, STALE")
+    assert img.shape[0] == 22 + 9 * 4  # the title, the map, no key
+    assert render.roses_title("seq 3, STALE", 0) == ("seq 3, STALE: no headings drawn: no cell has known headings "
+                                                     "(a stale or empty map)")
+    assert "allowed headings (green)" in render.roses_title("seq 3", 5)

@@ -27,7 +27,8 @@ def test_the_track_and_the_goal_are_drawn_where_they_are():
     marks = render.PathMarks(track, start_xy_m=(1.0, 5.0), goal_xy_m=(12.0, 8.0))
     img = render.render_path_panel(_layers(), (0.0, 0.0), R, marks, title="t", scale=S)
     top = 22  # the title strip
-    assert img.shape[0] == top + 20 * S + 22 + 22 and img.shape[1] == 30 * S
+    key_px = render.legend_strip(30 * S).shape[0]
+    assert img.shape[0] == top + 20 * S + 22 + key_px and img.shape[1] == 30 * S
     y = top + int(round((20 - 10) * S))
     assert tuple(img[y, 60]) == TRACK_BGR  # x 7.5 m on the track
     gx, gy = to_pixels(np.array([[12.0, 8.0]]), (0.0, 0.0), R, 20, S)[0]

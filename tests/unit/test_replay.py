@@ -339,3 +339,15 @@ def test_a_first_cloud_logged_just_before_the_first_pose_is_still_placed(tmp_pat
     with open_for_replay(bag, ServiceConfig()) as source:
         result = replay_offline(source)
     assert result.metrics["clouds"]["processed"] == len(frames), result.metrics
+
+
+def test_the_final_maps_title_names_the_bag_and_its_time_span(tmp_path, frames):
+    from slopemap.recording.replay import final_map_title
+
+    write_drive_bag(tmp_path / "field-drive", frames, BagLayout())
+    with open_for_replay(tmp_path / "field-drive", ServiceConfig()) as source:
+        result = replay_offline(source)
+    title = final_map_title(result.metrics, result.snapshot)
+    assert result.metrics["bag_start_ns"] == frames[0].stamp_ns  # the bag's first message: its first pose
+    assert title.startswith(f"field-drive: final map, seq {result.snapshot.seq}, at ")
+    assert f"+ {result.metrics['bag_duration_s']:.1f} s" in title and " UTC " in title

@@ -271,7 +271,7 @@ class LoopRun(SceneRun):
             roses = render.render_heading_roses(
                 layers, self.loaded.config.core.traverse.heading_bins, lethal_slope_deg=lp.lethal_slope_deg,
                 scale=self.opts.scale + 1, every_cells=6,
-                title=f"{self.spec.name}: allowed headings (green), blocked (red)")
+                title=self.spec.name)
             path = self.opts.out / f"{self.spec.name}-roses.png"
             render.write_png(str(path), roses)
             result["roses_png"] = str(path)

@@ -29,6 +29,8 @@ from slopemap_lab.sim.objects import get_object_scene, raw_frames
 
 #: The sensor's frame_id on the wire.
 SENSOR_FRAME = "lidar"
+#: Where the service found obstacles, drawn over its map (orange), BGR.
+OBSTACLE_BGR = (0, 140, 255)
 
 
 class RawRun(SceneRun):
@@ -120,14 +122,16 @@ class RawRun(SceneRun):
     def _render(self, gridmap: Any, got: dict, ref: Any, obstacle: np.ndarray, out: dict[str, Any]) -> None:
         lp = self.loaded.config.core.lethal
         scale = self.opts.scale
-        left = render.render_map(got, render.Decor(scale=scale, legend=True,
-                                                   title=f"{self.name}: raw clouds, segmented (orange: obstacles)"),
+        r = gridmap.resolution
+        left = render.render_map(got, render.Decor(scale=scale, legend=True, resolution_m=r,
+                                                   title=f"{self.name}: raw clouds, segmented (orange: obstacles)",
+                                                   key_extra=(("obstacle", OBSTACLE_BGR),)),
                                  lethal_slope_deg=lp.lethal_slope_deg)
         rows, cols = obstacle.shape
         drawn = cv2.resize(np.flipud(obstacle).astype(np.uint8), (cols * scale, rows * scale),
                            interpolation=cv2.INTER_NEAREST).astype(bool)  # north up, as the map
-        left[22:22 + rows * scale][drawn] = (0, 140, 255)  # below the 22 px title strip
-        right = render.render_map(dict(ref), render.Decor(scale=scale, legend=True,
+        left[22:22 + rows * scale][drawn] = OBSTACLE_BGR  # below the 22 px title strip
+        right = render.render_map(dict(ref), render.Decor(scale=scale, legend=True, resolution_m=r,
                                                           title="the same drive, truth-labelled ground (in-process)"),
                                   lethal_slope_deg=lp.lethal_slope_deg)
         path = self.opts.out / f"{self.name}.png"

@@ -379,7 +379,7 @@ class SceneRun:
         scale = self.opts.scale
         iou = result["lethal_iou"]
         iou_text = f", lethal IoU {iou:.3f}" if math.isfinite(iou) else ""
-        decor = render.Decor(scale=scale, legend=True, vehicle_rc=rc, vehicle_yaw_rad=yaw)
+        decor = render.Decor(scale=scale, legend=True, vehicle_rc=rc, vehicle_yaw_rad=yaw, resolution_m=r)
         panels = [
             render.render_map(self._layers, dataclasses.replace(decor, title=f"{self.name}: service map{iou_text}"),
                               lethal_slope_deg=lp.lethal_slope_deg),
@@ -395,7 +395,7 @@ class SceneRun:
         if "headings_blocked" in self._layers:  # what a vehicle may do, with core.traverse on
             roses = render.render_heading_roses(
                 self._layers, self.loaded.config.core.traverse.heading_bins, lethal_slope_deg=lp.lethal_slope_deg,
-                scale=scale, every_cells=6, title=f"{self.name}: allowed headings (green), blocked (red)")
+                scale=scale, every_cells=6, title=self.name, resolution_m=r)
             path = self.opts.out / f"{self.name}-headings.png"
             render.write_png(str(path), roses)
             result["headings_png"] = str(path)

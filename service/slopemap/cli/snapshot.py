@@ -133,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
             try:
                 image = render.render_heading_roses(layers, bins, lethal_slope_deg=lethal_slope_deg,
                                                     scale=args.scale, every_cells=args.roses,
-                                                    title=f"{title}: allowed headings (green)", resolution_m=r)
+                                                    title=title, resolution_m=r)
             except ValueError as exc:
                 return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
         else:

@@ -9,6 +9,7 @@ metrics (JSON).
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import fnmatch
 import json
 import logging
@@ -233,6 +234,7 @@ def run_metrics(counters: Counters, times: UpdateTimes, pipeline: Pipeline, snap
         "map_frame": source.cfg.input.map_frame,
         "vehicle_frame": source.cfg.input.vehicle_frame,
         "static_frames": sorted(source.extrinsics),
+        "bag_start_ns": bag_span(source.reader)[0],
         "bag_duration_s": round(bag_s, 6),
         "wall_s": round(wall_s, 6),
         "speed_x": round(bag_s / wall_s, 3) if wall_s > 0 else None,
@@ -269,9 +271,20 @@ def write_map_png(snapshot: MapSnapshot, path: str | Path, cfg: ServiceConfig, *
     x, y, _ = snapshot.vehicle.position
     decor = render.Decor(scale=scale, title=title, legend=True,
                          vehicle_rc=render.vehicle_cell((x, y), snapshot.origin_m, snapshot.resolution_m),
-                         vehicle_yaw_rad=snapshot.vehicle.yaw_rad)
+                         vehicle_yaw_rad=snapshot.vehicle.yaw_rad, resolution_m=snapshot.resolution_m)
     image = render.render_map(dict(snapshot.layers), decor, lethal_slope_deg=cfg.core.lethal.lethal_slope_deg)
     render.write_png(str(path), image)
+
+
+def final_map_title(metrics: dict[str, Any], snapshot: MapSnapshot) -> str:
+    """``map.png``'s title: the bag's name, the map's seq and stamp in bag time, and the bag's time
+    span (from its first message, in UTC, for its duration)."""
+    start_ns = int(metrics.get("bag_start_ns") or 0)
+    duration_s = float(metrics.get("bag_duration_s") or 0.0)
+    at_s = (snapshot.stamp_ns - start_ns) / 1e9
+    start = datetime.datetime.fromtimestamp(start_ns / 1e9, datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S")
+    return (f"{Path(str(metrics.get('bag', '?'))).name}: final map, seq {snapshot.seq}, at {at_s:.1f} s; "
+            f"bag {start} UTC + {duration_s:.1f} s")
 
 
 def write_outputs(result: Result, out_dir: Path, cfg: ServiceConfig, *, png_scale: int = 3) -> list[str]:
@@ -281,7 +294,8 @@ def write_outputs(result: Result, out_dir: Path, cfg: ServiceConfig, *, png_scal
         gm = out_dir / "map.msgpack"
         gm.write_bytes(wire.encode_grid_map_msgpack(result.snapshot, None, cfg.input.map_frame))
         png = out_dir / "map.png"
-        write_map_png(result.snapshot, png, cfg, scale=png_scale, title=f"final map, seq {result.snapshot.seq}")
+        write_map_png(result.snapshot, png, cfg, scale=png_scale, title=final_map_title(result.metrics,
+                                                                                        result.snapshot))
         written += [str(gm), str(png)]
     metrics = dict(result.metrics, pngs=[os.path.basename(p) for p in result.pngs])
     path = out_dir / "metrics.json"

@@ -9,18 +9,31 @@ import cv2
 import numpy as np
 
 from slopemap.core.layers import HEADINGS_BLOCKED, UNKNOWN_U16
-from slopemap.render.maps import Decor, _text_strip, render_map
+from slopemap.render.maps import Decor, _text_strip, legend_strip, render_map
 from slopemap.core.params import LethalParams
 
 ALLOWED_BGR = (60, 150, 20)
 BLOCKED_BGR = (40, 30, 210)
+#: The dark edge round each blocked spoke, so that it stays visible on lethal red (the same red).
+BLOCKED_EDGE_BGR = (20, 20, 20)
+ROSES_KEY = (("allowed heading", ALLOWED_BGR), ("blocked heading (dark edge)", BLOCKED_BGR))
+
+
+def roses_title(title: str | None, roses: int) -> str:
+    """The title of a roses picture that says what it shows: the allowed and blocked headings, or,
+    with no rose drawn (no cell of known headings: a stale or empty map), that none is."""
+    what = ("allowed headings (green), blocked (red)" if roses else
+            "no headings drawn: no cell has known headings (a stale or empty map)")
+    return f"{title}: {what}" if title else what
 
 
 def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
                          scale: int = 4, every_cells: int = 8, title: str | None = None,
-                         resolution_m: float | None = None) -> np.ndarray:
+                         resolution_m: float | None = None, legend: bool = True) -> np.ndarray:
     """The slope map (:func:`render_map`) with, every ``every_cells`` cells, a rose of spokes: a long
-    green spoke along each allowed heading, a short red one along each blocked heading.
+    green spoke along each allowed heading, a short red one with a dark edge along each blocked
+    heading (visible on lethal red). The title says what is drawn (:func:`roses_title`), and the key
+    (with ``legend``, when a rose is drawn) gives the spokes' colours after the map's.
 
     Args:
         layers: layer name -> ``(rows, cols)`` array; needs ``headings_blocked`` (uint16, bit k =
@@ -30,7 +43,8 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
         lethal_slope_deg: slope drawn darkest, deg.
         scale: pixels per cell side.
         every_cells: distance between two roses, cells; unknown cells get none.
-        title: text in a strip above the map.
+        title: text in a strip above the map, before what it shows.
+        legend: add the colour key below the map (the map's and the spokes').
         resolution_m: the cell size, m; when given, a metre scale bar goes below the map.
 
     Returns:
@@ -44,6 +58,7 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
     # The strips of render_map go below the map, so the map's pixels start at row 0 for the roses.
     img = render_map(layers, Decor(scale=scale, resolution_m=resolution_m), lethal_slope_deg=lethal_slope_deg)
     rows, _ = blocked.shape
+    roses = 0
     length = 0.45 * every_cells * scale
     half = every_cells // 2
     psi = 2.0 * np.pi * np.arange(heading_bins) / heading_bins
@@ -52,13 +67,17 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
             bits = int(blocked[row, col])
             if bits == UNKNOWN_U16:
                 continue
+            roses += 1
             cx, cy = (col + 0.5) * scale, (rows - 1 - row + 0.5) * scale
+            centre = (int(round(cx)), int(round(cy)))
             for k in range(heading_bins):
                 is_blocked = bits >> k & 1
                 reach = length * (0.35 if is_blocked else 1.0)
                 tip = (int(round(cx + reach * math.cos(psi[k]))), int(round(cy - reach * math.sin(psi[k]))))
-                cv2.line(img, (int(round(cx)), int(round(cy))), tip, BLOCKED_BGR if is_blocked else ALLOWED_BGR,
-                         1, cv2.LINE_AA)
-    if title:
-        img = np.vstack([_text_strip(title, img.shape[1]), img])
-    return img
+                if is_blocked:
+                    cv2.line(img, centre, tip, BLOCKED_EDGE_BGR, 3, cv2.LINE_AA)
+                cv2.line(img, centre, tip, BLOCKED_BGR if is_blocked else ALLOWED_BGR, 1, cv2.LINE_AA)
+    parts = [_text_strip(roses_title(title, roses), img.shape[1]), img]
+    if legend and roses:
+        parts.append(legend_strip(img.shape[1], lethal_slope_deg=lethal_slope_deg, extra=ROSES_KEY))
+    return np.vstack(parts)

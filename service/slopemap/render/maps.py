@@ -138,6 +138,8 @@ class Decor:
             is given (ENU, from +x).
         vehicle_yaw_rad: the vehicle's heading, rad.
         resolution_m: the cell size, m; when given, a metre scale bar strip goes below the map.
+        key_extra: more ``(label, BGR)`` entries for the key, after the map's own (what a caller
+            drew over the cells, e.g. obstacles).
     """
 
     scale: int = 4
@@ -146,6 +148,7 @@ class Decor:
     vehicle_rc: tuple[float, float] | None = None
     vehicle_yaw_rad: float | None = None
     resolution_m: float | None = None
+    key_extra: tuple[tuple[str, tuple[int, int, int]], ...] = ()
 
     def __post_init__(self) -> None:
         _check_scale(self.scale)
@@ -162,7 +165,8 @@ def render_map(layers: Mapping[str, np.ndarray], decor: Decor = Decor(), *,
         canopy_tint: read ``vegetation`` as canopy presence (for truth layers).
     """
     cells = colour_cells(layers, lethal_slope_deg=lethal_slope_deg, canopy_tint=canopy_tint)
-    key = legend_strip(cells.shape[1] * decor.scale, canopy_tint=canopy_tint) if decor.legend else None
+    key = legend_strip(cells.shape[1] * decor.scale, canopy_tint=canopy_tint, lethal_slope_deg=lethal_slope_deg,
+                       extra=decor.key_extra) if decor.legend else None
     return _compose(cells, decor, key)
 
 
@@ -186,7 +190,7 @@ def render_layer(name: str, values: np.ndarray, decor: Decor = Decor()) -> np.nd
         title = f"{name} {rng}; {title}" if title else f"{name} {rng}"
         items = ([(f"{lo:.4g}", (FLAT_GREY,) * 3), (f"{hi:.4g}", (LETHAL_GREY,) * 3)] if span is not None
                  else []) + [("unknown", UNKNOWN_BGR)]
-    key = _key_strip(items, cells.shape[1] * scale) if decor.legend else None
+    key = _key_strip(items + list(decor.key_extra), cells.shape[1] * scale) if decor.legend else None
     return _compose(cells, dataclasses.replace(decor, title=title), key)
 
 
@@ -261,27 +265,54 @@ def _text_strip(text: str, width: int, height: int = 22) -> np.ndarray:
     return strip
 
 
-def legend_strip(width: int, *, canopy_tint: bool = False, height: int = 22) -> np.ndarray:
-    """A colour key: flat, steep, lethal, vegetation (or canopy), unknown."""
-    mid = (FLAT_GREY + LETHAL_GREY) // 2
-    items = [("flat", (FLAT_GREY,) * 3), ("steep", (mid,) * 3), ("lethal", LETHAL_BGR),
+def slope_key(lethal_slope_deg: float = LethalParams.lethal_slope_deg) -> list[tuple[str, tuple[int, int, int]]]:
+    """The slope ramp's key: swatches at 0 deg and every round step (1, 2 or 5 x 10^k deg, at most a
+    third of the threshold) below ``lethal_slope_deg``, each the ramp's grey at that slope, then
+    lethal with its threshold. The last grey is labelled "steep", the first "flat"."""
+    step = scale_bar_length_m(lethal_slope_deg)  # the same round-number rule as the scale bar
+    values = [k * step for k in range(int(lethal_slope_deg / step) + 1) if k * step < lethal_slope_deg - 1e-9]
+    items = []
+    for i, deg in enumerate(values):
+        grey = int(_ramp(np.array(deg / lethal_slope_deg))[0])
+        name = "flat " if i == 0 else ("steep " if i == len(values) - 1 else "")
+        items.append((f"{name}{deg:g} deg", (grey,) * 3))
+    items.append((f"lethal > {lethal_slope_deg:g} deg", LETHAL_BGR))
+    return items
+
+
+def legend_strip(width: int, *, canopy_tint: bool = False, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
+                 extra: Sequence[tuple[str, tuple[int, int, int]]] = (), height: int = 22) -> np.ndarray:
+    """A colour key: the slope greys with their degrees and lethal (:func:`slope_key`), vegetation
+    (or canopy), unknown, then ``extra`` entries; on as many rows as it needs."""
+    items = [*slope_key(lethal_slope_deg),
              ("canopy" if canopy_tint else "vegetation", CANOPY_BGR if canopy_tint else VEGETATION_BGR),
-             ("unknown", UNKNOWN_BGR)]
+             ("unknown", UNKNOWN_BGR), *extra]
     return _key_strip(items, width, height)
 
 
-def _key_strip(items: list[tuple[str, tuple[int, ...]]], width: int, height: int = 22) -> np.ndarray:
-    """Swatches with labels, left to right, as many as fit."""
-    strip = np.full((height, width, 3), 255, dtype=np.uint8)
+_KEY_FONT = (cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1)
+
+
+def _key_strip(items: Sequence[tuple[str, tuple[int, ...]]], width: int, height: int = 22) -> np.ndarray:
+    """Swatches with labels, left to right, on as many rows of ``height`` px as they take (an entry
+    wider than ``width`` alone on its row is cut)."""
+    placed: list[list[tuple[int, str, tuple[int, ...]]]] = [[]]
     x = 4
     for label, colour in items:
-        if x + 14 >= width:
-            break
-        cv2.rectangle(strip, (x, 5), (x + 12, height - 6), tuple(int(v) for v in colour), -1)
-        cv2.rectangle(strip, (x, 5), (x + 12, height - 6), (0, 0, 0), 1)
-        cv2.putText(strip, label, (x + 16, height - 7), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
-                    cv2.LINE_AA)
-        x += 16 + 8 * len(label) + 10
+        w = 16 + cv2.getTextSize(label, *_KEY_FONT)[0][0] + 12
+        if x > 4 and x + w > width:
+            placed.append([])
+            x = 4
+        placed[-1].append((x, label, colour))
+        x += w
+    strip = np.full((height * len(placed), width, 3), 255, dtype=np.uint8)
+    for row, entries in enumerate(placed):
+        y0 = row * height
+        for x, label, colour in entries:
+            cv2.rectangle(strip, (x, y0 + 5), (x + 12, y0 + height - 6), tuple(int(v) for v in colour), -1)
+            cv2.rectangle(strip, (x, y0 + 5), (x + 12, y0 + height - 6), (0, 0, 0), 1)
+            cv2.putText(strip, label, (x + 16, y0 + height - 7), _KEY_FONT[0], _KEY_FONT[1], (0, 0, 0), _KEY_FONT[2],
+                        cv2.LINE_AA)
     return strip
 
 
