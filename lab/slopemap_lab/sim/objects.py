@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 
 from slopemap.core.pose import Pose
+from slopemap_lab.sim.crowns import check_crowns
 from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.lidar import LidarOptions, Scan, scan
 from slopemap_lab.sim.scenes import Scene, berms, street
@@ -42,12 +43,17 @@ class ObjectSet:
         boxes: float64 ``(B, 6)``: centre x, centre y (m), length along the yaw, width (m),
             height above the ground (m), yaw (rad, ENU from +x).
         cylinders: float64 ``(C, 4)``: centre x, centre y, radius, height above the ground, m.
+        crowns: float64 ``(K, 6)``: porous ellipsoids that overhang, not part of the height field
+            (:mod:`slopemap_lab.sim.crowns`: x, y, absolute z_centre, radius_h, radius_v, m,
+            density, 1/m).
     """
 
     boxes: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 6)))
     cylinders: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 4)))
+    crowns: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 6)))
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "crowns", check_crowns(self.crowns))
         for name, cols in (("boxes", 6), ("cylinders", 4)):
             a = np.asarray(getattr(self, name), dtype=np.float64)
             if a.size == 0:
@@ -62,7 +68,7 @@ class ObjectSet:
             object.__setattr__(self, name, a)
 
     def __len__(self) -> int:
-        return len(self.boxes) + len(self.cylinders)
+        return len(self.boxes) + len(self.cylinders) + len(self.crowns)
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Height of the tallest object above the ground at ``(x, y)``, m, 0 off every object;
@@ -111,6 +117,11 @@ class ObjectScene(Scene):
     """
 
     objects: ObjectSet = dataclasses.field(default_factory=ObjectSet)
+
+    @property
+    def crowns(self) -> np.ndarray:
+        """The objects' crowns, float64 ``(K, 6)``."""
+        return self.objects.crowns
 
     def base_surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """The surface without the objects (ground plus leaked vegetation), m."""

@@ -105,6 +105,12 @@ class Scene:
         if not 0 < self.grid_resolution_m <= 1.0:
             raise ValueError(f"grid_resolution_m must be in (0, 1] m, got {self.grid_resolution_m!r}")
 
+    @property
+    def crowns(self) -> np.ndarray:
+        """Porous crowns over the surface, float64 ``(K, 6)`` (:mod:`slopemap_lab.sim.crowns`);
+        a height-field scene has none."""
+        return np.zeros((0, 6))
+
     def surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """What the LiDAR hits: ground plus the leaked part of the canopy, m."""
         return self.ground(x, y) + self.leak * self.canopy(x, y)

@@ -115,3 +115,46 @@ def test_options_are_validated_by_name():
         LidarOptions(rings=0)
     with pytest.raises(ValueError, match="min_range_m"):
         LidarOptions(min_range_m=60.0)
+
+
+def test_a_tilted_mounts_ground_points_rotated_back_by_the_extrinsic_lie_on_the_ground():
+    from slopemap.core.pose import compose
+
+    opts = LidarOptions(rings=16, azimuth_step_deg=4.0, mount_pitch_deg=19.0, mount_roll_deg=3.0,
+                        mount_height_m=0.8, range_noise_m=0.0)
+    scene = plane(8.0, 40.0, half_extent_m=30.0)
+    vehicle = Pose(0, (2.0, 1.0, float(scene.ground(np.array(2.0), np.array(1.0)))), yaw_quaternion(0.4))
+    s = scan(scene, vehicle, opts)
+    placed = transform_points(s.xyz_sensor, compose(vehicle, opts.extrinsic))
+    resid = placed[:, 2] - scene.ground(placed[:, 0], placed[:, 1])
+    assert len(s) > 500 and np.max(np.abs(resid)) < 0.02
+    np.testing.assert_allclose(placed, s.xyz, atol=1e-3)
+    # The same points read as from a level sensor miss the ground by metres: the tilt matters.
+    level = transform_points(s.xyz_sensor, compose(vehicle, LidarOptions(mount_height_m=0.8).extrinsic))
+    assert np.max(np.abs(level[:, 2] - scene.ground(level[:, 0], level[:, 1]))) > 1.0
+
+
+def test_a_sensor_pitched_down_sees_the_ground_nearer_ahead_than_behind():
+    opts = LidarOptions(rings=16, azimuth_step_deg=4.0, mount_pitch_deg=19.0)
+    s = scan(_flat(), Pose(0, (0.0, 0.0, 0.0)), opts)
+    ahead, behind = s.xyz[s.xyz[:, 0] > 0.5, 0], -s.xyz[s.xyz[:, 0] < -0.5, 0]
+    assert np.median(ahead) < 0.5 * np.median(behind)
+    e = opts.extrinsic
+    assert e.position == (0.0, 0.0, opts.mount_height_m)
+    assert opts.extrinsic_config()["rotation"] == pytest.approx(list(e.orientation))
+    forward = e.rotation_matrix()[:, 0]
+    assert math.degrees(math.asin(-forward[2])) == pytest.approx(19.0)  # forward axis down
+    np.testing.assert_allclose(sensor_pose(Pose(0, (1.0, 2.0, 3.0)), opts).position, (1.0, 2.0, 5.0))
+
+
+def test_a_level_extrinsic_is_the_mount_height_and_sensor_pose_takes_either_form():
+    opts = LidarOptions(mount_height_m=1.5)
+    assert opts.extrinsic == Pose(0, (0.0, 0.0, 1.5), (0.0, 0.0, 0.0, 1.0))
+    vehicle = Pose(7, (1.0, 2.0, 3.0), yaw_quaternion(0.3))
+    assert sensor_pose(vehicle, opts) == sensor_pose(vehicle, 1.5)
+    with pytest.raises(ValueError, match="mount_pitch_deg"):
+        LidarOptions(mount_pitch_deg=95.0)
+    with pytest.raises(ValueError, match="sweep_s"):
+        LidarOptions(sweep_s=-0.1)
+    with pytest.raises(ValueError, match="wild_cloud_fraction"):
+        LidarOptions(wild_cloud_fraction=1.5)
