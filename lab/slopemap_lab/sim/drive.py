@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from slopemap.core.pose import Pose, quaternion_multiply
-from slopemap_lab.sim.lidar import LidarOptions, scan
+from slopemap_lab.sim.lidar import LidarOptions, Scan, scan
 from slopemap_lab.sim.scenes import HeightFn, Scene
 
 _NS = 1_000_000_000
@@ -169,15 +169,30 @@ class Drive:
         first = self.start_ns + -(-(t0_ns - self.start_ns) // period) * period
         return [self.reported_pose(t) for t in range(first, t1_ns + 1, period)]
 
-    def frames(self, seconds: float | None = None) -> Iterator[Frame]:
-        """Clouds at ``lidar_rate_hz`` for ``seconds`` (default: until the end of the path)."""
+    def stamps(self, seconds: float | None = None) -> list[int]:
+        """Cloud stamps at ``lidar_rate_hz`` for ``seconds`` (default: until the end of the path), ns."""
         seconds = self.duration_s if seconds is None else seconds
         period = int(round(_NS / self.lidar_rate_hz))
         count = int(math.floor(seconds * _NS / period + 1e-9)) + 1
+        return [self.start_ns + k * period for k in range(count)]
+
+    def is_wild(self, k: int) -> bool:
+        """Whether cloud ``k`` carries wild points: exactly ``lidar.wild_cloud_fraction`` of every
+        run of clouds, spread evenly (cloud k when ``floor((k + 1) f)`` steps up)."""
+        f = self.lidar.wild_cloud_fraction
+        return math.floor((k + 1) * f + 1e-9) > math.floor(k * f + 1e-9)
+
+    def scans(self, seconds: float | None = None) -> Iterator[tuple[int, Scan]]:
+        """``(stamp_ns, scan)`` at ``lidar_rate_hz``: each cast from the true pose (of each column's
+        instant when ``lidar.sweep_s > 0``), wild points in :meth:`is_wild` clouds."""
         rng = np.random.default_rng(self.seed)
-        for k in range(count):
-            stamp = self.start_ns + k * period
-            cloud = scan(self.scene, self.true_pose(stamp), self.lidar, rng)
+        for k, stamp in enumerate(self.stamps(seconds)):
+            yield stamp, scan(self.scene, self.true_pose(stamp), self.lidar, rng, pose_at=self.true_pose,
+                              wild=self.is_wild(k))
+
+    def frames(self, seconds: float | None = None) -> Iterator[Frame]:
+        """Clouds at ``lidar_rate_hz`` for ``seconds`` (default: until the end of the path)."""
+        for stamp, cloud in self.scans(seconds):
             yield Frame(stamp, self.reported_pose(stamp), cloud.xyz, cloud.roughness)
 
 

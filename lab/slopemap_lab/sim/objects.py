@@ -8,9 +8,10 @@ resolves them. An :class:`ObjectScene` is a :class:`~slopemap_lab.sim.scenes.Sce
 stands the objects on the ground (an object in grass rises from the ground, not from the grass);
 its ``ground``, and so its ``truth``, stay the bare ground.
 
-A raw point's truth label: it is ground when it lies on the scene's surface without objects
-(ground plus leaked vegetation, what a ground cloud holds) to within ``GROUND_TOL_M``; any other
-point lies on an object.
+A raw point's truth label: it is ground when it is a surface return (not foliage of a crown, not a
+wild return: :attr:`~slopemap_lab.sim.lidar.Scan.kind`) that lies on the scene's surface without
+objects (ground plus leaked vegetation, what a ground cloud holds) to within ``GROUND_TOL_M``; any
+other point lies on an object, in a crown, or is wild.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 from slopemap.core.pose import Pose
 from slopemap_lab.sim.crowns import check_crowns
 from slopemap_lab.sim.drive import Drive
-from slopemap_lab.sim.lidar import LidarOptions, Scan, scan
+from slopemap_lab.sim.lidar import SURFACE, LidarOptions, Scan, scan
 from slopemap_lab.sim.scenes import Scene, berms, street
 
 #: Horizontal width over which an object's side rises, m.
@@ -175,17 +176,22 @@ class RawScan(NamedTuple):
 
 
 def raw_scan(scene: Scene, vehicle_pose: Pose, options: LidarOptions = LidarOptions(),
-             rng: np.random.Generator | None = None) -> RawScan:
-    """:func:`~slopemap_lab.sim.lidar.scan` of ``scene`` with the truth labels (all ground for a scene
-    without objects). Points on objects carry roughness as every point does (the canopy under them)."""
-    s = scan(scene, vehicle_pose, options, rng)
-    return RawScan(s, _labels(scene, s.xyz))
+             rng: np.random.Generator | None = None, **scan_kwargs) -> RawScan:
+    """:func:`~slopemap_lab.sim.lidar.scan` of ``scene`` with the truth labels (all surface points
+    ground for a scene without objects). Points on objects carry roughness as every point does
+    (the canopy under them). ``scan_kwargs`` go to ``scan`` (``pose_at``, ``wild``)."""
+    s = scan(scene, vehicle_pose, options, rng, **scan_kwargs)
+    return RawScan(s, truth_labels(scene, s.xyz, s.kind))
 
 
 class RawFrame(NamedTuple):
     """One raw revolution of a drive: as :class:`~slopemap_lab.sim.drive.Frame` (``xyz`` float32
-    ``(N, 3)`` map frame, from the true pose; ``pose`` the reported one), plus ``true_pose`` and
-    ``is_ground`` (bool ``(N,)``)."""
+    ``(N, 3)`` map frame, each point from the true pose of its firing instant; ``pose`` the
+    reported one at the stamp), plus ``true_pose`` (at the stamp) and ``is_ground`` (bool ``(N,)``),
+    and what a driver would publish: ``xyz_sensor`` (float32 ``(N, 3)``, the sensor frame at each
+    point's instant), ``time_offset_ns`` (int64 ``(N,)`` after the stamp; all 0 without a
+    sweep), ``ring`` (uint16), ``intensity`` (float32) and ``kind`` (uint8,
+    :data:`~slopemap_lab.sim.lidar.SURFACE` / ``CROWN`` / ``WILD``)."""
 
     stamp_ns: int
     pose: Pose
@@ -193,19 +199,28 @@ class RawFrame(NamedTuple):
     xyz: np.ndarray
     roughness: np.ndarray
     is_ground: np.ndarray
+    xyz_sensor: np.ndarray | None = None
+    time_offset_ns: np.ndarray | None = None
+    ring: np.ndarray | None = None
+    intensity: np.ndarray | None = None
+    kind: np.ndarray | None = None
 
 
 def raw_frames(drive: Drive, seconds: float | None = None) -> Iterator[RawFrame]:
-    """The drive's clouds, every point kept, each labelled ground or object."""
-    for f in drive.frames(seconds):
-        yield RawFrame(f.stamp_ns, f.pose, drive.true_pose(f.stamp_ns), f.xyz, f.roughness,
-                       _labels(drive.scene, f.xyz))
+    """The drive's clouds, every point kept, each labelled ground or not."""
+    for stamp, s in drive.scans(seconds):
+        yield RawFrame(stamp, drive.reported_pose(stamp), drive.true_pose(stamp), s.xyz, s.roughness,
+                       truth_labels(drive.scene, s.xyz, s.kind), s.xyz_sensor, s.time_offset_ns, s.ring,
+                       s.intensity, s.kind)
 
 
-def _labels(scene: Scene, xyz: np.ndarray) -> np.ndarray:
+def truth_labels(scene: Scene, xyz: np.ndarray, kind: np.ndarray | None = None) -> np.ndarray:
+    """bool ``(N,)``: True for ground points of ``xyz`` (float ``(N, 3)``, map frame): surface returns
+    (``kind``, uint8 ``(N,)``; None: all surface) on the object-free surface."""
+    surface = np.ones(len(xyz), dtype=bool) if kind is None else np.asarray(kind) == SURFACE
     if isinstance(scene, ObjectScene):
-        return scene.is_ground_point(xyz)
-    return np.ones(len(xyz), dtype=bool)
+        return surface & scene.is_ground_point(xyz)
+    return surface
 
 
 # ---------------------------------------------------------------------------------------------
