@@ -24,10 +24,10 @@ from typing import NamedTuple
 import numpy as np
 
 from slopemap.core.pose import Pose
-from slopemap_lab.sim.crowns import check_crowns
+from slopemap_lab.sim.crowns import check_crowns, crown
 from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.lidar import SURFACE, LidarOptions, Scan, scan
-from slopemap_lab.sim.scenes import Scene, berms, street
+from slopemap_lab.sim.scenes import Scene, _polyline_distance, berms, smoothstep, street
 
 #: Horizontal width over which an object's side rises, m.
 EDGE_M = 0.05
@@ -73,20 +73,48 @@ class ObjectSet:
 
     def height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Height of the tallest object above the ground at ``(x, y)``, m, 0 off every object;
-        vectorised and broadcasting (a loop over the few objects, not the points)."""
-        x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
+        vectorised and broadcasting (a loop over the few objects, not the points). Crowns are not
+        part of it: they overhang. On a lattice (``x`` ascending ``(1, n)``, ``y`` ascending
+        ``(m, 1)``, as a surface grid samples it) each object is evaluated on its own bounding
+        window only, so a forest of trunks costs no more than a few."""
+        xa, ya = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+        if (xa.ndim == 2 and ya.ndim == 2 and xa.shape[0] == 1 and ya.shape[1] == 1 and xa.shape[1] > 1
+                and ya.shape[0] > 1 and (np.diff(xa[0]) > 0).all() and (np.diff(ya[:, 0]) > 0).all()):
+            return self._height_lattice(xa[0], ya[:, 0])
+        x, y = np.broadcast_arrays(xa, ya)
         h = np.zeros(x.shape)
-        for cx, cy, length, width, height, yaw in self.boxes:
-            c, s = math.cos(yaw), math.sin(yaw)
-            u = (x - cx) * c + (y - cy) * s
-            v = -(x - cx) * s + (y - cy) * c
-            inside = (np.clip((length / 2 - np.abs(u)) / EDGE_M + 0.5, 0.0, 1.0)
-                      * np.clip((width / 2 - np.abs(v)) / EDGE_M + 0.5, 0.0, 1.0))
-            h = np.maximum(h, height * inside)
-        for cx, cy, radius, height in self.cylinders:
-            inside = np.clip((radius - np.hypot(x - cx, y - cy)) / EDGE_M + 0.5, 0.0, 1.0)
-            h = np.maximum(h, height * inside)
+        for row in self.boxes:
+            h = np.maximum(h, _box_height(row, x, y))
+        for row in self.cylinders:
+            h = np.maximum(h, _cylinder_height(row, x, y))
         return h
+
+    def _height_lattice(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        h = np.zeros((len(ys), len(xs)))
+        rows = [(r, _box_height, math.hypot(r[2], r[3]) / 2 + EDGE_M) for r in self.boxes]
+        rows += [(r, _cylinder_height, r[2] + EDGE_M) for r in self.cylinders]
+        for row, fn, reach in rows:
+            i0, i1 = np.searchsorted(xs, [row[0] - reach, row[0] + reach])
+            j0, j1 = np.searchsorted(ys, [row[1] - reach, row[1] + reach])
+            if i1 > i0 and j1 > j0:
+                sub = h[j0:j1, i0:i1]
+                np.maximum(sub, fn(row, xs[None, i0:i1], ys[j0:j1, None]), out=sub)
+        return h
+
+
+def _box_height(row: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    cx, cy, length, width, height, yaw = row
+    c, s = math.cos(yaw), math.sin(yaw)
+    u = (x - cx) * c + (y - cy) * s
+    v = -(x - cx) * s + (y - cy) * c
+    inside = (np.clip((length / 2 - np.abs(u)) / EDGE_M + 0.5, 0.0, 1.0)
+              * np.clip((width / 2 - np.abs(v)) / EDGE_M + 0.5, 0.0, 1.0))
+    return height * inside
+
+
+def _cylinder_height(row: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    cx, cy, radius, height = row
+    return height * np.clip((radius - np.hypot(x - cx, y - cy)) / EDGE_M + 0.5, 0.0, 1.0)
 
 
 def vehicle(x: float, y: float, yaw_deg: float = 0.0) -> tuple[float, ...]:
@@ -248,10 +276,95 @@ def berms_trees() -> ObjectScene:
                         description="berms round a clearing under vegetation, with tree trunks")
 
 
+#: The forest floor's grade: a tilt of this many degrees (its mean) and rolling waves that add up to
+#: at most ``FOREST_ROLL`` of grade, so the floor's slope stays within 5-20 deg everywhere.
+FOREST_TILT_DEG = 12.5
+FOREST_ROLL = 0.13
+
+
+def forest(seed: int = 11) -> ObjectScene:
+    """A forest on a hillside: a rolling floor sloping 5-20 deg everywhere (a 12.5 deg tilt and two
+    long waves, analytic), about 150 trees (trunks 0.2-0.5 m across up into porous crowns whose
+    bottoms are 3-7 m and tops up to 15 m above the floor), 40 porous bushes about a metre high
+    and patchy undergrowth (0.1-0.4 m, half of it in the ground cloud); a 50 m track winds
+    through, clear of trunks and bushes by 1.5 m, under the crowns. Seeded: the same seed, the same
+    forest."""
+    rng = np.random.default_rng(seed)
+    half = 40.0
+    path = ((-24.0, -6.0), (-8.0, 0.0), (8.0, -3.0), (24.0, 4.0))
+    tilt = math.tan(math.radians(FOREST_TILT_DEG))
+    tilt_dir = rng.uniform(0.0, 2 * math.pi)
+    gx0, gy0 = tilt * math.cos(tilt_dir), tilt * math.sin(tilt_dir)
+    # Each wave's grade amplitude is A * k; together at most FOREST_ROLL, so |grad| is the tilt +- that.
+    waves = []
+    for _ in range(2):
+        wavelength = rng.uniform(18.0, 35.0)
+        k = 2 * math.pi / wavelength
+        heading = tilt_dir + rng.uniform(-0.35, 0.35)  # near the fall line: steps of steeper and gentler floor
+        waves.append((FOREST_ROLL / 2 / k, k * math.cos(heading), k * math.sin(heading), rng.uniform(0, 2 * math.pi)))
+
+    def ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        z = gx0 * x + gy0 * y
+        for amp, kx, ky, phase in waves:
+            z = z + amp * np.sin(kx * x + ky * y + phase)
+        return z
+
+    tuft = rng.uniform(0, 2 * math.pi, size=3)
+
+    def canopy(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        # Patchy undergrowth, off the track.
+        t = np.sin(0.55 * x + tuft[0]) * np.sin(0.47 * y + tuft[1]) + np.sin(0.21 * x - 0.33 * y + tuft[2])
+        patches = 0.1 + 0.3 * smoothstep(t - 0.9, 0.8)
+        clear = smoothstep(_polyline_distance(x, y, path) - 1.5, 1.0)
+        return np.where(t > 0.5, patches, 0.0) * clear
+
+    trees = _spread(rng, 150, half - 3.0, path, clearance_m=2.0, spacing_m=3.5)
+    trunk_r = rng.uniform(0.1, 0.25, len(trees))
+    bottom = rng.uniform(3.0, 7.0, len(trees))
+    top = np.minimum(15.0, bottom + rng.uniform(4.0, 9.0, len(trees)))
+    radius = rng.uniform(1.5, 3.5, len(trees))
+    density = rng.uniform(0.6, 2.0, len(trees))
+    g_tree = ground(trees[:, 0], trees[:, 1])
+    # A trunk goes on up inside its crown to the crown's middle: rays through the foliage meet it.
+    cylinders = np.column_stack([trees, trunk_r, (bottom + top) / 2])
+    crowns = np.array([crown(x, y, b, t, r, d, ground_m=g)
+                       for (x, y), b, t, r, d, g in zip(trees, bottom, top, radius, density, g_tree)])
+    bushes = _spread(rng, 40, half - 3.0, path, clearance_m=2.7, spacing_m=2.0, avoid=trees, avoid_m=1.5)
+    b_r = rng.uniform(0.6, 1.2, len(bushes))
+    b_v = rng.uniform(0.4, 0.7, len(bushes))
+    g_bush = ground(bushes[:, 0], bushes[:, 1])
+    bush_rows = np.column_stack([bushes, g_bush + b_v - 0.1, b_r, b_v, rng.uniform(2.0, 4.0, len(bushes))])
+    objects = ObjectSet(cylinders=cylinders, crowns=np.concatenate([crowns, bush_rows]))
+    return ObjectScene("forest", ground, canopy, path, leak=0.5, half_extent_m=half, objects=objects,
+                       description="a forest on a 5-20 deg rolling hillside: trunks, porous crowns 3-15 m up, "
+                                   "bushes and undergrowth")
+
+
+def _spread(rng: np.random.Generator, count: int, half_m: float, path: tuple[tuple[float, float], ...], *,
+            clearance_m: float, spacing_m: float, avoid: np.ndarray | None = None,
+            avoid_m: float = 0.0) -> np.ndarray:
+    """Up to ``count`` points ``(n, 2)`` in the square of half side ``half_m``, at least ``clearance_m``
+    from the path, ``spacing_m`` from each other and ``avoid_m`` from ``avoid``: uniform candidates,
+    thinned in order (a loop over the few accepted points, not over map cells)."""
+    cand = rng.uniform(-half_m, half_m, size=(count * 20, 2))
+    cand = cand[_polyline_distance(cand[:, 0], cand[:, 1], path) >= clearance_m]
+    if avoid is not None and len(avoid):
+        d = np.hypot(cand[:, None, 0] - avoid[None, :, 0], cand[:, None, 1] - avoid[None, :, 1]).min(axis=1)
+        cand = cand[d >= avoid_m]
+    taken = np.zeros((0, 2))
+    for p in cand:
+        if len(taken) == count:
+            break
+        if not len(taken) or np.min(np.hypot(*(taken - p).T)) >= spacing_m:
+            taken = np.vstack([taken, p])
+    return taken
+
+
 #: Scene name -> factory of the scenes with objects.
 OBJECT_SCENES: dict[str, Callable[[], ObjectScene]] = {
     "street_objects": street_objects,
     "berms_trees": berms_trees,
+    "forest": forest,
 }
 
 

@@ -64,7 +64,7 @@ def test_registered_scenes_keep_their_ground_truth_and_their_path_clear_of_objec
         ang = np.linspace(0, 2 * math.pi, 16, endpoint=False)
         ring = along[:, None, :] + 1.5 * np.stack([np.cos(ang), np.sin(ang)], axis=-1)[None]
         assert scene.objects.height(ring[..., 0], ring[..., 1]).max() == 0.0, name
-    assert set(OBJECT_SCENES) == {"street_objects", "berms_trees"}
+    assert set(OBJECT_SCENES) == {"street_objects", "berms_trees", "forest"}
     with pytest.raises(ValueError, match="street_objects"):
         get_object_scene("nope")
 
@@ -132,3 +132,59 @@ def test_a_pole_thinner_than_a_cell_touches_cells_whose_centres_it_misses():
     touching = scene.object_footprint(-10, -10, (20, 20), 0.3, touching=True)
     assert not centres.any()
     assert touching.sum() == 4 and touching[9:11, 9:11].all()
+
+
+def test_the_forest_floor_slopes_5_to_20_deg_everywhere_and_varies_over_that_range():
+    scene = get_object_scene("forest")
+    slope = np.degrees(scene.truth(-133, -133, (266, 266), 0.3)["slope"])  # the whole 80 m square
+    assert slope.min() >= 5.0 and slope.max() <= 20.0
+    assert slope.min() < 7.0 and slope.max() > 18.0
+
+
+def test_the_forest_has_crowns_3_to_15_m_up_over_trunks_and_a_clear_track_of_about_50_m():
+    scene = get_object_scene("forest")
+    assert 40.0 <= Drive(scene).path_length_m <= 60.0
+    crowns = scene.crowns
+    g = scene.ground(crowns[:, 0], crowns[:, 1])
+    bottom, top = crowns[:, 2] - crowns[:, 4] - g, crowns[:, 2] + crowns[:, 4] - g
+    trees, bushes = bottom >= 2.0, bottom < 2.0
+    assert trees.sum() >= 100 and bushes.sum() >= 20
+    assert bottom[trees].min() >= 3.0 and top[trees].max() <= 15.0 + 1e-9 and top[bushes].max() < 1.6
+    cyl = scene.objects.cylinders
+    assert len(cyl) == trees.sum() and 0.2 <= 2 * cyl[:, 2].min() and 2 * cyl[:, 2].max() <= 0.5
+    np.testing.assert_allclose(cyl[:, :2], crowns[trees, :2])  # each trunk under its crown
+    # Nothing on the ground within 1.5 m of the track: trunks and bushes stand off it.
+    pts = np.asarray(scene.path)
+    s = np.linspace(0.0, 1.0, 400)[:, None]
+    along = (pts[:-1, None] * (1 - s[None]) + pts[1:, None] * s[None]).reshape(-1, 2)
+    d = np.hypot(along[:, None, 0] - crowns[None, bushes, 0], along[:, None, 1] - crowns[None, bushes, 1])
+    assert (d - crowns[None, bushes, 3]).min() >= 1.5
+    ang = np.linspace(0, 2 * math.pi, 16, endpoint=False)
+    ring = along[:, None, :] + 1.5 * np.stack([np.cos(ang), np.sin(ang)], axis=-1)[None]
+    assert scene.objects.height(ring[..., 0], ring[..., 1]).max() == 0.0
+
+
+def test_the_forest_is_reproducible_from_its_seed():
+    from slopemap_lab.sim.objects import forest
+
+    a, b, c = forest(), forest(), forest(12)
+    np.testing.assert_array_equal(a.crowns, b.crowns)
+    x, y = np.linspace(-30, 30, 50), np.linspace(-20, 25, 50)
+    np.testing.assert_array_equal(a.ground(x, y), b.ground(x, y))
+    assert a.crowns.shape != c.crowns.shape or not np.array_equal(a.crowns, c.crowns)
+
+
+def test_a_forest_scan_holds_ground_trunks_and_crowns_each_labelled():
+    from slopemap_lab.sim.lidar import CROWN, SURFACE
+
+    scene = get_object_scene("forest")
+    drive = Drive(scene)
+    opts = LidarOptions(rings=32, fov_min_deg=-25.0, fov_max_deg=25.0, azimuth_step_deg=2.0)
+    rs = raw_scan(scene, drive.true_pose(int(4e9)), opts, np.random.default_rng(0))
+    xyz, kind = rs.scan.xyz.astype(np.float64), rs.scan.kind
+    above = xyz[:, 2] - scene.ground(xyz[:, 0], xyz[:, 1])
+    assert rs.is_ground.sum() > 300 and (kind == CROWN).sum() > 100
+    trunk_pts = (kind == SURFACE) & ~rs.is_ground
+    assert trunk_pts.sum() > 20
+    assert np.all(above[rs.is_ground] < 0.5)  # the floor with undergrowth (0.4 m at most) leaked by half
+    assert not rs.is_ground[kind == CROWN].any()
