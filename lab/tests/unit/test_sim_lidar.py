@@ -158,3 +158,63 @@ def test_a_level_extrinsic_is_the_mount_height_and_sensor_pose_takes_either_form
         LidarOptions(sweep_s=-0.1)
     with pytest.raises(ValueError, match="wild_cloud_fraction"):
         LidarOptions(wild_cloud_fraction=1.5)
+
+
+SWEEP = LidarOptions(rings=16, azimuth_step_deg=4.0, sweep_s=0.1, range_noise_m=0.0)
+
+
+def test_per_point_times_increase_with_azimuth_within_the_sweep():
+    s = scan(_flat(), Pose(0, (0.0, 0.0, 0.0)), SWEEP)
+    n = len(SWEEP.azimuths_rad)
+    np.testing.assert_array_equal(s.time_offset_ns, np.rint(s.column / n * 0.1e9).astype(np.int64))
+    assert s.time_offset_ns.min() == 0 and s.time_offset_ns.max() < 0.1e9
+    order = np.argsort(s.column, kind="stable")
+    assert np.all(np.diff(s.time_offset_ns[order]) >= 0)
+    assert np.all(scan(_flat(), Pose(0, (0.0, 0.0, 0.0)), SMALL).time_offset_ns == 0)
+
+
+@pytest.mark.parametrize("speed_mps, turn_dps", [(3.0, 0.0), (0.0, 30.0), (3.0, 30.0)])
+def test_points_read_with_the_start_pose_are_smeared_by_the_motion_and_with_their_own_are_not(speed_mps, turn_dps):
+    from slopemap.core.pose import compose
+    from slopemap_lab.sim.lidar import points_to_map
+
+    w = math.radians(turn_dps)
+
+    def pose_at(stamp_ns):
+        t = stamp_ns * 1e-9
+        return Pose(stamp_ns, (speed_mps * t, 0.0, 0.0), yaw_quaternion(w * t))
+
+    s = scan(_flat(), pose_at(0), SWEEP, pose_at=pose_at)
+    t = s.time_offset_ns * 1e-9
+    own = points_to_map(s.xyz_sensor, s.time_offset_ns, 0, pose_at, SWEEP.extrinsic)
+    assert np.max(np.linalg.norm(own - s.xyz, axis=1)) < 1e-3
+    assert np.max(np.abs(own[:, 2])) < 1e-3  # every point on the ground where it was fired
+    start = transform_points(s.xyz_sensor, compose(pose_at(0), SWEEP.extrinsic))
+    late = t > 0.09
+    if turn_dps == 0.0:  # pure translation: each point lags by the distance driven since the stamp
+        np.testing.assert_allclose(np.linalg.norm(own - start, axis=1), speed_mps * t, atol=1e-3)
+        assert np.max(np.linalg.norm(own - start, axis=1)[late]) == pytest.approx(0.3, abs=0.01)
+    if speed_mps == 0.0:  # pure rotation: each point's bearing lags by the turn since the stamp
+        lag = np.arctan2(own[:, 1], own[:, 0]) - np.arctan2(start[:, 1], start[:, 0])
+        lag = (lag + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(np.degrees(lag), turn_dps * t, atol=1e-3)
+        assert np.degrees(lag[late]).max() == pytest.approx(3.0, abs=0.1)
+    assert np.median(np.linalg.norm(own - start, axis=1)[late]) > 0.25
+
+
+def test_a_wild_cloud_carries_the_three_sorts_of_wild_points_and_a_tame_one_none():
+    from slopemap_lab.sim.lidar import WILD
+
+    opts = LidarOptions(rings=16, azimuth_step_deg=4.0, wild_points_per_cloud=6)
+    scene = plane(5.0, 0.0, half_extent_m=30.0)
+    s = scan(scene, Pose(0, (0.0, 0.0, 0.0)), opts, np.random.default_rng(5), wild=True)
+    wild = s.kind == WILD
+    assert wild.sum() == 6
+    z = s.xyz_sensor[wild, 2]
+    assert (z == 1e6).sum() == 2
+    assert (np.abs(np.linalg.norm(s.xyz_sensor[wild], axis=1) - 1e4) < 1.0).sum() == 2
+    below = s.xyz[wild, 2] - scene.ground(s.xyz[wild, 0].astype(float), s.xyz[wild, 1].astype(float))
+    multipath = below[np.abs(below) < 100]
+    assert len(multipath) == 2 and np.all((multipath < -0.5) & (multipath > -6.0))
+    np.testing.assert_allclose(s.range_m[wild], np.linalg.norm(s.xyz_sensor[wild], axis=1), rtol=1e-6)
+    assert not (scan(scene, Pose(0, (0.0, 0.0, 0.0)), opts, wild=False).kind == WILD).any()

@@ -188,3 +188,29 @@ def test_a_forest_scan_holds_ground_trunks_and_crowns_each_labelled():
     assert trunk_pts.sum() > 20
     assert np.all(above[rs.is_ground] < 0.5)  # the floor with undergrowth (0.4 m at most) leaked by half
     assert not rs.is_ground[kind == CROWN].any()
+
+
+def test_wild_points_come_in_the_requested_fraction_of_a_drives_clouds_and_are_not_ground():
+    from slopemap_lab.sim.lidar import WILD
+
+    opts = LidarOptions(rings=8, azimuth_step_deg=6.0, wild_cloud_fraction=0.25, wild_points_per_cloud=3)
+    drive = Drive(_yard(), speed_mps=2.0, lidar=opts, lidar_rate_hz=10.0)
+    frames = list(raw_frames(drive, seconds=1.5))
+    wild = [int((f.kind == WILD).sum()) for f in frames]
+    assert len(frames) == 16 and sum(w > 0 for w in wild) == 4  # exactly a quarter
+    assert set(wild) == {0, 3}
+    assert not any(f.is_ground[f.kind == WILD].any() for f in frames)
+    assert all(f.is_ground[f.kind != WILD].any() for f in frames)
+
+
+def test_a_sweeping_drives_raw_frames_carry_times_and_place_each_point_from_its_own_pose():
+    from slopemap_lab.sim.lidar import points_to_map
+
+    opts = LidarOptions(rings=8, azimuth_step_deg=6.0, sweep_s=0.1, range_noise_m=0.0, mount_pitch_deg=15.0)
+    drive = Drive(_yard(), speed_mps=3.0, lidar=opts, lidar_rate_hz=10.0)
+    f = list(raw_frames(drive, seconds=0.2))[-1]
+    assert f.time_offset_ns.shape == (len(f.xyz),) and f.xyz_sensor.shape == f.xyz.shape
+    assert 0 <= f.time_offset_ns.min() and f.time_offset_ns.max() < 1e8
+    own = points_to_map(f.xyz_sensor, f.time_offset_ns, f.stamp_ns, drive.true_pose, opts.extrinsic)
+    np.testing.assert_allclose(own, f.xyz, atol=2e-3)
+    assert f.ring.dtype == np.uint16 and f.intensity.dtype == np.float32
