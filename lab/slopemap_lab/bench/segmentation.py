@@ -42,18 +42,13 @@ from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, ObstacleParams
 from slopemap.segment import SegmentationParams, height_above_ground, make_segmenter
 from slopemap_lab.sim.drive import Drive
-from slopemap_lab.sim.lidar import LidarOptions, sensor_pose, to_frame
+from slopemap_lab.sim.lidar import LidarOptions
 from slopemap_lab.sim.objects import OBJECT_SCENES, ObjectScene, raw_frames, raw_scan
 
 #: Every how many frames the two maps are compared.
 COMPARE_EVERY = 3
 #: Cells round an object's footprint left out of the ``beyond 1.5 m`` slope error (0.3 m cells).
 _NEAR_CELLS = 5
-
-
-def _sensor_cloud(xyz_map: np.ndarray, true_pose, mount_height_m: float) -> np.ndarray:
-    """Map-frame points in the sensor's frame (z up along the vehicle, sensor at the origin), float32."""
-    return to_frame(xyz_map, sensor_pose(true_pose, mount_height_m)).astype(np.float32)
 
 
 def _world_keys(mask: np.ndarray, origin_ix: int, origin_iy: int) -> np.ndarray:
@@ -85,7 +80,7 @@ def drive_scene(scene: ObjectScene, *, lidar_rate_hz: float, seconds: float | No
     footprint_seen, footprint_lethal, footprint_free, footprint_obstacle = [], [], [], []
     frames = 0
     for k, f in enumerate(raw_frames(drive, seconds)):
-        seg = segmenter.segment(_sensor_cloud(f.xyz, f.true_pose, lidar.mount_height_m), lidar.mount_height_m)
+        seg = segmenter.segment(f.xyz_sensor, lidar.mount_height_m)  # as the driver sends it
         truth, found = f.is_ground, seg.ground
         tp += int(np.count_nonzero(truth & found))
         fp += int(np.count_nonzero(~truth & found))
@@ -178,7 +173,7 @@ def time_segmentation(n_rays: tuple[int, float], repeats: int) -> list[Result]:
     scene = OBJECT_SCENES["street_objects"]()
     pose = Pose(0, (0.0, -1.75, 0.0))
     rs = raw_scan(scene, pose, lidar)
-    xyz_s = _sensor_cloud(rs.scan.xyz, pose, lidar.mount_height_m)
+    xyz_s = rs.scan.xyz_sensor
     segmenter = make_segmenter(SegmentationParams())
     seg = segmenter.segment(xyz_s, lidar.mount_height_m)
     ground_xyz, ground_rough = rs.scan.xyz[seg.ground], rs.scan.roughness[seg.ground]

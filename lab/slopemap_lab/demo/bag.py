@@ -14,7 +14,6 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
-from slopemap.core.pose import Pose
 from slopemap_lab.demo.scene_run import frame_count
 from slopemap_lab.sim.bag import BagLayout, write_drive_bag
 from slopemap_lab.sim.drive import Drive
@@ -37,8 +36,8 @@ def write_scene_bag(path: str | Path, vehicle: Drive, *, seconds: float | None =
     """
     whole_s = vehicle.duration_s
     seconds = whole_s if seconds is None else min(seconds, whole_s)
-    # The LiDAR sits where the simulation casts from: mount_height_m above the base frame, level.
-    sensor = Pose(START_NS, (0.0, 0.0, vehicle.lidar.mount_height_m), (0.0, 0.0, 0.0, 1.0))
+    # The LiDAR sits where the simulation casts from: its extrinsic in the base frame.
+    sensor = dataclasses.replace(vehicle.lidar.extrinsic, stamp_ns=START_NS)
     frames = dataclasses.replace(vehicle, start_ns=START_NS).frames(seconds)
     layout = BagLayout(pose_source="odometry", cloud_frame=SENSOR_FRAME, sensor=sensor)
     if progress is None:

@@ -11,6 +11,7 @@ as a slope, or free.
 
 from __future__ import annotations
 
+import json
 import time
 from typing import Any
 
@@ -24,7 +25,6 @@ from slopemap_lab.demo.participants import DemoError
 from slopemap_lab.demo.scene_run import Options, SceneRun, frame_count
 from slopemap_lab.sim import metrics
 from slopemap_lab.sim.drive import Drive
-from slopemap_lab.sim.lidar import sensor_pose, to_frame
 from slopemap_lab.sim.objects import get_object_scene, raw_frames
 
 #: The sensor's frame_id on the wire.
@@ -36,10 +36,11 @@ class RawRun(SceneRun):
 
     def __init__(self, name: str, opts: Options, progress: Any, label: str) -> None:
         super().__init__(name, opts, progress, label)
-        mount = opts.lidar.mount_height_m
-        self.run_sets = (f'input.clouds=[{{"key": "{{ns}}/lidar", "name": "lidar", "frame": "{SENSOR_FRAME}", '
-                         f'"kind": "raw", "extrinsic": {{"translation": [0.0, 0.0, {mount}]}}}}]',
-                         "core.obstacles.enabled=true", "core.obstacles.in_cost=true")
+        # The sensor's mounting as the simulation casts from it (height, and pitch and roll if tilted).
+        source = {"key": "{ns}/lidar", "name": "lidar", "frame": SENSOR_FRAME, "kind": "raw",
+                  "extrinsic": opts.lidar.extrinsic_config()}
+        self.run_sets = (f"input.clouds=[{json.dumps(source)}]", "core.obstacles.enabled=true",
+                         "core.obstacles.in_cost=true")
 
     def _drive_and_score(self, proc: Any, vehicle: Any) -> dict[str, Any]:
         opts, cfg = self.opts, self.loaded.config
@@ -63,8 +64,7 @@ class RawRun(SceneRun):
                     next_pose += period
                     poses += 1
                 self._handled(proc, vehicle, sent, poses)
-                sensor = sensor_pose(frame.true_pose, opts.lidar.mount_height_m)
-                local = to_frame(frame.xyz, sensor).astype(np.float32)
+                local = frame.xyz_sensor  # the sensor frame at each point's firing instant, as a driver sends it
                 pub.put(wire.encode_cloud_msgpack(local, frame.roughness, frame.stamp_ns, SENSOR_FRAME))
                 sent += 1
                 g = frame.is_ground

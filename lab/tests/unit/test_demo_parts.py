@@ -184,3 +184,22 @@ def test_raw_cloud_goals_are_checked_and_tabled():
 def test_a_raw_cloud_goal_missed_fails_its_check_alone(kw, failing):
     checks = report.raw_checks({"street_objects": _raw_metrics(**kw)})
     assert [c.failed for c in checks] == [k == failing for k in range(3)]
+
+
+def test_the_raw_cloud_run_configures_the_sensors_extrinsic_tilt_included(tmp_path):
+    from slopemap.config.loading import parse_set, validate
+    from slopemap_lab.demo.raw_run import SENSOR_FRAME, RawRun
+    from slopemap_lab.demo.scene_run import Options
+
+    lidar = LidarOptions(mount_height_m=0.7, mount_pitch_deg=19.0)
+    opts = Options(seconds=1.0, speed_mps=3.0, rate_hz=10.0, pose_rate_hz=50.0, lidar=lidar, cdr=False,
+                   radius_m=30.0, seed=0, scale=2, startup_timeout_s=10.0, config_file=None, user_sets=[],
+                   out=tmp_path)
+    run = RawRun("street_objects", opts, None, "raw")
+    key, clouds = parse_set(run.run_sets[0])
+    assert key == "input.clouds"
+    cfg = validate({"input": {"clouds": clouds}})
+    source = cfg.input.clouds[0]
+    assert source.kind == "raw" and source.frame == SENSOR_FRAME
+    assert source.extrinsic.translation == pytest.approx(lidar.extrinsic.position)
+    assert source.extrinsic.rotation == pytest.approx(lidar.extrinsic.orientation)
