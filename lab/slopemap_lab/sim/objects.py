@@ -82,6 +82,8 @@ class ObjectSet:
                 and ya.shape[0] > 1 and (np.diff(xa[0]) > 0).all() and (np.diff(ya[:, 0]) > 0).all()):
             return self._height_lattice(xa[0], ya[:, 0])
         x, y = np.broadcast_arrays(xa, ya)
+        if len(self.boxes) + len(self.cylinders) > 8 and x.size > 4096:
+            return self._height_bucketed(x.reshape(-1), y.reshape(-1)).reshape(x.shape)
         h = np.zeros(x.shape)
         for row in self.boxes:
             h = np.maximum(h, _box_height(row, x, y))
@@ -89,11 +91,42 @@ class ObjectSet:
             h = np.maximum(h, _cylinder_height(row, x, y))
         return h
 
+    def _rows(self) -> list[tuple[np.ndarray, Callable, float]]:
+        """``(row, height function, reach)`` of every box and cylinder; reach: how far from its centre
+        it rises, m."""
+        rows = [(r, _box_height, math.hypot(r[2], r[3]) / 2 + EDGE_M) for r in self.boxes]
+        return rows + [(r, _cylinder_height, r[2] + EDGE_M) for r in self.cylinders]
+
+    def _height_bucketed(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """:meth:`height` of scattered points ``(N,)``: the points sorted into square buckets once, each
+        object evaluated on the buckets under it only (a ray cast's hits, among many trunks)."""
+        h = np.zeros(x.shape)
+        finite = np.isfinite(x) & np.isfinite(y)
+        if not finite.any():
+            return h
+        size = 2.0
+        x0, y0 = float(x[finite].min()), float(y[finite].min())
+        ny = int((float(y[finite].max()) - y0) // size) + 1
+        bx = np.where(finite, (x - x0) // size, -1).astype(np.int64)
+        by = np.where(finite, (y - y0) // size, 0).astype(np.int64)
+        key = np.where(finite, bx * ny + by, -1)
+        order = np.argsort(key, kind="stable")
+        keys = key[order]
+        for row, fn, reach in self._rows():
+            c0, c1 = int((row[0] - reach - x0) // size), int((row[0] + reach - x0) // size)
+            r0, r1 = max(0, int((row[1] - reach - y0) // size)), min(ny - 1, int((row[1] + reach - y0) // size))
+            if r1 < r0:
+                continue
+            for c in range(max(0, c0), c1 + 1):
+                lo, hi = np.searchsorted(keys, [c * ny + r0, c * ny + r1 + 1])
+                if hi > lo:
+                    idx = order[lo:hi]
+                    h[idx] = np.maximum(h[idx], fn(row, x[idx], y[idx]))
+        return h
+
     def _height_lattice(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         h = np.zeros((len(ys), len(xs)))
-        rows = [(r, _box_height, math.hypot(r[2], r[3]) / 2 + EDGE_M) for r in self.boxes]
-        rows += [(r, _cylinder_height, r[2] + EDGE_M) for r in self.cylinders]
-        for row, fn, reach in rows:
+        for row, fn, reach in self._rows():
             i0, i1 = np.searchsorted(xs, [row[0] - reach, row[0] + reach])
             j0, j1 = np.searchsorted(ys, [row[1] - reach, row[1] + reach])
             if i1 > i0 and j1 > j0:

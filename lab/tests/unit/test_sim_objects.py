@@ -214,3 +214,20 @@ def test_a_sweeping_drives_raw_frames_carry_times_and_place_each_point_from_its_
     own = points_to_map(f.xyz_sensor, f.time_offset_ns, f.stamp_ns, drive.true_pose, opts.extrinsic)
     np.testing.assert_allclose(own, f.xyz, atol=2e-3)
     assert f.ring.dtype == np.uint16 and f.intensity.dtype == np.float32
+
+
+def test_object_heights_are_the_same_on_a_lattice_scattered_or_object_by_object():
+    from slopemap_lab.sim.objects import _cylinder_height
+
+    objects = get_object_scene("forest").objects
+    rng = np.random.default_rng(1)
+    near = np.repeat(objects.cylinders[:, :2], 40, axis=0) + rng.normal(0.0, 0.2, (40 * len(objects.cylinders), 2))
+    x, y = near[:, 0], near[:, 1]
+    one_by_one = np.zeros(len(x))
+    for row in objects.cylinders:
+        one_by_one = np.maximum(one_by_one, _cylinder_height(row, x, y))
+    assert (one_by_one > 0).mean() > 0.3  # many on a trunk, the rest beside it
+    np.testing.assert_array_equal(objects.height(x, y), one_by_one)  # the bucketed path
+    xs, ys = np.linspace(-20, 20, 161), np.linspace(-10, 10, 81)
+    gx, gy = np.meshgrid(xs, ys)
+    np.testing.assert_array_equal(objects.height(xs[None, :], ys[:, None]), objects.height(gx, gy))
