@@ -3,8 +3,9 @@
 The vehicle follows the path's polyline at constant speed and stops at its end. Its pose is the
 base frame on the ground: position ``(x, y, ground(x, y))``, yaw along the path (the chord over
 +-1 m of path, so corners turn smoothly), and optionally pitch and roll from the ground's gradient
-under it. Clouds are cast from the true pose; the reported pose can carry noise, as a real
-localisation does.
+under it. Clouds are cast from the true pose (with ``lidar.sweep_s > 0``, each column from the
+true pose of its instant, as a spinning sensor on a moving vehicle fires); the reported pose can
+carry noise, as a real localisation does.
 """
 
 from __future__ import annotations
