@@ -3,8 +3,9 @@
 The vehicle follows the path's polyline at constant speed and stops at its end. Its pose is the
 base frame on the ground: position ``(x, y, ground(x, y))``, yaw along the path (the chord over
 +-1 m of path, so corners turn smoothly), and optionally pitch and roll from the ground's gradient
-under it. Clouds are cast from the true pose; the reported pose can carry noise, as a real
-localisation does.
+under it. Clouds are cast from the true pose (with ``lidar.sweep_s > 0``, each column from the
+true pose of its instant, as a spinning sensor on a moving vehicle fires); the reported pose can
+carry noise, as a real localisation does.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 
 from slopemap.core.pose import Pose, quaternion_multiply
-from slopemap_lab.sim.lidar import LidarOptions, scan
+from slopemap_lab.sim.lidar import LidarOptions, Scan, scan
 from slopemap_lab.sim.scenes import HeightFn, Scene
 
 _NS = 1_000_000_000
@@ -169,15 +170,30 @@ class Drive:
         first = self.start_ns + -(-(t0_ns - self.start_ns) // period) * period
         return [self.reported_pose(t) for t in range(first, t1_ns + 1, period)]
 
-    def frames(self, seconds: float | None = None) -> Iterator[Frame]:
-        """Clouds at ``lidar_rate_hz`` for ``seconds`` (default: until the end of the path)."""
+    def stamps(self, seconds: float | None = None) -> list[int]:
+        """Cloud stamps at ``lidar_rate_hz`` for ``seconds`` (default: until the end of the path), ns."""
         seconds = self.duration_s if seconds is None else seconds
         period = int(round(_NS / self.lidar_rate_hz))
         count = int(math.floor(seconds * _NS / period + 1e-9)) + 1
+        return [self.start_ns + k * period for k in range(count)]
+
+    def is_wild(self, k: int) -> bool:
+        """Whether cloud ``k`` carries wild points: exactly ``lidar.wild_cloud_fraction`` of every
+        run of clouds, spread evenly (cloud k when ``floor((k + 1) f)`` steps up)."""
+        f = self.lidar.wild_cloud_fraction
+        return math.floor((k + 1) * f + 1e-9) > math.floor(k * f + 1e-9)
+
+    def scans(self, seconds: float | None = None) -> Iterator[tuple[int, Scan]]:
+        """``(stamp_ns, scan)`` at ``lidar_rate_hz``: each cast from the true pose (of each column's
+        instant when ``lidar.sweep_s > 0``), wild points in :meth:`is_wild` clouds."""
         rng = np.random.default_rng(self.seed)
-        for k in range(count):
-            stamp = self.start_ns + k * period
-            cloud = scan(self.scene, self.true_pose(stamp), self.lidar, rng)
+        for k, stamp in enumerate(self.stamps(seconds)):
+            yield stamp, scan(self.scene, self.true_pose(stamp), self.lidar, rng, pose_at=self.true_pose,
+                              wild=self.is_wild(k))
+
+    def frames(self, seconds: float | None = None) -> Iterator[Frame]:
+        """Clouds at ``lidar_rate_hz`` for ``seconds`` (default: until the end of the path)."""
+        for stamp, cloud in self.scans(seconds):
             yield Frame(stamp, self.reported_pose(stamp), cloud.xyz, cloud.roughness)
 
 
