@@ -98,10 +98,14 @@ class SlopeMapper:
         binned = stages.without_cells(binned, spikes)
         barrier = None
         if p.obstacles.enabled:
+            before = state.arrays.get("obstacle")
             state, obstacle, obstacle_known = update_obstacles(state, obstacle_xyz_map, binned, ix0, iy0, p)
             if p.obstacles.ground_beneath_unknown:
-                barrier = obstacle
-                state = state.forgotten(obstacle & ~binned.valid)
+                barrier = obstacle & ~binned.valid  # its unseen cells: fill neither from nor across them
+                # What was fused before the obstacle stood there is not its ground; ground seen in
+                # its cell since (under a branch, between stems) is, and stays when next occluded.
+                new = obstacle if before is None else obstacle & ~before
+                state = state.forgotten(new & ~binned.valid)
         instant = instant_map(binned, barrier, p, self.kernels)
 
         # Steps 2 and 3, weighted by the distance from the sensor.
