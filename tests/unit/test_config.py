@@ -386,3 +386,13 @@ def test_config_command_exit_codes(tmp_path):
                          capture_output=True, text=True, timeout=60, env=env)
     assert bad.returncode == 2
     assert "core.lethal.lethal_slope_deg: must be in (0, 90) deg" in bad.stderr
+
+
+def test_a_cloud_source_with_unset_keys_writes_as_toml_and_reads_back(tmp_path):
+    loaded = load(environ={}, flags={"input.clouds": [{"key": "{ns}/lidar", "kind": "raw",
+                                                       "extrinsic": {"translation": [0.0, 0.0, 0.7]}}]})
+    text = to_toml(loaded)
+    assert "None" not in text and "topic" not in text.split("clouds = ")[1].split("\n")[0]
+    path = tmp_path / "out.toml"
+    path.write_text(text)
+    assert load(file=str(path), environ={}).config == loaded.config

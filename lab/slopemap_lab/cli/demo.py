@@ -119,16 +119,33 @@ def _write_bag(args: argparse.Namespace, scenes: list[str], lidar: object) -> in
         return fail(PROG, f"--bag: {args.bag} exists already; rosbag2 bags are never overwritten")
     if len(scenes) > 1:
         print(f"{PROG}: --bag writes one scene: {scenes[0]} (not {', '.join(scenes[1:])})", file=sys.stderr)
+    from slopemap_lab.demo.raw_run import SETUPS, bag_config_toml
+    from slopemap_lab.sim.objects import get_object_scene
+
+    setup = SETUPS.get(scenes[0])
+    config = Path(f"{args.bag}.toml") if setup is not None else None
+    if config is not None and config.exists():
+        return fail(PROG, f"--bag: {config} exists already; the configuration of the bag is not overwritten")
     try:
-        vehicle = Drive(get_scene(scenes[0]), speed_mps=args.speed, lidar=lidar, lidar_rate_hz=args.rate,
-                        seed=args.seed)
-        counts = write_scene_bag(args.bag, vehicle, seconds=args.seconds, progress=Progress(sys.stderr),
-                                 label=scenes[0])
+        if setup is None:
+            vehicle = Drive(get_scene(scenes[0]), speed_mps=args.speed, lidar=lidar, lidar_rate_hz=args.rate,
+                            seed=args.seed)
+        else:  # whole scans, with the sensor and drive length of the scene
+            vehicle = Drive(get_object_scene(setup.scene), speed_mps=args.speed, lidar=setup.lidar or lidar,
+                            lidar_rate_hz=args.rate, seed=args.seed)
+        seconds = args.seconds if args.seconds is not None or setup is None else setup.seconds
+        counts = write_scene_bag(args.bag, vehicle, seconds=seconds, progress=Progress(sys.stderr),
+                                 label=scenes[0], raw=setup is not None)
     except BagError as exc:  # OUT exists, or cannot be created: the user's choice of OUT
         return fail(PROG, f"--bag: {exc}")
     except OSError as exc:  # the disk, mid-way
         return fail(PROG, f"--bag {args.bag}: {exc.strerror or exc}", EXIT_FAILURE)
     topics = ", ".join(f"{topic} {n}" for topic, n in sorted(counts.items()))
     print(f"wrote {args.bag} (scene {scenes[0]}: {topics})")
+    if config is not None:
+        config.write_text(bag_config_toml(scenes[0]))
+        print(f"wrote {config}: its scans are raw, segmented by the service with this configuration")
+        print(f"try: slopemap replay {shlex.quote(str(args.bag))} --config {shlex.quote(str(config))}")
+        return 0
     print(f"try: slopemap replay {shlex.quote(str(args.bag))}")
     return 0

@@ -312,6 +312,11 @@ def loop_table(loops: Mapping[str, Mapping[str, Any]]) -> str:
 #: The raw-cloud goals, against the same drive's map from truth-labelled ground clouds.
 MAX_RAW_SLOPE_RMSE_DEG = 0.2
 MIN_RAW_LETHAL_IOU = 0.97
+#: Under a canopy: the share of the cells whose ground the LiDAR saw (within 20 m) that the map
+#: knows, its median slope error there, and a tilted mount's median difference from a level one.
+MIN_SEEN_KNOWN_FRACTION = 0.8
+MAX_SEEN_SLOPE_MEDIAN_ERR_DEG = 1.5
+MAX_TILTED_VS_LEVEL_DEG = 0.5
 
 
 def raw_checks(raws: Mapping[str, Mapping[str, Any]]) -> list[Check]:
@@ -319,6 +324,9 @@ def raw_checks(raws: Mapping[str, Mapping[str, Any]]) -> list[Check]:
     cell mapped as a lethal slope or as free ground; the terrain figures ride along in the detail."""
     out = []
     for name, m in raws.items():
+        if "ground_seen_known_fraction" in m:
+            out += _forest_checks(name, m)
+            continue
         rmse, iou = _num(m.get("raw_vs_labels_slope_rmse_deg")), _num(m.get("raw_vs_labels_lethal_iou"))
         out.append(_bound(f"{name}: raw-cloud slope RMSE <= {MAX_RAW_SLOPE_RMSE_DEG} deg vs truth-labelled", rmse,
                           MAX_RAW_SLOPE_RMSE_DEG,
@@ -332,6 +340,21 @@ def raw_checks(raws: Mapping[str, Mapping[str, Any]]) -> list[Check]:
         out.append(Check(f"{name}: no object cell a lethal slope or free", "PASS" if seen and not lethal + free
                          else "FAIL", f"of {seen} object cells seen, {int(_num(m.get('object_cells_obstacle')))} "
                          f"obstacles, {lethal} lethal slopes, {free} free"))
+    return out
+
+
+def _forest_checks(name: str, m: Mapping[str, Any]) -> list[Check]:
+    """Under trees: the seen ground known and right, and a tilted mount's slopes as a level one's."""
+    known, err = _num(m.get("ground_seen_known_fraction")), _num(m.get("terrain_slope_median_err_deg"))
+    out = [_bound(f"{name}: the map knows >= {MIN_SEEN_KNOWN_FRACTION:.0%} of the cells whose ground the LiDAR "
+                  "saw within 20 m", known, MIN_SEEN_KNOWN_FRACTION,
+                  f"{known:.1%} of {int(_num(m.get('ground_seen_cells')))} cells"),
+           _bound(f"{name}: slope median error there <= {MAX_SEEN_SLOPE_MEDIAN_ERR_DEG} deg", err,
+                  MAX_SEEN_SLOPE_MEDIAN_ERR_DEG, f"{err:.2f} deg against the terrain", at_most=True)]
+    if "vs_level_median_deg" in m:
+        diff = _num(m.get("vs_level_median_deg"))
+        out.append(_bound(f"{name}: slopes within {MAX_TILTED_VS_LEVEL_DEG} deg (median) of the level mount's",
+                          diff, MAX_TILTED_VS_LEVEL_DEG, f"{diff:.2f} deg", at_most=True))
     return out
 
 

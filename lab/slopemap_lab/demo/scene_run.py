@@ -50,7 +50,7 @@ DEMO_SCENES = ("street", "slopes", "berms", "cluttered", "ridge", "vegetation")
 #: The closed-loop scenes (:mod:`slopemap_lab.demo.loop_run`): a planner drives on the live map.
 LOOP_SCENES = ("test6", "hillside")
 #: The raw-cloud scenes (:mod:`slopemap_lab.demo.raw_run`): whole scans, objects and all.
-RAW_SCENES = ("street_objects",)
+RAW_SCENES = ("street_objects", "forest", "forest_tilted")
 #: How often the service publishes Status during the demo: the vehicle paces itself on it.
 STATUS_PERIOD_S = 0.05
 
@@ -77,16 +77,20 @@ def check_user_sets(items: list[str]) -> None:
             raise ValueError(f"--set {key}: the demo sets zenoh.* and keys.* itself")
 
 
-def live_hint(label: str, scene: str, picture: Path, mount_height_m: float) -> str:
+def live_hint(label: str, scene: str, picture: Path, mount_height_m: float, *, raw: bool = False) -> str:
     """What a user can do to see a scene, said as its run starts: its service lives only for this
     run, on a port of its own, so the hint names the picture it leaves and the commands that drive
     the same scene into a service of the user's own, watched live: the drive as a bag
     (``demo --bag``, clouds in the LiDAR frame ``lidar``, ``mount_height_m`` above ``base_link``),
-    a service with that extrinsic, ``view``, and ``replay --publish``."""
+    a service with that extrinsic, ``view``, and ``replay --publish``. A ``raw`` scene's bag holds
+    whole scans, and ``demo --bag`` writes the configuration that segments them beside it."""
     bag = f"{scene}-drive"
-    return (f"{label}: this run's service lives only while it runs; its map goes to {picture}. To watch the "
-            f"drive live, in three terminals: `slopemap demo --scenes {scene} --bag {bag}` once, then "
-            f"`slopemap serve --set 'input.extrinsics.lidar.translation=[0, 0, {mount_height_m:g}]'`, "
+    start = (f"{label}: this run's service lives only while it runs; its map goes to {picture}. To watch the "
+             f"drive live, in three terminals: `slopemap demo --scenes {scene} --bag {bag}` once, then ")
+    if raw:
+        return (start + f"`slopemap serve --config {bag}.toml`, `slopemap view` (open http://127.0.0.1:8090/) "
+                f"and `slopemap replay {bag} --publish --config {bag}.toml`")
+    return (start + f"`slopemap serve --set 'input.extrinsics.lidar.translation=[0, 0, {mount_height_m:g}]'`, "
             f"`slopemap view` (open http://127.0.0.1:8090/) and `slopemap replay {bag} --publish`")
 
 
@@ -187,7 +191,7 @@ class SceneRun:
                 raise
         startup_s = time.monotonic() - t0
         self.progress.note(live_hint(self.label, self.name, self.opts.out / self.picture_name(),
-                                     self.opts.lidar.mount_height_m))
+                                     self.opts.lidar.mount_height_m, raw=self.name in RAW_SCENES))
         try:
             if local_error is not None:
                 raise DemoError(f"the service accepted a configuration the demo cannot load: {local_error}")

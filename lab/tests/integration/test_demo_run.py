@@ -61,3 +61,19 @@ def test_a_service_that_refuses_its_config_stops_the_demo_with_the_reason(tmp_pa
 def test_bad_arguments_exit_2_before_any_service(tmp_path):
     proc = run_demo(tmp_path, "--scenes", "moon")
     assert proc.returncode == 2 and "unknown scene 'moon'" in proc.stderr
+
+
+def test_the_forest_under_a_tilted_mount_maps_the_ground_it_sees_as_a_level_one(tmp_path):
+    # Two seconds of each: the level robot, then the same drive with the sensor pitched 19 deg,
+    # sweeping while it drives, its scans sent organized with zero no-returns and point times.
+    proc = run_demo(tmp_path, "--scenes", "forest,forest_tilted", "--seconds", "2", timeout=120.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    raws = report["raw_clouds"]
+    for name in ("forest", "forest_tilted"):
+        assert raws[name]["clouds_processed"] == raws[name]["frames"] > 0
+        assert raws[name]["ground_seen_known_fraction"] >= 0.8, raws[name]
+        assert raws[name]["terrain_slope_median_err_deg"] <= 1.5, raws[name]
+    assert raws["forest_tilted"]["vs_level_median_deg"] <= 0.5
+    checks = {c["name"]: c["status"] for c in report["acceptance"] if c["name"].startswith("forest")}
+    assert len(checks) == 5 and set(checks.values()) == {"PASS"}, checks

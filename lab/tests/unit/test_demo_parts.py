@@ -228,3 +228,25 @@ def test_the_raw_cloud_run_configures_the_sensors_extrinsic_tilt_included(tmp_pa
     assert source.kind == "raw" and source.frame == SENSOR_FRAME
     assert source.extrinsic.translation == pytest.approx(lidar.extrinsic.position)
     assert source.extrinsic.rotation == pytest.approx(lidar.extrinsic.orientation)
+
+
+def test_a_raw_scenes_live_hint_serves_and_replays_with_the_bags_own_configuration(tmp_path):
+    hint = live_hint("forest", "forest", tmp_path / "forest.png", 0.7, raw=True)
+    assert "`slopemap serve --config forest-drive.toml`" in hint
+    assert "`slopemap replay forest-drive --publish --config forest-drive.toml`" in hint
+
+
+def test_a_raw_scenes_bag_configuration_routes_its_scans_to_a_raw_source_with_the_tilted_mount(tmp_path):
+    import tomllib
+
+    from slopemap.config import validate
+    from slopemap.recording.routes import route_clouds
+    from slopemap_lab.demo.raw_run import BAG_TOPIC, SETUPS, bag_config_toml
+
+    cfg = validate(tomllib.loads(bag_config_toml("forest_tilted")))
+    routes, notes = route_clouds(cfg, [BAG_TOPIC, "/camera/points"])
+    source = routes[BAG_TOPIC]
+    assert source.kind == "raw" and source.key == "robot/lidar" and notes
+    want = SETUPS["forest_tilted"].lidar.extrinsic
+    assert source.extrinsic.orientation == pytest.approx(want.orientation)
+    assert cfg.input.ground_segmentation.obstacle_max_m == 1.5 and cfg.core.obstacles.enabled
