@@ -96,7 +96,7 @@ def test_heading_roses_draw_allowed_spokes_long_and_green_blocked_short_and_red(
     layers["headings_blocked"] = np.zeros((rows, cols), np.uint16)
     layers["headings_blocked"][4, 4] = 0b0000_0001  # heading 0 (east) blocked, 4 bins
     scale, every = 8, 9  # one rose, at cell (4, 4)
-    img = render.render_heading_roses(layers, 4, scale=scale, every_cells=every)[22:]  # below the title
+    img = render.render_heading_roses(layers, 4, render.Decor(scale=scale, legend=True), every_cells=every)[22:]  # below the title
     cx, cy = int(4.5 * scale), int((rows - 1 - 4 + 0.5) * scale)
     reach = int(0.45 * every * scale)
     north = img[cy - reach + 2, cx].astype(int)  # heading 1 (north, up in the image): allowed, long
@@ -112,7 +112,7 @@ def test_heading_roses_leave_unknown_cells_bare_and_refuse_bad_bins():
     layers["slope"][:] = np.nan
     layers["headings_blocked"] = np.full((9, 9), 0xFFFF, np.uint16)
     plain = render.render_map(layers, render.Decor(scale=4))
-    roses = render.render_heading_roses(layers, 16, scale=4, every_cells=3)
+    roses = render.render_heading_roses(layers, 16, render.Decor(scale=4, legend=True), every_cells=3)
     assert np.array_equal(roses[22:], plain)  # no rose, and no key promising them
     with pytest.raises(ValueError, match="heading_bins"):
         render.render_heading_roses(layers, 17)
@@ -229,7 +229,7 @@ def test_blocked_spokes_stay_visible_on_lethal_red():
     layers["lethal"][:] = 1
     layers["headings_blocked"] = np.full((rows, cols), 0xFF, np.uint16)  # 8 bins, every heading blocked
     scale = 8
-    img = render.render_heading_roses(layers, 8, scale=scale, every_cells=9, legend=False)[22:]
+    img = render.render_heading_roses(layers, 8, render.Decor(scale=scale), every_cells=9)[22:]
     cx, cy = int(4.5 * scale), int((rows - 1 - 4 + 0.5) * scale)
     reach = int(0.45 * 9 * scale * 0.35)
     spoke = [tuple(int(v) for v in img[cy, cx + d]) for d in range(2, reach)]  # heading 0, east
@@ -242,7 +242,8 @@ def test_a_roses_picture_of_a_map_with_no_known_headings_says_so_and_draws_no_ke
     layers = _layers(9, 9)
     layers["slope"][:] = np.nan
     layers["headings_blocked"] = np.full((9, 9), 0xFFFF, np.uint16)
-    img = render.render_heading_roses(layers, 16, scale=4, every_cells=3, title="seq 3, STALE")
+    img = render.render_heading_roses(layers, 16, render.Decor(scale=4, title="seq 3, STALE", legend=True),
+                                      every_cells=3)
     assert img.shape[0] == 22 + 9 * 4  # the title, the map, no key
     assert render.roses_title("seq 3, STALE", 0) == ("seq 3, STALE: no headings drawn: no cell has known headings "
                                                      "(a stale or empty map)")

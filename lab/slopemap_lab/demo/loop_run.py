@@ -269,9 +269,9 @@ class LoopRun(SceneRun):
         self.image = np.vstack([panel, plot])
         if self.spec.planner.mode == "headings" and "headings_blocked" in layers:  # what the planner read
             roses = render.render_heading_roses(
-                layers, self.loaded.config.core.traverse.heading_bins, lethal_slope_deg=lp.lethal_slope_deg,
-                scale=self.opts.scale + 1, every_cells=6,
-                title=self.spec.name)
+                layers, self.loaded.config.core.traverse.heading_bins,
+                render.Decor(scale=self.opts.scale + 1, title=self.spec.name, legend=True),
+                lethal_slope_deg=lp.lethal_slope_deg, every_cells=6)
             path = self.opts.out / f"{self.spec.name}-roses.png"
             render.write_png(str(path), roses)
             result["roses_png"] = str(path)

@@ -398,8 +398,9 @@ class SceneRun:
         result["png"] = str(path)
         if "headings_blocked" in self._layers:  # what a vehicle may do, with core.traverse on
             roses = render.render_heading_roses(
-                self._layers, self.loaded.config.core.traverse.heading_bins, lethal_slope_deg=lp.lethal_slope_deg,
-                scale=scale, every_cells=6, title=self.name, resolution_m=r)
+                self._layers, self.loaded.config.core.traverse.heading_bins,
+                render.Decor(scale=scale, title=self.name, legend=True, resolution_m=r),
+                lethal_slope_deg=lp.lethal_slope_deg, every_cells=6)
             path = self.opts.out / f"{self.name}-headings.png"
             render.write_png(str(path), roses)
             result["headings_png"] = str(path)

@@ -45,6 +45,12 @@ WILD_RANGE_M = 1e4
 MULTIPATH_DEPTH_M = (1.0, 5.0)
 
 
+#: Rays marched together, and range samples per ray per iteration (memory about
+#: CHUNK_RAYS * BLOCK_SAMPLES * 40 bytes).
+CHUNK_RAYS = 16384
+BLOCK_SAMPLES = 48
+
+
 @dataclasses.dataclass(frozen=True)
 class LidarOptions:
     """The sensor.
@@ -227,7 +233,7 @@ def points_to_map(xyz_sensor: np.ndarray, time_offset_ns: np.ndarray, stamp_ns: 
 
 def scan(scene: Scene, vehicle: Pose, options: LidarOptions = LidarOptions(),
          rng: np.random.Generator | None = None, *, pose_at: Callable[[int], Pose] | None = None,
-         wild: bool | None = None, chunk_rays: int = 16384, block_samples: int = 48) -> Scan:
+         wild: bool | None = None) -> Scan:
     """Ray-cast one revolution from ``vehicle`` (base pose on the ground) over ``scene``.
 
     Args:
@@ -241,8 +247,6 @@ def scan(scene: Scene, vehicle: Pose, options: LidarOptions = LidarOptions(),
             None: the vehicle stands still at ``vehicle`` through the sweep.
         wild: whether this cloud carries wild points; None: drawn from ``rng`` with probability
             ``options.wild_cloud_fraction``.
-        chunk_rays: rays marched together (memory ~ chunk_rays * block_samples * 40 bytes).
-        block_samples: range samples per ray per iteration.
     """
     rng = np.random.default_rng(0) if rng is None else rng
     elev = options.elevations_rad
@@ -274,8 +278,8 @@ def scan(scene: Scene, vehicle: Pose, options: LidarOptions = LidarOptions(),
     hit_ray: list[np.ndarray] = []
     hit_lo: list[np.ndarray] = []
     hit_hi: list[np.ndarray] = []
-    for c0 in range(0, len(todo), chunk_rays):
-        ids, lo, hi = _march(origins, dirs, todo[c0 : c0 + chunk_rays], bounds, grid, options, block_samples)
+    for c0 in range(0, len(todo), CHUNK_RAYS):
+        ids, lo, hi = _march(origins, dirs, todo[c0 : c0 + CHUNK_RAYS], bounds, grid, options, BLOCK_SAMPLES)
         hit_ray.append(ids)
         hit_lo.append(lo)
         hit_hi.append(hi)
@@ -287,7 +291,8 @@ def scan(scene: Scene, vehicle: Pose, options: LidarOptions = LidarOptions(),
     kind = np.full(len(ids), SURFACE, dtype=np.uint8)
     crowns = scene.crowns
     if len(crowns):
-        ids, rng_m, kind = _through_crowns(origins, dirs, ids, rng_m, crowns, n_az, scene, options, rng)
+        exit_m = _exit_range(origins, dirs, scene.half_extent_m, options.max_range_m)
+        ids, rng_m, kind = _through_crowns(origins, dirs, (ids, rng_m), crowns, n_az, exit_m, rng)
     rng_m = rng_m + rng.normal(0.0, options.range_noise_m, size=len(rng_m)) if options.range_noise_m else rng_m
     keep = (rng_m >= options.min_range_m) & (rng_m <= options.max_range_m)
     if options.dropout:
@@ -337,16 +342,18 @@ def _sweep_poses(vehicle: Pose, options: LidarOptions, col_time_ns: np.ndarray,
     return rot, org
 
 
-def _through_crowns(origins: np.ndarray, dirs: np.ndarray, ids: np.ndarray, rng_m: np.ndarray,
-                    crowns: np.ndarray, n_az: int, scene: Scene, options: LidarOptions,
+def _through_crowns(origins: np.ndarray, dirs: np.ndarray, hits: tuple[np.ndarray, np.ndarray],
+                    crowns: np.ndarray, n_az: int, exit_m: np.ndarray,
                     rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The surface hits ``(ids, rng_m)`` with foliage in front: each ray returns from the nearer of
-    its surface hit and its crown stop. Rays with no surface hit can stop in a crown too; those
-    come after the surface hits. Returns ``(ids, range_m, kind)``."""
+    its surface hit and its crown stop (``exit_m``: where each ray leaves the scene, m). Rays with
+    no surface hit can stop in a crown too; those come after the surface hits. Returns
+    ``(ids, range_m, kind)``."""
+    ids, rng_m = hits
     n = len(dirs)
     surf = np.full(n, np.inf)
     surf[ids] = rng_m
-    reach = np.minimum(surf, _exit_range(origins, dirs, scene.half_extent_m, options.max_range_m))
+    reach = np.minimum(surf, exit_m)
     # Column-major order: a block of consecutive rays is a narrow fan the crowns are culled against.
     order = np.arange(n).reshape(-1, n_az).T.reshape(-1)
     stop = np.full(n, np.inf)

@@ -362,7 +362,7 @@ def forest(seed: int = 11) -> ObjectScene:
     cylinders = np.column_stack([trees, trunk_r, (bottom + top) / 2])
     crowns = np.array([crown(x, y, b, t, r, d, ground_m=g)
                        for (x, y), b, t, r, d, g in zip(trees, bottom, top, radius, density, g_tree)])
-    bushes = _spread(rng, 40, half - 3.0, path, clearance_m=2.7, spacing_m=2.0, avoid=trees, avoid_m=1.5)
+    bushes = _spread(rng, 40, half - 3.0, path, clearance_m=2.7, spacing_m=2.0, avoid=(trees, 1.5))
     b_r = rng.uniform(0.6, 1.2, len(bushes))
     b_v = rng.uniform(0.4, 0.7, len(bushes))
     g_bush = ground(bushes[:, 0], bushes[:, 1])
@@ -374,15 +374,16 @@ def forest(seed: int = 11) -> ObjectScene:
 
 
 def _spread(rng: np.random.Generator, count: int, half_m: float, path: tuple[tuple[float, float], ...], *,
-            clearance_m: float, spacing_m: float, avoid: np.ndarray | None = None,
-            avoid_m: float = 0.0) -> np.ndarray:
+            clearance_m: float, spacing_m: float, avoid: tuple[np.ndarray, float] | None = None) -> np.ndarray:
     """Up to ``count`` points ``(n, 2)`` in the square of half side ``half_m``, at least ``clearance_m``
-    from the path, ``spacing_m`` from each other and ``avoid_m`` from ``avoid``: uniform candidates,
+    from the path, ``spacing_m`` from each other and, with ``avoid = (points, avoid_m)``, ``avoid_m``
+    from those points: uniform candidates,
     thinned in order (a loop over the few accepted points, not over map cells)."""
     cand = rng.uniform(-half_m, half_m, size=(count * 20, 2))
     cand = cand[_polyline_distance(cand[:, 0], cand[:, 1], path) >= clearance_m]
-    if avoid is not None and len(avoid):
-        d = np.hypot(cand[:, None, 0] - avoid[None, :, 0], cand[:, None, 1] - avoid[None, :, 1]).min(axis=1)
+    if avoid is not None and len(avoid[0]):
+        points, avoid_m = avoid
+        d = np.hypot(cand[:, None, 0] - points[None, :, 0], cand[:, None, 1] - points[None, :, 1]).min(axis=1)
         cand = cand[d >= avoid_m]
     taken = np.zeros((0, 2))
     for p in cand:

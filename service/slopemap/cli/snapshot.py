@@ -131,9 +131,9 @@ def run(args: argparse.Namespace) -> int:
                 return fail(PROG, "--roses needs the headings_blocked layer of a service with core.traverse on",
                             EXIT_USAGE)
             try:
-                image = render.render_heading_roses(layers, bins, lethal_slope_deg=lethal_slope_deg,
-                                                    scale=args.scale, every_cells=args.roses,
-                                                    title=title, resolution_m=r)
+                image = render.render_heading_roses(
+                    layers, bins, render.Decor(scale=args.scale, title=title, legend=True, resolution_m=r),
+                    lethal_slope_deg=lethal_slope_deg, every_cells=args.roses)
             except ValueError as exc:
                 return fail(PROG, f"--roses: {exc}", EXIT_USAGE)
         else:

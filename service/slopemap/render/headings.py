@@ -27,9 +27,8 @@ def roses_title(title: str | None, roses: int) -> str:
     return f"{title}: {what}" if title else what
 
 
-def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *, lethal_slope_deg: float = LethalParams.lethal_slope_deg,
-                         scale: int = 4, every_cells: int = 8, title: str | None = None,
-                         resolution_m: float | None = None, legend: bool = True) -> np.ndarray:
+def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, decor: Decor = Decor(legend=True), *,
+                         lethal_slope_deg: float = LethalParams.lethal_slope_deg, every_cells: int = 8) -> np.ndarray:
     """The slope map (:func:`render_map`) with, every ``every_cells`` cells, a rose of spokes: a long
     green spoke along each allowed heading, a short red one with a dark edge along each blocked
     heading (visible on lethal red). The title says what is drawn (:func:`roses_title`), and the key
@@ -40,12 +39,10 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
             heading 2 pi k / ``heading_bins`` blocked, 0xFFFF unknown) and the slope layers
             :func:`render_map` uses.
         heading_bins: N, the number of heading bins (<= 16).
+        decor: its ``scale``, ``title`` (before what the picture shows), ``legend`` (the map's
+            key and the spokes') and ``resolution_m`` (a metre scale bar); no vehicle is drawn.
         lethal_slope_deg: slope drawn darkest, deg.
-        scale: pixels per cell side.
         every_cells: distance between two roses, cells; unknown cells get none.
-        title: text in a strip above the map, before what it shows.
-        legend: add the colour key below the map (the map's and the spokes').
-        resolution_m: the cell size, m; when given, a metre scale bar goes below the map.
 
     Returns:
         A BGR uint8 image, north up (headings from +x, east, counter-clockwise).
@@ -56,7 +53,8 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
         raise ValueError(f"every_cells must be >= 1, got {every_cells}")
     blocked = np.asarray(layers[HEADINGS_BLOCKED])
     # The strips of render_map go below the map, so the map's pixels start at row 0 for the roses.
-    img = render_map(layers, Decor(scale=scale, resolution_m=resolution_m), lethal_slope_deg=lethal_slope_deg)
+    scale = decor.scale
+    img = render_map(layers, Decor(scale=scale, resolution_m=decor.resolution_m), lethal_slope_deg=lethal_slope_deg)
     rows, _ = blocked.shape
     roses = 0
     length = 0.45 * every_cells * scale
@@ -77,7 +75,7 @@ def render_heading_roses(layers: Mapping[str, np.ndarray], heading_bins: int, *,
                 if is_blocked:
                     cv2.line(img, centre, tip, BLOCKED_EDGE_BGR, 3, cv2.LINE_AA)
                 cv2.line(img, centre, tip, BLOCKED_BGR if is_blocked else ALLOWED_BGR, 1, cv2.LINE_AA)
-    parts = [_text_strip(roses_title(title, roses), img.shape[1]), img]
-    if legend and roses:
+    parts = [_text_strip(roses_title(decor.title, roses), img.shape[1]), img]
+    if decor.legend and roses:
         parts.append(legend_strip(img.shape[1], lethal_slope_deg=lethal_slope_deg, extra=ROSES_KEY))
     return np.vstack(parts)
