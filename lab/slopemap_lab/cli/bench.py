@@ -30,7 +30,9 @@ HELP = "benchmarks that print numbers"
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("suites", nargs="*", metavar="SUITE",
                         help=f"suites to run (default: all of {', '.join(SUITES)})")
-    parser.add_argument("--json", metavar="PATH", help="also write the results as JSON ('-' for stdout only)")
+    parser.add_argument("--json", metavar="PATH", help="also write the results as JSON ('-' for stdout only): "
+                                                      "an object of the run's environment (CPU, cores, "
+                                                      "library versions, thread settings) and its results")
     parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller loads (smoke run)")
     parser.add_argument("--plots", metavar="DIR", help="write the suites' plots into DIR (vegetation: "
                                                       "vegetation-tradeoff.png)")
@@ -68,6 +70,11 @@ def run(args: argparse.Namespace) -> int:
     if unknown:
         print(f"slopemap bench: unknown suite {unknown[0]!r}; choose from {', '.join(SUITES)}", file=sys.stderr)
         return 2
+    from slopemap_lab.bench.common import environment, environment_lines
+
+    env = environment()
+    # Every run says on what it ran; on stderr when stdout is the JSON alone.
+    print("\n".join(environment_lines(env)), file=sys.stderr if args.json == "-" else sys.stdout, flush=True)
     try:
         with interrupt_on_signals():  # SIGTERM or SIGHUP as Ctrl-C: a suite's service stops with the bench
             results = _run_suites(args)
@@ -81,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                                           " ".join(f"{k}={v}" for k, v in r.extra.items())]))
             print(f"{r.name:<52} {_fmt(r.median_ms):>10} {_fmt(r.p95_ms):>9} {_fmt(r.ratio, '.2f'):>7}  {tail}")
     if args.json:
-        text = json.dumps([dataclasses.asdict(r) for r in results], indent=2)
+        text = json.dumps({"environment": env, "results": [dataclasses.asdict(r) for r in results]}, indent=2)
         if args.json == "-":
             print(text)
         else:
