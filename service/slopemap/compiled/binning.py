@@ -1,9 +1,11 @@
 """Binning as one compiled loop over the points (numba), bit for bit the numpy path's
 (:func:`slopemap.core.stages.bin_points`).
 
-The numpy path runs three ``np.bincount`` calls (count, height, roughness) over index arrays it
-builds first; this loop computes each point's cell and adds it in, in point order and in float64
-as ``bincount`` does, so the sums, and the float32 means taken from them, are the same.
+The numpy path runs ``np.bincount`` calls (count, height, its square, roughness) over index arrays
+it builds first; this loop computes each point's cell and adds it in, in point order and in
+float64 as ``bincount`` does, so the sums, and the float32 means and spreads taken from them, are
+the same. The sums of a cell sit side by side (one cache line per point on a map larger than the
+caches), and one pass over the cells makes every output.
 """
 
 from __future__ import annotations
@@ -12,14 +14,18 @@ import numba
 import numpy as np
 
 from slopemap.compiled import cache
-from slopemap.core import stages
 from slopemap.core.stages import Binned
 
 
+#: Columns of the per-cell accumulator: count, then the float64 sums of z, z squared and roughness.
+_COUNT, _Z, _Z2, _R = 0, 1, 2, 3
+
+
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, count, z_sum,
-                z2_sum, r_sum):  # pragma: no cover - compiled
-    """Per-point cell, count and float64 sums (of z, z squared and roughness); returns ``(kept, nonfinite)``."""
+def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, acc):  # pragma: no cover - compiled
+    """Per-point cell, count and float64 sums (of z, z squared and roughness) into ``acc`` (one row
+    of ``(count, z, z^2[, r])`` per cell: a point touches one cache line, not four arrays' lines);
+    returns ``(kept, nonfinite)``. The count is a float64, exact far beyond any cloud's size."""
     kept = 0
     nonfinite = 0
     for k in range(xyz.shape[0]):
@@ -30,12 +36,12 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
         finite_values = np.isfinite(z) and np.isfinite(r)
         if fx >= 0 and fx < cols and fy >= 0 and fy < rows and finite_values:
             cell = int(fy) * cols + int(fx)
-            count[cell] += 1
-            z_sum[cell] += z
+            acc[cell, _COUNT] += 1.0
+            acc[cell, _Z] += z
             z64 = np.float64(z)
-            z2_sum[cell] += z64 * z64
+            acc[cell, _Z2] += z64 * z64
             if has_rough:
-                r_sum[cell] += r
+                acc[cell, _R] += r
             kept += 1
         elif not (finite_values and np.isfinite(x) and np.isfinite(y)):
             nonfinite += 1
@@ -43,15 +49,35 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _means(count, sums, out, min_points):  # pragma: no cover - compiled
-    for cell in range(count.shape[0]):
-        n = count[cell]
-        # The numpy path's NaNs to the bit: with min_points 1 an empty cell's 0 / 0, else the NaN
-        # it assigns to every cell with too few points.
+def _finish(acc, has_rough, min_points, count, height, rough, spread):  # pragma: no cover - compiled
+    """Every per-cell output of the sums in one pass: the count, the float32 means and the spread
+    (:func:`slopemap.core.stages.spread_of`'s float64 operations in its order).
+
+    The numpy path's NaNs to the bit: an empty cell's mean and spread are its 0 / 0 (computed, not
+    a constant, which would carry another NaN's sign), and with ``min_points`` above 1 a cell
+    with too few points takes the NaN that path assigns."""
+    for cell in range(acc.shape[0]):
+        n = acc[cell, _COUNT]
+        count[cell] = np.int64(n)
+        mean = acc[cell, _Z] / n
+        if n == 0.0 and min_points <= 1:  # most cells of a fine map: one division gives their NaNs
+            spread[cell] = np.float32(mean)
+            height[cell] = np.float32(mean)
+            if has_rough:
+                rough[cell] = np.float32(acc[cell, _R] / n)
+            continue
+        var = acc[cell, _Z2] / n - mean * mean
+        if var < 0.0:  # np.maximum(var, 0) of a finite var
+            var = 0.0
+        spread[cell] = np.float32(np.sqrt(var))
         if n >= min_points or min_points <= 1:
-            out[cell] = np.float32(sums[cell] / n)
+            height[cell] = np.float32(mean)
+            if has_rough:
+                rough[cell] = np.float32(acc[cell, _R] / n)
         else:
-            out[cell] = np.float32(np.nan)
+            height[cell] = np.float32(np.nan)
+            if has_rough:
+                rough[cell] = np.float32(np.nan)
 
 
 def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int, origin_iy: int,
@@ -72,21 +98,17 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     has_rough = roughness is not None
     # contiguous, as the points are: a strided field of a cloud's record would be compiled for apart
     rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
-    count = np.zeros(cells, np.int64)
-    z_sum = np.zeros(cells, np.float64)
-    z2_sum = np.zeros(cells, np.float64)
-    r_sum = np.zeros(cells if has_rough else 0, np.float64)
-    kept, nonfinite = _accumulate(np.ascontiguousarray(xyz), rough, has_rough, scale, ox, oy, rows, cols,
-                                  count, z_sum, z2_sum, r_sum)
+    acc = np.zeros((cells, 4 if has_rough else 3), np.float64)
+    kept, nonfinite = _accumulate(np.ascontiguousarray(xyz), rough, has_rough, scale, ox, oy, rows, cols, acc)
     channels = np.empty((2 if has_rough else 1, cells), np.float32)
-    _means(count, z_sum, channels[0], min_points)
-    if has_rough:
-        _means(count, r_sum, channels[1], min_points)
+    count = np.empty(cells, np.int64)
+    spread = np.empty(cells, np.float32)
+    _finish(acc, has_rough, min_points, count, channels[0], channels[-1], spread)
     channels = channels.reshape(-1, rows, cols)
     valid = (count >= min_points).reshape(shape)
     n_outside = xyz.shape[0] - kept - nonfinite
     return Binned(channels[0], channels[1] if has_rough else None, valid, count.reshape(shape), nonfinite,
-                  n_outside, channels, stages.spread_of(count, z_sum, z2_sum).reshape(shape))
+                  n_outside, channels, spread.reshape(shape))
 
 
 def warm_up() -> None:
