@@ -1,6 +1,7 @@
 """Benchmarks of the numeric core: every stage, the whole update with the compiled loops (the
 service's default, ``compute.kernels = "compiled"``) and with the numpy reference, a binning
 floor, and the cost of the traverse layers (on versus off, and on a steep worst case).
+Every stage of the update, and every part of the rest, carries its ``share`` of the whole update.
 
 The floor is the least any numpy implementation must do with the points: cell indices and a
 ``np.bincount`` of heights. Ratios to it are stable across machines and load; the absolute
@@ -19,7 +20,7 @@ import numpy as np
 
 from slopemap import compiled
 from slopemap_lab.bench.common import Result, summarise, time_interleaved, timed
-from slopemap.core import fusion, grid, layers, lethal, stages
+from slopemap.core import assemble, fusion, grid, layers, lethal, stages
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, GridParams, TraverseParams
@@ -56,6 +57,31 @@ def floor_binning(xyz: np.ndarray, resolution_m: float, cells: int) -> np.ndarra
     flat = (iy * cells + ix)[keep]
     count = np.bincount(flat, minlength=cells * cells)
     return np.bincount(flat, weights=xyz[keep, 2], minlength=cells * cells) / np.maximum(count, 1)
+
+
+def mapper_instant(mapper: SlopeMapper, xyz: np.ndarray, rough: np.ndarray, pose: Pose):
+    """The instantaneous map of one cloud as ``mapper``'s update makes it (window at ``pose``)."""
+    from slopemap.core.instant import bin_cloud, instant_map
+
+    p = mapper.params
+    ix0, iy0 = grid.centred_origin(float(pose.position[0]), float(pose.position[1]), p.grid.resolution_m,
+                                   p.grid.cells)
+    binned = bin_cloud(xyz, rough, ix0, iy0, p, mapper.kernels)
+    spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m) \
+        | stages.mixed_cells(binned, p.instant.spike_max_m)
+    return instant_map(stages.without_cells(binned, spikes), None, p, mapper.kernels)
+
+
+def _fused_of(mapper: SlopeMapper, instant):
+    """The fused slope and roughness of ``mapper``'s state after one more fusion of ``instant``."""
+    from slopemap.core.fuse import fuse_roughness, fuse_slope
+
+    p, state = mapper.params, mapper.state
+    dist = grid.cell_distances(state.origin_ix, state.origin_iy, instant.valid.shape, p.grid.resolution_m, 0.0, 0.0)
+    v_new = fusion.measurement_variance(dist, p.fusion)
+    _, slope = fuse_slope(state, instant, v_new, instant.grad_ok, p.fusion, mapper.kernels)
+    _, rough = fuse_roughness(state, instant, dist, v_new, p.fusion, p.grid.resolution_m, mapper.kernels)
+    return slope, rough
 
 
 def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats: int,
@@ -121,6 +147,20 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
         "move_window": (lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2), None),
     }
     in_update = ("bin", "spike_test", "fill_holes", "smooth", "sobel", "fuse_vector", "fuse_roughness", "morphology")
+    # The rest of the update, part by part, on the last update's own arrays (as the mapper runs them).
+    instant = mapper_instant(mapper, xyz, rough, pose)
+    slope, rough_f = _fused_of(mapper, instant)
+    lethal_m = assemble.lethal_map(slope, rough_f, params.lethal, resolution_m)
+    kernel_cells = params.lethal.kernel_cells(resolution_m)
+    rest_fns = {
+        "variance": lambda: fusion.measurement_variance(
+            grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0), params.fusion),
+        "slope_of_gradient": lambda: stages.slope_and_direction(slope.grad_x, slope.grad_y),
+        "roughness_gradient": lambda: stages.gradient(rough_f.value, rough_f.known, resolution_m),
+        "lethal_and_cost": lambda: assemble.lethal_map(slope, rough_f, params.lethal, resolution_m),
+        "traverse": lambda: assemble.traverse_layers(slope, rough_f, lethal_m, params.traverse, kernel_cells),
+        "snapshot": lambda: assemble.snapshot_layers(instant, slope, rough_f, lethal_m, {}, slope.known),
+    }
     stage_ms = 0.0
     for name, (ref, twin) in stage_fns.items():
         ref_result = timed(f"core.{name}[{tag}]", ref, repeats=repeats, baseline=floor)
@@ -145,7 +185,14 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     rest_ms = update.median_ms - stage_ms
     out.append(Result(f"core.rest[{tag}]", rest_ms, None, floor.name, rest_ms / floor.median_ms, "",
                       {"what": "the update less its timed stages (compiled where the service runs them): lethal, "
-                               "cost, roughness gradient, traverse, snapshot"}))
+                               "cost, roughness gradient, traverse, snapshot", "share": round(rest_ms / update.median_ms, 3)}))
+    for name, fn in rest_fns.items():  # what the rest is made of, each a share of the whole update
+        part = timed(f"core.rest.{name}[{tag}]", fn, repeats=repeats, baseline=floor)
+        out.append(dataclasses.replace(part, extra={"share": round(part.median_ms / update.median_ms, 3)}))
+    for r in out:  # each timed stage of the update as a share of it (the compiled twin where one runs)
+        base = r.name.split("[")[0].removeprefix("core.")
+        if base in in_update and (r.name.endswith(", compiled]") or stage_fns[base][1] is None):
+            r.extra["share"] = round(r.median_ms / update.median_ms, 3)
     # The same update with OpenCV's default of one thread per core (``compute.threads = 0``).
     cv2.setNumThreads(-1)
     try:
