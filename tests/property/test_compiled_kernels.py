@@ -85,6 +85,19 @@ def test_fusion_steps_agree_to_the_bit(data, floor):
         assert _same(x, y)
 
 
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_the_slope_of_a_gradient_agrees_to_the_bit(data):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    # gradients with NaN (unknown), exact zeros (flat: infinite direction variance), infinities
+    # and denormals among ordinary values
+    parts = st.floats(-10, 10, width=32) | st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e-40, 1e20])
+    gx, gy = (data.draw(hnp.arrays(np.float32, shape, elements=parts)) for _ in range(2))
+    var = data.draw(hnp.arrays(np.float32, shape, elements=st.floats(0, 5, width=32) | st.just(np.nan)))
+    for x, y in zip(stages.slope_of_gradient(gx, gy, var), compiled.KERNELS.slope_of_gradient(gx, gy, var)):
+        assert _same(x, y)
+
+
 @pytest.mark.parametrize("slope_fusion", ["vector", "paper"])
 def test_a_whole_drive_maps_the_same_with_either_kernels(slope_fusion):
     params = CoreParams(grid=GridParams(resolution_m=0.2, size_m=30.0))

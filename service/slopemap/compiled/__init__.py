@@ -1,4 +1,4 @@
-"""The core's binning, hole fill and fusion steps compiled with numba: the same bits as the numpy
+"""The core's binning, hole fill, fusion steps and the slope of the fused gradient compiled with numba: the same bits as the numpy
 reference, in a fraction of its time at high resolution (README, "Measured numbers").
 
 The core stays numpy and OpenCV only; this package plugs into it as a
@@ -65,7 +65,7 @@ def warm_up() -> str:
 
 
 KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
-                  warm_up)
+                  warm_up, fusion.slope_of_gradient)
 
 
 __all__ = ["KERNELS", "warm_up"]

@@ -100,9 +100,47 @@ def update_vector(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, kn
     return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _gradient_parts(gx, gy, variance, root, px, py, dir_var):  # pragma: no cover - compiled
+    """One pass over the fused gradient for every elementwise step of
+    :func:`slopemap.core.stages.slope_of_gradient` but the arctangents: |grad| (a product, a
+    product, a sum and a square root, each rounded in float32 as OpenCV rounds it), the components
+    with NaN as 0 (``cv2.patchNaNs``) for ``arctan2``, and ``variance / |grad|^2``."""
+    for k in range(gx.shape[0]):
+        x, y = gx[k], gy[k]
+        n2 = x * x + y * y
+        root[k] = np.sqrt(n2)
+        px[k] = np.float32(0.0) if np.isnan(x) else x
+        py[k] = np.float32(0.0) if np.isnan(y) else y
+        dir_var[k] = variance[k] / n2
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _nan_with(direction, slope):  # pragma: no cover - compiled
+    """``direction + (slope - slope)`` in place: + 0, or NaN where the slope is."""
+    for k in range(direction.shape[0]):
+        direction[k] = direction[k] + (slope[k] - slope[k])
+
+
+def slope_of_gradient(gx: np.ndarray, gy: np.ndarray, variance: np.ndarray):
+    """:func:`slopemap.core.stages.slope_of_gradient`, compiled: same arguments, same result to the bit.
+
+    The arctangents stay numpy's (their last bit is numpy's own); the passes round them, three
+    products, sums and copies in the reference, are one loop before them and one after."""
+    shape = np.shape(gx)
+    f_x, f_y, f_var = (np.ascontiguousarray(a, np.float32).reshape(-1) for a in (gx, gy, variance))
+    root, px, py, dir_var = (np.empty(f_x.shape, np.float32) for _ in range(4))
+    _gradient_parts(f_x, f_y, f_var, root, px, py, dir_var)
+    slope = np.arctan(root)
+    direction = np.arctan2(py, px)
+    _nan_with(direction, slope)
+    return slope.reshape(shape), direction.reshape(shape), dir_var.reshape(shape)
+
+
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) before the first real cloud needs it."""
     a = np.zeros((2, 2), np.float32)
     m = np.ones((2, 2), bool)
     update_vector((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
     update_scalar(a, a + 1, m, a, a + 1, m, FusionParams())
+    slope_of_gradient(a, a, a + 1)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import cv2
 import numpy as np
 
 from slopemap.core import fusion, ops, stages
@@ -79,10 +78,8 @@ def _fuse_gradient_vector(state: FusedState, instant: Instant, v_new: np.ndarray
         (state["grad_x"], state["grad_y"]), fusion.predict(state["grad_var"], state["grad_known"], fp),
         state["grad_known"], (instant.grad_x, instant.grad_y), v_new, observed, fp)
     state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
-    grad_norm2 = ops.norm2(fx, fy)
-    slope_rad, dir_rad = stages.slope_and_direction(fx, fy, norm2=grad_norm2)
-    # Delta method, rad^2; inf where the fused gradient is exactly zero.
-    dir_var = cv2.divide(g_var, grad_norm2)
+    # Delta method for the direction's variance, rad^2; inf where the fused gradient is exactly zero.
+    slope_rad, dir_rad, dir_var = kernels.slope_of_gradient(fx, fy, g_var)
     # The direction is known wherever the gradient is, but for an exactly zero gradient; such a cell
     # is flat, and flat cells are never steep enough for a direction to matter, so ``g_known`` is
     # kept as the direction's mask rather than paying a full-grid test for zeros.

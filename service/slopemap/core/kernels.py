@@ -1,5 +1,5 @@
 """The loops that touch every point or every cell, as one swappable set: binning and the hole
-fill (step 1) and the fusion steps (steps 2 and 3).
+fill (step 1), the fusion steps (steps 2 and 3) and the slope of the fused gradient.
 
 :data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
 :mod:`slopemap.core.fusion`). A faster set may replace it (``slopemap.compiled`` holds one built
@@ -17,8 +17,8 @@ from slopemap.core import fusion, stages
 
 @dataclasses.dataclass(frozen=True)
 class Kernels:
-    """``bin_points`` and ``fill_holes`` with :mod:`slopemap.core.stages`' signatures,
-    ``update_vector`` and ``update_scalar`` with :mod:`slopemap.core.fusion`'s."""
+    """``bin_points``, ``fill_holes`` and ``slope_of_gradient`` with :mod:`slopemap.core.stages`'
+    signatures, ``update_vector`` and ``update_scalar`` with :mod:`slopemap.core.fusion`'s."""
 
     name: str
     bin_points: Callable[..., stages.Binned]
@@ -27,6 +27,7 @@ class Kernels:
     update_scalar: Callable[..., tuple]
     #: prepares the set before the first cloud (a compiled set compiles, or loads its cache); says how
     warm_up: Callable[[], str | None] = lambda: None
+    slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
 
 
 NUMPY = Kernels("numpy", stages.bin_points, stages.fill_holes, fusion.update_vector, fusion.update_scalar)

@@ -429,3 +429,15 @@ def slope_and_direction(gx: np.ndarray, gy: np.ndarray, *, norm2: np.ndarray | N
     direction = np.arctan2(cv2.patchNaNs(y.copy(), 0.0), cv2.patchNaNs(x.copy(), 0.0))
     cv2.add(direction, cv2.subtract(slope, slope), dst=direction)  # + 0, or NaN with the slope
     return slope.reshape(np.shape(gx)), direction.reshape(np.shape(gx))
+
+
+def slope_of_gradient(gx: np.ndarray, gy: np.ndarray, variance: np.ndarray):
+    """A fused gradient's slope and ascent azimuth (:func:`slope_and_direction`) and the azimuth's
+    variance by the delta method, ``variance / |grad|^2`` (inf where the gradient is exactly zero).
+
+    Float32 of the inputs' shape (contiguous, at most 2-D). Returns ``(slope_rad, dir_rad,
+    dir_var)``, new arrays.
+    """
+    norm2 = ops.norm2(gx, gy)
+    slope_rad, dir_rad = slope_and_direction(gx, gy, norm2=norm2)
+    return slope_rad, dir_rad, cv2.divide(ops.mat(variance), ops.mat(norm2)).reshape(np.shape(gx))
