@@ -25,6 +25,8 @@ Three sets of figures, printed and never asserted:
   ratio to the core update (compiled kernels, as the service runs) of the same cloud's ground
   points, timed in turn in the same run; ``height_ms`` is the heights-above-ground estimate alone,
   ``unrefined_ms`` the segmentation without the refinement of its labels (``refine = false``).
+- ``raw.end_to_end[...]``: a real-shaped 128 x 1024 organized scan of the forest from its bytes to
+  the map, as a ratio to Patchwork++ alone on the same cloud (:func:`raw_end_to_end`).
 """
 
 from __future__ import annotations
@@ -199,6 +201,63 @@ def time_segmentation(n_rays: tuple[int, float], repeats: int) -> list[Result]:
                               unrefined_ms=round(bare.median_ms, 2))]
 
 
+def raw_end_to_end(repeats: int) -> list[Result]:
+    """A real-shaped raw scan end to end against Patchwork++ alone on the same cloud, timed in turn.
+
+    One organized 128 x 1024 revolution over the ``forest`` (Ouster's layout: PointCloud2 CDR,
+    no-returns as (0, 0, 0)), through what a raw source's cloud takes: the decode, the no-returns
+    set aside, the segmentation (Patchwork++, the overhang test, the refinement, the heights) and
+    the update of a map with history by the ground points (compiled kernels, the service's default
+    map). Patchwork++ alone is the binding's ``estimateGround`` on the finite points, the floor
+    no raw pipeline goes below. Parts: the overhang test and the refinement alone.
+    """
+    from slopemap import wire
+    from slopemap.core.pose import Pose
+    from slopemap.segment.overhang import passed_under
+    from slopemap.segment.refine import Refinement, refine_ground
+    from slopemap_lab.sim.drivers import encode_driver_cloud_cdr
+    from slopemap_lab.sim.objects import forest
+    from slopemap_lab.sim.organized import organized_scan
+
+    lidar = LidarOptions(rings=128, azimuth_step_deg=360.0 / 1024)
+    pose = Pose(0, (0.0, 0.0, 0.0))
+    cloud = organized_scan(forest(), pose, lidar, np.random.default_rng(0), no_return="zero")
+    payload = encode_driver_cloud_cdr(cloud, "ouster")
+    height_m = lidar.mount_height_m
+    segmenter = make_segmenter(SegmentationParams())
+    sp = segmenter.params
+    mapper = SlopeMapper(CoreParams(), compiled.KERNELS)
+    compiled.warm_up()
+    lift = np.array([0.0, 0.0, height_m], np.float32)  # the sensor frame, levelled, to the map's
+
+    def end_to_end():
+        xyz = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
+        no_return = ~xyz.any(axis=1)
+        seen = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
+        seg = segmenter.segment(np.ascontiguousarray(seen), height_m)
+        return mapper.update(np.compress(seg.ground, xyz, axis=0) + lift, None, pose)
+
+    xyz0 = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
+    finite = np.ascontiguousarray(xyz0[xyz0.any(axis=1)])
+    seen0 = np.where(~xyz0.any(axis=1)[:, None], np.float32(np.nan), xyz0)
+    for _ in range(5):  # a map with history, Patchwork++ with its temporal state, as in steady state
+        end_to_end()
+    estimator = segmenter._estimator(height_m)  # the very estimator the segmentation runs
+    ground0 = segmenter.segment(seen0, height_m).ground
+    paired = time_interleaved({
+        "patchwork": lambda: estimator.estimateGround(finite),
+        "end_to_end": end_to_end,
+        "overhang": lambda: passed_under(seen0, ground0, sp.elevated_step_m, sp.min_range_m),
+        "refine": lambda: refine_ground(seen0, ground0, Refinement.of(sp)),
+    }, repeats=repeats)
+    tag = f"{lidar.rings}x{len(lidar.azimuths_rad)}, {len(finite) // 1000}k returns, forest"
+    floor = summarise(f"segment.patchwork_alone[{tag}]", paired["patchwork"])
+    return [floor, summarise(f"raw.end_to_end[{tag}]", paired["end_to_end"], baseline=floor, target="<= 1.5 x",
+                             what="decode, segmentation, overhang test, refinement, update"),
+            summarise(f"segment.overhang[{tag}]", paired["overhang"], baseline=floor),
+            summarise(f"segment.refine[{tag}]", paired["refine"], baseline=floor)]
+
+
 def run(*, quick: bool = False) -> list[Result]:
     """Every figure, with OpenCV's threads as the service sets them by default."""
     from slopemap.config import ComputeSection
@@ -213,6 +272,7 @@ def run(*, quick: bool = False) -> list[Result]:
         repeats = 5 if quick else 20
         for n_rays in ((64, 0.18), (128, 0.15)):
             results += time_segmentation(n_rays, repeats)
+        results += raw_end_to_end(repeats)
         return results
     finally:
         cv2.setNumThreads(previous)
