@@ -155,7 +155,7 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     rest_fns = {
         "variance": lambda: fusion.measurement_variance(
             grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0), params.fusion),
-        "slope_of_gradient": lambda: stages.slope_and_direction(slope.grad_x, slope.grad_y),
+        "slope_of_gradient": lambda: mapper.kernels.slope_of_gradient(slope.grad_x, slope.grad_y, slope.slope_var),
         "roughness_gradient": lambda: stages.gradient(rough_f.value, rough_f.known, resolution_m),
         "lethal_and_cost": lambda: assemble.lethal_map(slope, rough_f, params.lethal, resolution_m),
         "traverse": lambda: assemble.traverse_layers(slope, rough_f, lethal_m, params.traverse, kernel_cells),
