@@ -110,7 +110,6 @@ class LoopRun(SceneRun):
         self.log_name = spec.name
         self.run_sets = spec.sets
 
-    @property
     def picture_name(self) -> str:
         return f"{self.name}-loop.png"
 
