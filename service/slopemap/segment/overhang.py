@@ -9,7 +9,7 @@ it, so the test holds on any terrain.
 On a polar grid of azimuth and range bins, each bin holds the lowest elevation (``z / r``) of its
 returns; a suffix minimum along the range gives, for every bin, the lowest elevation of all
 returns farther out, and a point ``(r, z)`` is passed under when that is below ``(z - margin) /
-r``. numpy only: one scatter-minimum, one accumulate, no sort.
+r``. numpy only: one scatter-minimum, one row-wise suffix minimum, no sort.
 """
 
 from __future__ import annotations
@@ -55,8 +55,13 @@ def passed_under(xyz: np.ndarray, candidates: np.ndarray, margin_m: float, min_r
     np.minimum.at(lowest, cell, zi / ri)
     # Suffix minimum along the range: the lowest elevation of every return at least that far; a
     # point reads the range bin after its own (the last holds no point: MAX_RANGE_M is left out).
-    farther = np.minimum.accumulate(lowest.reshape(bins, AZIMUTH_BINS)[::-1], axis=0)[::-1].ravel()
-    under = farther[cell + AZIMUTH_BINS] < (zi - np.float32(margin_m)) / ri
+    # Row by row in place, from the farthest row with a return in: numpy's accumulate along the
+    # first axis runs element by element, a row-wide minimum runs vectorised, and the rows beyond
+    # the farthest return stay +inf.
+    farther = lowest.reshape(bins, AZIMUTH_BINS)
+    for row in range(int(k.max()) - 1, -1, -1):
+        np.minimum(farther[row], farther[row + 1], out=farther[row])
+    under = lowest[cell + AZIMUTH_BINS] < (zi - np.float32(margin_m)) / ri
     hit = idx[under]
     out[hit] = candidates[hit]
     return out
