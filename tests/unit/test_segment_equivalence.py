@@ -2,7 +2,7 @@
 
 ``reference_passed_under``, ``reference_height_above_ground`` and ``reference_refine_ground`` below
 are copies of those versions, kept as the reference: on random clouds (a rolling floor, boxes and
-crowns above it, points under them, no-returns, random labels) the service's functions must return
+crowns above it, points beyond the ground, no-returns, random labels) the service's functions must return
 the same labels and the same heights, bit for bit (NaNs where the reference has them).
 """
 
@@ -309,6 +309,9 @@ def _cloud(seed: int, n: int, extent_m: float, nan_share: float) -> tuple[np.nda
     if n:
         xyz[rng.random(n) < 0.02] = xyz[0]
     ground = (kind >= 3) | (rng.random(n) < 0.3)
+    far = rng.random(n) < 0.05  # beyond the ground's grid
+    xyz[far, :2] *= np.float32(4.0)
+    ground[far] = False
     xyz[rng.random(n) < nan_share] = np.nan
     return xyz, ground
 

@@ -105,5 +105,9 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
     c = np.floor(p[:, 0] / cell_m).astype(np.int64) - ix0
     r = np.floor(p[:, 1] / cell_m).astype(np.int64) - iy0
     inside = (c >= 0) & (c < cols) & (r >= 0) & (r < rows)
-    out[other[inside]] = (p[inside, 2] - grid[r[inside], c[inside]]).astype(np.float32)
+    # Off the grid reads a NaN cell appended to it (the NaN the output starts with): one gather
+    # and one scatter over the points, not one boolean selection per array.
+    cell = np.where(inside, r * cols + c, rows * cols)
+    ground_m = np.append(grid.ravel(), np.nan)
+    out[other] = (p[:, 2] - ground_m[cell]).astype(np.float32)
     return out
