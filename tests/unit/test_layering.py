@@ -8,8 +8,8 @@ bottom up:
 
     core <- wire <- config <- pipeline <- service <- view <- cli
     core, wire, config <- ros2 (rmw_zenoh's keys, tokens, attachments, type hashes; no session) <- service
-    core <- segment (ground segmentation of raw clouds) <- config, pipeline
-    core <- compiled (numba twins of the core's loops, same bits) <- pipeline, service
+    core <- compiled (numba twins of the core's loops, same bits) <- segment, pipeline, service
+    core, compiled <- segment (ground segmentation of raw clouds) <- config, pipeline
     core, wire <- bag <- recording (offline replay runs the pipeline, renders, reads Status)
     core <- render;  core, wire <- client (what users' code reads the map with)
 
@@ -43,7 +43,7 @@ SERVICE_MAY_IMPORT: dict[str, frozenset[str]] = {
     "core": frozenset(),
     "compiled": frozenset({"core"}),
     "wire": frozenset({"core"}),
-    "segment": frozenset({"core"}),
+    "segment": frozenset({"core", "compiled"}),
     "config": frozenset({"core", "segment"}),
     "render": frozenset({"core"}),
     "client": frozenset({"core", "wire"}),

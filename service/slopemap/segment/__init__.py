@@ -6,7 +6,7 @@ height above the ground. Every segmenter hands its labels to :func:`~slopemap.se
 which refines them (:mod:`slopemap.segment.refine`: roofs and object bases off the ground) before
 the heights are taken. :func:`make_segmenter` builds the one ``SegmentationParams.method`` names;
 Patchwork++ (``pypatchworkpp``, imported only when built) is the one there is. numpy, OpenCV and
-scipy's graph components; no transport here.
+the refinement's compiled graph components (:mod:`slopemap.compiled.components`); no transport here.
 """
 
 from slopemap.segment.base import GroundSegmenter, Segmentation, check_cloud

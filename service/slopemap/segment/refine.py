@@ -21,7 +21,7 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
   cell's lowest stay ground.
 
-numpy and scipy's graph components only.
+numpy, and the components of the cells' graph compiled (:mod:`slopemap.compiled.components`).
 """
 
 from __future__ import annotations
@@ -35,14 +35,6 @@ from slopemap.segment.height import MAX_CELLS, height_above_ground
 
 if TYPE_CHECKING:
     from slopemap.segment.params import SegmentationParams
-
-#: Neighbour offsets ``(rows, cols)`` within two cells, one of each +/- pair: a gap of one cell
-#: (an object's side, whose points are not ground) still links, or steps between, its two sides.
-_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1),
-            (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2))
-_OFFSET_ROWS = np.array([dr for dr, _ in _OFFSETS])[None, :]
-_OFFSET_COLS = np.array([dc for _, dc in _OFFSETS])[None, :]
-
 
 class _LowestGround:
     """The lowest ground height per cell of a square grid over the ground points.
@@ -83,42 +75,15 @@ def elevated_cells(grid: _LowestGround, step_m: float, max_area_m2: float, small
     and never up (see module), and those of components no larger than ``small_area_m2``.
 
     The graph has one node per cell with ground; its edges join cells within two cells whose
-    lowest heights differ by at most ``step_m``.
+    lowest heights differ by at most ``step_m``. Its components are found by a compiled
+    union-find over the grid (:mod:`slopemap.compiled.components`): listing the pairs of a grid
+    in numpy arrays and labelling a sparse graph cost about as much as the segmentation itself.
     """
-    known = np.flatnonzero(np.isfinite(grid.z_min))
-    node_of = np.full(grid.rows * grid.cols, -1, dtype=np.int64)
-    node_of[known] = np.arange(len(known))
-    r, c = np.divmod(known, grid.cols)
-    # Every (cell, offset) pair at once: (K, 12) arrays.
-    rr, cc = r[:, None] + _OFFSET_ROWS, c[:, None] + _OFFSET_COLS
-    inside = (rr < grid.rows) & (cc >= 0) & (cc < grid.cols)
-    nb = np.where(inside, rr * grid.cols + cc, 0)
-    hit = inside & (node_of[nb] >= 0)
-    a = np.broadcast_to(np.arange(len(known))[:, None], hit.shape)[hit]
-    nb = nb[hit]
-    b = node_of[nb]
-    dz = grid.z_min[nb] - grid.z_min[known[a]]
-    linked = np.abs(dz) <= step_m
-    # scipy loads with the first raw cloud, not with the configuration that names this package.
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    # numba loads with the first raw cloud, not with the configuration that names this package.
+    from slopemap.compiled import components
 
-    n = len(known)
-    graph = coo_matrix((np.ones(int(linked.sum()), dtype=np.int8), (a[linked], b[linked])), shape=(n, n))
-    n_comp, comp = connected_components(graph, directed=False)
-    # A step between two components: the one below rises to the other, the one above drops to it.
-    step = ~linked & (comp[a] != comp[b])
-    up, down = step & (dz > 0), step & (dz < 0)  # b above a / b below a
-    lower = np.concatenate([comp[a[up]], comp[b[down]]])
-    upper = np.concatenate([comp[b[up]], comp[a[down]]])
-    rises = np.bincount(lower, minlength=n_comp)
-    drops = np.bincount(upper, minlength=n_comp)
-    area_m2 = np.bincount(comp, minlength=n_comp) * grid.cell_m ** 2
-    top = (drops > 0) & (rises == 0) & (area_m2 <= max_area_m2)
-    out = np.zeros((2, grid.rows * grid.cols), dtype=bool)
-    out[0, known] = top[comp]
-    out[1, known] = (area_m2 <= small_area_m2)[comp]
-    return out[0], out[1]
+    return components.elevated_cells(grid.z_min, grid.rows, grid.cols, grid.cell_m, step_m, max_area_m2,
+                                     small_area_m2)
 
 
 @dataclasses.dataclass(frozen=True)

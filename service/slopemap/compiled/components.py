@@ -1,0 +1,118 @@
+"""The raw-cloud refinement's elevated cells (:func:`slopemap.segment.refine.elevated_cells`) as
+compiled loops over its grid (numba), the same masks as a graph's connected components give.
+
+A numpy path lists every (cell, neighbour) pair of the grid in arrays twelve times the cells, builds
+a sparse graph of the linked ones and labels its connected components with scipy. Here one sweep
+links the pairs in a union-find forest, and a second sweep over the same pairs marks the components
+that rise to or drop to another. The masks depend only on the partition into components, their
+sizes and the steps between them, never on how the components are numbered, so they are the same
+bits (``tests/unit/test_segment_equivalence.py``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from slopemap.compiled import cache
+
+#: Neighbour offsets ``(rows, cols)`` within two cells, one of each +/- pair: a gap of one cell
+#: (an object's side, whose points are not ground) still links, or steps between, its two sides.
+_OFFSETS = np.array([(0, 1), (1, -1), (1, 0), (1, 1),
+                     (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2)], np.int64)
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _root(parent, i):  # pragma: no cover - compiled
+    """The root of ``i``'s tree, halving the path on the way."""
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, small_area_m2, top,
+              small):  # pragma: no cover - compiled
+    """``top`` and ``small`` (bool ``(rows * cols,)``, False on entry) of the lowest heights
+    ``z_min`` (float64 ``(rows * cols,)``, m, +inf without ground): the graph's masks."""
+    n = rows * cols
+    parent = np.arange(n)
+    for cell in range(n):
+        za = z_min[cell]
+        if not np.isfinite(za):
+            continue
+        r, c = cell // cols, cell % cols
+        for k in range(offsets.shape[0]):
+            rr, cc = r + offsets[k, 0], c + offsets[k, 1]
+            if rr >= rows or cc < 0 or cc >= cols:
+                continue
+            nb = rr * cols + cc
+            zb = z_min[nb]
+            if np.isfinite(zb) and abs(zb - za) <= step_m:
+                ra, rb = _root(parent, cell), _root(parent, nb)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    size = np.zeros(n, np.int64)
+    for cell in range(n):
+        if np.isfinite(z_min[cell]):
+            root = _root(parent, cell)
+            parent[cell] = root  # from here on every cell's parent is its root
+            size[root] += 1
+    rises = np.zeros(n, np.bool_)
+    drops = np.zeros(n, np.bool_)
+    for cell in range(n):
+        za = z_min[cell]
+        if not np.isfinite(za):
+            continue
+        r, c = cell // cols, cell % cols
+        for k in range(offsets.shape[0]):
+            rr, cc = r + offsets[k, 0], c + offsets[k, 1]
+            if rr >= rows or cc < 0 or cc >= cols:
+                continue
+            nb = rr * cols + cc
+            zb = z_min[nb]
+            if not np.isfinite(zb):
+                continue
+            dz = zb - za
+            if abs(dz) <= step_m:
+                continue
+            ra, rb = parent[cell], parent[nb]
+            if ra == rb:
+                continue
+            if dz > 0:  # the neighbour above: its component drops to this one, this one rises
+                rises[ra] = True
+                drops[rb] = True
+            elif dz < 0:
+                rises[rb] = True
+                drops[ra] = True
+    for cell in range(n):
+        if np.isfinite(z_min[cell]):
+            root = parent[cell]
+            area_m2 = np.float64(size[root]) * cell_area_m2
+            top[cell] = drops[root] and not rises[root] and area_m2 <= max_area_m2
+            small[cell] = area_m2 <= small_area_m2
+
+
+def elevated_cells(z_min: np.ndarray, rows: int, cols: int, cell_m: float, step_m: float, max_area_m2: float,
+                   small_area_m2: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`slopemap.segment.refine.elevated_cells` of a grid's lowest heights, compiled.
+
+    Args:
+        z_min: float64 ``(rows * cols,)``, m, the lowest ground height per cell, +inf without ground.
+        rows, cols: the grid's shape. cell_m: its cell side, m.
+        step_m, max_area_m2, small_area_m2: as the refinement's.
+
+    Returns:
+        Two bool ``(rows * cols,)`` masks, the tops and the small components' cells.
+    """
+    top = np.zeros(rows * cols, np.bool_)
+    small = np.zeros(rows * cols, np.bool_)
+    _elevated(np.ascontiguousarray(z_min, np.float64), rows, cols, _OFFSETS, float(step_m), float(cell_m) ** 2,
+              float(max_area_m2), float(small_area_m2), top, small)
+    return top, small
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) before the first raw cloud needs it."""
+    elevated_cells(np.array([0.0, np.inf, 1.0, 0.1]), 2, 2, 0.3, 0.5, 10.0, 1.0)
