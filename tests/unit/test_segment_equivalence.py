@@ -334,13 +334,15 @@ def test_passed_under_gives_the_references_labels(cloud, margin_m, min_range_m):
 
 
 @settings(max_examples=150, deadline=None)
-@given(cloud=_clouds, cell_m=st.sampled_from([0.3, 1.0, 2.5]), fill_m=st.sampled_from([0.0, 1.0, 4.0]),
-       as64=st.booleans())
-def test_height_above_ground_gives_the_references_heights(cloud, cell_m, fill_m, as64):
+@given(cloud=_clouds, cell_m=st.sampled_from([0.3, 1.0, 2.5, np.float64(0.7)]), fill_m=st.sampled_from([0.0, 1.0, 4.0]),
+       dtype=st.sampled_from([np.float32, np.float64, np.float16]), strided=st.booleans())
+def test_height_above_ground_gives_the_references_heights(cloud, cell_m, fill_m, dtype, strided):
     xyz, ground = cloud
+    xyz = xyz.astype(dtype)
     ground = ground & np.isfinite(xyz).all(axis=1)  # ground points are finite (the segmentation's)
-    if as64:
-        xyz = xyz.astype(np.float64)
+    if strided:  # a view of a wider record, read-only as a decoded message is
+        xyz = np.column_stack([xyz, np.zeros(len(xyz), dtype)])[:, :3]
+        xyz.setflags(write=False)
     _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m),
           reference_height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m))
 

@@ -6,6 +6,9 @@ a parked car, behind a wall) take the mean of their known 8-neighbours, one ring
 pass, out to ``fill_m``. A point's height above ground is its z less its cell's ground height.
 On a grade g the estimate is off by up to ``g * cell_m / 2`` (15 cm on a lethal 16.7 deg slope
 with 1 m cells): enough to tell a 0.3 m obstacle from the ground, not to measure a curb.
+
+The passes over the points are compiled (:mod:`slopemap.compiled.heights`, the same bits as the
+numpy path kept for other dtypes); the mean and the fill of the small grid are numpy and OpenCV.
 """
 
 from __future__ import annotations
@@ -91,6 +94,41 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
         float32 ``(N,)``: 0 on ground points, z less the ground height of the point's cell on the
         others, NaN for non-finite points and where no ground is known within ``fill_m``.
     """
+    xyz = np.asarray(xyz)
+    # The dtype numpy divides the points by the cell side in: the compiled passes take it.
+    dtype = np.result_type(xyz.dtype, cell_m)
+    if dtype not in (np.float32, np.float64):
+        return _height_above_ground_numpy(xyz, ground, cell_m=cell_m, fill_m=fill_m)
+    # numba loads with the first raw cloud, not with the configuration that names this package.
+    from slopemap.compiled import heights
+
+    out = np.full(len(xyz), np.nan, dtype=np.float32)
+    pts = np.ascontiguousarray(xyz, dtype)
+    ground = np.ascontiguousarray(ground, np.bool_)
+    cell = dtype.type(cell_m)
+    n, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
+    if n == 0:
+        return out
+    passes = int(math.ceil(fill_m / cell_m))
+    ix0, iy0 = int(ix_min) - passes, int(iy_min) - passes
+    cols = int(ix_max) + passes + 1 - ix0
+    rows = int(iy_max) + passes + 1 - iy0
+    if rows * cols > MAX_CELLS:
+        raise ValueError(f"the ground points span {cols} x {rows} cells of {cell_m} m, more than "
+                         f"{MAX_CELLS}; use a coarser height cell or a shorter range")
+    count = np.zeros(rows * cols, np.int64)
+    total = np.zeros(rows * cols, np.float64)
+    heights.ground_sums(pts, ground, cell, ix0, iy0, cols, count, total)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        grid = np.where(count > 0, total / count, np.nan).reshape(rows, cols)
+    grid = np.ascontiguousarray(fill_from_neighbours(grid, passes))
+    heights.heights_over(pts, ground, cell, ix0, iy0, grid, out)
+    return out
+
+
+def _height_above_ground_numpy(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, fill_m: float
+                               ) -> np.ndarray:
+    """:func:`height_above_ground` in numpy, for points of a dtype the compiled passes do not take."""
     out = np.full(len(xyz), np.nan, dtype=np.float32)
     out[ground] = 0.0
     if not ground.any():

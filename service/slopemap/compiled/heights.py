@@ -1,0 +1,84 @@
+"""Heights above the ground (:func:`slopemap.segment.height.height_above_ground`) with the passes
+over the points compiled (numba), the same bits as its numpy path.
+
+The numpy path gathers the ground points, bins them with ``np.bincount`` and gathers the other
+finite points to read their cells, each step a temporary the size of the cloud. Here three loops
+over the points do it in place: the ground's bounding box, the per-cell count and float64 sum of
+its heights (in point order, as ``bincount`` adds), and each other point's height over its cell,
+in the points' own precision where numpy computes in it (the division by the cell side) and in
+float64 where numpy promotes (the sums, the difference with the grid). The mean and the fill of
+the small grid stay the numpy path's own (``tests/unit/test_segment_equivalence.py``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from slopemap.compiled import cache
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def ground_bounds(xyz, ground, cell):  # pragma: no cover - compiled
+    """``(n, ix_min, ix_max, iy_min, iy_max)``: how many ``ground`` rows of ``xyz`` there are and
+    the range of their cells' columns and rows (``floor(x / cell)``, ``cell`` of the points' dtype)."""
+    n = 0
+    ix_min = iy_min = np.int64(0)
+    ix_max = iy_max = np.int64(0)
+    for k in range(xyz.shape[0]):
+        if not ground[k]:
+            continue
+        ix = np.int64(np.floor(xyz[k, 0] / cell))
+        iy = np.int64(np.floor(xyz[k, 1] / cell))
+        if n == 0:
+            ix_min = ix_max = ix
+            iy_min = iy_max = iy
+        else:
+            ix_min, ix_max = min(ix_min, ix), max(ix_max, ix)
+            iy_min, iy_max = min(iy_min, iy), max(iy_max, iy)
+        n += 1
+    return n, ix_min, ix_max, iy_min, iy_max
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def ground_sums(xyz, ground, cell, ix0, iy0, cols, count, total):  # pragma: no cover - compiled
+    """Adds each ground point to its cell's ``count`` (int64) and float64 ``total`` of heights, in
+    point order."""
+    for k in range(xyz.shape[0]):
+        if ground[k]:
+            key = (np.int64(np.floor(xyz[k, 1] / cell)) - iy0) * cols + (np.int64(np.floor(xyz[k, 0] / cell)) - ix0)
+            count[key] += 1
+            total[key] += np.float64(xyz[k, 2])
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def heights_over(xyz, ground, cell, ix0, iy0, height, out):  # pragma: no cover - compiled
+    """``out`` (float32, NaN on entry): 0 on ground points, z less the float64 ``height`` (rows,
+    cols) of its cell on the other finite points on the grid."""
+    rows, cols = height.shape
+    for k in range(xyz.shape[0]):
+        if ground[k]:
+            out[k] = 0.0
+            continue
+        x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        c = np.int64(np.floor(x / cell)) - ix0
+        r = np.int64(np.floor(y / cell)) - iy0
+        if c >= 0 and c < cols and r >= 0 and r < rows:
+            out[k] = np.float32(np.float64(z) - height[r, c])
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) for float32 and float64 clouds, writable and
+    read-only (numba compiles each apart), before the first raw cloud needs them."""
+    for dtype in (np.float32, np.float64):
+        for writable in (True, False):
+            xyz = np.array([[0.5, 0.5, 0.0], [3.0, 0.5, 1.0], [0.5, 9.0, 1.0]], dtype)
+            xyz.setflags(write=writable)
+            ground = np.array([True, False, False])
+            cell = dtype(1.0)
+            ground_bounds(xyz, ground, cell)
+            count, total = np.zeros(1, np.int64), np.zeros(1, np.float64)
+            ground_sums(xyz, ground, cell, 0, 0, 1, count, total)
+            heights_over(xyz, ground, cell, 0, 0, np.zeros((1, 1)), np.full(3, np.nan, np.float32))
