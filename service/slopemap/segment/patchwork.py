@@ -85,7 +85,7 @@ class PatchworkSegmenter:
         finite = finite_rows(xyz)
         rows = np.flatnonzero(finite)
         if len(rows) >= 3:
-            cloud = xyz if len(rows) == n else np.ascontiguousarray(xyz[rows])
+            cloud = xyz if len(rows) == n else np.take(xyz, rows, axis=0)  # a row gather, faster than xyz[rows]
             with self._lock:
                 est = self._estimator(float(height))
                 est.estimateGround(cloud)

@@ -159,7 +159,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
         tall = ~ground & (hag >= np.float32(obstacle_min_m)) & (hag <= np.float32(spec.obstacle_max_m))
     # Object bases: in a cell holding an obstacle point, the ground points above base_tol_m over
     # the cell's lowest go (a top's cells held only their own points: the lowest is unchanged).
-    cells = grid.cells(np.compress(tall, xyz[:, :2], axis=0))
+    cells = grid.cells(np.compress(tall, xyz, axis=0)[:, :2])  # whole rows: numpy's fast row gather
     occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
     occupied[cells[cells >= 0]] = True
     cell_of = grid.cell_of
