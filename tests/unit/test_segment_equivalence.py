@@ -308,6 +308,8 @@ def _cloud(seed: int, n: int, extent_m: float, nan_share: float) -> tuple[np.nda
     xyz[edges, :2] = np.round(xyz[edges, :2] / 0.3) * np.float32(0.3)
     if n:
         xyz[rng.random(n) < 0.02] = xyz[0]
+    signed_zero = rng.random(n) < 0.02  # heights of 0 and -0 tied in a cell
+    xyz[signed_zero, 2] = np.where(rng.random(int(signed_zero.sum())) < 0.5, np.float32(-0.0), np.float32(0.0))
     ground = (kind >= 3) | (rng.random(n) < 0.3)
     far = rng.random(n) < 0.05  # beyond the ground's grid
     xyz[far, :2] *= np.float32(4.0)
@@ -325,7 +327,7 @@ def _same(a: np.ndarray, b: np.ndarray) -> None:
     assert a.tobytes() == b.tobytes()  # bit for bit, NaNs too
 
 
-@pytest.mark.filterwarnings("ignore:divide by zero:RuntimeWarning")  # a return at the origin, min_range_m 0
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # a return at the origin, min_range_m 0, divides by 0
 @settings(max_examples=150, deadline=None)
 @given(cloud=_clouds, margin_m=st.sampled_from([0.0, 0.2, 0.5]), min_range_m=st.sampled_from([0.0, 0.5, 2.0]))
 def test_passed_under_gives_the_references_labels(cloud, margin_m, min_range_m):
@@ -348,12 +350,14 @@ def test_height_above_ground_gives_the_references_heights(cloud, cell_m, fill_m,
 
 
 @settings(max_examples=150, deadline=None)
-@given(cloud=_clouds, cell_m=st.sampled_from([0.3, 0.5]), step_m=st.sampled_from([0.2, 0.5]),
+@given(cloud=_clouds, cell_m=st.sampled_from([0.3, 0.5, np.float64(0.4)]), as64=st.booleans(), step_m=st.sampled_from([0.2, 0.5]),
        max_area_m2=st.sampled_from([2.0, 30.0]), small_area_m2=st.sampled_from([0.0, 0.5]),
        obstacle_max_m=st.sampled_from([np.inf, 2.0]))
-def test_refine_ground_gives_the_references_labels_and_heights(cloud, cell_m, step_m, max_area_m2, small_area_m2,
-                                                               obstacle_max_m):
+def test_refine_ground_gives_the_references_labels_and_heights(cloud, cell_m, as64, step_m, max_area_m2,
+                                                               small_area_m2, obstacle_max_m):
     xyz, ground = cloud
+    if as64:
+        xyz = xyz.astype(np.float64)
     spec = Refinement(cell_m=cell_m, step_m=step_m, max_area_m2=max_area_m2, small_area_m2=small_area_m2,
                       base_tol_m=0.05, obstacle_min_m=0.3, height_cell_m=1.0, height_fill_m=4.0,
                       obstacle_max_m=obstacle_max_m)

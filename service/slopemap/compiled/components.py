@@ -94,6 +94,22 @@ def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, sma
             small[cell] = area_m2 <= small_area_m2
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def lowest_ground(xyz, rows, cell, ix0, iy0, cols, cell_of, z, z_min):  # pragma: no cover - compiled
+    """For the points ``rows`` of ``xyz`` in turn: its cell (``floor(x / cell)``, ``cell`` of the
+    points' dtype) into ``cell_of``, its float64 height into ``z``, and the lowest into ``z_min``
+    (+inf on entry), as ``np.minimum.at`` keeps it: of two equal heights (0 and -0), the later."""
+    for j in range(rows.shape[0]):
+        k = rows[j]
+        key = (np.int64(np.floor(xyz[k, 1] / cell)) - iy0) * cols + (np.int64(np.floor(xyz[k, 0] / cell)) - ix0)
+        cell_of[j] = key
+        zk = np.float64(xyz[k, 2])
+        z[j] = zk
+        low = z_min[key]
+        if not (low < zk or np.isnan(low)):
+            z_min[key] = zk
+
+
 def elevated_cells(z_min: np.ndarray, rows: int, cols: int, cell_m: float, step_m: float, max_area_m2: float,
                    small_area_m2: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`slopemap.segment.refine.elevated_cells` of a grid's lowest heights, compiled.
@@ -116,3 +132,9 @@ def elevated_cells(z_min: np.ndarray, rows: int, cols: int, cell_m: float, step_
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) before the first raw cloud needs it."""
     elevated_cells(np.array([0.0, np.inf, 1.0, 0.1]), 2, 2, 0.3, 0.5, 10.0, 1.0)
+    for dtype in (np.float32, np.float64):
+        for writable in (True, False):
+            xyz = np.array([[0.5, 0.5, 0.0], [3.0, 0.5, 1.0]], dtype)
+            xyz.setflags(write=writable)
+            lowest_ground(xyz, np.arange(2), dtype(1.0), 0, 0, 4, np.zeros(2, np.int64), np.zeros(2),
+                          np.full(4, np.inf))

@@ -36,6 +36,7 @@ from slopemap.segment.height import MAX_CELLS, height_above_ground
 if TYPE_CHECKING:
     from slopemap.segment.params import SegmentationParams
 
+
 class _LowestGround:
     """The lowest ground height per cell of a square grid over the ground points.
 
@@ -47,15 +48,40 @@ class _LowestGround:
             ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``).
     """
 
-    def __init__(self, xyz_ground: np.ndarray, cell_m: float) -> None:
-        ij = np.floor(xyz_ground[:, :2] / cell_m).astype(np.int64)
+    def __init__(self, xyz: np.ndarray, ground: np.ndarray, cell_m: float) -> None:
+        """The grid of the points ``ground`` (bool ``(N,)``, at least one) of ``xyz`` (float ``(N, 3)``, m)."""
         self.cell_m = cell_m
-        self.ix0, self.iy0 = int(ij[:, 0].min()), int(ij[:, 1].min())
-        self.cols = int(ij[:, 0].max()) + 1 - self.ix0
-        self.rows = int(ij[:, 1].max()) + 1 - self.iy0
+        # The dtype numpy divides the points by the cell side in: the compiled loop takes it.
+        dtype = np.result_type(xyz.dtype, cell_m)
+        if dtype not in (np.float32, np.float64):
+            self._numpy(np.compress(ground, xyz, axis=0), cell_m)
+            return
+        # numba loads with the first raw cloud, not with the configuration that names this package.
+        from slopemap.compiled import components, heights
+
+        pts = np.ascontiguousarray(xyz, dtype)
+        ground = np.ascontiguousarray(ground, np.bool_)
+        cell = dtype.type(cell_m)
+        _, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
+        self._size(int(ix_min), int(ix_max), int(iy_min), int(iy_max))
+        rows = np.flatnonzero(ground)
+        self.cell_of = np.empty(len(rows), np.int64)
+        self.z = np.empty(len(rows), np.float64)
+        self.z_min = np.full(self.rows * self.cols, np.inf)
+        components.lowest_ground(pts, rows, cell, self.ix0, self.iy0, self.cols, self.cell_of, self.z, self.z_min)
+
+    def _size(self, ix_min: int, ix_max: int, iy_min: int, iy_max: int) -> None:
+        self.ix0, self.iy0 = ix_min, iy_min
+        self.cols = ix_max + 1 - self.ix0
+        self.rows = iy_max + 1 - self.iy0
         if self.rows * self.cols > MAX_CELLS:
-            raise ValueError(f"the ground points span {self.cols} x {self.rows} cells of {cell_m} m, more "
+            raise ValueError(f"the ground points span {self.cols} x {self.rows} cells of {self.cell_m} m, more "
                              f"than {MAX_CELLS}; use a coarser refine cell or a shorter range")
+
+    def _numpy(self, xyz_ground: np.ndarray, cell_m: float) -> None:
+        """The grid in numpy, for points of a dtype the compiled loop does not take."""
+        ij = np.floor(xyz_ground[:, :2] / cell_m).astype(np.int64)
+        self._size(int(ij[:, 0].min()), int(ij[:, 0].max()), int(ij[:, 1].min()), int(ij[:, 1].max()))
         self.cell_of = (ij[:, 1] - self.iy0) * self.cols + (ij[:, 0] - self.ix0)
         self.z = xyz_ground[:, 2].astype(np.float64)
         self.z_min = np.full(self.rows * self.cols, np.inf)
@@ -142,7 +168,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
     if not ground.any():
         return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
     g = np.flatnonzero(ground)
-    grid = _LowestGround(np.take(xyz, g, axis=0), cell_m)  # take: a row gather, faster than xyz[g]
+    grid = _LowestGround(xyz, ground, cell_m)
     top, small = elevated_cells(grid, step_m, spec.max_area_m2, spec.small_area_m2)
     z = grid.z
     # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
