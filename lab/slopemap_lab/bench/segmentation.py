@@ -232,7 +232,7 @@ def raw_end_to_end(repeats: int) -> list[Result]:
 
     def end_to_end():
         xyz = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
-        no_return = ~xyz.any(axis=1)
+        no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)  # as the raw pipeline tests it
         seen = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
         seg = segmenter.segment(np.ascontiguousarray(seen), height_m)
         return mapper.update(np.compress(seg.ground, xyz, axis=0) + lift, None, pose)

@@ -66,7 +66,9 @@ class RawGround:
         if not height_m > 0:
             raise Rejected("raw_no_sensor_height", f"the sensor of {source.name} is {height_m:g} m above the vehicle "
                                                    "frame; set input.ground_segmentation.sensor_height_m")
-        no_return = ~xyz.any(axis=1)  # (0, 0, 0); NaN rows are any()-true and stay non-finite
+        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. Three column tests: numpy's any()
+        # along rows of three is far slower than the tests themselves.
+        no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
         seen = xyz if level is None else xyz @ level[0].T
         if no_return.any():
             seen = np.where(no_return[:, None], np.float32(np.nan), seen)
