@@ -3,10 +3,10 @@ compiled loops over its grid (numba), the same masks as a graph's connected comp
 
 A numpy path lists every (cell, neighbour) pair of the grid in arrays twelve times the cells, builds
 a sparse graph of the linked ones and labels its connected components with scipy. Here one sweep
-links the pairs in a union-find forest, and a second sweep over the same pairs marks the components
-that rise to or drop to another. The masks depend only on the partition into components, their
-sizes and the steps between them, never on how the components are numbered, so they are the same
-bits (``tests/unit/test_segment_equivalence.py``).
+links the pairs in a union-find forest and keeps the steps, and a pass over the steps marks the
+components that rise to or drop to another. The masks depend only on the partition into
+components, their sizes and the steps between them, never on how the components are numbered, so
+they are the same bits (``tests/unit/test_segment_equivalence.py``).
 """
 
 from __future__ import annotations
@@ -38,21 +38,36 @@ def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, sma
     ``z_min`` (float64 ``(rows * cols,)``, m, +inf without ground): the graph's masks."""
     n = rows * cols
     parent = np.arange(n)
-    for cell in range(n):
-        za = z_min[cell]
-        if not np.isfinite(za):
-            continue
-        r, c = cell // cols, cell % cols
-        for k in range(offsets.shape[0]):
-            rr, cc = r + offsets[k, 0], c + offsets[k, 1]
-            if rr >= rows or cc < 0 or cc >= cols:
+    # The steps, (lower cell, upper cell): kept in the sweep that links, and read once the
+    # components are known.
+    lower = np.empty(64, np.int64)
+    upper = np.empty(64, np.int64)
+    steps = 0
+    for r in range(rows):
+        for c in range(cols):
+            cell = r * cols + c
+            za = z_min[cell]
+            if not np.isfinite(za):
                 continue
-            nb = rr * cols + cc
-            zb = z_min[nb]
-            if np.isfinite(zb) and abs(zb - za) <= step_m:
-                ra, rb = _root(parent, cell), _root(parent, nb)
-                if ra != rb:
-                    parent[max(ra, rb)] = min(ra, rb)
+            for k in range(offsets.shape[0]):
+                rr, cc = r + offsets[k, 0], c + offsets[k, 1]
+                if rr >= rows or cc < 0 or cc >= cols:
+                    continue
+                nb = rr * cols + cc
+                zb = z_min[nb]
+                if not np.isfinite(zb):
+                    continue
+                dz = zb - za
+                if abs(dz) <= step_m:
+                    ra, rb = _root(parent, cell), _root(parent, nb)
+                    if ra != rb:
+                        parent[max(ra, rb)] = min(ra, rb)
+                elif dz > 0 or dz < 0:
+                    if steps == lower.shape[0]:  # grown by doubling
+                        lower = np.concatenate((lower, np.empty(steps, np.int64)))
+                        upper = np.concatenate((upper, np.empty(steps, np.int64)))
+                    lower[steps], upper[steps] = (cell, nb) if dz > 0 else (nb, cell)
+                    steps += 1
     size = np.zeros(n, np.int64)
     for cell in range(n):
         if np.isfinite(z_min[cell]):
@@ -61,31 +76,11 @@ def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, sma
             size[root] += 1
     rises = np.zeros(n, np.bool_)
     drops = np.zeros(n, np.bool_)
-    for cell in range(n):
-        za = z_min[cell]
-        if not np.isfinite(za):
-            continue
-        r, c = cell // cols, cell % cols
-        for k in range(offsets.shape[0]):
-            rr, cc = r + offsets[k, 0], c + offsets[k, 1]
-            if rr >= rows or cc < 0 or cc >= cols:
-                continue
-            nb = rr * cols + cc
-            zb = z_min[nb]
-            if not np.isfinite(zb):
-                continue
-            dz = zb - za
-            if abs(dz) <= step_m:
-                continue
-            ra, rb = parent[cell], parent[nb]
-            if ra == rb:
-                continue
-            if dz > 0:  # the neighbour above: its component drops to this one, this one rises
-                rises[ra] = True
-                drops[rb] = True
-            elif dz < 0:
-                rises[rb] = True
-                drops[ra] = True
+    for j in range(steps):
+        lo, up = parent[lower[j]], parent[upper[j]]
+        if lo != up:  # a step within a component is no step between components
+            rises[lo] = True
+            drops[up] = True
     for cell in range(n):
         if np.isfinite(z_min[cell]):
             root = parent[cell]
