@@ -9,7 +9,8 @@ it, so the test holds on any terrain.
 On a polar grid of azimuth and range bins, each bin holds the lowest elevation (``z / r``) of its
 returns; a suffix minimum along the range gives, for every bin, the lowest elevation of all
 returns farther out, and a point ``(r, z)`` is passed under when that is below ``(z - margin) /
-r``. numpy only: one scatter-minimum, one row-wise suffix minimum, no sort.
+r``. The azimuths and ranges are numpy's; the bins' loops are compiled
+(:mod:`slopemap.compiled.rays`). No sort.
 """
 
 from __future__ import annotations
@@ -49,19 +50,15 @@ def passed_under(xyz: np.ndarray, candidates: np.ndarray, margin_m: float, min_r
     a = ((np.arctan2(y[idx], x[idx]) + np.float32(np.pi)) * np.float32(AZIMUTH_BINS / (2 * np.pi))).astype(np.int64)
     np.minimum(a, AZIMUTH_BINS - 1, out=a)
     bins = int(np.ceil(MAX_RANGE_M / RANGE_BIN_M)) + 1
-    k = (ri * np.float32(1.0 / RANGE_BIN_M)).astype(np.int64)
-    cell = k * AZIMUTH_BINS + a  # range-major: the accumulate below runs over whole rows
-    lowest = np.full(bins * AZIMUTH_BINS, np.inf, np.float32)
-    np.minimum.at(lowest, cell, zi / ri)
-    # Suffix minimum along the range: the lowest elevation of every return at least that far; a
+    # Per range-major bin (azimuth within range), the lowest elevation of its returns; its suffix
+    # minimum along the range gives the lowest elevation of every return at least that far, and a
     # point reads the range bin after its own (the last holds no point: MAX_RANGE_M is left out).
-    # Row by row in place, from the farthest row with a return in: numpy's accumulate along the
-    # first axis runs element by element, a row-wide minimum runs vectorised, and the rows beyond
-    # the farthest return stay +inf.
-    farther = lowest.reshape(bins, AZIMUTH_BINS)
-    for row in range(int(k.max()) - 1, -1, -1):
-        np.minimum(farther[row], farther[row + 1], out=farther[row])
-    under = lowest[cell + AZIMUTH_BINS] < (zi - np.float32(margin_m)) / ri
+    # Compiled: a scatter-minimum, a suffix minimum and a comparison, no temporaries.
+    # numba loads with the first raw cloud, not with the configuration that names this package.
+    from slopemap.compiled import rays
+
+    under = np.empty(len(idx), bool)
+    rays.passed_under_bins(ri, zi, a, np.float32(1.0 / RANGE_BIN_M), np.float32(margin_m), bins, AZIMUTH_BINS, under)
     hit = idx[under]
     out[hit] = candidates[hit]
     return out
