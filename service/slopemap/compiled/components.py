@@ -6,7 +6,8 @@ a sparse graph of the linked ones and labels its connected components with scipy
 links the pairs in a union-find forest and keeps the steps, and a pass over the steps marks the
 components that rise to or drop to another. The masks depend only on the partition into
 components, their sizes and the steps between them, never on how the components are numbered, so
-they are the same bits (``tests/unit/test_segment_equivalence.py``).
+they are the same bits (``tests/unit/test_segment_equivalence.py``). The grid itself, each ground
+point's cell and each cell's lowest height, is one loop over the ground points too.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
   cell's lowest stay ground.
 
-numpy, and the components of the cells' graph compiled (:mod:`slopemap.compiled.components`).
+numpy, with the lowest ground per cell and the components of the cells' graph compiled
+(:mod:`slopemap.compiled.components`).
 """
 
 from __future__ import annotations
