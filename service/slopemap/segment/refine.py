@@ -21,7 +21,8 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
   cell's lowest stay ground.
 
-numpy and scipy's graph components only.
+numpy, with the lowest ground per cell and the components of the cells' graph compiled
+(:mod:`slopemap.compiled.components`).
 """
 
 from __future__ import annotations
@@ -36,13 +37,6 @@ from slopemap.segment.height import MAX_CELLS, height_above_ground
 if TYPE_CHECKING:
     from slopemap.segment.params import SegmentationParams
 
-#: Neighbour offsets ``(rows, cols)`` within two cells, one of each +/- pair: a gap of one cell
-#: (an object's side, whose points are not ground) still links, or steps between, its two sides.
-_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1),
-            (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2))
-_OFFSET_ROWS = np.array([dr for dr, _ in _OFFSETS])[None, :]
-_OFFSET_COLS = np.array([dc for _, dc in _OFFSETS])[None, :]
-
 
 class _LowestGround:
     """The lowest ground height per cell of a square grid over the ground points.
@@ -55,15 +49,40 @@ class _LowestGround:
             ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``).
     """
 
-    def __init__(self, xyz_ground: np.ndarray, cell_m: float) -> None:
-        ij = np.floor(xyz_ground[:, :2] / cell_m).astype(np.int64)
+    def __init__(self, xyz: np.ndarray, ground: np.ndarray, cell_m: float) -> None:
+        """The grid of the points ``ground`` (bool ``(N,)``, at least one) of ``xyz`` (float ``(N, 3)``, m)."""
         self.cell_m = cell_m
-        self.ix0, self.iy0 = int(ij[:, 0].min()), int(ij[:, 1].min())
-        self.cols = int(ij[:, 0].max()) + 1 - self.ix0
-        self.rows = int(ij[:, 1].max()) + 1 - self.iy0
+        # The dtype numpy divides the points by the cell side in: the compiled loop takes it.
+        dtype = np.result_type(xyz.dtype, cell_m)
+        if dtype not in (np.float32, np.float64):
+            self._numpy(np.compress(ground, xyz, axis=0), cell_m)
+            return
+        # numba loads with the first raw cloud, not with the configuration that names this package.
+        from slopemap.compiled import components, heights
+
+        pts = np.ascontiguousarray(xyz, dtype)
+        ground = np.ascontiguousarray(ground, np.bool_)
+        cell = dtype.type(cell_m)
+        _, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
+        self._size(int(ix_min), int(ix_max), int(iy_min), int(iy_max))
+        rows = np.flatnonzero(ground)
+        self.cell_of = np.empty(len(rows), np.int64)
+        self.z = np.empty(len(rows), np.float64)
+        self.z_min = np.full(self.rows * self.cols, np.inf)
+        components.lowest_ground(pts, rows, cell, self.ix0, self.iy0, self.cols, self.cell_of, self.z, self.z_min)
+
+    def _size(self, ix_min: int, ix_max: int, iy_min: int, iy_max: int) -> None:
+        self.ix0, self.iy0 = ix_min, iy_min
+        self.cols = ix_max + 1 - self.ix0
+        self.rows = iy_max + 1 - self.iy0
         if self.rows * self.cols > MAX_CELLS:
-            raise ValueError(f"the ground points span {self.cols} x {self.rows} cells of {cell_m} m, more "
+            raise ValueError(f"the ground points span {self.cols} x {self.rows} cells of {self.cell_m} m, more "
                              f"than {MAX_CELLS}; use a coarser refine cell or a shorter range")
+
+    def _numpy(self, xyz_ground: np.ndarray, cell_m: float) -> None:
+        """The grid in numpy, for points of a dtype the compiled loop does not take."""
+        ij = np.floor(xyz_ground[:, :2] / cell_m).astype(np.int64)
+        self._size(int(ij[:, 0].min()), int(ij[:, 0].max()), int(ij[:, 1].min()), int(ij[:, 1].max()))
         self.cell_of = (ij[:, 1] - self.iy0) * self.cols + (ij[:, 0] - self.ix0)
         self.z = xyz_ground[:, 2].astype(np.float64)
         self.z_min = np.full(self.rows * self.cols, np.inf)
@@ -83,42 +102,15 @@ def elevated_cells(grid: _LowestGround, step_m: float, max_area_m2: float, small
     and never up (see module), and those of components no larger than ``small_area_m2``.
 
     The graph has one node per cell with ground; its edges join cells within two cells whose
-    lowest heights differ by at most ``step_m``.
+    lowest heights differ by at most ``step_m``. Its components are found by a compiled
+    union-find over the grid (:mod:`slopemap.compiled.components`): listing the pairs of a grid
+    in numpy arrays and labelling a sparse graph cost about as much as the segmentation itself.
     """
-    known = np.flatnonzero(np.isfinite(grid.z_min))
-    node_of = np.full(grid.rows * grid.cols, -1, dtype=np.int64)
-    node_of[known] = np.arange(len(known))
-    r, c = np.divmod(known, grid.cols)
-    # Every (cell, offset) pair at once: (K, 12) arrays.
-    rr, cc = r[:, None] + _OFFSET_ROWS, c[:, None] + _OFFSET_COLS
-    inside = (rr < grid.rows) & (cc >= 0) & (cc < grid.cols)
-    nb = np.where(inside, rr * grid.cols + cc, 0)
-    hit = inside & (node_of[nb] >= 0)
-    a = np.broadcast_to(np.arange(len(known))[:, None], hit.shape)[hit]
-    nb = nb[hit]
-    b = node_of[nb]
-    dz = grid.z_min[nb] - grid.z_min[known[a]]
-    linked = np.abs(dz) <= step_m
-    # scipy loads with the first raw cloud, not with the configuration that names this package.
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    # numba loads with the first raw cloud, not with the configuration that names this package.
+    from slopemap.compiled import components
 
-    n = len(known)
-    graph = coo_matrix((np.ones(int(linked.sum()), dtype=np.int8), (a[linked], b[linked])), shape=(n, n))
-    n_comp, comp = connected_components(graph, directed=False)
-    # A step between two components: the one below rises to the other, the one above drops to it.
-    step = ~linked & (comp[a] != comp[b])
-    up, down = step & (dz > 0), step & (dz < 0)  # b above a / b below a
-    lower = np.concatenate([comp[a[up]], comp[b[down]]])
-    upper = np.concatenate([comp[b[up]], comp[a[down]]])
-    rises = np.bincount(lower, minlength=n_comp)
-    drops = np.bincount(upper, minlength=n_comp)
-    area_m2 = np.bincount(comp, minlength=n_comp) * grid.cell_m ** 2
-    top = (drops > 0) & (rises == 0) & (area_m2 <= max_area_m2)
-    out = np.zeros((2, grid.rows * grid.cols), dtype=bool)
-    out[0, known] = top[comp]
-    out[1, known] = (area_m2 <= small_area_m2)[comp]
-    return out[0], out[1]
+    return components.elevated_cells(grid.z_min, grid.rows, grid.cols, grid.cell_m, step_m, max_area_m2,
+                                     small_area_m2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,7 +169,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
     if not ground.any():
         return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
     g = np.flatnonzero(ground)
-    grid = _LowestGround(np.take(xyz, g, axis=0), cell_m)  # take: a row gather, faster than xyz[g]
+    grid = _LowestGround(xyz, ground, cell_m)
     top, small = elevated_cells(grid, step_m, spec.max_area_m2, spec.small_area_m2)
     z = grid.z
     # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
@@ -194,7 +186,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
         tall = ~ground & (hag >= np.float32(obstacle_min_m)) & (hag <= np.float32(spec.obstacle_max_m))
     # Object bases: in a cell holding an obstacle point, the ground points above base_tol_m over
     # the cell's lowest go (a top's cells held only their own points: the lowest is unchanged).
-    cells = grid.cells(np.compress(tall, xyz[:, :2], axis=0))
+    cells = grid.cells(np.compress(tall, xyz, axis=0)[:, :2])  # whole rows: numpy's fast row gather
     occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
     occupied[cells[cells >= 0]] = True
     cell_of = grid.cell_of
