@@ -71,7 +71,8 @@ NO_ZENOH = ("core", "wire", "config", "render", "bag", "pipeline", "compiled", "
 ENTRY_POINTS = ("slopemap.__main__",)
 #: Libraries a service that maps ground clouds never needs: each loads only with the feature that uses it.
 #: (numba's own start checks the version of an installed scipy, so the top package may load with the
-#: compiled kernels; its sparse graph code, what the raw-cloud refinement uses, must not.)
+#: compiled kernels where the lab or the tests installed it; its sparse graph code must not: the
+#: service no longer uses it.)
 HEAVY = ("scipy.sparse", "pypatchworkpp", "aiohttp", "foxglove", "skimage")
 
 
