@@ -110,3 +110,20 @@ def test_the_wait_is_judged_on_the_buffer_and_arrivals_now():
     assert track.wait_ns(700 * MS) == 300 * MS + 20 * MS
     wall.now_ns += 2 * S  # no pose for 2 s: the stream stopped
     assert track.wait_ns(700 * MS) == 0
+
+
+def test_after_time_goes_back_a_cloud_waits_for_the_restarted_streams_first_pose():
+    # The old stream's poses arrived long ago; the cloud that went back cleared them. The new
+    # stream's first pose may reach the service just after the cloud: the cloud waits for it.
+    clock = {"now": 0}
+    track = PoseTrack(PoseBuffer(400, 100 * MS), ResetRule(backwards_ns=1_000 * MS, pose_jump_m=5.0),
+                      wait_margin_ns=20 * MS, wall_ns=lambda: clock["now"])
+    for k in range(4):
+        clock["now"] = k * 50 * MS
+        track.add(Pose(100_000 * MS + k * 50 * MS, (0.0, 0.0, 0.0)))
+    clock["now"] = 5_000 * MS  # seconds later: the old stream has stopped
+    assert track.wait_ns(0) == 0
+    track.clear()
+    assert track.wait_ns(0) > 0
+    clock["now"] += 2_000 * MS  # and no pose came: nothing to wait for any more
+    assert track.wait_ns(0) == 0

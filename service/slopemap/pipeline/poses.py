@@ -11,6 +11,7 @@ from __future__ import annotations
 import threading
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 from slopemap.config import ServiceConfig
 from slopemap.core.pose import PERIOD_GAPS, Pose, PoseBuffer
@@ -39,6 +40,7 @@ class PoseTrack:
         #: wall-clock arrivals of the newest poses, ns: the wait must cover the gap between arrivals
         self._arrivals_ns: deque[int] = deque(maxlen=PERIOD_GAPS + 1)
         self._reset_pending: str | None = None  # reason, set by add, taken by the worker
+        self._restarted_ns: int | None = None  # wall clock of the last clear: a new stream starts
 
     @classmethod
     def of(cls, cfg: ServiceConfig, wall_ns: Callable[[], int]) -> PoseTrack:
@@ -76,9 +78,12 @@ class PoseTrack:
         return reason
 
     def clear(self) -> None:
-        """Forget every buffered pose (time went back: they belong to the time before)."""
+        """Forget every buffered pose (time went back: they belong to the time before). Until the
+        next pose arrives, the stream counts as arriving since now: a cloud that went back with it
+        waits for the restarted stream's first pose, which it may have overtaken."""
         with self._lock:
             self._buffer.clear()
+            self._restarted_ns = self._wall_ns()
 
     def wait_ns(self, stamp_ns: int) -> int:
         """How long a cloud stamped ``stamp_ns`` would wait now for a later pose, ns (0: not at all);
@@ -87,7 +92,11 @@ class PoseTrack:
             return self._wait_ns(stamp_ns)
 
     def _wait_ns(self, stamp_ns: int) -> int:
-        return pose_wait_ns(stamp_ns, self._buffer, self._arrivals_ns, self._wall_ns(), self._wait_margin_ns)
+        arrivals: Any = self._arrivals_ns
+        restarted = self._restarted_ns
+        if restarted is not None and (not arrivals or arrivals[-1] < restarted):
+            arrivals = [restarted]
+        return pose_wait_ns(stamp_ns, self._buffer, arrivals, self._wall_ns(), self._wait_margin_ns)
 
     def lookup(self, stamp_ns: int, *, wait: bool = False) -> tuple[Pose | None, bool | None]:
         """The pose at ``stamp_ns`` (:meth:`PoseBuffer.lookup`, None: none is close enough), and
