@@ -6,6 +6,7 @@ standing on the ground go to the obstacle layer instead.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -17,6 +18,51 @@ from slopemap.pipeline.placement import CloudFrame, CloudPoints
 from slopemap.pipeline.sources import CloudInput
 from slopemap.segment.base import GroundSegmenter
 from slopemap.segment.params import SegmentationParams
+
+
+@dataclasses.dataclass(frozen=True)
+class Levelled:
+    """A raw cloud made ready for its segmentation.
+
+    Attributes:
+        xyz_m: float32 ``(N, 3)``, m: the cloud's points in its sensor's frame, as decoded (and deskewed).
+        seen_m: float32 ``(N, 3)``, m, C-contiguous: the same points levelled (z up, the sensor at the
+            origin), no-returns NaN: what the segmenter is given.
+        height_m: the sensor's height above the ground under it, m (> 0).
+    """
+
+    xyz_m: np.ndarray
+    seen_m: np.ndarray
+    height_m: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Split:
+    """What a segmentation says of a raw cloud's N points.
+
+    Attributes:
+        ground: bool ``(N,)``: the ground points.
+        obstacle: bool ``(N,)``: the obstacle points (non-ground, in the obstacle band, outside
+            ``min_range_m``), None when obstacles are not kept.
+        refined_off: points the refinement took off the ground.
+    """
+
+    ground: np.ndarray
+    obstacle: np.ndarray | None
+    refined_off: int
+
+
+def split_of(segmenter: GroundSegmenter, seen_m: np.ndarray, height_m: float, params: SegmentationParams, *,
+             obstacles: bool) -> Split:
+    """Segment ``seen_m`` (float32 ``(N, 3)``, m, levelled, :attr:`Levelled.seen_m`) from a sensor
+    ``height_m`` (m) above the ground; the obstacle points too when ``obstacles``. The same in the
+    worker thread and in a segmentation worker process, so both give the same bits."""
+    seg = segmenter.segment(seen_m, height_m)
+    keep = None
+    if obstacles:
+        near = np.square(seen_m[:, :2]).sum(axis=1) < np.float32(params.min_range_m) ** 2  # the vehicle itself
+        keep = seg.obstacles(params.obstacle_min_m, params.obstacle_max_m) & ~near
+    return Split(seg.ground, keep, int(seg.refined_off))
 
 
 class RawGround:
@@ -49,10 +95,22 @@ class RawGround:
         slope the vehicle stands on. Points at exactly (0, 0, 0) are a driver's no-returns: never
         ground, never obstacles, counted in ``points_no_return``.
 
+        The three steps (:meth:`level`, :func:`split_of`, :meth:`finish`) are apart so that the
+        middle one can run in a segmentation worker process (``compute.segmentation_workers``).
+
         Raises:
             Rejected: ``raw_not_in_sensor_frame`` (no extrinsic: the cloud is in the map or vehicle
                 frame), ``raw_no_sensor_height`` (the sensor is not above the ground and
                 ``sensor_height_m`` is unset).
+        """
+        levelled = self.level(source, frame, points, vehicle)
+        return self.finish(source, points, levelled, self.split(source.name, levelled))
+
+    def level(self, source: CloudInput, frame: CloudFrame, points: CloudPoints, vehicle: Pose) -> Levelled:
+        """The points a raw cloud is segmented by (see :meth:`ground_of`); no-returns counted.
+
+        Raises:
+            Rejected: ``raw_not_in_sensor_frame``, ``raw_no_sensor_height`` (see :meth:`ground_of`).
         """
         if frame.extrinsic is None:
             raise Rejected("raw_not_in_sensor_frame", f"raw cloud frame_id {frame.name!r} is the map or vehicle "
@@ -73,18 +131,30 @@ class RawGround:
         if no_return.any():
             seen = np.where(no_return[:, None], np.float32(np.nan), seen)
             self._counters.add("points_no_return", int(no_return.sum()), source=source.name)
-        seg = self._segmenter(source.name).segment(np.ascontiguousarray(seen, np.float32), height_m)
-        self._counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
-        self._counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
-        self._counters.add("points_refined_off", seg.refined_off, source=source.name)
-        obstacles = None
-        if self._obstacles:
-            near = np.square(seen[:, :2]).sum(axis=1) < np.float32(params.min_range_m) ** 2  # the vehicle itself
-            keep = seg.obstacles(params.obstacle_min_m, params.obstacle_max_m) & ~near
-            # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
-            obstacles = np.compress(keep, xyz, axis=0)
-        roughness = None if points.roughness is None else points.roughness[seg.ground]
-        return CloudPoints(np.compress(seg.ground, xyz, axis=0), roughness, obstacles)
+        return Levelled(xyz, np.ascontiguousarray(seen, np.float32), float(height_m))
+
+    def split(self, name: str, levelled: Levelled) -> Split:
+        """:func:`split_of` by source ``name``'s own segmenter, in this process."""
+        return split_of(self._segmenter(name), levelled.seen_m, levelled.height_m, self._params,
+                        obstacles=self._obstacles)
+
+    def finish(self, source: CloudInput, points: CloudPoints, levelled: Levelled, split: Split) -> CloudPoints:
+        """The ground (and obstacle) points of ``points`` by ``split``, counted for ``source``.
+
+        Raises:
+            ValueError: ``split`` is not of ``levelled``'s points (a worker's answer to another cloud).
+        """
+        n = len(levelled.xyz_m)
+        if split.ground.shape != (n,) or (split.obstacle is not None and split.obstacle.shape != (n,)):
+            raise ValueError(f"a segmentation of {split.ground.shape} points for a cloud of {n}")
+        ground = split.ground
+        self._counters.add("points_segmented_ground", int(ground.sum()), source=source.name)
+        self._counters.add("points_segmented_other", int((~ground).sum()), source=source.name)
+        self._counters.add("points_refined_off", split.refined_off, source=source.name)
+        # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
+        obstacles = None if split.obstacle is None else np.compress(split.obstacle, levelled.xyz_m, axis=0)
+        roughness = None if points.roughness is None else points.roughness[ground]
+        return CloudPoints(np.compress(ground, levelled.xyz_m, axis=0), roughness, obstacles)
 
     def _segmenter(self, name: str) -> GroundSegmenter:
         segmenter = self._segmenters.get(name)
