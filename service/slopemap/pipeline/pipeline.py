@@ -35,7 +35,7 @@ from slopemap.pipeline.decode import encoding_text, read_pose, screen_cloud_byte
 from slopemap.pipeline.errors import Rejected
 from slopemap.pipeline.placement import CloudFrame, CloudPoints, Frames, cloud_frame, to_map
 from slopemap.pipeline.poses import PoseTrack
-from slopemap.pipeline.raw import RawGround
+from slopemap.pipeline.raw import Levelled, RawGround, Split
 from slopemap.pipeline.refusals import Refusals
 from slopemap.pipeline.resets import ResetRule
 from slopemap.pipeline.sources import CloudInput
@@ -69,6 +69,29 @@ class Latest:
     """
 
     snapshot: MapSnapshot
+    received_ns: int
+
+
+@dataclasses.dataclass(frozen=True)
+class Begun:
+    """A cloud between :meth:`Pipeline.begin_cloud` and :meth:`Pipeline.end_cloud`.
+
+    Attributes:
+        source: the source it came from (None: unnamed).
+        frame: the frame it is read in.
+        vehicle: the vehicle pose at its stamp.
+        points: its points (deskewed), in ``frame``.
+        levelled: a raw cloud's points to segment, None for any other.
+        started_s: ``time.perf_counter()`` when it began: its update time counts from there.
+        received_ns: its arrival, ``time.perf_counter_ns()``.
+    """
+
+    source: CloudInput | None
+    frame: CloudFrame
+    vehicle: Pose
+    points: CloudPoints
+    levelled: Levelled | None
+    started_s: float
     received_ns: int
 
 
@@ -117,7 +140,7 @@ class Pipeline:
         self._resets = ResetRule.of(cfg.reset)
         self._wall_ns = wall_ns
         self._block_for_poses = block_for_poses
-        self._newest_cloud_stamp_ns: int | None = None  # of the clouds placed since the last reset
+        self._newest_cloud_stamp_ns: int | None = None  # of the clouds begun (posed) since the last reset
         self._cloud_wall_ns: int | None = None  # wall-clock arrival of the newest decoded cloud
 
     def use_extrinsics(self, extrinsics: Mapping[str, Pose]) -> None:
@@ -190,6 +213,30 @@ class Pipeline:
         ``received_ns``: arrival of the cloud, ``time.perf_counter_ns()`` (default: now); the age
         of the map is counted from it. ``source``: the cloud source it came from (its frame and
         extrinsic overrides apply, a raw one is segmented, and it is counted for it too).
+
+        The same as :meth:`begin_cloud` then :meth:`end_cloud` with the segmentation done here.
+        """
+        begun = self.begin_cloud(payload, encoding, received_ns=received_ns, source=source)
+        if begun is None:
+            return None
+        split = None
+        if begun.levelled is not None:
+            try:
+                split = self._raw.split(begun.source.name, begun.levelled)  # type: ignore[union-attr]
+            except Exception as exc:  # a bug in the segmentation must not end the service
+                self.refusals.internal(exc, source)
+                return None
+        return self.end_cloud(begun, split)
+
+    def begin_cloud(self, payload: bytes, encoding: Any = None, *, received_ns: int | None = None,
+                    source: CloudInput | None = None,
+                    before_reset: Callable[[], None] | None = None) -> Begun | None:
+        """The first half of :meth:`process_cloud`: decode, reset if due, pose, deskew and, for a raw
+        source, the levelled points to segment (:attr:`Begun.levelled`); None if refused (counted).
+        Never raises.
+
+        ``before_reset``: called before the map is reset for this cloud, so that clouds begun
+        earlier and not yet ended can end first, in their order (the parallel path's drain).
         """
         started_s = time.perf_counter()
         received_ns = time.perf_counter_ns() if received_ns is None else received_ns
@@ -200,18 +247,40 @@ class Pipeline:
             if not _any_finite_z(cloud.xyz):  # nothing to map: the map must age, not look fresh
                 raise Rejected("no_finite_points", f"none of the cloud's {len(cloud.xyz)} points has a finite z")
             self._cloud_wall_ns = self._wall_ns()
-            self._reset_if_due(cloud.stamp_ns)
+            self._reset_if_due(cloud.stamp_ns, before_reset)
             frame = cloud_frame(cloud.frame_id, source, self._frames)
             vehicle = self._vehicle_at(cloud.stamp_ns)
             points = CloudPoints(cloud.xyz, cloud.roughness)
             if cloud.time_s is not None and frame.kind != "map":
                 points = self._deskewed(points, cloud.time_s, cloud.stamp_ns, frame, vehicle)
+            levelled = None
             if source is not None and source.kind == "raw":
-                points = self._raw.ground_of(source, frame, points, vehicle)
-            placed = to_map(points, frame, vehicle)
+                levelled = self._raw.level(source, frame, points, vehicle)
+            # A cloud's stamp counts from here: the next cloud's reset rule must see it even while
+            # this one is still being segmented elsewhere.
             newest_ns = self._newest_cloud_stamp_ns
             self._newest_cloud_stamp_ns = cloud.stamp_ns if newest_ns is None else max(newest_ns, cloud.stamp_ns)
-            snapshot = self.mapper.update(placed.points.xyz_m, placed.points.roughness, vehicle,
+        except wire.WireError as exc:  # Rejected included
+            self.refusals.cloud(exc, source)
+            return None
+        except Exception as exc:  # a bug must not end the service
+            self.refusals.internal(exc, source)
+            return None
+        return Begun(source, frame, vehicle, points, levelled, started_s, received_ns)
+
+    def end_cloud(self, begun: Begun, split: Split | None = None) -> MapSnapshot | None:
+        """The second half of :meth:`process_cloud`: a raw cloud's ground by its ``split`` (None for
+        any other), placed and fused; the new snapshot, or None if refused (counted). Never raises.
+        Clouds must end in the order they began for the map to be that of :meth:`process_cloud`."""
+        source = begun.source
+        try:
+            points = begun.points
+            if begun.levelled is not None:
+                if split is None:
+                    raise ValueError("a raw cloud ended without its segmentation")
+                points = self._raw.finish(source, points, begun.levelled, split)  # type: ignore[arg-type]
+            placed = to_map(points, begun.frame, begun.vehicle)
+            snapshot = self.mapper.update(placed.points.xyz_m, placed.points.roughness, begun.vehicle,
                                           sensor_xy_m=placed.sensor_xy_m, obstacle_xyz_map=placed.points.obstacle_xyz_m)
         except wire.WireError as exc:  # Rejected included
             self.refusals.cloud(exc, source)
@@ -219,11 +288,11 @@ class Pipeline:
         except Exception as exc:  # a bug in the core must not end the service
             self.refusals.internal(exc, source)
             return None
-        self.times.add((time.perf_counter() - started_s) * 1e3)
+        self.times.add((time.perf_counter() - begun.started_s) * 1e3)
         self.counters.add("clouds_processed", source=None if source is None else source.name)
         if snapshot.stats.cells_spiked:  # wild returns, kept out of the map
             self.counters.add("cells_rejected_spike", snapshot.stats.cells_spiked)
-        self.latest = Latest(snapshot, received_ns)
+        self.latest = Latest(snapshot, begun.received_ns)
         return snapshot
 
     def _deskewed(self, points: CloudPoints, time_s: np.ndarray, stamp_ns: int, frame: CloudFrame,
@@ -249,8 +318,9 @@ class Pipeline:
         return CloudPoints(deskew(points.xyz_m, slice_of, rotations, translations), points.roughness,
                            points.obstacle_xyz_m)
 
-    def _reset_if_due(self, stamp_ns: int) -> None:
-        """Reset the map for what a pose asked, else if this cloud's stamp went back in time."""
+    def _reset_if_due(self, stamp_ns: int, before_reset: Callable[[], None] | None = None) -> None:
+        """Reset the map for what a pose asked, else if this cloud's stamp went back in time;
+        ``before_reset()`` first (see :meth:`begin_cloud`)."""
         reason = self.poses.take_reset()
         if reason is None:
             back_ns = self._resets.cloud_went_back_ns(self._newest_cloud_stamp_ns, stamp_ns)
@@ -259,6 +329,8 @@ class Pipeline:
                 self.log.warning("map reset requested (time_backwards): cloud stamp went back %.3f s", back_ns / 1e9)
                 self.poses.clear()  # the buffered poses belong to the time before the jump
         if reason is not None:
+            if before_reset is not None:
+                before_reset()
             self.reset(reason)
 
     def _vehicle_at(self, stamp_ns: int) -> Pose:
