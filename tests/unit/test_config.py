@@ -209,6 +209,7 @@ def test_bad_values_name_their_key(flags, prefix):
          "input.extrinsics.lidar.translation: must hold numbers, got '1' in ['1', 0, 0]"),
         ('[publish]\nmin_period_s = "0.5"\n', "publish.min_period_s: must be a number, got '0.5'"),
         ('[compute]\nthreads = "2"\n', "compute.threads: must be an integer, got '2'"),
+        ('[compute]\nsegmentation_workers = "2"\n', "compute.segmentation_workers: must be an integer, got '2'"),
     ],
 )
 def test_a_number_given_as_a_string_is_refused_naming_its_key(tmp_path, toml, message):
@@ -396,3 +397,7 @@ def test_a_cloud_source_with_unset_keys_writes_as_toml_and_reads_back(tmp_path):
     path = tmp_path / "out.toml"
     path.write_text(text)
     assert load(file=str(path), environ={}).config == loaded.config
+
+
+def test_segmentation_workers_below_zero_are_refused_naming_the_key():
+    assert _error(flags={"compute.segmentation_workers": -1}).startswith("compute.segmentation_workers: ")

@@ -443,6 +443,11 @@ class ComputeSection(Section):
                                                   "fusion loops: compiled (numba, compiled or loaded from its disk "
                                                   "cache before the service is ready) or numpy (the reference); "
                                                   "both give the same map to the bit")
+    segmentation_workers: int = Field(0, ge=0, le=16, description="worker processes that segment raw clouds "
+                                      "(sources of kind raw), each source always in the same one: 0 segments "
+                                      "in the worker thread; one per raw source lets two sources use two cores. "
+                                      "The map is the same to the bit; each process holds its own interpreter "
+                                      "(README, Measured numbers)")
 
 
 class LogSection(Section):
