@@ -96,12 +96,16 @@ class SourceSlots:
             self._count(self.received, source)
             self.dropped.setdefault(source, 0)
 
-    def take(self, timeout: float | None = None) -> tuple[str, Any] | None:
-        """``(source, item)`` of the oldest-stamped waiting item, waiting up to ``timeout`` s; None if none."""
+    def take(self, timeout: float | None = None, skip: frozenset[str] = frozenset()) -> tuple[str, Any] | None:
+        """``(source, item)`` of the oldest-stamped waiting item, waiting up to ``timeout`` s; None if none.
+        The sources in ``skip`` are passed over (their items stay, and a newer one still drops them)."""
         with self._cond:
-            if not self._waiting and not self._cond.wait_for(lambda: bool(self._waiting), timeout):
+            def ready() -> list[str]:
+                return [s for s in self._waiting if s not in skip]
+
+            if not ready() and not self._cond.wait_for(lambda: bool(ready()), timeout):
                 return None
-            source = min(self._waiting, key=lambda s: (self._waiting[s][0], s))
+            source = min(ready(), key=lambda s: (self._waiting[s][0], s))
             _, item = self._waiting.pop(source)
             return source, item
 

@@ -1,0 +1,317 @@
+""":class:`SegmentationWorkers`: raw clouds segmented in worker processes (``compute.segmentation_workers``).
+
+Why processes: Patchwork++'s binding holds the GIL, so two threads segment no faster than one.
+Each raw source is given to one worker for good (Patchwork++ keeps state between clouds, and the
+worker keeps each source's segmenter as :class:`~slopemap.pipeline.raw.RawGround` would), and a
+worker has at most one cloud at a time: the levelled points go down its pipe, the masks come back
+(:class:`~slopemap.pipeline.raw.Split`), made by :func:`~slopemap.pipeline.raw.split_of` as the
+worker thread would make them, so the bits are the same.
+
+A worker dies with the service: it ends at its pipe's end of file, and on Linux the kernel kills
+it when its parent dies (``PR_SET_PDEATHSIG``), even mid-cloud. A worker that ends or stops
+answering is replaced; its cloud and those of its sources until the new one is ready are refused
+as ``segmentation_worker_down`` (counted, the service goes on).
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import logging
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+import numpy as np
+
+from slopemap.pipeline.counters import Counters
+from slopemap.pipeline.errors import Rejected
+from slopemap.pipeline.raw import Levelled, Split, split_of
+from slopemap.segment.params import SegmentationParams
+
+#: How long a worker may take to answer one cloud before it is taken for hung and replaced, s.
+ANSWER_TIMEOUT_S = 10.0
+#: How long :meth:`SegmentationWorkers.start` waits for every worker to be ready, s (spawned
+#: interpreters import numpy, numba and Patchwork++, and load the compiled loops from numba's cache).
+READY_TIMEOUT_S = 120.0
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel to kill this process when its parent dies (Linux); exit if it already has."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass  # the pipe's end of file still ends the worker, once its cloud is done
+    if os.getppid() != parent_pid:  # the parent died before the request was made
+        os._exit(0)
+
+
+def _warm_cloud() -> np.ndarray:
+    """float32 ``(N, 3)``, m: a small ring scan of flat ground 1.8 m below, with a box on it, levelled."""
+    elev = np.radians(np.linspace(-25.0, -1.0, 16))[:, None]
+    az = np.radians(np.arange(0.0, 360.0, 2.0))[None, :]
+    d = np.stack(np.broadcast_arrays(np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)), -1)
+    p = d.reshape(-1, 3) * (1.8 / -d.reshape(-1, 3)[:, 2])[:, None]
+    box = (p[:, 0] > 3.0) & (p[:, 0] < 6.0) & (np.abs(p[:, 1]) < 1.0)
+    p[box, 2] = -0.3
+    return np.ascontiguousarray(p, np.float32)
+
+
+def _serve(conn: Connection, params: SegmentationParams, obstacles: bool, parent_pid: int) -> None:
+    """A worker's life: warm up, say ready, then segment each ``(source, height_m, seen_m)`` it is
+    sent until the pipe ends; answers ``("split", ground, obstacle, refined_off)`` or ``("error", text)``."""
+    _die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the service's to handle
+    from slopemap.segment import make_segmenter
+
+    # A throwaway segmenter: the sources' own must start from a clean Patchwork++ state, as in the
+    # worker thread, while the binding and the compiled loops load before the service is ready.
+    split_of(make_segmenter(params), _warm_cloud(), 1.8, params, obstacles=obstacles)
+    segmenters: dict[str, Any] = {}
+    conn.send(("ready", os.getpid()))
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        if message is None:
+            return
+        name, height_m, seen_m = message
+        try:
+            segmenter = segmenters.get(name)
+            if segmenter is None:
+                segmenter = segmenters[name] = make_segmenter(params)
+            split = split_of(segmenter, seen_m, height_m, params, obstacles=obstacles)
+            answer: tuple = ("split", split.ground, split.obstacle, split.refined_off)
+        except Exception as exc:  # the service counts it; the worker goes on
+            answer = ("error", f"{type(exc).__name__}: {exc}")
+        try:
+            conn.send(answer)
+        except (EOFError, OSError):
+            return
+
+
+class Pending:
+    """One raw cloud handed to a worker: :attr:`done` once answered (:attr:`split`) or lost (:attr:`error`)."""
+
+    __slots__ = ("name", "levelled", "split", "error", "sent_s")
+
+    def __init__(self, name: str, levelled: Levelled) -> None:
+        self.name = name
+        self.levelled = levelled
+        self.split: Split | None = None
+        self.error: Exception | None = None
+        self.sent_s: float | None = None  # time.monotonic() when it went down the pipe
+
+    @property
+    def done(self) -> bool:
+        return self.split is not None or self.error is not None
+
+
+class _Worker:
+    """One worker process, its end of the pipe and the clouds given to it, oldest first."""
+
+    def __init__(self, index: int, ctx: Any, params: SegmentationParams, obstacles: bool) -> None:
+        self.index = index
+        self.conn, child = ctx.Pipe(duplex=True)
+        self.process = ctx.Process(target=_serve, args=(child, params, obstacles, os.getpid()),
+                                   name=f"slopemap-segmentation-{index}", daemon=True)
+        self.process.start()
+        child.close()  # the worker's end lives in the worker alone: its death is this end's EOF
+        self.ready = False
+        self.queue: collections.deque[Pending] = collections.deque()
+
+    @property
+    def in_flight(self) -> Pending | None:
+        head = self.queue[0] if self.queue else None
+        return head if head is not None and head.sent_s is not None else None
+
+
+class SegmentationWorkers:
+    """``count`` worker processes segmenting raw clouds, each source always in the same one.
+
+    Not thread-safe: one thread (the service's worker) submits and polls.
+
+    Args:
+        params: ``input.ground_segmentation``.
+        count: how many processes (>= 1).
+        obstacles: keep the obstacle points (``core.obstacles.enabled``).
+        counters: where ``segmentation_worker_restarts`` is counted.
+        logger: where starts, deaths and restarts are told.
+    """
+
+    def __init__(self, params: SegmentationParams, count: int, *, obstacles: bool, counters: Counters,
+                 logger: logging.Logger) -> None:
+        if count < 1:
+            raise ValueError(f"compute.segmentation_workers must be >= 1 for worker processes, got {count}")
+        self._params = params
+        self._obstacles = obstacles
+        self._counters = counters
+        self._log = logger
+        # spawn, not fork: the service's process has Zenoh's and numba's threads, which fork would not carry
+        self._ctx = multiprocessing.get_context("spawn")
+        self._count = count
+        self._workers: list[_Worker] = []
+        self._assigned: dict[str, int] = {}  # source -> its worker, for good
+
+    @property
+    def ready(self) -> bool:
+        """Whether every worker is ready (a restarted one becomes ready at a :meth:`poll`)."""
+        return bool(self._workers) and all(w.ready for w in self._workers)
+
+    @property
+    def pids(self) -> list[int | None]:
+        """The workers' process ids, by worker."""
+        return [w.process.pid for w in self._workers]
+
+    def start(self, timeout_s: float = READY_TIMEOUT_S) -> None:
+        """:meth:`launch` then :meth:`wait_ready`."""
+        self.launch()
+        self.wait_ready(timeout_s)
+
+    def launch(self) -> None:
+        """Start every worker process; they get ready on their own (:meth:`wait_ready`)."""
+        self._workers = [_Worker(i, self._ctx, self._params, self._obstacles) for i in range(self._count)]
+
+    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
+        """Wait until every launched worker is ready.
+
+        Raises:
+            RuntimeError: a worker ended or was not ready within ``timeout_s`` (every worker is stopped).
+        """
+        deadline = time.monotonic() + timeout_s
+        for worker in self._workers:
+            while not worker.ready:
+                left = deadline - time.monotonic()
+                if left <= 0 or not worker.process.is_alive() and not worker.conn.poll():
+                    self.close()
+                    raise RuntimeError(f"segmentation worker {worker.index} did not start "
+                                       f"(exit code {worker.process.exitcode})")
+                if worker.conn.poll(min(left, 0.5)):
+                    self._read(worker)
+        self._log.info("%d segmentation worker processes ready: pids %s", self._count,
+                       ", ".join(str(p) for p in self.pids))
+
+    def worker_of(self, name: str) -> int:
+        """The worker of source ``name``: assigned on its first cloud, in turn, and kept."""
+        index = self._assigned.get(name)
+        if index is None:
+            index = self._assigned[name] = len(self._assigned) % self._count
+        return index
+
+    def submit(self, name: str, levelled: Levelled) -> Pending:
+        """Hand source ``name``'s levelled cloud to its worker (queued behind the one it has, if any).
+
+        Raises:
+            Rejected: ``segmentation_worker_down``: its worker is being restarted.
+        """
+        worker = self._workers[self.worker_of(name)]
+        if not worker.ready and worker.conn.poll():  # a restarted one may have become ready since
+            self._read(worker)
+            worker = self._workers[self.worker_of(name)]
+        if not worker.ready:
+            raise Rejected("segmentation_worker_down", f"the segmentation worker of {name} is restarting; "
+                                                       "its clouds are refused until it is ready")
+        pending = Pending(name, levelled)
+        worker.queue.append(pending)
+        self._send_next(worker)
+        return pending
+
+    def poll(self, timeout_s: float = 0.0) -> None:
+        """Read every answer there is, waiting up to ``timeout_s`` s for one; replace workers that
+        ended or hung (their clouds fail with ``segmentation_worker_down``)."""
+        waiting = {w.conn: w for w in self._workers if w.queue or not w.ready}
+        sentinels = [w.process.sentinel for w in self._workers]  # an idle worker's death is seen too
+        for ready in wait([*waiting, *sentinels], timeout_s):
+            worker = waiting.get(ready)  # type: ignore[call-overload]
+            if worker is not None:
+                self._read(worker)
+        now = time.monotonic()
+        for worker in list(self._workers):
+            if worker.process.is_alive():
+                head = worker.in_flight
+                if head is not None and now - head.sent_s > ANSWER_TIMEOUT_S:  # type: ignore[operator]
+                    self._replace(worker, f"gave no answer in {ANSWER_TIMEOUT_S:g} s")
+                continue
+            while self._current(worker) and worker.conn.poll():  # what it said before it ended counts
+                self._read(worker)
+            if self._current(worker):
+                self._replace(worker, f"ended (exit code {worker.process.exitcode})")
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        """Stop every worker: the pipe ends, then SIGTERM, then SIGKILL for one that lingers."""
+        for worker in self._workers:
+            try:
+                worker.conn.send(None)
+            except (OSError, ValueError):
+                pass
+            worker.conn.close()
+        deadline = time.monotonic() + timeout_s
+        for worker in self._workers:
+            worker.process.join(max(0.0, deadline - time.monotonic()))
+            if worker.process.is_alive():
+                worker.process.terminate()
+                worker.process.join(1.0)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join(1.0)
+        self._workers = []
+
+    # ------------------------------------------------------------------ inside
+
+    def _current(self, worker: _Worker) -> bool:
+        """Whether ``worker`` is still in service (not replaced)."""
+        return self._workers[worker.index] is worker
+
+    def _send_next(self, worker: _Worker) -> None:
+        if not worker.queue or worker.in_flight is not None:
+            return  # one cloud at a time: a worker blocked on its answer must never meet us blocked on a send
+        head = worker.queue[0]
+        head.sent_s = time.monotonic()
+        try:
+            worker.conn.send((head.name, head.levelled.height_m, head.levelled.seen_m))
+        except (OSError, ValueError) as exc:
+            self._replace(worker, f"took no cloud ({exc})")
+
+    def _read(self, worker: _Worker) -> None:
+        try:
+            answer = worker.conn.recv()
+        except (EOFError, OSError) as exc:
+            self._replace(worker, f"ended ({type(exc).__name__}, exit code {worker.process.exitcode})")
+            return
+        if answer[0] == "ready":
+            worker.ready = True
+            self._send_next(worker)
+            return
+        head = worker.in_flight
+        if head is None:  # nothing asked: a stray answer is a worker out of step
+            self._replace(worker, "answered a cloud it was not given")
+            return
+        worker.queue.popleft()
+        if answer[0] == "split":
+            head.split = Split(answer[1], answer[2], int(answer[3]))
+        else:
+            head.error = RuntimeError(f"segmentation worker {worker.index} failed on a cloud of {head.name}: "
+                                      f"{answer[1]}")
+        self._send_next(worker)
+
+    def _replace(self, worker: _Worker, why: str) -> None:
+        """Fail ``worker``'s clouds, end it, and start another in its place (ready later, at a poll)."""
+        self._log.error("segmentation worker %d (pid %s) %s: its clouds are refused until a new one is ready",
+                        worker.index, worker.process.pid, why)
+        lost = Rejected("segmentation_worker_down", f"segmentation worker {worker.index} {why}")
+        for pending in worker.queue:
+            pending.error = lost
+        worker.queue.clear()
+        worker.conn.close()
+        if worker.process.is_alive():
+            worker.process.kill()
+        worker.process.join(1.0)
+        self._counters.add("segmentation_worker_restarts")
+        self._workers[worker.index] = _Worker(worker.index, self._ctx, self._params, self._obstacles)
