@@ -6,7 +6,10 @@ Threads:
   time-ordered buffer; the query callback enqueues the query. None of them blocks or calls Zenoh.
 - worker: takes the newest cloud, runs the pipeline, publishes the snapshot
   (:class:`~slopemap.service.publisher.MapPublisher`). When the map goes stale (no cloud made it
-  for ``publish.stale_after_s``) it publishes it once more with cost and lethal unknown.
+  for ``publish.stale_after_s``) it publishes it once more with cost and lethal unknown. With
+  ``compute.segmentation_workers`` the raw clouds are segmented in worker processes
+  (:class:`~slopemap.pipeline.segworkers.SegmentationWorkers`) while it begins the next cloud, and
+  the clouds end in the order they began (:class:`~slopemap.pipeline.inorder.InOrderClouds`).
 - queries: answers ``{ns}/slope_map/latest`` (:class:`~slopemap.service.queries.LatestQueries`).
 - status: publishes Status every ``publish.status_period_s``; filter-info: the Nav2
   CostmapFilterInfo of the speed mask every ``publish.speed_filter_info_period_s``.
@@ -37,6 +40,8 @@ from slopemap.config import ServiceConfig
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import (CloudInput, Counters, Pipeline, RawSample, SourceSlots, SourceStats, UpdateTimes,
                                sources_of, stale_view)
+from slopemap.pipeline.inorder import InOrderClouds
+from slopemap.pipeline.segworkers import SegmentationWorkers
 from slopemap.service import exclusive, kernels
 from slopemap.service.encodings import CDR_ENCODING, MSGPACK_ENCODING
 from slopemap.service.publisher import MapPublisher, ros2_speed_mask_topic, speed_mask_enabled, speed_mask_topic
@@ -75,6 +80,8 @@ class Service:
         self._stale_cache: tuple[MapSnapshot, MapSnapshot] | None = None  # (snapshot, its stale view)
         self.ros2: Any = None  # the Ros2Node with ros2.enabled, once started
         self._tf_static: Any = None  # its /tf_static tree
+        self.segmentation: SegmentationWorkers | None = None  # compute.segmentation_workers, with raw sources
+        self._in_order: InOrderClouds | None = None
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
 
@@ -115,6 +122,9 @@ class Service:
     # ------------------------------------------------------------------ threads
 
     def _worker(self, publisher: MapPublisher) -> None:
+        if self._in_order is not None:
+            self._worker_in_order(publisher, self._in_order)
+            return
         while not self.stop.is_set():
             taken = self.clouds.take(timeout=0.25)
             snapshot = None
@@ -127,6 +137,26 @@ class Service:
             if snapshot is not None:
                 publisher.publish(snapshot)
             else:  # idle, or the cloud was refused: the map may have gone stale
+                self._publish_if_stale(publisher)
+
+    def _worker_in_order(self, publisher: MapPublisher, flow: InOrderClouds) -> None:
+        """:meth:`_worker` with the raw clouds' segmentation in the worker processes: while a cloud
+        is out, the next cloud of another source begins, and what came back ends, in order."""
+        while not self.stop.is_set():
+            # A short wait while clouds are out: their answers are read between two looks at the slots.
+            taken = self.clouds.take(timeout=0.002 if flow.pending else 0.25, skip=flow.busy())
+            if taken is not None:
+                name, raw = taken
+                ended = flow.submit(raw.payload, raw.encoding, received_ns=raw.received_ns,
+                                    source=self._concrete.get(name))
+            else:
+                ended = flow.collect(0.005)
+            if self.stop.is_set():
+                break
+            for snapshot in ended:
+                if snapshot is not None:
+                    publisher.publish(snapshot)
+            if taken is None and not ended and not flow.pending or None in ended:
                 self._publish_if_stale(publisher)
 
     def current_map(self) -> tuple[MapSnapshot, float, bool] | None:
@@ -258,6 +288,21 @@ class Service:
     def start(self) -> None:
         if self.cfg.compute.threads:
             cv2.setNumThreads(self.cfg.compute.threads)
+        if self.cfg.compute.segmentation_workers and any(s.kind == "raw" for s in self.sources):
+            # started first: their interpreters load while this one warms its own kernels up
+            self.segmentation = SegmentationWorkers(self.cfg.input.ground_segmentation,
+                                                    self.cfg.compute.segmentation_workers,
+                                                    obstacles=self.cfg.core.obstacles.enabled,
+                                                    counters=self.counters, logger=self.log)
+            self.segmentation.launch()
+        try:
+            self._start()
+        except BaseException:
+            if self.segmentation is not None:
+                self.segmentation.close()
+            raise
+
+    def _start(self) -> None:
         wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
         kernels_note = kernels.warm_up(self.pipeline.mapper, self.log)  # compiled, loaded, or numpy: before ready
         conf = build_zenoh_config(self.cfg.zenoh)
@@ -281,6 +326,9 @@ class Service:
         if self.cfg.ros2.enabled:
             self.ros2 = self._start_ros2(session)
         publisher = MapPublisher(session, self.cfg, self.counters, self.log, ros2=self.ros2)
+        if self.segmentation is not None:
+            self.segmentation.wait_ready()  # before the worker thread: its first raw cloud needs them
+            self._in_order = InOrderClouds(self.pipeline, self.segmentation)
         threads = [("worker", self._worker, (publisher,)),
                    ("queries", self.queries.run, (self.stop,)),
                    ("status", self._periodic, (lambda: status_pub.put(self.status_payload()),
@@ -324,6 +372,8 @@ class Service:
                 self.log.warning("thread %s did not stop within 1 s", thread.name)
         if self.ros2 is not None:
             self.ros2.close()
+        if self.segmentation is not None:
+            self.segmentation.close()
         if self.session is not None:
             self.session.close()
         self.log.info("stopped: %s", " ".join(f"{k}={v}" for k, v in sorted(self.counters.snapshot().items()) if v))
