@@ -1,0 +1,109 @@
+"""``compute.segmentation_workers`` through the service: raw clouds are mapped by a worker process
+that is ready before the token; a killed worker costs clouds (counted) and is restarted while the
+service goes on; a killed service leaves no worker behind."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import numpy as np
+import psutil
+
+import svc
+from slopemap import wire
+
+NS = "robot"
+HEIGHT_M = 1.8
+CONFIG = f"""
+[[input.clouds]]
+key = "{{ns}}/lidar"
+name = "lidar"
+frame = "lidar"
+kind = "raw"
+extrinsic = {{ translation = [0.0, 0.0, {HEIGHT_M}] }}
+
+[compute]
+segmentation_workers = 1
+"""
+
+
+def _scan() -> np.ndarray:
+    """A 32-ring scan of flat ground 1.8 m below the sensor, out to 20 m, sensor frame."""
+    elev = np.radians(np.linspace(-25.0, -2.0, 32))[:, None]
+    az = np.radians(np.arange(0.0, 360.0, 1.0))[None, :]
+    d = np.stack(np.broadcast_arrays(np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)), -1)
+    p = d.reshape(-1, 3) * (HEIGHT_M / -d.reshape(-1, 3)[:, 2])[:, None]
+    return p[np.hypot(p[:, 0], p[:, 1]) < 20.0].astype(np.float32)
+
+
+def _put_raw(session, xyz: np.ndarray) -> None:
+    t = time.time_ns()
+    for dt in (-50_000_000, 50_000_000):
+        svc.put_pose(session, f"{NS}/pose", svc.pose_at(t + dt))
+    time.sleep(0.05)
+    svc.put_cloud(session, f"{NS}/lidar", xyz, t, frame_id="lidar")
+
+
+def _workers(proc) -> list[psutil.Process]:
+    return [c for c in psutil.Process(proc.pid).children() if "spawn_main" in " ".join(c.cmdline())]
+
+
+def _status(collector):
+    status = collector.latest_status()
+    return {} if status is None else status.counters
+
+
+def test_a_killed_worker_is_restarted_and_the_service_maps_on(service, tmp_path):
+    path = tmp_path / "raw.toml"
+    path.write_text(CONFIG)
+    proc, session = service("--config", str(path), "--set", "publish.status_period_s=0.2")
+    (worker,) = _workers(proc)  # started before the token was seen
+    statuses = svc.Collector()
+    session.declare_subscriber(f"{NS}/slope_map/status", statuses)
+    xyz = _scan()
+    _put_raw(session, xyz)
+    assert svc.wait_for(lambda: _status(statuses).get("clouds_processed", 0) >= 1, timeout=10), proc.log_text()
+
+    worker.kill()
+    worker.wait(5)
+    assert svc.wait_for(lambda: _status(statuses).get("segmentation_worker_restarts", 0) == 1, timeout=10), \
+        proc.log_text()
+    # Clouds sent while the new worker starts are refused and counted; once it is ready, they are mapped.
+    def mapped_again() -> bool:
+        _put_raw(session, xyz)
+        return _status(statuses).get("clouds_processed", 0) >= 2
+
+    assert svc.wait_for(mapped_again, timeout=60, interval=0.3), proc.log_text()
+    counters = _status(statuses)
+    received = counters["clouds_received"]
+    accounted = (counters["clouds_processed"] + counters["clouds_dropped_overload"]
+                 + sum(v for k, v in counters.items() if k.startswith("clouds_rejected_")))
+    assert svc.wait_for(lambda: received <= accounted + 1, timeout=1)  # the newest may still be out
+    assert proc.poll() is None
+    (new_worker,) = _workers(proc)
+    assert new_worker.pid != worker.pid
+    assert "segmentation worker 0" in proc.log_text()
+
+
+def test_a_killed_service_leaves_no_worker_behind(service, tmp_path):
+    path = tmp_path / "raw.toml"
+    path.write_text(CONFIG)
+    proc, _ = service("--config", str(path))
+    (worker,) = _workers(proc)
+    children = psutil.Process(proc.pid).children(recursive=True)  # multiprocessing's own helper too
+    proc.proc.send_signal(signal.SIGKILL)
+    proc.proc.wait(5)
+    gone, alive = psutil.wait_procs(children, timeout=10)
+    assert worker in gone and not alive, f"{[c.pid for c in alive]} outlived their service"
+
+
+def test_a_stopped_service_stops_its_worker(service, tmp_path):
+    path = tmp_path / "raw.toml"
+    path.write_text(CONFIG)
+    proc, _ = service("--config", str(path))
+    (worker,) = _workers(proc)
+    proc.proc.send_signal(signal.SIGTERM)
+    assert proc.proc.wait(10) == 0, proc.log_text()
+    gone, alive = psutil.wait_procs([worker], timeout=5)
+    assert not alive
