@@ -7,6 +7,12 @@
   first vs the last third, and what is left unprocessed), resident memory growth after warm-up,
   CPU seconds per cloud.
 - start to ready: process start until its liveliness token is seen.
+- two raw sources: two 128 x 1024 scans (about 119k returns each) at 10 Hz each, segmented by the
+  service, once with the segmentation in the worker thread and once in two worker processes
+  (``compute.segmentation_workers``): sent / processed / dropped per source, put -> last tile
+  p50 / p99 against the 100 ms period, CPU per cloud (the service and its workers), and resident
+  memory of the service and its workers idle, after the run, and with a 1M-point map (1000 x 1000
+  cells at 0.1 m, fed 1M-point ground clouds).
 """
 
 from __future__ import annotations
@@ -350,9 +356,199 @@ def _start_to_ready(quick: bool) -> list[Result]:
                    max(samples) if samples else None, target="<= 2000 ms", extra={"n": len(samples)})]
 
 
-def run(*, quick: bool) -> list[Result]:
+#: the rear sensor of the two-raw-source case looks backwards: its points are the front one's turned
+#: half a turn about z (the matrix is its own inverse)
+_YAW_180 = np.array([[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]], np.float32)
+
+
+def _raw_config(path: Path, mount_height_m: float) -> Path:
+    """Two raw sources (front, rear: the same sensor turned round) and a ground source for the memory figure."""
+    path.write_text(f"""
+[[input.clouds]]
+key = "{{ns}}/front"
+name = "front"
+frame = "front"
+kind = "raw"
+extrinsic = {{ translation = [0.0, 0.0, {mount_height_m}] }}
+
+[[input.clouds]]
+key = "{{ns}}/rear"
+name = "rear"
+frame = "rear"
+kind = "raw"
+extrinsic = {{ translation = [0.0, 0.0, {mount_height_m}], rotation = [0.0, 0.0, 1.0, 0.0] }}
+
+[[input.clouds]]
+key = "{{ns}}/ground_cloud"
+name = "ground"
+""")
+    return path
+
+
+def _raw_scans(count: int) -> tuple[list[tuple[float, np.ndarray]], float]:
+    """``count`` 128 x 1024 scans of the forest, the vehicle 0.5 m further along x each (``(x_m, xyz)``,
+    float32 ``(N, 3)``, m, sensor frame, no-returns at (0, 0, 0) as an Ouster driver sends them),
+    and the sensor's mount height, m."""
+    from slopemap.core.pose import Pose
+    from slopemap_lab.sim.lidar import LidarOptions
+    from slopemap_lab.sim.objects import forest
+    from slopemap_lab.sim.organized import organized_scan
+
+    lidar = LidarOptions(rings=128, azimuth_step_deg=360.0 / 1024)
+    scene = forest()
+    scans = []
+    for k in range(count):
+        cloud = organized_scan(scene, Pose(0, (0.5 * k, 0.0, 0.0)), lidar, np.random.default_rng(k), no_return="zero")
+        scans.append((0.5 * k, np.ascontiguousarray(cloud.xyz.reshape(-1, 3), np.float32)))
+    return scans, lidar.mount_height_m
+
+
+def _tree_rss_cpu(ps) -> tuple[int, int, float]:
+    """``(service rss, service + its children's rss, service + children CPU s)`` of the process tree."""
+    import psutil
+
+    rss, total, cpu = 0, 0, 0.0
+    for k, proc in enumerate([ps, *ps.children(recursive=True)]):
+        with contextlib.suppress(psutil.Error):
+            mem, t = proc.memory_info().rss, proc.cpu_times()
+            rss = mem if k == 0 else rss
+            total += mem
+            cpu += t.user + t.system
+    return rss, total, cpu
+
+
+def _two_raw_run(workers: int, scans: list[tuple[float, np.ndarray, np.ndarray]], mount_height_m: float,
+                 duration_s: float, warmup_s: float) -> Result:
+    """One service, ``compute.segmentation_workers = workers``: both raw sources at 10 Hz for ``duration_s``."""
+    import psutil
+    from slopemap import wire
+    from slopemap.core.pose import Pose
+
+    port = free_loopback_port()
+    period_s = 0.1
+    with tempfile.TemporaryDirectory(prefix="slopemap-bench-raw-") as tmp:
+        cfg = _raw_config(Path(tmp) / "raw.toml", mount_height_m)
+        with _service(port, "--config", str(cfg), "--set", f"compute.segmentation_workers={workers}") as proc:
+            ps = psutil.Process(proc.pid)
+            session = _session(loopback_endpoint(port))
+            try:
+                if _wait_token(session, f"{NS}/slope_map/alive", timeout=120.0) is None:
+                    raise RuntimeError("service did not come up: " + proc.log_tail())
+                time.sleep(1.0)
+                idle_rss, idle_total, _ = _tree_rss_cpu(ps)
+                tiles = _TileClock()
+                sub = session.declare_subscriber(f"{NS}/slope_map/tile/**", tiles)
+                time.sleep(0.3)
+                put_at: dict[str, dict[int, float]] = {"front": {}, "rear": {}}
+                t0_ns = time.time_ns()
+                start = time.perf_counter()
+                warm: tuple[int, int, float, float] | None = None
+                i = 0
+                while time.perf_counter() - start < duration_s:
+                    delay = start + i * period_s - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                    if warm is None and time.perf_counter() - start >= warmup_s:
+                        warm = (*_tree_rss_cpu(ps), time.perf_counter())
+                    x_m, xyz, rear_xyz = scans[i % len(scans)]
+                    stamp = t0_ns + int(i * period_s * 1e9)
+                    for dt_ns in (0, int(period_s * 1e9)):  # the pose at the stamp, and the next one
+                        session.put(f"{NS}/pose", wire.encode_pose_msgpack(Pose(stamp + dt_ns, (x_m, 0.0, 0.0)),
+                                                                           "odom"), encoding="application/msgpack")
+                    # Both sensors fire together (the rear stamped 1 us later): the worst case for a serial service.
+                    for name, points, dt_ns in (("front", xyz, 0), ("rear", rear_xyz, 1000)):
+                        payload = wire.encode_cloud_msgpack(points, None, stamp + dt_ns, name)
+                        put_at[name][stamp + dt_ns] = time.perf_counter()
+                        session.put(f"{NS}/{name}", payload, encoding="application/msgpack",
+                                    congestion_control=zenoh.CongestionControl.BLOCK)
+                    i += 1
+                end_rss, end_total, end_cpu = _tree_rss_cpu(ps)
+                end_s = time.perf_counter()
+                time.sleep(1.5)
+                sub.undeclare()
+                status = _status(session)
+            finally:
+                session.close()
+    last = tiles.last_by_stamp()
+    lat = {n: [(last[s] - t) * 1e3 for s, t in sorted(p.items()) if s in last][3:] for n, p in put_at.items()}
+    both = lat["front"] + lat["rear"]
+    sources = status.sources if status else {}
+    c = status.counters if status else {}
+    extra: dict[str, float | int | str] = {}
+    for name in ("front", "rear"):
+        st = sources.get(name)
+        got = {} if st is None else st.model_dump()
+        extra[f"{name}_sent"] = len(put_at[name])
+        extra[f"{name}_processed"] = got.get("processed", -1)
+        extra[f"{name}_dropped"] = got.get("dropped", -1)
+        extra[f"{name}_rejected"] = sum(got.get("rejected", {}).values()) if got else -1
+        extra[f"{name}_p99_ms"] = round(_pct(lat[name], 99), 1)
+    processed = c.get("clouds_processed", 0)
+    warm_cpu = warm[2] if warm else 0.0
+    warm_s = warm[3] if warm else start
+    clouds_after_warm = max(1.0, processed * (end_s - warm_s) / max(1e-9, end_s - start))
+    extra.update({
+        "p99_ms": round(_pct(both, 99), 1), "max_ms": round(max(both), 1) if both else -1,
+        "update_p50_ms": round(status.update_ms.p50, 1) if status and status.update_ms.p50 else -1,
+        "cpu_ms_per_cloud": round((end_cpu - warm_cpu) / clouds_after_warm * 1e3, 1),
+        "cpu_util": round((end_cpu - warm_cpu) / max(1e-9, end_s - warm_s), 2),
+        "rss_idle_mb": round(idle_rss / 1e6), "rss_idle_with_workers_mb": round(idle_total / 1e6),
+        "rss_after_mb": round(end_rss / 1e6), "rss_after_with_workers_mb": round(end_total / 1e6),
+    })
+    mode = "worker thread" if workers == 0 else f"{workers} worker processes"
+    return Result(f"service two raw sources[2 x {len(scans[0][1]) // 1000}k pts, 10 Hz, {duration_s:.0f} s, "
+                  f"{mode}]", _pct(both, 50), _pct(both, 95), target="0 dropped, p99 < 100 ms", extra=extra)
+
+
+def _million_point_rss(workers: int, mount_height_m: float, clouds: int) -> Result:
+    """Resident memory of the two-raw-source service (``workers`` segmentation processes) idle and
+    after ``clouds`` 1M-point ground clouds fill a 1000 x 1000 map at 0.1 m."""
+    import psutil
+
+    port = free_loopback_port()
+    with tempfile.TemporaryDirectory(prefix="slopemap-bench-rss-") as tmp:
+        cfg = _raw_config(Path(tmp) / "raw.toml", mount_height_m)
+        with _service(port, "--config", str(cfg), "--set", f"compute.segmentation_workers={workers}",
+                      "--set", "core.grid.resolution_m=0.1", "--set", "core.grid.size_m=100") as proc:
+            ps = psutil.Process(proc.pid)
+            session = _session(loopback_endpoint(port))
+            try:
+                if _wait_token(session, f"{NS}/slope_map/alive", timeout=120.0) is None:
+                    raise RuntimeError("service did not come up: " + proc.log_tail())
+                time.sleep(1.0)
+                idle_rss, idle_total, _ = _tree_rss_cpu(ps)
+                driver = _Driver(session, 1_000_000, 2.0, speed_mps=0.5)
+                driver.ramp = _Ramp(1_000_000, half_m=50.0)  # the whole 100 m window, a point a cell
+                driver.run(count=clouds)
+                time.sleep(2.0)
+                status = _status(session)
+                rss, total, _ = _tree_rss_cpu(ps)
+            finally:
+                session.close()
+    processed = status.counters.get("clouds_processed", 0) if status else -1
+    mode = "worker thread" if workers == 0 else f"{workers} worker processes"
+    return Result(f"service resident memory[two raw sources, {mode}]", target="reported",
+                  extra={"rss_idle_mb": round(idle_rss / 1e6), "rss_idle_with_workers_mb": round(idle_total / 1e6),
+                         "rss_1M_map_mb": round(rss / 1e6), "rss_1M_map_with_workers_mb": round(total / 1e6),
+                         "clouds_1M": processed})
+
+
+def _two_raw_sources(quick: bool) -> list[Result]:
+    """The two-raw-source case, serial then parallel, in one run (so they see one machine)."""
+    scans, mount_height_m = _raw_scans(2 if quick else 4)
+    turned = [(x_m, xyz, np.ascontiguousarray(xyz @ _YAW_180)) for x_m, xyz in scans]  # the rear's, once
+    duration_s, warmup_s = (8.0, 2.0) if quick else (60.0, 10.0)
+    results = [_two_raw_run(workers, turned, mount_height_m, duration_s, warmup_s) for workers in (0, 2)]
+    results += [_million_point_rss(workers, mount_height_m, 3 if quick else 5) for workers in (0, 2)]
+    return results
+
+
+#: the cases of the suite, by name (``slopemap bench service --case NAME``)
+CASES = {"start": _start_to_ready, "latency": _latency, "sustained": _sustained, "two_raw": _two_raw_sources}
+
+
+def run(*, quick: bool, cases: list[str] | None = None) -> list[Result]:
     results: list[Result] = []
-    results.extend(_start_to_ready(quick))
-    results.extend(_latency(quick))
-    results.extend(_sustained(quick))
+    for name in cases or list(CASES):
+        results.extend(CASES[name](quick))
     return results

@@ -34,12 +34,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
                                                       "an object of the run's environment (CPU, cores, "
                                                       "library versions, thread settings) and its results")
     parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller loads (smoke run)")
+    parser.add_argument("--case", action="append", metavar="NAME", help="only this case of the suites that "
+                                                                         "have cases (service: start, latency, "
+                                                                         "sustained, two_raw); repeatable")
     parser.add_argument("--plots", metavar="DIR", help="write the suites' plots into DIR (vegetation: "
                                                       "vegetation-tradeoff.png)")
 
 
 def _fmt(value: float | None, spec: str = ".3f") -> str:
     return "-" if value is None else format(value, spec)
+
+
+class _UsageError(Exception):
+    """A flag the suites cannot take (an unknown case)."""
 
 
 def _run_suites(args: argparse.Namespace) -> list:
@@ -53,10 +60,16 @@ def _run_suites(args: argparse.Namespace) -> list:
             print(f"[bench] suite {suite!r} not available in this build", file=sys.stderr)
             continue
         print(f"[bench] running {suite} ...", file=sys.stderr, flush=True)
-        if args.plots and "plots" in inspect.signature(module.run).parameters:
-            results.extend(module.run(quick=args.quick, plots=args.plots))
-        else:
-            results.extend(module.run(quick=args.quick))
+        params = inspect.signature(module.run).parameters
+        kwargs = {}
+        if args.plots and "plots" in params:
+            kwargs["plots"] = args.plots
+        if args.case and "cases" in params:
+            unknown = [c for c in args.case if c not in module.CASES]
+            if unknown:
+                raise _UsageError(f"suite {suite!r} has no case {unknown[0]!r}; choose from {', '.join(module.CASES)}")
+            kwargs["cases"] = args.case
+        results.extend(module.run(quick=args.quick, **kwargs))
     return results
 
 
@@ -81,6 +94,9 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("[bench] interrupted", file=sys.stderr)
         return 130
+    except _UsageError as exc:
+        print(f"slopemap bench: {exc}", file=sys.stderr)
+        return 2
     if args.json != "-":
         print(f"{'benchmark':<52} {'median ms':>10} {'p95 ms':>9} {'ratio':>7}  baseline / target / extra")
         for r in results:
