@@ -17,6 +17,7 @@ from slopemap.cli.logs import setup_logging
 from slopemap.cli.session import open_failure_code
 from slopemap.cli.signals import stop_on_signals
 from slopemap.config import ConfigError
+from slopemap.pipeline.segworkers import WorkersFailed
 from slopemap.service.runtime import Service
 from slopemap.service.exclusive import NamespaceTaken
 from slopemap.service.session import zenoh_error_text
@@ -45,6 +46,8 @@ def run(args: argparse.Namespace) -> int:
             except ValueError as exc:  # a zenoh override zenoh refused
                 return fail(PROG, str(exc), EXIT_USAGE)
             except NamespaceTaken as exc:
+                return fail(PROG, str(exc), EXIT_FAILURE)
+            except WorkersFailed as exc:  # compute.segmentation_workers: they stopped with it
                 return fail(PROG, str(exc), EXIT_FAILURE)
             except zenoh.ZError as exc:
                 text = zenoh_error_text(exc)

@@ -16,6 +16,7 @@ as ``segmentation_worker_down`` (counted, the service goes on).
 from __future__ import annotations
 
 import collections
+import contextlib
 import ctypes
 import logging
 import multiprocessing
@@ -28,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from slopemap.pipeline.blas import cap_blas_threads
 from slopemap.pipeline.counters import Counters
 from slopemap.pipeline.errors import Rejected
 from slopemap.pipeline.raw import Levelled, Split, split_of
@@ -42,7 +44,11 @@ _PR_SET_PDEATHSIG = 1
 
 
 def _die_with_parent(parent_pid: int) -> None:
-    """Ask the kernel to kill this process when its parent dies (Linux); exit if it already has."""
+    """Ask the kernel to kill this process when its parent dies (Linux); exit if it already has.
+
+    The kernel sends it when the *thread* that started the worker ends: the first workers are
+    started by the service's main thread, replacements by its worker thread, and both last as
+    long as the service."""
     if sys.platform.startswith("linux"):
         try:
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
@@ -68,6 +74,7 @@ def _serve(conn: Connection, params: SegmentationParams, obstacles: bool, parent
     sent until the pipe ends; answers ``("split", ground, obstacle, refined_off)`` or ``("error", text)``."""
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the service's to handle
+    cap_blas_threads(1)  # one process, one core: the service's other workers have the rest
     from slopemap.segment import make_segmenter
 
     # A throwaway segmenter: the sources' own must start from a clean Patchwork++ state, as in the
@@ -95,6 +102,10 @@ def _serve(conn: Connection, params: SegmentationParams, obstacles: bool, parent
             conn.send(answer)
         except (EOFError, OSError):
             return
+
+
+class WorkersFailed(RuntimeError):
+    """The segmentation workers could not be started (one ended as it started, or was not ready in time)."""
 
 
 class Pending:
@@ -183,18 +194,27 @@ class SegmentationWorkers:
         """Wait until every launched worker is ready.
 
         Raises:
-            RuntimeError: a worker ended or was not ready within ``timeout_s`` (every worker is stopped).
+            WorkersFailed: a worker ended or was not ready within ``timeout_s`` (every worker is stopped).
         """
         deadline = time.monotonic() + timeout_s
         for worker in self._workers:
             while not worker.ready:
                 left = deadline - time.monotonic()
-                if left <= 0 or not worker.process.is_alive() and not worker.conn.poll():
+                why = None
+                if left <= 0:
+                    why = f"was not ready in {timeout_s:g} s"
+                elif worker.conn.poll(min(left, 0.5)):
+                    try:
+                        worker.ready = worker.conn.recv()[0] == "ready"
+                    except (EOFError, OSError):
+                        why = "ended as it started"
+                elif not worker.process.is_alive():
+                    why = "ended as it started"
+                if why is not None:  # at start a worker that fails is a fault to tell, not to retry
+                    code = worker.process.exitcode
                     self.close()
-                    raise RuntimeError(f"segmentation worker {worker.index} did not start "
-                                       f"(exit code {worker.process.exitcode})")
-                if worker.conn.poll(min(left, 0.5)):
-                    self._read(worker)
+                    raise WorkersFailed(f"segmentation worker {worker.index} {why} (exit code {code}); "
+                                       "its output is in the service's log")
         self._log.info("%d segmentation worker processes ready: pids %s", self._count,
                        ", ".join(str(p) for p in self.pids))
 
@@ -313,5 +333,7 @@ class SegmentationWorkers:
         if worker.process.is_alive():
             worker.process.kill()
         worker.process.join(1.0)
+        with contextlib.suppress(ValueError):  # its sentinel's descriptor, unless it is somehow still alive
+            worker.process.close()
         self._counters.add("segmentation_worker_restarts")
         self._workers[worker.index] = _Worker(worker.index, self._ctx, self._params, self._obstacles)
