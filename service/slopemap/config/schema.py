@@ -437,8 +437,8 @@ class ComputeSection(Section):
 
     # 1 measured: about 10 % slower at 1M points than on two cores, the same at 100k.
     threads: int = Field(1, ge=0, le=256, description="OpenCV threads for the core's image and elementwise "
-                         "kernels: 1 keeps an update on the worker thread alone, 0 leaves OpenCV's default of "
-                         "one per core")
+                         "kernels, and numpy's BLAS threads (the points' rotations): 1 keeps an update on the "
+                         "worker thread alone, 0 leaves their defaults of one per core")
     kernels: Literal["compiled", "numpy"] = Field("compiled", description="the core's binning, hole fill and "
                                                   "fusion loops: compiled (numba, compiled or loaded from its disk "
                                                   "cache before the service is ready) or numpy (the reference); "

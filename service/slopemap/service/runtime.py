@@ -40,6 +40,7 @@ from slopemap.config import ServiceConfig
 from slopemap.core.snapshot import MapSnapshot
 from slopemap.pipeline import (CloudInput, Counters, Pipeline, RawSample, SourceSlots, SourceStats, UpdateTimes,
                                sources_of, stale_view)
+from slopemap.pipeline.blas import cap_blas_threads
 from slopemap.pipeline.inorder import InOrderClouds
 from slopemap.pipeline.segworkers import SegmentationWorkers
 from slopemap.service import exclusive, kernels
@@ -82,6 +83,7 @@ class Service:
         self._tf_static: Any = None  # its /tf_static tree
         self.segmentation: SegmentationWorkers | None = None  # compute.segmentation_workers, with raw sources
         self._in_order: InOrderClouds | None = None
+        self._blas_threads: list[int] = []  # each OpenBLAS's threads after compute.threads capped them
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
 
@@ -288,6 +290,8 @@ class Service:
     def start(self) -> None:
         if self.cfg.compute.threads:
             cv2.setNumThreads(self.cfg.compute.threads)
+        # OpenBLAS would spin a thread per core behind every rotation of the points
+        self._blas_threads = cap_blas_threads(self.cfg.compute.threads)
         if self.cfg.compute.segmentation_workers and any(s.kind == "raw" for s in self.sources):
             # started first: their interpreters load while this one warms its own kernels up
             self.segmentation = SegmentationWorkers(self.cfg.input.ground_segmentation,
@@ -352,9 +356,10 @@ class Service:
                           self.ros2.plan.domain_id, self.ros2.zid)
         self._token = session.liveliness().declare_token(keys["alive"])
         self.log.info("ready in %.0f ms: zid %s, clouds on %s, poses on %s, map on %s/**, token %s, "
-                      "%d OpenCV threads, kernels %s", (time.monotonic_ns() - self.started_ns) / 1e6, session.zid(),
-                      ", ".join(s.key for s in self.sources), keys["pose"], keys["tile_prefix"], keys["alive"],
-                      cv2.getNumThreads(), kernels_note)
+                      "%d OpenCV threads, BLAS threads %s, kernels %s", (time.monotonic_ns() - self.started_ns) / 1e6,
+                      session.zid(), ", ".join(s.key for s in self.sources), keys["pose"], keys["tile_prefix"],
+                      keys["alive"], cv2.getNumThreads(), "/".join(map(str, self._blas_threads)) or "as found",
+                      kernels_note)
 
     def close(self) -> None:
         self.stop.set()
