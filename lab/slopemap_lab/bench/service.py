@@ -418,14 +418,14 @@ def _tree_rss_cpu(ps) -> tuple[int, int, float]:
 
 
 def _two_raw_run(workers: int, scans: list[tuple[float, np.ndarray, np.ndarray]], mount_height_m: float,
-                 duration_s: float, warmup_s: float) -> Result:
-    """One service, ``compute.segmentation_workers = workers``: both raw sources at 10 Hz for ``duration_s``."""
+                 duration_s: float, warmup_s: float, rate_hz: float = 10.0) -> Result:
+    """One service, ``compute.segmentation_workers = workers``: both raw sources at ``rate_hz`` for ``duration_s``."""
     import psutil
     from slopemap import wire
     from slopemap.core.pose import Pose
 
     port = free_loopback_port()
-    period_s = 0.1
+    period_s = 1.0 / rate_hz
     with tempfile.TemporaryDirectory(prefix="slopemap-bench-raw-") as tmp:
         cfg = _raw_config(Path(tmp) / "raw.toml", mount_height_m)
         with _service(port, "--config", str(cfg), "--set", f"compute.segmentation_workers={workers}") as proc:
@@ -496,8 +496,9 @@ def _two_raw_run(workers: int, scans: list[tuple[float, np.ndarray, np.ndarray]]
         "rss_after_mb": round(end_rss / 1e6), "rss_after_with_workers_mb": round(end_total / 1e6),
     })
     mode = "worker thread" if workers == 0 else f"{workers} worker processes"
-    return Result(f"service two raw sources[2 x {len(scans[0][1]) // 1000}k pts, 10 Hz, {duration_s:.0f} s, "
-                  f"{mode}]", _pct(both, 50), _pct(both, 95), target="0 dropped, p99 < 100 ms", extra=extra)
+    return Result(f"service two raw sources[2 x {len(scans[0][1]) // 1000}k pts, {rate_hz:g} Hz, {duration_s:.0f} s, "
+                  f"{mode}]", _pct(both, 50), _pct(both, 95), target=f"0 dropped, p99 < {period_s * 1e3:.0f} ms",
+                  extra=extra)
 
 
 def _million_point_rss(workers: int, mount_height_m: float, clouds: int) -> Result:

@@ -56,8 +56,11 @@ class InOrderClouds:
             if begun.levelled is not None and begun.source is not None:
                 try:
                     pending = self.workers.submit(begun.source.name, begun.levelled)
-                except Rejected as exc:
-                    self.pipeline.refusals.cloud(exc, source)
+                except Exception as exc:  # Rejected: its worker is restarting; anything else, a bug here
+                    if isinstance(exc, Rejected):
+                        self.pipeline.refusals.cloud(exc, source)
+                    else:
+                        self.pipeline.refusals.internal(exc, source)
                     out.append(None)
                     return out + self.collect(0.0)
             self._queue.append((begun, pending))

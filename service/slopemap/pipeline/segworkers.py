@@ -3,8 +3,9 @@
 Why processes: Patchwork++'s binding holds the GIL, so two threads segment no faster than one.
 Each raw source is given to one worker for good (Patchwork++ keeps state between clouds, and the
 worker keeps each source's segmenter as :class:`~slopemap.pipeline.raw.RawGround` would), and a
-worker has at most one cloud at a time: the levelled points go down its pipe, the masks come back
-(:class:`~slopemap.pipeline.raw.Split`), made by :func:`~slopemap.pipeline.raw.split_of` as the
+worker has at most one cloud at a time: the levelled points go into memory it shares with the
+service (:class:`Exchange`), a short message down its pipe says so, and the masks come back the
+same way (:class:`~slopemap.pipeline.raw.Split`), made by :func:`~slopemap.pipeline.raw.split_of` as the
 worker thread would make them, so the bits are the same.
 
 A worker dies with the service: it ends at its pipe's end of file, and on Linux the kernel kills
@@ -19,11 +20,14 @@ import collections
 import contextlib
 import ctypes
 import logging
+import mmap
 import multiprocessing
 import os
 import signal
 import sys
+import tempfile
 import time
+from multiprocessing import reduction
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
@@ -69,9 +73,61 @@ def _warm_cloud() -> np.ndarray:
     return np.ascontiguousarray(p, np.float32)
 
 
+class Exchange:
+    """The memory a worker and the service share for one cloud at a time: the levelled points
+    (float32 ``(n, 3)``, m, at offset 0), then the ground mask and the obstacle mask (bool ``(n,)``
+    each). A file in memory (``memfd``) mapped by both; the service makes a larger one when a cloud
+    does not fit and hands its descriptor down the socket.
+
+    Why: through the pipe, 1.5 MB of points went in 64 kB pieces, each a hand-over between the two
+    processes; on a loaded host every one waited for a time slice, which cost tens of ms a cloud.
+    """
+
+    #: bytes per point: 3 float32 coordinates and two one-byte masks
+    BYTES_PER_POINT = 14
+
+    def __init__(self, fd: int, size_bytes: int) -> None:
+        self.size_bytes = size_bytes
+        self.map = mmap.mmap(fd, size_bytes)
+        os.close(fd)  # the mapping keeps the memory; the descriptor is no longer needed
+
+    @classmethod
+    def create(cls, n_points: int) -> tuple[Exchange, int]:
+        """A new exchange for at least ``n_points`` (half as much again, to grow seldom), and a
+        descriptor of its memory for the worker (the caller closes it once sent)."""
+        size = max(1 << 20, int(n_points * 1.5) * cls.BYTES_PER_POINT)
+        try:
+            fd = os.memfd_create("slopemap-segmentation", 0)
+        except (AttributeError, OSError):  # no memfd (not Linux): an unlinked temporary file does the same
+            with tempfile.TemporaryFile() as fh:
+                fd = os.dup(fh.fileno())
+        os.ftruncate(fd, size)
+        return cls(os.dup(fd), size), fd
+
+    def fits(self, n_points: int) -> bool:
+        return n_points * self.BYTES_PER_POINT <= self.size_bytes
+
+    def points(self, n: int) -> np.ndarray:
+        """float32 ``(n, 3)`` view of the points."""
+        return np.frombuffer(self.map, np.float32, 3 * n, 0).reshape(n, 3)
+
+    def mask(self, n: int, which: int) -> np.ndarray:
+        """bool ``(n,)`` view of the ground (``which`` 0) or obstacle (1) mask."""
+        return np.frombuffer(self.map, np.bool_, n, 12 * n + which * n)
+
+    def close(self) -> None:
+        try:
+            self.map.close()
+        except BufferError:  # a view outlived its cloud: the memory goes with the last of them
+            pass
+
+
 def _serve(conn: Connection, params: SegmentationParams, obstacles: bool, parent_pid: int) -> None:
-    """A worker's life: warm up, say ready, then segment each ``(source, height_m, seen_m)`` it is
-    sent until the pipe ends; answers ``("split", ground, obstacle, refined_off)`` or ``("error", text)``."""
+    """A worker's life: warm up, say ready, then segment each cloud it is given until the pipe ends.
+
+    Messages in: ``("exchange", size_bytes)`` followed by the memory's descriptor, or
+    ``("cloud", source, height_m, n)`` with the points in the exchange. Answers:
+    ``("split", refined_off, has_obstacle)`` with the masks in the exchange, or ``("error", text)``."""
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the service's to handle
     cap_blas_threads(1)  # one process, one core: the service's other workers have the rest
@@ -81,21 +137,33 @@ def _serve(conn: Connection, params: SegmentationParams, obstacles: bool, parent
     # worker thread, while the binding and the compiled loops load before the service is ready.
     split_of(make_segmenter(params), _warm_cloud(), 1.8, params, obstacles=obstacles)
     segmenters: dict[str, Any] = {}
+    exchange: Exchange | None = None
     conn.send(("ready", os.getpid()))
     while True:
         try:
             message = conn.recv()
+            if message is None:
+                return
+            if message[0] == "exchange":
+                fd = reduction.recv_handle(conn)
+                if exchange is not None:
+                    exchange.close()
+                exchange = Exchange(fd, message[1])
+                continue
         except (EOFError, OSError):
             return
-        if message is None:
-            return
-        name, height_m, seen_m = message
+        _, name, height_m, n = message
         try:
+            if exchange is None or not exchange.fits(n):
+                raise ValueError(f"a cloud of {n} points and no exchange it fits in")
             segmenter = segmenters.get(name)
             if segmenter is None:
                 segmenter = segmenters[name] = make_segmenter(params)
-            split = split_of(segmenter, seen_m, height_m, params, obstacles=obstacles)
-            answer: tuple = ("split", split.ground, split.obstacle, split.refined_off)
+            split = split_of(segmenter, exchange.points(n), height_m, params, obstacles=obstacles)
+            exchange.mask(n, 0)[:] = split.ground
+            if split.obstacle is not None:
+                exchange.mask(n, 1)[:] = split.obstacle
+            answer: tuple = ("split", split.refined_off, split.obstacle is not None)
         except Exception as exc:  # the service counts it; the worker goes on
             answer = ("error", f"{type(exc).__name__}: {exc}")
         try:
@@ -137,6 +205,7 @@ class _Worker:
         child.close()  # the worker's end lives in the worker alone: its death is this end's EOF
         self.ready = False
         self.queue: collections.deque[Pending] = collections.deque()
+        self.exchange: Exchange | None = None  # made on its first cloud
 
     @property
     def in_flight(self) -> Pending | None:
@@ -272,6 +341,8 @@ class SegmentationWorkers:
             except (OSError, ValueError):
                 pass
             worker.conn.close()
+            if worker.exchange is not None:
+                worker.exchange.close()
         deadline = time.monotonic() + timeout_s
         for worker in self._workers:
             worker.process.join(max(0.0, deadline - time.monotonic()))
@@ -294,8 +365,21 @@ class SegmentationWorkers:
             return  # one cloud at a time: a worker blocked on its answer must never meet us blocked on a send
         head = worker.queue[0]
         head.sent_s = time.monotonic()
+        seen = head.levelled.seen_m
+        n = len(seen)
         try:
-            worker.conn.send((head.name, head.levelled.height_m, head.levelled.seen_m))
+            if worker.exchange is None or not worker.exchange.fits(n):
+                exchange, fd = Exchange.create(n)
+                try:
+                    worker.conn.send(("exchange", exchange.size_bytes))
+                    reduction.send_handle(worker.conn, fd, worker.process.pid)
+                finally:
+                    os.close(fd)
+                if worker.exchange is not None:
+                    worker.exchange.close()
+                worker.exchange = exchange
+            worker.exchange.points(n)[:] = seen  # the worker reads it only once told, and answers before the next
+            worker.conn.send(("cloud", head.name, head.levelled.height_m, n))
         except (OSError, ValueError) as exc:
             self._replace(worker, f"took no cloud ({exc})")
 
@@ -314,8 +398,10 @@ class SegmentationWorkers:
             self._replace(worker, "answered a cloud it was not given")
             return
         worker.queue.popleft()
-        if answer[0] == "split":
-            head.split = Split(answer[1], answer[2], int(answer[3]))
+        if answer[0] == "split" and worker.exchange is not None:
+            n = len(head.levelled.seen_m)  # copied out: the exchange takes the next cloud
+            obstacle = worker.exchange.mask(n, 1).copy() if answer[2] else None
+            head.split = Split(worker.exchange.mask(n, 0).copy(), obstacle, int(answer[1]))
         else:
             head.error = RuntimeError(f"segmentation worker {worker.index} failed on a cloud of {head.name}: "
                                       f"{answer[1]}")
@@ -330,6 +416,8 @@ class SegmentationWorkers:
             pending.error = lost
         worker.queue.clear()
         worker.conn.close()
+        if worker.exchange is not None:
+            worker.exchange.close()
         if worker.process.is_alive():
             worker.process.kill()
         worker.process.join(1.0)
