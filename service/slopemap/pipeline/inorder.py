@@ -67,13 +67,15 @@ class InOrderClouds:
         out.extend(self.collect(0.0))
         return out
 
-    def collect(self, timeout_s: float = 0.0) -> list[MapSnapshot | None]:
+    def collect(self, timeout_s: float = 0.0, wake: int | None = None) -> list[MapSnapshot | None]:
         """End the clouds at the head whose segmentation is back, waiting up to ``timeout_s`` s for
-        the first of them; as :meth:`submit` says. Never raises."""
+        the first of them, or, with nothing out, for a worker to die or be ready; the wait ends
+        early when descriptor ``wake`` is readable (a new cloud). As :meth:`submit` says. Never raises."""
         out: list[MapSnapshot | None] = []
         head = self._queue[0][1] if self._queue else None
+        ended_at_head = self._queue and (head is None or head.done)
         try:  # with nothing out, still: a worker's death or a restarted one's ready is read here
-            self.workers.poll(timeout_s if head is not None and not head.done else 0.0)
+            self.workers.poll(0.0 if ended_at_head else timeout_s, wake)
         except Exception as exc:  # a bug in the hand-over must not end the service, nor hang the drain
             if head is not None and not head.done:
                 head.error = exc

@@ -312,12 +312,13 @@ class SegmentationWorkers:
         self._send_next(worker)
         return pending
 
-    def poll(self, timeout_s: float = 0.0) -> None:
-        """Read every answer there is, waiting up to ``timeout_s`` s for one; replace workers that
-        ended or hung (their clouds fail with ``segmentation_worker_down``)."""
+    def poll(self, timeout_s: float = 0.0, wake: int | None = None) -> None:
+        """Read every answer there is, waiting up to ``timeout_s`` s for one (or for descriptor
+        ``wake`` to be readable); replace workers that ended or hung (their clouds fail with
+        ``segmentation_worker_down``)."""
         waiting = {w.conn: w for w in self._workers if w.queue or not w.ready}
         sentinels = [w.process.sentinel for w in self._workers]  # an idle worker's death is seen too
-        for ready in wait([*waiting, *sentinels], timeout_s):
+        for ready in wait([*waiting, *sentinels, *([] if wake is None else [wake])], timeout_s):
             worker = waiting.get(ready)  # type: ignore[call-overload]
             if worker is not None:
                 self._read(worker)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import threading
 from typing import Any
 
@@ -72,6 +73,7 @@ class SourceSlots:
     def __init__(self) -> None:
         self._cond = threading.Condition(threading.Lock())
         self._waiting: dict[str, tuple[int, Any]] = {}  # source -> (stamp_ns, item)
+        self._doorbell: int | None = None  # a non-blocking pipe's write end, rung by every put
         self.received: dict[str, int] = {}
         self.dropped: dict[str, int] = {}
 
@@ -88,7 +90,21 @@ class SourceSlots:
             if dropped:
                 self._count(self.dropped, source)
             self._cond.notify()
+        self._ring()
         return dropped
+
+    def _ring(self) -> None:
+        fd = self._doorbell
+        if fd is not None:
+            try:
+                os.write(fd, b"\0")
+            except OSError:  # full (BlockingIOError): it is already rung; closed: nobody listens
+                pass
+
+    def ring_on_put(self, fd: int | None) -> None:
+        """Write a byte to ``fd`` (a non-blocking pipe) on every :meth:`put`, so that a taker that
+        waits on other descriptors too (the segmentation workers' answers) wakes for a new item."""
+        self._doorbell = fd
 
     def refuse(self, source: str) -> None:
         """Count an item of ``source`` that was received but refused before it reached its slot."""
@@ -120,5 +136,7 @@ class SourceSlots:
             return {s: (n, self.dropped.get(s, 0)) for s, n in self.received.items()}
 
     def wake(self) -> None:
+        """Wake the taker (the service is stopping), whichever way it waits."""
         with self._cond:
             self._cond.notify_all()
+        self._ring()

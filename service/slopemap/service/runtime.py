@@ -144,15 +144,32 @@ class Service:
     def _worker_in_order(self, publisher: MapPublisher, flow: InOrderClouds) -> None:
         """:meth:`_worker` with the raw clouds' segmentation in the worker processes: while a cloud
         is out, the next cloud of another source begins, and what came back ends, in order."""
+        # One wait for both: a worker's answer, or a new cloud (the slots ring a pipe on every put).
+        bell_r, bell_w = os.pipe()
+        os.set_blocking(bell_r, False)
+        os.set_blocking(bell_w, False)
+        self.clouds.ring_on_put(bell_w)
+        try:
+            self._in_order_loop(publisher, flow, bell_r)
+        finally:
+            self.clouds.ring_on_put(None)
+            os.close(bell_w)
+            os.close(bell_r)
+
+    def _in_order_loop(self, publisher: MapPublisher, flow: InOrderClouds, bell: int) -> None:
         while not self.stop.is_set():
-            # A short wait while clouds are out: their answers are read between two looks at the slots.
-            taken = self.clouds.take(timeout=0.002 if flow.pending else 0.25, skip=flow.busy())
+            try:
+                while os.read(bell, 4096):  # emptied before the look at the slots: no put is missed
+                    pass
+            except BlockingIOError:
+                pass
+            taken = self.clouds.take(timeout=0, skip=flow.busy())
             if taken is not None:
                 name, raw = taken
                 ended = flow.submit(raw.payload, raw.encoding, received_ns=raw.received_ns,
                                     source=self._concrete.get(name))
             else:
-                ended = flow.collect(0.005)
+                ended = flow.collect(0.25, wake=bell)
             if self.stop.is_set():
                 break
             for snapshot in ended:
