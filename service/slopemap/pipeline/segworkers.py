@@ -130,7 +130,12 @@ def _serve(conn: Connection, params: SegmentationParams, obstacles: bool, parent
     ``("split", refined_off, has_obstacle)`` with the masks in the exchange, or ``("error", text)``."""
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a terminal's Ctrl-C is the service's to handle
-    cap_blas_threads(1)  # one process, one core: the service's other workers have the rest
+    # One process, one core: the service and the other workers have the rest. OpenCV (the
+    # refinement's morphology) and OpenBLAS would otherwise each run, and spin, a thread per core.
+    import cv2
+
+    cv2.setNumThreads(1)
+    cap_blas_threads(1)
     from slopemap.segment import make_segmenter
 
     # A throwaway segmenter: the sources' own must start from a clean Patchwork++ state, as in the
