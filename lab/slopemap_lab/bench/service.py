@@ -482,6 +482,8 @@ def _two_raw_run(workers: int, scans: list[tuple[float, np.ndarray, np.ndarray]]
         extra[f"{name}_processed"] = got.get("processed", -1)
         extra[f"{name}_dropped"] = got.get("dropped", -1)
         extra[f"{name}_rejected"] = sum(got.get("rejected", {}).values()) if got else -1
+        if got.get("rejected"):  # which reasons: a refusal in a throughput run is a finding of its own
+            extra[f"{name}_rejected_by"] = ",".join(f"{k}:{v}" for k, v in sorted(got["rejected"].items()))
         extra[f"{name}_p99_ms"] = round(_pct(lat[name], 99), 1)
     processed = c.get("clouds_processed", 0)
     warm_cpu = warm[2] if warm else 0.0
