@@ -135,9 +135,9 @@ class RawRun(SceneRun):
                 g = labels
                 near = np.hypot(*(s.xyz[:, :2] - np.asarray(s.origin[:2])).T) <= SEEN_RANGE_M
                 seen.update(_cell_ids(s.xyz[g & near], cfg.core.grid.resolution_m).tolist())
-                frame = _Frame(drive.reported_pose(stamp), s.xyz, s.roughness)
-                self._vehicle_xy = frame.pose.position[:2]
-                twin_snap = twin.update(frame.xyz[g], frame.roughness[g], frame.pose)
+                reported = drive.reported_pose(stamp)
+                self._vehicle_xy = reported.position[:2]
+                twin_snap = twin.update(s.xyz[g], s.roughness[g], reported)
                 self.progress.update(sent)
             status = self._handled(proc, vehicle, sent, poses)
         except BaseException:
@@ -240,13 +240,6 @@ class RawRun(SceneRun):
         path = self.opts.out / f"{self.name}.png"
         render.write_png(str(path), render.hstack_panels([left, right]))
         out["png"] = str(path)
-
-
-class _Frame:
-    """What the twin maps of one scan: the reported pose, map-frame points and roughness."""
-
-    def __init__(self, pose: Any, xyz: np.ndarray, roughness: np.ndarray) -> None:
-        self.pose, self.xyz, self.roughness = pose, xyz, roughness
 
 
 def _cell_ids(xy: np.ndarray, resolution_m: float) -> np.ndarray:
