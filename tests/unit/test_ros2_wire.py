@@ -15,6 +15,13 @@ Sources:
   type hashes that rosidl_generator_c wrote for ROS 2 Kilted.
 - PlutoXXIV/repoams, build/nav2_msgs/rosidl_generator_c/nav2_msgs/msg/detail/
   costmap_filter_info__description.c: the hash rosidl_generator_c wrote for nav2_msgs.
+- protkjj/space (commit 27b4de2d), ros2_ws/src/build/space_msgs/rosidl_generator_type_description/
+  space_msgs/msg/TraversabilityScore.json, "type_hashes": the hashes of grid_map_msgs/msg/GridMap
+  and GridMapInfo that rosidl_generator_type_description wrote when that package, whose messages
+  nest a GridMap, was built against ROS 2 Jazzy's grid_map_msgs (rosidl_generator_type_description
+  __arguments.json beside it names the include path); rosidl_generator_c wrote the same bytes as
+  grid_map_msgs__msg__GridMap__EXPECTED_HASH into rosidl_generator_c/space_msgs/msg/detail/
+  traversability_score__description.c there.
 """
 
 from __future__ import annotations
@@ -43,10 +50,11 @@ PUBLISHED_HASHES = {
     "tf2_msgs/msg/TFMessage": "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     # PlutoXXIV/repoams build/nav2_msgs/rosidl_generator_c/nav2_msgs/msg/detail/costmap_filter_info__description.c
     "nav2_msgs/msg/CostmapFilterInfo": "RIHS01_61ce391bf7690f76a331c01c9d5ce8ca71e6c99273b9fb75e48380f05c6dfdc8",
-    # rosidl_generator_c's space_msgs/msg/TraversabilityScore __description.c, which refers to the type:
-    # grid_map_msgs__msg__GridMap__EXPECTED_HASH (a public generated file whose repository could not
-    # be identified; see README, Known limits)
+    # protkjj/space ros2_ws/src/build/space_msgs/rosidl_generator_type_description/space_msgs/msg/
+    # TraversabilityScore.json, type_hashes (built against ROS 2 Jazzy's grid_map_msgs)
     "grid_map_msgs/msg/GridMap": "RIHS01_343b0e72887541beda6b035cc053f2d6fffaad9d6dcb2773c15a808dfca31fde",
+    # the same file: the GridMap's info field, a type of its own
+    "grid_map_msgs/msg/GridMapInfo": "RIHS01_0a36d6b5bc9af8463d1d5a5008ef9fcac0c1373ba090f80c3594e47cc565b745",
 }
 
 
