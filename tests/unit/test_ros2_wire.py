@@ -17,11 +17,12 @@ Sources:
   costmap_filter_info__description.c: the hash rosidl_generator_c wrote for nav2_msgs.
 - protkjj/space (commit 27b4de2d), ros2_ws/src/build/space_msgs/rosidl_generator_type_description/
   space_msgs/msg/TraversabilityScore.json, "type_hashes": the hashes of grid_map_msgs/msg/GridMap
-  and GridMapInfo that rosidl_generator_type_description wrote when that package, whose messages
-  nest a GridMap, was built against ROS 2 Jazzy's grid_map_msgs (rosidl_generator_type_description
-  __arguments.json beside it names the include path); rosidl_generator_c wrote the same bytes as
-  grid_map_msgs__msg__GridMap__EXPECTED_HASH into rosidl_generator_c/space_msgs/msg/detail/
-  traversability_score__description.c there.
+  and GridMapInfo that rosidl_generator_type_description wrote when space_msgs, whose messages
+  nest a GridMap, was built against ROS 2 Jazzy's grid_map_msgs (the include path that
+  ros2_ws/src/build/space_msgs/rosidl_generator_type_description__arguments.json names);
+  rosidl_generator_c wrote the same bytes as grid_map_msgs__msg__GridMap__EXPECTED_HASH into
+  ros2_ws/src/build/space_msgs/rosidl_generator_c/space_msgs/msg/detail/
+  traversability_score__description.c.
 """
 
 from __future__ import annotations
