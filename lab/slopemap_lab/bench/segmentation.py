@@ -209,7 +209,8 @@ def raw_end_to_end(repeats: int) -> list[Result]:
     set aside, the segmentation (Patchwork++, the overhang test, the refinement, the heights) and
     the update of a map with history by the ground points (compiled kernels, the service's default
     map). Patchwork++ alone is the binding's ``estimateGround`` on the finite points, the floor
-    no raw pipeline goes below. Parts: the overhang test and the refinement alone.
+    no raw pipeline goes below. Parts, each alone, to show where the rest goes: the decode with the
+    no-returns set aside, the overhang test, the refinement (with its heights) and the update.
     """
     from slopemap import wire
     from slopemap.core.pose import Pose
@@ -230,10 +231,14 @@ def raw_end_to_end(repeats: int) -> list[Result]:
     compiled.warm_up()
     lift = np.array([0.0, 0.0, height_m], np.float32)  # the sensor frame, levelled, to the map's
 
-    def end_to_end():
+    def decoded():
         xyz = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
         no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)  # as the raw pipeline tests it
         seen = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
+        return xyz, seen
+
+    def end_to_end():
+        xyz, seen = decoded()
         seg = segmenter.segment(np.ascontiguousarray(seen), height_m)
         return mapper.update(np.compress(seg.ground, xyz, axis=0) + lift, None, pose)
 
@@ -244,18 +249,24 @@ def raw_end_to_end(repeats: int) -> list[Result]:
         end_to_end()
     estimator = segmenter._estimator(height_m)  # the very estimator the segmentation runs
     ground0 = segmenter.segment(seen0, height_m).ground
+    ground_xyz = np.compress(ground0, xyz0, axis=0) + lift
     paired = time_interleaved({
         "patchwork": lambda: estimator.estimateGround(finite),
         "end_to_end": end_to_end,
+        "decode": decoded,
         "overhang": lambda: passed_under(seen0, ground0, sp.elevated_step_m, sp.min_range_m),
         "refine": lambda: refine_ground(seen0, ground0, Refinement.of(sp)),
+        "update": lambda: mapper.update(ground_xyz, None, pose),
     }, repeats=repeats)
     tag = f"{lidar.rings}x{len(lidar.azimuths_rad)}, {len(finite) // 1000}k returns, forest"
     floor = summarise(f"segment.patchwork_alone[{tag}]", paired["patchwork"])
     return [floor, summarise(f"raw.end_to_end[{tag}]", paired["end_to_end"], baseline=floor, target="<= 1.5 x",
                              what="decode, segmentation, overhang test, refinement, update"),
+            summarise(f"raw.decode[{tag}]", paired["decode"], baseline=floor, what="decode, no-returns set aside"),
             summarise(f"segment.overhang[{tag}]", paired["overhang"], baseline=floor),
-            summarise(f"segment.refine[{tag}]", paired["refine"], baseline=floor)]
+            summarise(f"segment.refine[{tag}]", paired["refine"], baseline=floor, what="refinement and heights"),
+            summarise(f"core.update[{tag}, its {len(ground_xyz) // 1000}k ground pts]", paired["update"],
+                      baseline=floor, kernels="compiled")]
 
 
 def run(*, quick: bool = False) -> list[Result]:
