@@ -3,7 +3,9 @@
 ``reference_passed_under``, ``reference_height_above_ground`` and ``reference_refine_ground`` below
 are copies of those versions, kept as the reference: on random clouds (a rolling floor, boxes and
 crowns above it, points beyond the ground, no-returns, random labels) the service's functions must return
-the same labels and the same heights, bit for bit (NaNs where the reference has them).
+the same labels and the same heights, bit for bit (NaNs where the reference has them). So must a
+raw cloud's passes before the segmentation (the no-returns set to NaN, the finite rows gathered),
+against the numpy they replace.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from slopemap.compiled import points
 from slopemap.segment.height import MAX_CELLS, height_above_ground
 from slopemap.segment.overhang import passed_under
 from slopemap.segment.refine import Refinement, refine_ground
@@ -366,3 +369,47 @@ def test_refine_ground_gives_the_references_labels_and_heights(cloud, cell_m, as
     ref_labels, ref_hag = reference_refine_ground(xyz, ground, spec)
     _same(labels, ref_labels)
     _same(hag, ref_hag)
+
+
+# --- a raw cloud's passes before the segmentation ---
+
+
+def _with_no_returns(xyz: np.ndarray, seed: int, strided: bool) -> np.ndarray:
+    """``xyz`` with some rows (0, 0, 0), -0 in places, and some with one or two zeros only; a
+    read-only view of a wider record when ``strided``, as a decoded message is."""
+    rng = np.random.default_rng(seed)
+    xyz = xyz.copy()
+    n = len(xyz)
+    xyz[rng.random(n) < 0.1] = 0.0
+    xyz[rng.random(n) < 0.05] = np.float32(-0.0)
+    partial = rng.random((n, 3)) < 0.05
+    xyz[partial] = 0.0
+    if strided:
+        xyz = np.column_stack([xyz, np.ones(n, np.float32)])[:, :3]
+        xyz.setflags(write=False)
+    return xyz
+
+
+@settings(max_examples=150, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans())
+def test_no_returns_are_set_to_nan_as_numpy_did(cloud, seed, strided):
+    xyz = _with_no_returns(cloud[0], seed, strided)
+    no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
+    ref = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
+    seen = np.array(xyz, np.float32, order="C")
+    assert points.nan_no_returns(xyz, seen) == int(no_return.sum())
+    _same(seen, np.ascontiguousarray(ref, np.float32))
+
+
+@settings(max_examples=150, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans())
+def test_finite_rows_are_gathered_as_numpy_did(cloud, seed, strided):
+    infinite = cloud[0].copy()
+    infinite[np.random.default_rng(seed).random(len(infinite)) < 0.05, 1] = np.inf
+    xyz = _with_no_returns(infinite, seed, strided)
+    finite = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
+    ref_rows = np.flatnonzero(finite)
+    rows, out = np.empty(len(xyz), np.int64), np.empty((len(xyz), 3), np.float32)
+    m = points.finite_compact(xyz, rows, out)
+    _same(rows[:m], ref_rows)
+    _same(out[:m], np.take(xyz, ref_rows, axis=0))

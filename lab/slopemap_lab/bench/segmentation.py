@@ -233,8 +233,8 @@ def raw_end_to_end(repeats: int) -> list[Result]:
 
     def decoded():
         xyz = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
-        no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)  # as the raw pipeline tests it
-        seen = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
+        seen = np.array(xyz, np.float32, order="C")
+        compiled.points.nan_no_returns(xyz, seen)  # as the raw pipeline sets them aside
         return xyz, seen
 
     def end_to_end():

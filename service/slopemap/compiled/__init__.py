@@ -1,8 +1,8 @@
 """The core's binning, hole fill, fusion steps and the slope of the fused gradient compiled with numba: the same bits as the numpy
 reference, in a fraction of its time at high resolution (README, "Measured numbers"); and the
 raw-cloud refinement's elevated cells (:mod:`.components`) and the passes of the heights above the
-ground over the points (:mod:`.heights`), and the overhang test's polar grid (:mod:`.rays`), which the
-segment package calls.
+ground over the points (:mod:`.heights`), the overhang test's polar grid (:mod:`.rays`), which the
+segment package calls, and a raw cloud's passes before its segmentation (:mod:`.points`).
 
 The core stays numpy and OpenCV only; this package plugs into it as a
 :class:`slopemap.core.kernels.Kernels` pair (``compute.kernels = "compiled"``, the default).
@@ -13,10 +13,10 @@ ready, and never fails because the cache cannot be written.
 
 from __future__ import annotations
 
-from slopemap.compiled import binning, cache, components, fill, fusion, heights, rays
+from slopemap.compiled import binning, cache, components, fill, fusion, heights, points, rays
 from slopemap.core.kernels import Kernels
 
-_MODULES = (binning, components, fill, fusion, heights, rays)
+_MODULES = (binning, components, fill, fusion, heights, points, rays)
 
 
 def _dispatchers() -> list:

@@ -66,13 +66,15 @@ class RawGround:
         if not height_m > 0:
             raise Rejected("raw_no_sensor_height", f"the sensor of {source.name} is {height_m:g} m above the vehicle "
                                                    "frame; set input.ground_segmentation.sensor_height_m")
-        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. Three column tests: numpy's any()
-        # along rows of three is far slower than the tests themselves.
-        no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
-        seen = xyz if level is None else xyz @ level[0].T
-        if no_return.any():
-            seen = np.where(no_return[:, None], np.float32(np.nan), seen)
-            self._counters.add("points_no_return", int(no_return.sum()), source=source.name)
+        # numba loads with the first raw cloud, not with the configuration that names this package.
+        from slopemap.compiled import points as compiled_points
+
+        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. A copy the segmentation may
+        # write NaN into: the decoded rows stay the points the map and the obstacles get.
+        seen = np.array(xyz, np.float32, order="C") if level is None else xyz @ level[0].T
+        no_returns = compiled_points.nan_no_returns(xyz, seen)
+        if no_returns:
+            self._counters.add("points_no_return", no_returns, source=source.name)
         seg = self._segmenter(source.name).segment(np.ascontiguousarray(seen, np.float32), height_m)
         self._counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
         self._counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)

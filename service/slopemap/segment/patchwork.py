@@ -18,7 +18,6 @@ import threading
 import numpy as np
 
 from slopemap.segment.base import Segmentation, check_cloud, finish
-from slopemap.segment.height import finite_rows
 from slopemap.segment.params import SegmentationParams
 
 #: Estimators kept per segmenter (one per distinct sensor height); the oldest goes first.
@@ -82,10 +81,15 @@ class PatchworkSegmenter:
         xyz = check_cloud(xyz_sensor, height)
         n = len(xyz)
         ground = np.zeros(n, dtype=bool)
-        finite = finite_rows(xyz)
-        rows = np.flatnonzero(finite)
-        if len(rows) >= 3:
-            cloud = xyz if len(rows) == n else np.take(xyz, rows, axis=0)  # a row gather, faster than xyz[rows]
+        # numba loads with the first raw cloud, not with the configuration that names this package.
+        from slopemap.compiled import points
+
+        # The finite rows and their indices in one pass, not a mask, its indices and a row gather.
+        rows = np.empty(n, np.int64)
+        cloud = np.empty((n, 3), np.float32)
+        m = points.finite_compact(xyz, rows, cloud)
+        rows, cloud = rows[:m], cloud[:m]
+        if m >= 3:
             with self._lock:
                 est = self._estimator(float(height))
                 est.estimateGround(cloud)

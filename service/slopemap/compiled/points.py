@@ -1,0 +1,56 @@
+"""A raw cloud's passes over its points before the segmentation, compiled (numba): the no-returns
+set to NaN and the finite rows gathered for Patchwork++, one loop each instead of numpy's column
+tests, ``np.where`` and row gather, each a temporary the size of the cloud. Copies of the rows,
+so the same bits (``tests/unit/test_segment_equivalence.py``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from slopemap.compiled import cache
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def nan_no_returns(xyz, seen):  # pragma: no cover - compiled
+    """How many rows of ``xyz`` (float ``(N, 3)``) are (0, 0, 0), -0 too; those rows of ``seen``
+    (float32 ``(N, 3)``, written in place) are set to NaN, the others left as they are."""
+    n = 0
+    nan = np.float32(np.nan)
+    for k in range(xyz.shape[0]):
+        if xyz[k, 0] == 0 and xyz[k, 1] == 0 and xyz[k, 2] == 0:
+            seen[k, 0] = nan
+            seen[k, 1] = nan
+            seen[k, 2] = nan
+            n += 1
+    return n
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def finite_compact(xyz, rows, out):  # pragma: no cover - compiled
+    """How many rows of ``xyz`` (float32 ``(N, 3)``) have three finite coordinates; their indices
+    go to the front of ``rows`` (int64 ``(N,)``) and copies of them to the front of ``out``
+    (float32 ``(N, 3)``), in order."""
+    m = 0
+    for k in range(xyz.shape[0]):
+        x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
+        if np.isfinite(x) and np.isfinite(y) and np.isfinite(z):
+            rows[m] = k
+            out[m, 0] = x
+            out[m, 1] = y
+            out[m, 2] = z
+            m += 1
+    return m
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) for the layouts a decoded cloud comes in: float32,
+    contiguous or a strided view of the message, writable or read-only."""
+    base = np.zeros((2, 4), np.float32)
+    for xyz in (base[:, :3], np.ascontiguousarray(base[:, :3])):
+        for writable in (True, False):
+            view = xyz.view()
+            view.setflags(write=writable)
+            nan_no_returns(view, np.zeros((2, 3), np.float32))
+            finite_compact(view, np.zeros(2, np.int64), np.zeros((2, 3), np.float32))
