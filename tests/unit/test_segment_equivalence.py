@@ -10,6 +10,7 @@ against the numpy they replace.
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
 
 import cv2
@@ -20,7 +21,7 @@ from hypothesis import strategies as st
 
 from slopemap.compiled import points
 from slopemap.segment.height import MAX_CELLS, height_above_ground
-from slopemap.segment.overhang import passed_under
+from slopemap.segment.overhang import PassedUnder, passed_under
 from slopemap.segment.refine import Refinement, refine_ground
 
 _AZ, _RBIN, _RMAX = 1024, 0.5, 120.0
@@ -29,6 +30,7 @@ _REF_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1),
                 (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2))
 _REF_OFFSET_ROWS = np.array([dr for dr, _ in _REF_OFFSETS])[None, :]
 _REF_OFFSET_COLS = np.array([dc for _, dc in _REF_OFFSETS])[None, :]
+_WORKER = concurrent.futures.ThreadPoolExecutor(1)
 
 
 # --- overhang ---
@@ -335,7 +337,11 @@ def _same(a: np.ndarray, b: np.ndarray) -> None:
 @given(cloud=_clouds, margin_m=st.sampled_from([0.0, 0.2, 0.5]), min_range_m=st.sampled_from([0.0, 0.5, 2.0]))
 def test_passed_under_gives_the_references_labels(cloud, margin_m, min_range_m):
     xyz, ground = cloud
-    _same(passed_under(xyz, ground, margin_m, min_range_m), reference_passed_under(xyz, ground, margin_m, min_range_m))
+    ref = reference_passed_under(xyz, ground, margin_m, min_range_m)
+    _same(passed_under(xyz, ground, margin_m, min_range_m), ref)
+    # Started before the labels are known, here and on another thread, as a segmenter runs it.
+    _same(PassedUnder(xyz, margin_m, min_range_m).of(ground), ref)
+    _same(PassedUnder(xyz, margin_m, min_range_m, executor=_WORKER).of(ground), ref)
 
 
 @settings(max_examples=150, deadline=None)
@@ -413,3 +419,29 @@ def test_finite_rows_are_gathered_as_numpy_did(cloud, seed, strided):
     m = points.finite_compact(xyz, rows, out)
     _same(rows[:m], ref_rows)
     _same(out[:m], np.take(xyz, ref_rows, axis=0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1))
+def test_patchwork_segmenter_gives_the_labels_of_its_plain_steps(cloud, seed):
+    """The segmenter's compiled gather and its overhang test on another thread against the steps
+    they replace: numpy's gather of the finite rows for the binding, the test after it."""
+    from slopemap.segment import SegmentationParams
+    from slopemap.segment.base import finish
+    from slopemap.segment.patchwork import PatchworkSegmenter
+
+    xyz = _with_no_returns(cloud[0], seed, strided=False)
+    xyz[(xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)] = np.nan
+    params = SegmentationParams(min_range_m=0.5)
+    seg = PatchworkSegmenter(params).segment(xyz, 1.0)
+    plain = PatchworkSegmenter(params)
+    rows = np.flatnonzero(np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2]))
+    ground = np.zeros(len(xyz), bool)
+    if len(rows) >= 3:
+        est = plain._estimator(1.0)
+        est.estimateGround(np.take(xyz, rows, axis=0))
+        ground[rows[np.asarray(est.getGroundIndices(), np.int64).ravel()]] = True
+    ref = finish(xyz, ground, params, plain.method)
+    _same(seg.ground, ref.ground)
+    _same(seg.height_above_ground_m, ref.height_above_ground_m)
+    assert seg.refined_off == ref.refined_off

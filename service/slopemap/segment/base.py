@@ -9,7 +9,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from slopemap.segment.height import height_above_ground
-from slopemap.segment.overhang import passed_under
+from slopemap.segment.overhang import PassedUnder, passed_under
 from slopemap.segment.params import SegmentationParams
 from slopemap.segment.refine import Refinement, refine_ground
 
@@ -76,16 +76,20 @@ def check_cloud(xyz_sensor: np.ndarray, sensor_height_m: float) -> np.ndarray:
     return np.ascontiguousarray(xyz, dtype=np.float32)
 
 
-def finish(xyz: np.ndarray, ground: np.ndarray, params: SegmentationParams, method: str) -> Segmentation:
+def finish(xyz: np.ndarray, ground: np.ndarray, params: SegmentationParams, method: str, *,
+           overhang: PassedUnder | None = None) -> Segmentation:
     """What every segmenter returns: its ``ground`` labels (bool ``(N,)`` over ``xyz``, float32
     ``(N, 3)``, m, sensor frame), refined when ``params.refine`` is set (overhangs taken off,
     :mod:`slopemap.segment.overhang`, then :mod:`slopemap.segment.refine`), and every point's
-    height above the ground they give."""
+    height above the ground they give. ``overhang``: the overhang test of ``xyz`` with
+    ``params``' margin and range, started by the segmenter before its labels were known."""
     if params.refine:
         labelled = int(np.count_nonzero(ground))
         # A plane fit takes a crown's or a branch's underside for the ground of a patch whose floor
         # it hides; a ray that went on below it says otherwise (the sensor is at the origin here).
-        ground = ground & ~passed_under(xyz, ground, params.elevated_step_m, params.min_range_m)
+        under = overhang.of(ground) if overhang is not None else \
+            passed_under(xyz, ground, params.elevated_step_m, params.min_range_m)
+        ground = ground & ~under
         ground, hag = refine_ground(xyz, ground, Refinement.of(params))
         return Segmentation(ground, hag, method, labelled - int(np.count_nonzero(ground)))
     hag = height_above_ground(xyz, ground, cell_m=params.height_cell_m, fill_m=params.height_fill_m)

@@ -13,11 +13,13 @@ prints a line on standard output when an estimator is built.
 
 from __future__ import annotations
 
+import concurrent.futures
 import threading
 
 import numpy as np
 
 from slopemap.segment.base import Segmentation, check_cloud, finish
+from slopemap.segment.overhang import PassedUnder
 from slopemap.segment.params import SegmentationParams
 
 #: Estimators kept per segmenter (one per distinct sensor height); the oldest goes first.
@@ -42,6 +44,7 @@ class PatchworkSegmenter:
         self.params = params
         self._estimators: dict[int, object] = {}
         self._lock = threading.Lock()
+        self._executor: concurrent.futures.Executor | None = None
 
     def _estimator(self, sensor_height_m: float):
         key = round(sensor_height_m * 1000.0)
@@ -89,7 +92,13 @@ class PatchworkSegmenter:
         cloud = np.empty((n, 3), np.float32)
         m = points.finite_compact(xyz, rows, cloud)
         rows, cloud = rows[:m], cloud[:m]
+        overhang = None
         if m >= 3:
+            if self.params.refine:
+                # The overhang test's grid needs the points only: built on another thread while
+                # Patchwork++ runs (the binding holds the GIL, the grid's loops let go of it).
+                overhang = PassedUnder(xyz, self.params.elevated_step_m, self.params.min_range_m,
+                                       executor=self._worker())
             with self._lock:
                 est = self._estimator(float(height))
                 est.estimateGround(cloud)
@@ -97,4 +106,11 @@ class PatchworkSegmenter:
             if idx.size and (idx.min() < 0 or idx.max() >= len(rows)):
                 raise RuntimeError(f"pypatchworkpp returned ground indices outside [0, {len(rows)})")
             ground[rows[idx]] = True
-        return finish(xyz, ground, self.params, self.method)
+        return finish(xyz, ground, self.params, self.method, overhang=overhang)
+
+    def _worker(self) -> concurrent.futures.Executor:
+        """The thread the overhang test's grid runs on, made on the first cloud."""
+        with self._lock:
+            if self._executor is None:
+                self._executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="overhang")
+            return self._executor
