@@ -30,6 +30,8 @@ ALLOWED: dict[str, str] = {
     "slopemap/compiled/fusion.py::_update1": "numba kernel",
     "slopemap/compiled/components.py::_elevated": "numba kernel",
     "slopemap/compiled/components.py::lowest_ground": "numba kernel",
+    "slopemap/compiled/components.py::take_off_tops": "numba kernel",
+    "slopemap/compiled/components.py::take_off_bases": "numba kernel",
     "slopemap/compiled/heights.py::ground_sums": "numba kernel",
     "slopemap/compiled/rays.py::passed_under_bins": "numba kernel",
 }

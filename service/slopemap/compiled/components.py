@@ -7,7 +7,9 @@ links the pairs in a union-find forest and keeps the steps, and a pass over the 
 components that rise to or drop to another. The masks depend only on the partition into
 components, their sizes and the steps between them, never on how the components are numbered, so
 they are the same bits (``tests/unit/test_segment_equivalence.py``). The grid itself, each ground
-point's cell and each cell's lowest height, is one loop over the ground points too.
+point's cell and each cell's lowest height, is one loop over the ground points too, and so are
+the labels taken off from the masks and the heights (tops, fragments, bases): boolean tests of the
+same values, in place of numpy's gathers and scatters.
 """
 
 from __future__ import annotations
@@ -106,6 +108,52 @@ def lowest_ground(xyz, rows, cell, ix0, iy0, cols, cell_of, z, z_min):  # pragma
             z_min[key] = zk
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def take_off_tops(g, cell_of, z, z_min, top, small, step_m, ground, fragment):  # pragma: no cover - compiled
+    """For the ground rows ``g`` (int64 ``(G,)``) in turn, with their cells ``cell_of`` and float64
+    heights ``z``: off ``ground`` (bool ``(N,)``, in place) in a ``top`` cell or more than
+    ``step_m`` above their cell's lowest ``z_min``; into ``fragment`` (bool ``(N,)``, False on
+    entry) when still ground in a ``small`` cell. Whether any went into ``fragment``."""
+    any_fragment = False
+    for j in range(g.shape[0]):
+        k, cell = g[j], cell_of[j]
+        if top[cell] or z[j] > z_min[cell] + step_m:
+            ground[k] = False
+        if small[cell] and ground[k]:
+            fragment[k] = True
+            any_fragment = True
+    return any_fragment
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def take_off_bases(xyz, hag, fragment, cell, ix0, iy0, rows, cols, g, cell_of, z, z_min, step, obstacle_min,
+                   obstacle_max, base_tol_m, ground, occupied):  # pragma: no cover - compiled
+    """The refinement's last labels, in place on ``ground`` (bool ``(N,)``), from the heights
+    ``hag`` (float32 ``(N,)``) of ``xyz`` (``(N, 3)``, the dtype of ``cell``): off a ``fragment``
+    more than ``step`` (float32) above the ground; the cells of the grid (``ix0``, ``iy0``,
+    ``rows``, ``cols``) holding a point that is not ground, from ``obstacle_min`` to
+    ``obstacle_max`` (float32) high, into ``occupied`` (bool ``(rows * cols,)``, False on entry);
+    then, of the ground rows ``g`` with their cells ``cell_of`` and float64 heights ``z``, off
+    those in an occupied cell more than ``base_tol_m`` above its lowest ``z_min``. Whether any
+    base went."""
+    for k in range(xyz.shape[0]):
+        h = hag[k]
+        if fragment[k] and h > step:
+            ground[k] = False
+        if not ground[k] and h >= obstacle_min and h <= obstacle_max:
+            c = np.int64(np.floor(xyz[k, 0] / cell)) - ix0
+            r = np.int64(np.floor(xyz[k, 1] / cell)) - iy0
+            if c >= 0 and c < cols and r >= 0 and r < rows:
+                occupied[r * cols + c] = True
+    any_base = False
+    for j in range(g.shape[0]):
+        k, key = g[j], cell_of[j]
+        if ground[k] and occupied[key] and z[j] > z_min[key] + base_tol_m:
+            ground[k] = False
+            any_base = True
+    return any_base
+
+
 def elevated_cells(z_min: np.ndarray, rows: int, cols: int, cell_m: float, step_m: float, max_area_m2: float,
                    small_area_m2: float) -> tuple[np.ndarray, np.ndarray]:
     """:func:`slopemap.segment.refine.elevated_cells` of a grid's lowest heights, compiled.
@@ -134,3 +182,8 @@ def warm_up() -> None:
             xyz.setflags(write=writable)
             lowest_ground(xyz, np.arange(2), dtype(1.0), 0, 0, 4, np.zeros(2, np.int64), np.zeros(2),
                           np.full(4, np.inf))
+            take_off_bases(xyz, np.zeros(2, np.float32), np.zeros(2, np.bool_), dtype(1.0), 0, 0, 2, 2,
+                           np.arange(2), np.zeros(2, np.int64), np.zeros(2), np.zeros(4), np.float32(0.5),
+                           np.float32(0.3), np.float32(np.inf), 0.1, np.ones(2, np.bool_), np.zeros(4, np.bool_))
+    take_off_tops(np.arange(2), np.zeros(2, np.int64), np.zeros(2), np.zeros(4), np.zeros(4, np.bool_),
+                  np.zeros(4, np.bool_), 0.5, np.ones(2, np.bool_), np.zeros(2, np.bool_))

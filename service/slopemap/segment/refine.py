@@ -21,8 +21,8 @@ A patch-wise plane fit (Patchwork++) makes two mistakes that the slope map feels
   ``obstacle_min_m`` above the ground), only the ground points within ``base_tol_m`` of the
   cell's lowest stay ground.
 
-numpy, with the lowest ground per cell and the components of the cells' graph compiled
-(:mod:`slopemap.compiled.components`).
+numpy, with the lowest ground per cell, the components of the cells' graph and the labels taken
+off by them compiled (:mod:`slopemap.compiled.components`).
 """
 
 from __future__ import annotations
@@ -44,6 +44,9 @@ class _LowestGround:
     Attributes:
         cell_of: int64 ``(G,)``, each ground point's cell (flat index).
         z: float64 ``(G,)``, each ground point's height, m.
+        pts, cell: the points and the cell side in the dtype numpy bins them in (float32 or
+            float64; None for other dtypes, which the grid is made for in numpy).
+        g: int64 ``(G,)``, the ground points' rows (compiled path only, else None).
         z_min: float64 ``(rows * cols,)``, m, +inf where no ground point falls.
         rows, cols, ix0, iy0: the grid (cell ``[r, c]`` covers
             ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``).
@@ -52,6 +55,7 @@ class _LowestGround:
     def __init__(self, xyz: np.ndarray, ground: np.ndarray, cell_m: float) -> None:
         """The grid of the points ``ground`` (bool ``(N,)``, at least one) of ``xyz`` (float ``(N, 3)``, m)."""
         self.cell_m = cell_m
+        self.pts = self.cell = self.g = None
         # The dtype numpy divides the points by the cell side in: the compiled loop takes it.
         dtype = np.result_type(xyz.dtype, cell_m)
         if dtype not in (np.float32, np.float64):
@@ -60,12 +64,12 @@ class _LowestGround:
         # numba loads with the first raw cloud, not with the configuration that names this package.
         from slopemap.compiled import components, heights
 
-        pts = np.ascontiguousarray(xyz, dtype)
+        self.pts = pts = np.ascontiguousarray(xyz, dtype)
         ground = np.ascontiguousarray(ground, np.bool_)
-        cell = dtype.type(cell_m)
+        self.cell = cell = dtype.type(cell_m)
         _, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
         self._size(int(ix_min), int(ix_max), int(iy_min), int(iy_max))
-        rows = np.flatnonzero(ground)
+        self.g = rows = np.flatnonzero(ground)
         self.cell_of = np.empty(len(rows), np.int64)
         self.z = np.empty(len(rows), np.float64)
         self.z_min = np.full(self.rows * self.cols, np.inf)
@@ -168,9 +172,11 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
     ground = ground.copy()
     if not ground.any():
         return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
-    g = np.flatnonzero(ground)
     grid = _LowestGround(xyz, ground, cell_m)
     top, small = elevated_cells(grid, step_m, spec.max_area_m2, spec.small_area_m2)
+    if grid.pts is not None:
+        return _take_off_compiled(xyz, ground, grid, top, small, spec)
+    g = np.flatnonzero(ground)
     z = grid.z
     # One cell holds one ground: what lies a step above its lowest point is a top's edge over it.
     ground[g[top[grid.cell_of] | (z > grid.z_min[grid.cell_of] + step_m)]] = False
@@ -195,5 +201,28 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
     if base.any() or fragment.any():
         # Again from the labels returned: bases lift the ground under a low object enough to hide
         # it, and the fragments that stay ground are ground for their neighbours.
+        hag = height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
+    return ground, hag
+
+
+def _take_off_compiled(xyz: np.ndarray, ground: np.ndarray, grid: _LowestGround, top: np.ndarray, small: np.ndarray,
+                       spec: Refinement) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`refine_ground` from its masks on, with the labels taken off in compiled loops over
+    the points (:mod:`slopemap.compiled.components`): the same tests as the numpy steps, without
+    their gathers and scatters. ``ground`` (bool ``(N,)``, a copy) is changed in place."""
+    # numba loads with the first raw cloud, not with the configuration that names this package.
+    from slopemap.compiled import components
+
+    height_cell_m, height_fill_m = spec.height_cell_m, spec.height_fill_m
+    fragment = np.zeros(len(xyz), dtype=bool)
+    any_fragment = components.take_off_tops(grid.g, grid.cell_of, grid.z, grid.z_min, top, small,
+                                             float(spec.step_m), ground, fragment)
+    hag = height_above_ground(xyz, ground & ~fragment, cell_m=height_cell_m, fill_m=height_fill_m)
+    occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
+    any_base = components.take_off_bases(grid.pts, hag, fragment, grid.cell, grid.ix0, grid.iy0, grid.rows, grid.cols,
+                                         grid.g, grid.cell_of, grid.z, grid.z_min, np.float32(spec.step_m),
+                                         np.float32(spec.obstacle_min_m), np.float32(spec.obstacle_max_m),
+                                         float(spec.base_tol_m), ground, occupied)
+    if any_base or any_fragment:
         hag = height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
     return ground, hag
