@@ -445,3 +445,22 @@ def test_patchwork_segmenter_gives_the_labels_of_its_plain_steps(cloud, seed):
     _same(seg.ground, ref.ground)
     _same(seg.height_above_ground_m, ref.height_above_ground_m)
     assert seg.refined_off == ref.refined_off
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rows=st.integers(1, 40), cols=st.integers(1, 40),
+       empty_share=st.sampled_from([0.3, 0.8, 0.97]), offset_m=st.sampled_from([0.0, -0.7, 1e3]),
+       passes=st.integers(0, 5))
+def test_ground_grid_is_filled_as_opencv_filled_it(seed, rows, cols, empty_share, offset_m, passes):
+    """The compiled mean and fill of the heights' grid against numpy's mean and OpenCV's fill."""
+    from slopemap.compiled import heights
+
+    rng = np.random.default_rng(seed)
+    count = np.where(rng.random(rows * cols) < empty_share, 0, rng.integers(1, 9, rows * cols))
+    total = (rng.normal(offset_m, 2.0, rows * cols) * count).astype(np.float64)
+    total[rng.random(rows * cols) < 0.05] = -0.0  # signed zeros in the sums
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, total / count, np.nan).reshape(rows, cols)
+    grid = np.empty((rows, cols), np.float64)
+    heights.filled_means(count, total, passes, grid)
+    _same(grid, _ref_fill_from_neighbours(mean, passes))

@@ -7,7 +7,8 @@ over the points do it in place: the ground's bounding box, the per-cell count an
 its heights (in point order, as ``bincount`` adds), and each other point's height over its cell,
 in the points' own precision where numpy computes in it (the division by the cell side) and in
 float64 where numpy promotes (the sums, the difference with the grid). The mean and the fill of
-the small grid stay the numpy path's own (``tests/unit/test_segment_equivalence.py``).
+the small grid are one more loop, over its cells, summing in OpenCV's order
+(``tests/unit/test_segment_equivalence.py``).
 """
 
 from __future__ import annotations
@@ -52,6 +53,43 @@ def ground_sums(xyz, ground, cell, ix0, iy0, cols, count, total):  # pragma: no 
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def filled_means(count, total, passes, height):  # pragma: no cover - compiled
+    """``height`` (float64 ``(rows, cols)``): each cell's mean ``total / count`` (flat, row-major),
+    NaN without ground; then ``passes`` times, each empty cell with known 8-neighbours takes
+    their mean, each pass reading the one before's. The sums in cv2.filter2D's order (the
+    neighbours row by row, from +0.0; an empty neighbour's 0 changes no sum), so the bits of
+    :func:`slopemap.segment.height.fill_from_neighbours`."""
+    rows, cols = height.shape
+    for r in range(rows):
+        for c in range(cols):
+            n = count[r * cols + c]
+            height[r, c] = total[r * cols + c] / np.float64(n) if n > 0 else np.nan
+    if passes <= 0:
+        return
+    before = height.copy()
+    for _ in range(passes):
+        took = False
+        for r in range(rows):
+            for c in range(cols):
+                if not np.isnan(before[r, c]):
+                    continue
+                known = 0.0
+                total_m = 0.0
+                for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                    for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                        v = before[rr, cc]
+                        if not np.isnan(v):  # the centre is empty: never counted
+                            total_m += v
+                            known += 1.0
+                if known > 0.5:
+                    height[r, c] = total_m / known
+                    took = True
+        if not took:
+            return
+        before[:, :] = height
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def heights_over(xyz, ground, cell, ix0, iy0, height, out):  # pragma: no cover - compiled
     """``out`` (float32, NaN on entry): 0 on ground points, z less the float64 ``height`` (rows,
     cols) of its cell on the other finite points on the grid."""
@@ -82,3 +120,4 @@ def warm_up() -> None:
             count, total = np.zeros(1, np.int64), np.zeros(1, np.float64)
             ground_sums(xyz, ground, cell, 0, 0, 1, count, total)
             heights_over(xyz, ground, cell, 0, 0, np.zeros((1, 1)), np.full(3, np.nan, np.float32))
+    filled_means(np.array([1, 0]), np.array([0.5, 0.0]), 1, np.empty((1, 2)))

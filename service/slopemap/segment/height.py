@@ -7,8 +7,8 @@ pass, out to ``fill_m``. A point's height above ground is its z less its cell's 
 On a grade g the estimate is off by up to ``g * cell_m / 2`` (15 cm on a lethal 16.7 deg slope
 with 1 m cells): enough to tell a 0.3 m obstacle from the ground, not to measure a curb.
 
-The passes over the points are compiled (:mod:`slopemap.compiled.heights`, the same bits as the
-numpy path kept for other dtypes); the mean and the fill of the small grid are numpy and OpenCV.
+The passes over the points, and the mean and the fill of the small grid, are compiled
+(:mod:`slopemap.compiled.heights`, the same bits as the numpy and OpenCV path kept for other dtypes).
 """
 
 from __future__ import annotations
@@ -119,9 +119,8 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
     count = np.zeros(rows * cols, np.int64)
     total = np.zeros(rows * cols, np.float64)
     heights.ground_sums(pts, ground, cell, ix0, iy0, cols, count, total)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        grid = np.where(count > 0, total / count, np.nan).reshape(rows, cols)
-    grid = np.ascontiguousarray(fill_from_neighbours(grid, passes))
+    grid = np.empty((rows, cols), np.float64)
+    heights.filled_means(count, total, passes, grid)
     heights.heights_over(pts, ground, cell, ix0, iy0, grid, out)
     return out
 
