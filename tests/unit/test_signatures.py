@@ -33,7 +33,7 @@ ALLOWED: dict[str, str] = {
     "slopemap/compiled/components.py::take_off_tops": "numba kernel",
     "slopemap/compiled/components.py::take_off_bases": "numba kernel",
     "slopemap/compiled/heights.py::ground_sums": "numba kernel",
-    "slopemap/compiled/rays.py::passed_under_bins": "numba kernel",
+    "slopemap/compiled/rays.py::passed_under_all": "numba kernel",
 }
 
 

@@ -9,7 +9,7 @@ it, so the test holds on any terrain.
 On a polar grid of azimuth and range bins, each bin holds the lowest elevation (``z / r``) of its
 returns; a suffix minimum along the range gives, for every bin, the lowest elevation of all
 returns farther out, and a point ``(r, z)`` is passed under when that is below ``(z - margin) /
-r``. The azimuths and ranges are numpy's; the bins' loops are compiled
+r``. The azimuths are numpy's; the ranges and the bins' loops are compiled
 (:mod:`slopemap.compiled.rays`) and do not need the candidates, so :class:`PassedUnder` can run
 them while the segmentation that makes the candidates runs. No sort.
 """
@@ -42,33 +42,7 @@ def passed_under(xyz: np.ndarray, candidates: np.ndarray, margin_m: float, min_r
     Returns:
         bool ``(N,)``: the candidates with free space below them.
     """
-    rays_in = _Rays(xyz, min_range_m)
-    if not candidates[rays_in.idx].any():
-        return np.zeros(len(xyz), bool)
-    return PassedUnder(rays_in, margin_m).of(candidates)
-
-
-class _Rays:
-    """A cloud's usable returns on the polar grid, numpy's azimuths and ranges (their bits decide
-    the bins).
-
-    Attributes:
-        n: the cloud's points. idx: int64 ``(M,)``, the usable returns' rows (finite, from
-            ``min_range_m`` to ``MAX_RANGE_M`` horizontally). r, z: float32 ``(M,)``, m, their
-            horizontal range and height. azimuth: int64 ``(M,)``, their azimuth bins.
-    """
-
-    def __init__(self, xyz: np.ndarray, min_range_m: float) -> None:
-        x, y, z = (np.asarray(xyz[:, k], np.float32) for k in range(3))
-        r = np.hypot(x, y)
-        with np.errstate(invalid="ignore"):
-            usable = (r >= min_range_m) & (r < MAX_RANGE_M) & np.isfinite(z)
-        self.n = len(xyz)
-        self.idx = idx = np.flatnonzero(usable)
-        self.r, self.z = r[idx], z[idx]
-        a = ((np.arctan2(y[idx], x[idx]) + np.float32(np.pi)) * np.float32(AZIMUTH_BINS / (2 * np.pi))).astype(np.int64)
-        np.minimum(a, AZIMUTH_BINS - 1, out=a)
-        self.azimuth = a
+    return PassedUnder(xyz, margin_m, min_range_m).of(candidates)
 
 
 class PassedUnder:
@@ -79,34 +53,38 @@ class PassedUnder:
     them. The labels are :func:`passed_under`'s.
 
     Args:
-        xyz: float ``(N, 3)``, m, as :func:`passed_under` takes it (or the returns of one, ``_Rays``).
+        xyz: float ``(N, 3)``, m, as :func:`passed_under` takes it.
         margin_m, min_range_m: as :func:`passed_under`'s.
         executor: where the loops run (None: here, now).
     """
 
-    def __init__(self, xyz: np.ndarray | _Rays, margin_m: float, min_range_m: float = 0.5, *,
+    def __init__(self, xyz: np.ndarray, margin_m: float, min_range_m: float = 0.5, *,
                  executor: concurrent.futures.Executor | None = None) -> None:
-        self._rays = rays_in = xyz if isinstance(xyz, _Rays) else _Rays(xyz, min_range_m)
-        self._under = np.empty(len(rays_in.idx), bool)
+        pts = np.asarray(xyz, np.float32)
+        # numpy's arctan2, over contiguous columns: its vector code is the one that gave the bins.
+        angle = np.arctan2(np.ascontiguousarray(pts[:, 1]), np.ascontiguousarray(pts[:, 0]))
+        self._under = np.empty(len(pts), bool)
         # Per range-major bin (azimuth within range), the lowest elevation of its returns; its suffix
         # minimum along the range gives the lowest elevation of every return at least that far, and a
         # point reads the range bin after its own (the last holds no point: MAX_RANGE_M is left out).
-        # Compiled: a scatter-minimum, a suffix minimum and a comparison, no temporaries.
+        # Compiled: the ranges, a scatter-minimum, a suffix minimum and a comparison, no temporaries.
         # numba loads with the first raw cloud, not with the configuration that names this package.
         from slopemap.compiled import rays
 
         bins = int(np.ceil(MAX_RANGE_M / RANGE_BIN_M)) + 1
-        args = (rays_in.r, rays_in.z, rays_in.azimuth, np.float32(1.0 / RANGE_BIN_M), np.float32(margin_m), bins,
-                AZIMUTH_BINS, self._under)
+        # The range compared as numpy compares a float32 array with the scalar.
+        min_range = np.result_type(np.float32, min_range_m).type(min_range_m)
+        args = (pts, angle, min_range, np.float32(MAX_RANGE_M), np.float32(1.0 / RANGE_BIN_M), np.float32(margin_m),
+                bins, AZIMUTH_BINS, np.float32(np.pi), np.float32(AZIMUTH_BINS / (2 * np.pi)), self._under)
         self._done: concurrent.futures.Future | None = None
         if executor is None:
-            rays.passed_under_bins(*args)
+            rays.passed_under_all(*args)
             return
         started = threading.Event()
 
         def run() -> None:
             started.set()
-            rays.passed_under_bins(*args)
+            rays.passed_under_all(*args)
 
         self._done = executor.submit(run)
         # The loops must hold the thread before the caller goes on: a binding that keeps the GIL
@@ -117,8 +95,4 @@ class PassedUnder:
         """bool ``(N,)``: which of ``candidates`` (bool ``(N,)``) a farther return's ray passed under."""
         if self._done is not None:
             self._done.result()
-        idx = self._rays.idx
-        out = np.zeros(self._rays.n, bool)
-        hit = idx[self._under]
-        out[hit] = candidates[hit]
-        return out
+        return self._under & candidates
