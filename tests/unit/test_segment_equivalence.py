@@ -464,3 +464,24 @@ def test_ground_grid_is_filled_as_opencv_filled_it(seed, rows, cols, empty_share
     grid = np.empty((rows, cols), np.float64)
     heights.filled_means(count, total, passes, grid)
     _same(grid, _ref_fill_from_neighbours(mean, passes))
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 500), dtype=st.sampled_from([np.int32, np.int64]),
+       off=st.sampled_from([None, -1, 0]))
+def test_ground_indices_are_marked_as_numpy_marked_them(seed, n, dtype, off):
+    """Patchwork++'s ground indices into the finite rows, marked in the cloud's mask; refused,
+    as the range check refused them, when one is outside the rows."""
+    rng = np.random.default_rng(seed)
+    rows = np.flatnonzero(rng.random(n) < 0.8)
+    idx = rng.integers(0, max(len(rows), 1), rng.integers(0, len(rows) + 1)).astype(dtype)
+    if off is not None and len(idx):
+        idx[rng.integers(0, len(idx))] = off if off < 0 else len(rows)
+    mask = np.zeros(n, bool)
+    ok = points.mark_rows(rows, idx, mask)
+    inside = not idx.size or (idx.min() >= 0 and idx.max() < len(rows))
+    assert ok == inside
+    if inside:
+        ref = np.zeros(n, bool)
+        ref[rows[idx.astype(np.int64)]] = True
+        _same(mask, ref)

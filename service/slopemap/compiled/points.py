@@ -1,7 +1,8 @@
-"""A raw cloud's passes over its points before the segmentation, compiled (numba): the no-returns
+"""A raw cloud's passes over its points around the segmentation, compiled (numba): the no-returns
 set to NaN and the finite rows gathered for Patchwork++, one loop each instead of numpy's column
-tests, ``np.where`` and row gather, each a temporary the size of the cloud. Copies of the rows,
-so the same bits (``tests/unit/test_segment_equivalence.py``).
+tests, ``np.where`` and row gather, each a temporary the size of the cloud; and Patchwork++'s
+ground indices marked in the cloud's mask. Copies of the rows, so the same bits
+(``tests/unit/test_segment_equivalence.py``).
 """
 
 from __future__ import annotations
@@ -44,6 +45,19 @@ def finite_compact(xyz, rows, out):  # pragma: no cover - compiled
     return m
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def mark_rows(rows, idx, mask):  # pragma: no cover - compiled
+    """``mask[rows[idx]] = True`` (``rows`` int64 ``(M,)``, ``idx`` integer ``(G,)``, ``mask`` bool),
+    when every index is within ``[0, M)``; False, and ``mask`` untouched, when one is not."""
+    m = rows.shape[0]
+    for j in range(idx.shape[0]):
+        if idx[j] < 0 or idx[j] >= m:
+            return False
+    for j in range(idx.shape[0]):
+        mask[rows[idx[j]]] = True
+    return True
+
+
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) for the layouts a decoded cloud comes in: float32,
     contiguous or a strided view of the message, writable or read-only."""
@@ -54,3 +68,5 @@ def warm_up() -> None:
             view.setflags(write=writable)
             nan_no_returns(view, np.zeros((2, 3), np.float32))
             finite_compact(view, np.zeros(2, np.int64), np.zeros((2, 3), np.float32))
+    for dtype in (np.int32, np.int64):  # the binding's indices, and any other integers
+        mark_rows(np.arange(2), np.arange(2, dtype=dtype), np.zeros(2, np.bool_))

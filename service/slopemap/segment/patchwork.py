@@ -102,10 +102,12 @@ class PatchworkSegmenter:
             with self._lock:
                 est = self._estimator(float(height))
                 est.estimateGround(cloud)
-                idx = np.asarray(est.getGroundIndices(), dtype=np.int64).ravel()
-            if idx.size and (idx.min() < 0 or idx.max() >= len(rows)):
+                idx = np.asarray(est.getGroundIndices()).ravel()
+            if idx.dtype.kind not in "iu":
+                idx = idx.astype(np.int64)
+            # The range checked and the mask set in two loops, not a gather and a scatter.
+            if not points.mark_rows(rows, idx, ground):
                 raise RuntimeError(f"pypatchworkpp returned ground indices outside [0, {len(rows)})")
-            ground[rows[idx]] = True
         return finish(xyz, ground, self.params, self.method, overhang=overhang)
 
     def _worker(self) -> concurrent.futures.Executor:
