@@ -52,6 +52,7 @@ def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, sma
             za = z_min[cell]
             if not np.isfinite(za):
                 continue
+            ra = -1  # the cell's root, found once: only this loop's unions move it
             for k in range(offsets.shape[0]):
                 rr, cc = r + offsets[k, 0], c + offsets[k, 1]
                 if rr >= rows or cc < 0 or cc >= cols:
@@ -62,9 +63,12 @@ def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, sma
                     continue
                 dz = zb - za
                 if abs(dz) <= step_m:
-                    ra, rb = _root(parent, cell), _root(parent, nb)
+                    if ra < 0:
+                        ra = _root(parent, cell)
+                    rb = _root(parent, nb)
                     if ra != rb:
                         parent[max(ra, rb)] = min(ra, rb)
+                        ra = min(ra, rb)
                 elif dz > 0 or dz < 0:
                     if steps == lower.shape[0]:  # grown by doubling
                         lower = np.concatenate((lower, np.empty(steps, np.int64)))
