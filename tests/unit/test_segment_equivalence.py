@@ -485,3 +485,13 @@ def test_ground_indices_are_marked_as_numpy_marked_them(seed, n, dtype, off):
         ref = np.zeros(n, bool)
         ref[rows[idx.astype(np.int64)]] = True
         _same(mask, ref)
+
+
+@settings(max_examples=150, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans(), as64=st.booleans())
+def test_rows_are_gathered_as_numpy_compress_gathered_them(cloud, seed, strided, as64):
+    xyz = _with_no_returns(cloud[0], seed, strided)
+    if as64:
+        xyz = xyz.astype(np.float64)
+    mask = np.random.default_rng(seed).random(len(xyz)) < 0.6
+    _same(points.rows_where(mask, xyz), np.compress(mask, xyz, axis=0))

@@ -240,7 +240,7 @@ def raw_end_to_end(repeats: int) -> list[Result]:
     def end_to_end():
         xyz, seen = decoded()
         seg = segmenter.segment(np.ascontiguousarray(seen), height_m)
-        return mapper.update(np.compress(seg.ground, xyz, axis=0) + lift, None, pose)
+        return mapper.update(compiled.points.rows_where(seg.ground, xyz) + lift, None, pose)  # as the raw pipeline
 
     xyz0 = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
     finite = np.ascontiguousarray(xyz0[xyz0.any(axis=1)])

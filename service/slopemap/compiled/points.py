@@ -1,7 +1,8 @@
 """A raw cloud's passes over its points around the segmentation, compiled (numba): the no-returns
 set to NaN and the finite rows gathered for Patchwork++, one loop each instead of numpy's column
 tests, ``np.where`` and row gather, each a temporary the size of the cloud; and Patchwork++'s
-ground indices marked in the cloud's mask. Copies of the rows, so the same bits
+ground indices marked in the cloud's mask, and the ground and obstacle rows gathered after it.
+Copies of the rows, so the same bits
 (``tests/unit/test_segment_equivalence.py``).
 """
 
@@ -58,6 +59,27 @@ def mark_rows(rows, idx, mask):  # pragma: no cover - compiled
     return True
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _gather(xyz, mask, out):  # pragma: no cover - compiled
+    """The rows of ``xyz`` (``(N, 3)``) where ``mask`` (bool ``(N,)``), in order, into ``out``."""
+    m = 0
+    for k in range(xyz.shape[0]):
+        if mask[k]:
+            out[m, 0] = xyz[k, 0]
+            out[m, 1] = xyz[k, 1]
+            out[m, 2] = xyz[k, 2]
+            m += 1
+
+
+def rows_where(mask: np.ndarray, xyz: np.ndarray) -> np.ndarray:
+    """``np.compress(mask, xyz, axis=0)`` of a float ``(N, 3)`` cloud and a bool ``(N,)`` mask: a
+    new C-contiguous ``(M, 3)`` array of the same dtype; a loop, where numpy's gather of a strided
+    view (a decoded message's rows) is several times slower."""
+    out = np.empty((int(np.count_nonzero(mask)), 3), xyz.dtype)
+    _gather(xyz, np.ascontiguousarray(mask, np.bool_), out)
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) for the layouts a decoded cloud comes in: float32,
     contiguous or a strided view of the message, writable or read-only."""
@@ -68,5 +90,6 @@ def warm_up() -> None:
             view.setflags(write=writable)
             nan_no_returns(view, np.zeros((2, 3), np.float32))
             finite_compact(view, np.zeros(2, np.int64), np.zeros((2, 3), np.float32))
+            rows_where(np.array([True, False]), view)
     for dtype in (np.int32, np.int64):  # the binding's indices, and any other integers
         mark_rows(np.arange(2), np.arange(2, dtype=dtype), np.zeros(2, np.bool_))

@@ -83,10 +83,10 @@ class RawGround:
         if self._obstacles:
             near = np.square(seen[:, :2]).sum(axis=1) < np.float32(params.min_range_m) ** 2  # the vehicle itself
             keep = seg.obstacles(params.obstacle_min_m, params.obstacle_max_m) & ~near
-            # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
-            obstacles = np.compress(keep, xyz, axis=0)
+            obstacles = compiled_points.rows_where(keep, xyz)
         roughness = None if points.roughness is None else points.roughness[seg.ground]
-        return CloudPoints(np.compress(seg.ground, xyz, axis=0), roughness, obstacles)
+        # A compiled row gather: numpy's of the decoded message's strided rows is several times slower.
+        return CloudPoints(compiled_points.rows_where(seg.ground, xyz), roughness, obstacles)
 
     def _segmenter(self, name: str) -> GroundSegmenter:
         segmenter = self._segmenters.get(name)
