@@ -402,8 +402,12 @@ def test_no_returns_are_set_to_nan_as_numpy_did(cloud, seed, strided):
     xyz = _with_no_returns(cloud[0], seed, strided)
     no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
     ref = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
+    seen = np.empty((len(xyz), 3), np.float32)
+    assert points.nan_no_returns(xyz, seen, True) == int(no_return.sum())
+    _same(seen, np.ascontiguousarray(ref, np.float32))
+    # In place, as on the levelled points.
     seen = np.array(xyz, np.float32, order="C")
-    assert points.nan_no_returns(xyz, seen) == int(no_return.sum())
+    assert points.nan_no_returns(xyz, seen, False) == int(no_return.sum())
     _same(seen, np.ascontiguousarray(ref, np.float32))
 
 

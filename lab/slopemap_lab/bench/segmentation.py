@@ -233,8 +233,8 @@ def raw_end_to_end(repeats: int) -> list[Result]:
 
     def decoded():
         xyz = np.asarray(wire.decode_cloud(payload).xyz, np.float32)
-        seen = np.array(xyz, np.float32, order="C")
-        compiled.points.nan_no_returns(xyz, seen)  # as the raw pipeline sets them aside
+        seen = np.empty((len(xyz), 3), np.float32)
+        compiled.points.nan_no_returns(xyz, seen, True)  # as the raw pipeline sets them aside
         return xyz, seen
 
     def end_to_end():

@@ -15,17 +15,23 @@ from slopemap.compiled import cache
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def nan_no_returns(xyz, seen):  # pragma: no cover - compiled
+def nan_no_returns(xyz, seen, copy):  # pragma: no cover - compiled
     """How many rows of ``xyz`` (float ``(N, 3)``) are (0, 0, 0), -0 too; those rows of ``seen``
-    (float32 ``(N, 3)``, written in place) are set to NaN, the others left as they are."""
+    (float32 ``(N, 3)``, written in place) are set to NaN, the others copied from ``xyz`` when
+    ``copy`` and left as they are when not."""
     n = 0
     nan = np.float32(np.nan)
     for k in range(xyz.shape[0]):
-        if xyz[k, 0] == 0 and xyz[k, 1] == 0 and xyz[k, 2] == 0:
+        x, y, z = xyz[k, 0], xyz[k, 1], xyz[k, 2]
+        if x == 0 and y == 0 and z == 0:
             seen[k, 0] = nan
             seen[k, 1] = nan
             seen[k, 2] = nan
             n += 1
+        elif copy:
+            seen[k, 0] = x
+            seen[k, 1] = y
+            seen[k, 2] = z
     return n
 
 
@@ -88,7 +94,8 @@ def warm_up() -> None:
         for writable in (True, False):
             view = xyz.view()
             view.setflags(write=writable)
-            nan_no_returns(view, np.zeros((2, 3), np.float32))
+            for copy in (True, False):
+                nan_no_returns(view, np.zeros((2, 3), np.float32), copy)
             finite_compact(view, np.zeros(2, np.int64), np.zeros((2, 3), np.float32))
             rows_where(np.array([True, False]), view)
     for dtype in (np.int32, np.int64):  # the binding's indices, and any other integers

@@ -69,10 +69,10 @@ class RawGround:
         # numba loads with the first raw cloud, not with the configuration that names this package.
         from slopemap.compiled import points as compiled_points
 
-        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. A copy the segmentation may
-        # write NaN into: the decoded rows stay the points the map and the obstacles get.
-        seen = np.array(xyz, np.float32, order="C") if level is None else xyz @ level[0].T
-        no_returns = compiled_points.nan_no_returns(xyz, seen)
+        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. Into a new array: the decoded
+        # rows stay the points the map and the obstacles get.
+        seen = np.empty((len(xyz), 3), np.float32) if level is None else xyz @ level[0].T
+        no_returns = compiled_points.nan_no_returns(xyz, seen, level is None)
         if no_returns:
             self._counters.add("points_no_return", no_returns, source=source.name)
         seg = self._segmenter(source.name).segment(np.ascontiguousarray(seen, np.float32), height_m)
