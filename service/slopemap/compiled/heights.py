@@ -53,40 +53,83 @@ def ground_sums(xyz, ground, cell, ix0, iy0, cols, count, total):  # pragma: no 
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _neighbour_mean(before, r, c):  # pragma: no cover - compiled
+    """The mean of the known 8-neighbours of cell ``(r, c)`` of ``before``, NaN without one: the
+    sums in cv2.filter2D's order (the neighbours row by row, from +0.0; an empty neighbour's 0
+    changes no sum)."""
+    rows, cols = before.shape
+    known = 0.0
+    total_m = 0.0
+    for rr in range(max(r - 1, 0), min(r + 2, rows)):
+        for cc in range(max(c - 1, 0), min(c + 2, cols)):
+            v = before[rr, cc]
+            # Selects, not branches (a grid's holes are unpredictable); the centre is empty,
+            # never counted, and adding +0.0 to a sum that started at +0.0 keeps its bits.
+            empty = np.isnan(v)
+            total_m += 0.0 if empty else v
+            known += 0.0 if empty else 1.0
+    return total_m / known if known > 0.5 else np.nan
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def filled_means(count, total, passes, height):  # pragma: no cover - compiled
     """``height`` (float64 ``(rows, cols)``): each cell's mean ``total / count`` (flat, row-major),
     NaN without ground; then ``passes`` times, each empty cell with known 8-neighbours takes
-    their mean, each pass reading the one before's. The sums in cv2.filter2D's order (the
-    neighbours row by row, from +0.0; an empty neighbour's 0 changes no sum), so the bits of
-    :func:`slopemap.segment.height.fill_from_neighbours`."""
+    their mean, each pass reading the one before's: the bits of
+    :func:`slopemap.segment.height.fill_from_neighbours`. Only the empty cells next to a cell
+    known or filled the pass before are visited: no other can fill."""
     rows, cols = height.shape
+    n = rows * cols
     for r in range(rows):
         for c in range(cols):
-            n = count[r * cols + c]
-            height[r, c] = total[r * cols + c] / np.float64(n) if n > 0 else np.nan
+            k = count[r * cols + c]
+            height[r, c] = total[r * cols + c] / np.float64(k) if k > 0 else np.nan
     if passes <= 0:
         return
     before = height.copy()
-    for _ in range(passes):
-        took = False
-        for r in range(rows):
-            for c in range(cols):
-                if not np.isnan(before[r, c]):
-                    continue
-                known = 0.0
-                total_m = 0.0
-                for rr in range(max(r - 1, 0), min(r + 2, rows)):
-                    for cc in range(max(c - 1, 0), min(c + 2, cols)):
-                        v = before[rr, cc]
-                        if not np.isnan(v):  # the centre is empty: never counted
-                            total_m += v
-                            known += 1.0
-                if known > 0.5:
-                    height[r, c] = total_m / known
-                    took = True
-        if not took:
+    # The cells to visit in this pass, and the pass each cell was last listed for (no duplicates).
+    visit = np.empty(n, np.int64)
+    listed = np.full(n, -1, np.int64)
+    m = 0
+    for r in range(rows):
+        for c in range(cols):
+            if np.isnan(height[r, c]):
+                continue
+            for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                    cell = rr * cols + cc
+                    if np.isnan(height[rr, cc]) and listed[cell] != 0:
+                        listed[cell] = 0
+                        visit[m] = cell
+                        m += 1
+    filled = np.empty(n, np.int64)
+    for p in range(passes):
+        f = 0
+        for j in range(m):
+            cell = visit[j]
+            r, c = cell // cols, cell % cols
+            value = _neighbour_mean(before, r, c)
+            if not np.isnan(value):
+                height[r, c] = value
+                filled[f] = cell
+                f += 1
+        if f == 0:
             return
-        before[:, :] = height
+        m = 0
+        for j in range(f):
+            cell = filled[j]
+            r, c = cell // cols, cell % cols
+            before[r, c] = height[r, c]
+        for j in range(f):
+            cell = filled[j]
+            r, c = cell // cols, cell % cols
+            for rr in range(max(r - 1, 0), min(r + 2, rows)):
+                for cc in range(max(c - 1, 0), min(c + 2, cols)):
+                    nb = rr * cols + cc
+                    if np.isnan(before[rr, cc]) and listed[nb] != p + 1:
+                        listed[nb] = p + 1
+                        visit[m] = nb
+                        m += 1
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
