@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from slopemap.compiled import points
-from slopemap.segment.height import MAX_CELLS, height_above_ground
+from slopemap.segment.height import MAX_CELLS, ground_span, height_above_ground
 from slopemap.segment.overhang import PassedUnder, passed_under
 from slopemap.segment.refine import Refinement, refine_ground
 
@@ -354,8 +354,13 @@ def test_height_above_ground_gives_the_references_heights(cloud, cell_m, fill_m,
     if strided:  # a view of a wider record, read-only as a decoded message is
         xyz = np.column_stack([xyz, np.zeros(len(xyz), dtype)])[:, :3]
         xyz.setflags(write=False)
-    _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m),
-          reference_height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m))
+    ref = reference_height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m)
+    _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m), ref)
+    # Over the span of more ground than these points (the labels before their refinement).
+    more = ground | (np.isfinite(xyz).all(axis=1) & (np.arange(len(xyz)) % 7 == 0))
+    span = ground_span(xyz, more, cell_m)
+    if span is not None:
+        _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m, span=span), ref)
 
 
 @settings(max_examples=150, deadline=None)

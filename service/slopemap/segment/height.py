@@ -81,14 +81,34 @@ def fill_from_neighbours(height: np.ndarray, passes: int) -> np.ndarray:
     return h
 
 
+def ground_span(xyz: np.ndarray, ground: np.ndarray, cell_m: float) -> tuple[int, int, int, int] | None:
+    """``(ix_min, ix_max, iy_min, iy_max)``: the columns and rows of the ``cell_m`` cells (m) the
+    ``ground`` points (bool ``(N,)``) of ``xyz`` (float ``(N, 3)``, m) fall in, for
+    :func:`height_above_ground`'s ``span``; None without ground or for a dtype the compiled passes
+    do not take."""
+    xyz = np.asarray(xyz)
+    dtype = np.result_type(xyz.dtype, cell_m)
+    if dtype not in (np.float32, np.float64):
+        return None
+    from slopemap.compiled import heights
+
+    n, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(np.ascontiguousarray(xyz, dtype),
+                                                              np.ascontiguousarray(ground, np.bool_),
+                                                              dtype.type(cell_m))
+    return None if n == 0 else (int(ix_min), int(ix_max), int(iy_min), int(iy_max))
+
+
 def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 1.0,
-                        fill_m: float = 4.0) -> np.ndarray:
+                        fill_m: float = 4.0, span: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Height above the local ground of every point, m.
 
     Args:
         xyz: float ``(N, 3)``, m, z up (any frame in which the ground is roughly level).
         ground: bool ``(N,)``, True for ground points.
         cell_m: side of the ground-height grid, m. fill_m: how far empty cells borrow, m.
+        span: :func:`ground_span` of points that hold these ground points (of a segmentation's
+            labels before they were refined, say), to save a pass over the points: the heights
+            are the same, as a cell farther than ``fill_m`` from every ground point stays unknown.
 
     Returns:
         float32 ``(N,)``: 0 on ground points, z less the ground height of the point's cell on the
@@ -106,13 +126,18 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
     pts = np.ascontiguousarray(xyz, dtype)
     ground = np.ascontiguousarray(ground, np.bool_)
     cell = dtype.type(cell_m)
-    n, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
-    if n == 0:
-        return out
     passes = int(math.ceil(fill_m / cell_m))
-    ix0, iy0 = int(ix_min) - passes, int(iy_min) - passes
-    cols = int(ix_max) + passes + 1 - ix0
-    rows = int(iy_max) + passes + 1 - iy0
+    if span is not None and not ground.any():
+        return out
+    if span is None or _cells(span, passes) > MAX_CELLS:  # too wide a span: the ground's own, or the error
+        n, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
+        if n == 0:
+            return out
+        span = (int(ix_min), int(ix_max), int(iy_min), int(iy_max))
+    ix_min, ix_max, iy_min, iy_max = span
+    ix0, iy0 = ix_min - passes, iy_min - passes
+    cols = ix_max + passes + 1 - ix0
+    rows = iy_max + passes + 1 - iy0
     if rows * cols > MAX_CELLS:
         raise ValueError(f"the ground points span {cols} x {rows} cells of {cell_m} m, more than "
                          f"{MAX_CELLS}; use a coarser height cell or a shorter range")
@@ -123,6 +148,12 @@ def height_above_ground(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float = 
     heights.filled_means(count, total, passes, grid)
     heights.heights_over(pts, ground, cell, ix0, iy0, grid, out)
     return out
+
+
+def _cells(span: tuple[int, int, int, int], passes: int) -> int:
+    """Cells of the grid over ``span`` (``(ix_min, ix_max, iy_min, iy_max)``) padded by ``passes``."""
+    ix_min, ix_max, iy_min, iy_max = span
+    return (ix_max - ix_min + 1 + 2 * passes) * (iy_max - iy_min + 1 + 2 * passes)
 
 
 def _height_above_ground_numpy(xyz: np.ndarray, ground: np.ndarray, *, cell_m: float, fill_m: float

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from slopemap.segment.height import MAX_CELLS, height_above_ground
+from slopemap.segment.height import MAX_CELLS, ground_span, height_above_ground
 
 if TYPE_CHECKING:
     from slopemap.segment.params import SegmentationParams
@@ -214,15 +214,17 @@ def _take_off_compiled(xyz: np.ndarray, ground: np.ndarray, grid: _LowestGround,
     from slopemap.compiled import components
 
     height_cell_m, height_fill_m = spec.height_cell_m, spec.height_fill_m
+    # Both heights below are of subsets of these labels: one pass finds the span of their grid.
+    span = ground_span(xyz, ground, height_cell_m)
     fragment = np.zeros(len(xyz), dtype=bool)
     any_fragment = components.take_off_tops(grid.g, grid.cell_of, grid.z, grid.z_min, top, small,
                                              float(spec.step_m), ground, fragment)
-    hag = height_above_ground(xyz, ground & ~fragment, cell_m=height_cell_m, fill_m=height_fill_m)
+    hag = height_above_ground(xyz, ground & ~fragment, cell_m=height_cell_m, fill_m=height_fill_m, span=span)
     occupied = np.zeros(grid.rows * grid.cols, dtype=bool)
     any_base = components.take_off_bases(grid.pts, hag, fragment, grid.cell, grid.ix0, grid.iy0, grid.rows, grid.cols,
                                          grid.g, grid.cell_of, grid.z, grid.z_min, np.float32(spec.step_m),
                                          np.float32(spec.obstacle_min_m), np.float32(spec.obstacle_max_m),
                                          float(spec.base_tol_m), ground, occupied)
     if any_base or any_fragment:
-        hag = height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
+        hag = height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m, span=span)
     return ground, hag
