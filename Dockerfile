@@ -18,7 +18,12 @@
 ARG BASE=python:3.11.11-slim-bookworm
 FROM ${BASE}
 
-ENV PYTHONDONTWRITEBYTECODE=1 \
+# One BLAS thread: the service's matrix products are (N, 3) by (3, 3) (levelling, placement), no
+# faster on more threads, and OpenBLAS's idle threads spin between clouds, taking the cores that
+# Patchwork++ and the compiled kernels run on. One thread computes each element whole at any
+# count, so the bits are the same.
+ENV OPENBLAS_NUM_THREADS=1 \
+    PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
