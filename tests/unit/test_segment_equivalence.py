@@ -366,14 +366,14 @@ def test_height_above_ground_gives_the_references_heights(cloud, cell_m, fill_m,
 @settings(max_examples=150, deadline=None)
 @given(cloud=_clouds, cell_m=st.sampled_from([0.3, 0.5, np.float64(0.4)]), as64=st.booleans(), step_m=st.sampled_from([0.2, 0.5]),
        max_area_m2=st.sampled_from([2.0, 30.0]), small_area_m2=st.sampled_from([0.0, 0.5]),
-       obstacle_max_m=st.sampled_from([np.inf, 2.0]))
+       obstacle_max_m=st.sampled_from([np.inf, 2.0]), height_cell_m=st.sampled_from([1.0, np.float64(0.7)]))
 def test_refine_ground_gives_the_references_labels_and_heights(cloud, cell_m, as64, step_m, max_area_m2,
-                                                               small_area_m2, obstacle_max_m):
+                                                               small_area_m2, obstacle_max_m, height_cell_m):
     xyz, ground = cloud
     if as64:
         xyz = xyz.astype(np.float64)
     spec = Refinement(cell_m=cell_m, step_m=step_m, max_area_m2=max_area_m2, small_area_m2=small_area_m2,
-                      base_tol_m=0.05, obstacle_min_m=0.3, height_cell_m=1.0, height_fill_m=4.0,
+                      base_tol_m=0.05, obstacle_min_m=0.3, height_cell_m=height_cell_m, height_fill_m=4.0,
                       obstacle_max_m=obstacle_max_m)
     ground = ground & np.isfinite(xyz).all(axis=1)  # the segmentation never calls a non-finite point ground
     labels, hag = refine_ground(xyz, ground, spec)

@@ -113,6 +113,34 @@ def lowest_ground(xyz, rows, cell, ix0, iy0, cols, cell_of, z, z_min):  # pragma
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def ground_rows(xyz, ground, cell, height_cell, rows, bounds):  # pragma: no cover - compiled
+    """How many ``ground`` rows of ``xyz`` there are; their indices to the front of ``rows``
+    (int64 ``(N,)``), and into ``bounds`` (int64 ``(8,)``) the range of their cells' columns and
+    rows (``floor(x / cell)``, min, max, then y's), then the same of ``height_cell`` cells; both
+    sides of the points' dtype."""
+    n = 0
+    for k in range(xyz.shape[0]):
+        if not ground[k]:
+            continue
+        x, y = xyz[k, 0], xyz[k, 1]
+        ix, iy = np.int64(np.floor(x / cell)), np.int64(np.floor(y / cell))
+        hx, hy = np.int64(np.floor(x / height_cell)), np.int64(np.floor(y / height_cell))
+        if n == 0:
+            bounds[0] = bounds[1] = ix
+            bounds[2] = bounds[3] = iy
+            bounds[4] = bounds[5] = hx
+            bounds[6] = bounds[7] = hy
+        else:
+            bounds[0], bounds[1] = min(bounds[0], ix), max(bounds[1], ix)
+            bounds[2], bounds[3] = min(bounds[2], iy), max(bounds[3], iy)
+            bounds[4], bounds[5] = min(bounds[4], hx), max(bounds[5], hx)
+            bounds[6], bounds[7] = min(bounds[6], hy), max(bounds[7], hy)
+        rows[n] = k
+        n += 1
+    return n
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def take_off_tops(g, cell_of, z, z_min, top, small, step_m, ground, fragment):  # pragma: no cover - compiled
     """For the ground rows ``g`` (int64 ``(G,)``) in turn, with their cells ``cell_of`` and float64
     heights ``z``: off ``ground`` (bool ``(N,)``, in place) in a ``top`` cell or more than
@@ -186,6 +214,8 @@ def warm_up() -> None:
             xyz.setflags(write=writable)
             lowest_ground(xyz, np.arange(2), dtype(1.0), 0, 0, 4, np.zeros(2, np.int64), np.zeros(2),
                           np.full(4, np.inf))
+            ground_rows(xyz, np.array([True, False]), dtype(0.3), dtype(1.0), np.zeros(2, np.int64),
+                        np.zeros(8, np.int64))
             take_off_bases(xyz, np.zeros(2, np.float32), np.zeros(2, np.bool_), dtype(1.0), 0, 0, 2, 2,
                            np.arange(2), np.zeros(2, np.int64), np.zeros(2), np.zeros(4), np.float32(0.5),
                            np.float32(0.3), np.float32(np.inf), 0.1, np.ones(2, np.bool_), np.zeros(4, np.bool_))

@@ -47,29 +47,41 @@ class _LowestGround:
         pts, cell: the points and the cell side in the dtype numpy bins them in (float32 or
             float64; None for other dtypes, which the grid is made for in numpy).
         g: int64 ``(G,)``, the ground points' rows (compiled path only, else None).
+        height_span: ``(ix_min, ix_max, iy_min, iy_max)`` of the ground points' cells on the
+            heights' grid (:func:`~slopemap.segment.height.ground_span`), when asked for and the
+            compiled path computes it, else None.
         z_min: float64 ``(rows * cols,)``, m, +inf where no ground point falls.
         rows, cols, ix0, iy0: the grid (cell ``[r, c]`` covers
             ``[(ix0 + c) cell_m, +cell_m) x [(iy0 + r) cell_m, +cell_m)``).
     """
 
-    def __init__(self, xyz: np.ndarray, ground: np.ndarray, cell_m: float) -> None:
-        """The grid of the points ``ground`` (bool ``(N,)``, at least one) of ``xyz`` (float ``(N, 3)``, m)."""
+    def __init__(self, xyz: np.ndarray, ground: np.ndarray, cell_m: float, height_cell_m: float | None = None) -> None:
+        """The grid of the points ``ground`` (bool ``(N,)``, at least one) of ``xyz`` (float ``(N, 3)``, m);
+        with ``height_cell_m``, also their span on the heights' grid (``height_span``), in the same pass."""
         self.cell_m = cell_m
         self.pts = self.cell = self.g = None
+        self.height_span: tuple[int, int, int, int] | None = None
         # The dtype numpy divides the points by the cell side in: the compiled loop takes it.
         dtype = np.result_type(xyz.dtype, cell_m)
         if dtype not in (np.float32, np.float64):
             self._numpy(np.compress(ground, xyz, axis=0), cell_m)
             return
         # numba loads with the first raw cloud, not with the configuration that names this package.
-        from slopemap.compiled import components, heights
+        from slopemap.compiled import components
 
         self.pts = pts = np.ascontiguousarray(xyz, dtype)
         ground = np.ascontiguousarray(ground, np.bool_)
         self.cell = cell = dtype.type(cell_m)
-        _, ix_min, ix_max, iy_min, iy_max = heights.ground_bounds(pts, ground, cell)
-        self._size(int(ix_min), int(ix_max), int(iy_min), int(iy_max))
-        self.g = rows = np.flatnonzero(ground)
+        # The heights' span comes with the rows when the heights divide in the same dtype.
+        same = height_cell_m is not None and np.result_type(xyz.dtype, height_cell_m) == dtype
+        rows = np.empty(len(pts), np.int64)
+        bounds = np.empty(8, np.int64)
+        n = components.ground_rows(pts, ground, cell, dtype.type(height_cell_m if same else cell_m), rows, bounds)
+        ix_min, ix_max, iy_min, iy_max, *height_span = (int(b) for b in bounds)
+        self._size(ix_min, ix_max, iy_min, iy_max)
+        self.g = rows = rows[:n]
+        if same:
+            self.height_span = tuple(height_span)  # type: ignore[assignment]
         self.cell_of = np.empty(len(rows), np.int64)
         self.z = np.empty(len(rows), np.float64)
         self.z_min = np.full(self.rows * self.cols, np.inf)
@@ -172,7 +184,7 @@ def refine_ground(xyz: np.ndarray, ground: np.ndarray, spec: Refinement) -> tupl
     ground = ground.copy()
     if not ground.any():
         return ground, height_above_ground(xyz, ground, cell_m=height_cell_m, fill_m=height_fill_m)
-    grid = _LowestGround(xyz, ground, cell_m)
+    grid = _LowestGround(xyz, ground, cell_m, height_cell_m)
     top, small = elevated_cells(grid, step_m, spec.max_area_m2, spec.small_area_m2)
     if grid.pts is not None:
         return _take_off_compiled(xyz, ground, grid, top, small, spec)
@@ -214,8 +226,8 @@ def _take_off_compiled(xyz: np.ndarray, ground: np.ndarray, grid: _LowestGround,
     from slopemap.compiled import components
 
     height_cell_m, height_fill_m = spec.height_cell_m, spec.height_fill_m
-    # Both heights below are of subsets of these labels: one pass finds the span of their grid.
-    span = ground_span(xyz, ground, height_cell_m)
+    # Both heights below are of subsets of these labels: the span of their grid is the labels'.
+    span = grid.height_span if grid.height_span is not None else ground_span(xyz, ground, height_cell_m)
     fragment = np.zeros(len(xyz), dtype=bool)
     any_fragment = components.take_off_tops(grid.g, grid.cell_of, grid.z, grid.z_min, top, small,
                                              float(spec.step_m), ground, fragment)
