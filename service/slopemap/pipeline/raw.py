@@ -66,13 +66,15 @@ class RawGround:
         if not height_m > 0:
             raise Rejected("raw_no_sensor_height", f"the sensor of {source.name} is {height_m:g} m above the vehicle "
                                                    "frame; set input.ground_segmentation.sensor_height_m")
-        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. Three column tests: numpy's any()
-        # along rows of three is far slower than the tests themselves.
-        no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
-        seen = xyz if level is None else xyz @ level[0].T
-        if no_return.any():
-            seen = np.where(no_return[:, None], np.float32(np.nan), seen)
-            self._counters.add("points_no_return", int(no_return.sum()), source=source.name)
+        # numba loads with the first raw cloud, not with the configuration that names this package.
+        from slopemap.compiled import points as compiled_points
+
+        # (0, 0, 0), -0 too; NaN rows are not and stay non-finite. Into a new array: the decoded
+        # rows stay the points the map and the obstacles get.
+        seen = np.empty((len(xyz), 3), np.float32) if level is None else xyz @ level[0].T
+        no_returns = compiled_points.nan_no_returns(xyz, seen, level is None)
+        if no_returns:
+            self._counters.add("points_no_return", no_returns, source=source.name)
         seg = self._segmenter(source.name).segment(np.ascontiguousarray(seen, np.float32), height_m)
         self._counters.add("points_segmented_ground", int(seg.ground.sum()), source=source.name)
         self._counters.add("points_segmented_other", int((~seg.ground).sum()), source=source.name)
@@ -81,10 +83,10 @@ class RawGround:
         if self._obstacles:
             near = np.square(seen[:, :2]).sum(axis=1) < np.float32(params.min_range_m) ** 2  # the vehicle itself
             keep = seg.obstacles(params.obstacle_min_m, params.obstacle_max_m) & ~near
-            # np.compress: a row gather several times faster than boolean indexing of an (N, 3) array
-            obstacles = np.compress(keep, xyz, axis=0)
+            obstacles = compiled_points.rows_where(keep, xyz)
         roughness = None if points.roughness is None else points.roughness[seg.ground]
-        return CloudPoints(np.compress(seg.ground, xyz, axis=0), roughness, obstacles)
+        # A compiled row gather: numpy's of the decoded message's strided rows is several times slower.
+        return CloudPoints(compiled_points.rows_where(seg.ground, xyz), roughness, obstacles)
 
     def _segmenter(self, name: str) -> GroundSegmenter:
         segmenter = self._segmenters.get(name)
