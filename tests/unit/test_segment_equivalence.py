@@ -3,11 +3,14 @@
 ``reference_passed_under``, ``reference_height_above_ground`` and ``reference_refine_ground`` below
 are copies of those versions, kept as the reference: on random clouds (a rolling floor, boxes and
 crowns above it, points beyond the ground, no-returns, random labels) the service's functions must return
-the same labels and the same heights, bit for bit (NaNs where the reference has them).
+the same labels and the same heights, bit for bit (NaNs where the reference has them). So must a
+raw cloud's passes before the segmentation (the no-returns set to NaN, the finite rows gathered),
+against the numpy they replace.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import math
 
 import cv2
@@ -16,8 +19,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from slopemap.segment.height import MAX_CELLS, height_above_ground
-from slopemap.segment.overhang import passed_under
+from slopemap.compiled import points
+from slopemap.segment.height import MAX_CELLS, ground_span, height_above_ground
+from slopemap.segment.overhang import PassedUnder, passed_under
 from slopemap.segment.refine import Refinement, refine_ground
 
 _AZ, _RBIN, _RMAX = 1024, 0.5, 120.0
@@ -26,6 +30,7 @@ _REF_OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1),
                 (0, 2), (1, -2), (1, 2), (2, -2), (2, -1), (2, 0), (2, 1), (2, 2))
 _REF_OFFSET_ROWS = np.array([dr for dr, _ in _REF_OFFSETS])[None, :]
 _REF_OFFSET_COLS = np.array([dc for _, dc in _REF_OFFSETS])[None, :]
+_WORKER = concurrent.futures.ThreadPoolExecutor(1)
 
 
 # --- overhang ---
@@ -332,7 +337,11 @@ def _same(a: np.ndarray, b: np.ndarray) -> None:
 @given(cloud=_clouds, margin_m=st.sampled_from([0.0, 0.2, 0.5]), min_range_m=st.sampled_from([0.0, 0.5, 2.0]))
 def test_passed_under_gives_the_references_labels(cloud, margin_m, min_range_m):
     xyz, ground = cloud
-    _same(passed_under(xyz, ground, margin_m, min_range_m), reference_passed_under(xyz, ground, margin_m, min_range_m))
+    ref = reference_passed_under(xyz, ground, margin_m, min_range_m)
+    _same(passed_under(xyz, ground, margin_m, min_range_m), ref)
+    # Started before the labels are known, here and on another thread, as a segmenter runs it.
+    _same(PassedUnder(xyz, margin_m, min_range_m).of(ground), ref)
+    _same(PassedUnder(xyz, margin_m, min_range_m, executor=_WORKER).of(ground), ref)
 
 
 @settings(max_examples=150, deadline=None)
@@ -345,24 +354,153 @@ def test_height_above_ground_gives_the_references_heights(cloud, cell_m, fill_m,
     if strided:  # a view of a wider record, read-only as a decoded message is
         xyz = np.column_stack([xyz, np.zeros(len(xyz), dtype)])[:, :3]
         xyz.setflags(write=False)
-    _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m),
-          reference_height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m))
+    ref = reference_height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m)
+    _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m), ref)
+    # Over the span of more ground than these points (the labels before their refinement).
+    more = ground | (np.isfinite(xyz).all(axis=1) & (np.arange(len(xyz)) % 7 == 0))
+    span = ground_span(xyz, more, cell_m)
+    if span is not None:
+        _same(height_above_ground(xyz, ground, cell_m=cell_m, fill_m=fill_m, span=span), ref)
 
 
 @settings(max_examples=150, deadline=None)
 @given(cloud=_clouds, cell_m=st.sampled_from([0.3, 0.5, np.float64(0.4)]), as64=st.booleans(), step_m=st.sampled_from([0.2, 0.5]),
        max_area_m2=st.sampled_from([2.0, 30.0]), small_area_m2=st.sampled_from([0.0, 0.5]),
-       obstacle_max_m=st.sampled_from([np.inf, 2.0]))
+       obstacle_max_m=st.sampled_from([np.inf, 2.0]), height_cell_m=st.sampled_from([1.0, np.float64(0.7)]))
 def test_refine_ground_gives_the_references_labels_and_heights(cloud, cell_m, as64, step_m, max_area_m2,
-                                                               small_area_m2, obstacle_max_m):
+                                                               small_area_m2, obstacle_max_m, height_cell_m):
     xyz, ground = cloud
     if as64:
         xyz = xyz.astype(np.float64)
     spec = Refinement(cell_m=cell_m, step_m=step_m, max_area_m2=max_area_m2, small_area_m2=small_area_m2,
-                      base_tol_m=0.05, obstacle_min_m=0.3, height_cell_m=1.0, height_fill_m=4.0,
+                      base_tol_m=0.05, obstacle_min_m=0.3, height_cell_m=height_cell_m, height_fill_m=4.0,
                       obstacle_max_m=obstacle_max_m)
     ground = ground & np.isfinite(xyz).all(axis=1)  # the segmentation never calls a non-finite point ground
     labels, hag = refine_ground(xyz, ground, spec)
     ref_labels, ref_hag = reference_refine_ground(xyz, ground, spec)
     _same(labels, ref_labels)
     _same(hag, ref_hag)
+
+
+# --- a raw cloud's passes before the segmentation ---
+
+
+def _with_no_returns(xyz: np.ndarray, seed: int, strided: bool) -> np.ndarray:
+    """``xyz`` with some rows (0, 0, 0), -0 in places, and some with one or two zeros only; a
+    read-only view of a wider record when ``strided``, as a decoded message is."""
+    rng = np.random.default_rng(seed)
+    xyz = xyz.copy()
+    n = len(xyz)
+    xyz[rng.random(n) < 0.1] = 0.0
+    xyz[rng.random(n) < 0.05] = np.float32(-0.0)
+    partial = rng.random((n, 3)) < 0.05
+    xyz[partial] = 0.0
+    if strided:
+        xyz = np.column_stack([xyz, np.ones(n, np.float32)])[:, :3]
+        xyz.setflags(write=False)
+    return xyz
+
+
+@settings(max_examples=150, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans())
+def test_no_returns_are_set_to_nan_as_numpy_did(cloud, seed, strided):
+    xyz = _with_no_returns(cloud[0], seed, strided)
+    no_return = (xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)
+    ref = np.where(no_return[:, None], np.float32(np.nan), xyz) if no_return.any() else xyz
+    seen = np.empty((len(xyz), 3), np.float32)
+    assert points.nan_no_returns(xyz, seen, True) == int(no_return.sum())
+    _same(seen, np.ascontiguousarray(ref, np.float32))
+    # In place, as on the levelled points.
+    seen = np.array(xyz, np.float32, order="C")
+    assert points.nan_no_returns(xyz, seen, False) == int(no_return.sum())
+    _same(seen, np.ascontiguousarray(ref, np.float32))
+
+
+@settings(max_examples=150, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans())
+def test_finite_rows_are_gathered_as_numpy_did(cloud, seed, strided):
+    infinite = cloud[0].copy()
+    infinite[np.random.default_rng(seed).random(len(infinite)) < 0.05, 1] = np.inf
+    xyz = _with_no_returns(infinite, seed, strided)
+    finite = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
+    ref_rows = np.flatnonzero(finite)
+    rows, out = np.empty(len(xyz), np.int64), np.empty((len(xyz), 3), np.float32)
+    m = points.finite_compact(xyz, rows, out)
+    _same(rows[:m], ref_rows)
+    _same(out[:m], np.take(xyz, ref_rows, axis=0))
+
+
+@settings(max_examples=20, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1))
+def test_patchwork_segmenter_gives_the_labels_of_its_plain_steps(cloud, seed):
+    """The segmenter's compiled gather and its overhang test on another thread against the steps
+    they replace: numpy's gather of the finite rows for the binding, the test after it."""
+    from slopemap.segment import SegmentationParams
+    from slopemap.segment.base import finish
+    from slopemap.segment.patchwork import PatchworkSegmenter
+
+    xyz = _with_no_returns(cloud[0], seed, strided=False)
+    xyz[(xyz[:, 0] == 0) & (xyz[:, 1] == 0) & (xyz[:, 2] == 0)] = np.nan
+    params = SegmentationParams(min_range_m=0.5)
+    seg = PatchworkSegmenter(params).segment(xyz, 1.0)
+    plain = PatchworkSegmenter(params)
+    rows = np.flatnonzero(np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2]))
+    ground = np.zeros(len(xyz), bool)
+    if len(rows) >= 3:
+        est = plain._estimator(1.0)
+        est.estimateGround(np.take(xyz, rows, axis=0))
+        ground[rows[np.asarray(est.getGroundIndices(), np.int64).ravel()]] = True
+    ref = finish(xyz, ground, params, plain.method)
+    _same(seg.ground, ref.ground)
+    _same(seg.height_above_ground_m, ref.height_above_ground_m)
+    assert seg.refined_off == ref.refined_off
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rows=st.integers(1, 40), cols=st.integers(1, 40),
+       empty_share=st.sampled_from([0.3, 0.8, 0.97]), offset_m=st.sampled_from([0.0, -0.7, 1e3]),
+       passes=st.integers(0, 5))
+def test_ground_grid_is_filled_as_opencv_filled_it(seed, rows, cols, empty_share, offset_m, passes):
+    """The compiled mean and fill of the heights' grid against numpy's mean and OpenCV's fill."""
+    from slopemap.compiled import heights
+
+    rng = np.random.default_rng(seed)
+    count = np.where(rng.random(rows * cols) < empty_share, 0, rng.integers(1, 9, rows * cols))
+    total = (rng.normal(offset_m, 2.0, rows * cols) * count).astype(np.float64)
+    total[rng.random(rows * cols) < 0.05] = -0.0  # signed zeros in the sums
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, total / count, np.nan).reshape(rows, cols)
+    grid = np.empty((rows, cols), np.float64)
+    heights.filled_means(count, total, passes, grid)
+    _same(grid, _ref_fill_from_neighbours(mean, passes))
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 500), dtype=st.sampled_from([np.int32, np.int64]),
+       off=st.sampled_from([None, -1, 0]))
+def test_ground_indices_are_marked_as_numpy_marked_them(seed, n, dtype, off):
+    """Patchwork++'s ground indices into the finite rows, marked in the cloud's mask; refused,
+    as the range check refused them, when one is outside the rows."""
+    rng = np.random.default_rng(seed)
+    rows = np.flatnonzero(rng.random(n) < 0.8)
+    idx = rng.integers(0, max(len(rows), 1), rng.integers(0, len(rows) + 1)).astype(dtype)
+    if off is not None and len(idx):
+        idx[rng.integers(0, len(idx))] = off if off < 0 else len(rows)
+    mask = np.zeros(n, bool)
+    ok = points.mark_rows(rows, idx, mask)
+    inside = not idx.size or (idx.min() >= 0 and idx.max() < len(rows))
+    assert ok == inside
+    if inside:
+        ref = np.zeros(n, bool)
+        ref[rows[idx.astype(np.int64)]] = True
+        _same(mask, ref)
+
+
+@settings(max_examples=150, deadline=None)
+@given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans(), as64=st.booleans())
+def test_rows_are_gathered_as_numpy_compress_gathered_them(cloud, seed, strided, as64):
+    xyz = _with_no_returns(cloud[0], seed, strided)
+    if as64:
+        xyz = xyz.astype(np.float64)
+    mask = np.random.default_rng(seed).random(len(xyz)) < 0.6
+    _same(points.rows_where(mask, xyz), np.compress(mask, xyz, axis=0))
