@@ -83,6 +83,7 @@ class Service:
         self._tf_static: Any = None  # its /tf_static tree
         self.segmentation: SegmentationWorkers | None = None  # compute.segmentation_workers, with raw sources
         self._in_order: InOrderClouds | None = None
+        self._bell: tuple[int, int] | None = None  # the in-order worker's wake-up pipe (read, write)
         self._blas_threads: list[int] = []  # each OpenBLAS's threads after compute.threads capped them
 
     # ------------------------------------------------------------------ callbacks (Zenoh threads)
@@ -145,23 +146,19 @@ class Service:
         """:meth:`_worker` with the raw clouds' segmentation in the worker processes: while a cloud
         is out, the next cloud of another source begins, and what came back ends, in order."""
         # One wait for both: a worker's answer, or a new cloud (the slots ring a pipe on every put).
-        bell_r, bell_w = os.pipe()
+        # The pipe outlives the thread: a callback may still ring it until the session is closed.
+        bell_r, bell_w = self._bell = os.pipe()
         os.set_blocking(bell_r, False)
         os.set_blocking(bell_w, False)
         self.clouds.ring_on_put(bell_w)
-        try:
-            self._in_order_loop(publisher, flow, bell_r)
-        finally:
-            self.clouds.ring_on_put(None)
-            os.close(bell_w)
-            os.close(bell_r)
+        self._in_order_loop(publisher, flow, bell_r)
 
     def _in_order_loop(self, publisher: MapPublisher, flow: InOrderClouds, bell: int) -> None:
         while not self.stop.is_set():
             try:
                 while os.read(bell, 4096):  # emptied before the look at the slots: no put is missed
                     pass
-            except BlockingIOError:
+            except OSError:  # empty (BlockingIOError), or closed under a thread that outlived close()
                 pass
             taken = self.clouds.take(timeout=0, skip=flow.busy())
             if taken is not None:
@@ -398,4 +395,9 @@ class Service:
             self.segmentation.close()
         if self.session is not None:
             self.session.close()
+        if self._bell is not None:  # no callback rings it now
+            self.clouds.ring_on_put(None)
+            for fd in self._bell:
+                os.close(fd)
+            self._bell = None
         self.log.info("stopped: %s", " ".join(f"{k}={v}" for k, v in sorted(self.counters.snapshot().items()) if v))
