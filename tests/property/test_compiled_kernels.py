@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from slopemap import compiled
-from slopemap.core import fusion, stages
+from slopemap.core import fusion, lethal, stages
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.params import CoreParams, FusionParams, GridParams
+from slopemap.core.params import CoreParams, FusionParams, GridParams, LethalParams
 from slopemap_lab.sim.drive import drive
 from slopemap_lab.sim.lidar import LidarOptions
 from slopemap_lab.sim.scenes import get_scene
@@ -96,6 +96,31 @@ def test_the_slope_of_a_gradient_agrees_to_the_bit(data):
     var = data.draw(hnp.arrays(np.float32, shape, elements=st.floats(0, 5, width=32) | st.just(np.nan)))
     for x, y in zip(stages.slope_of_gradient(gx, gy, var), compiled.KERNELS.slope_of_gradient(gx, gy, var)):
         assert _same(x, y)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_the_norm_of_a_gradient_agrees_to_the_bit(data):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    parts = st.floats(-10, 10, width=32) | st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e-40, 1e20])
+    gx, gy = (data.draw(hnp.arrays(np.float32, shape, elements=parts)) for _ in range(2))
+    valid = data.draw(hnp.arrays(bool, shape))
+    assert _same(stages.gradient_norm(gx, gy, valid), compiled.KERNELS.gradient_norm(gx, gy, valid))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), graded=st.booleans(), vegetation_cost=st.sampled_from([0, 1, 50, 99]),
+       lethal_slope_deg=st.sampled_from([16.7, 30.0, 45.0, 89.0]), with_vegetation=st.booleans())
+def test_the_cost_layer_agrees_to_the_bit(data, graded, vegetation_cost, lethal_slope_deg, with_vegetation):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    # slopes in [0, pi/2] (atan of a norm), NaN where unknown, and the threshold's neighbours
+    slopes = st.floats(0, float(np.float32(np.pi / 2)), width=32) | st.sampled_from([np.nan, 0.0, float(np.float32(np.radians(16.7)))])
+    slope = data.draw(hnp.arrays(np.float32, shape, elements=slopes))
+    known, lethal_mask, vegetation = (data.draw(hnp.arrays(bool, shape)) for _ in range(3))
+    p = LethalParams(graded_cost=graded, vegetation_cost=vegetation_cost, lethal_slope_deg=lethal_slope_deg)
+    veg = vegetation if with_vegetation else None
+    assert _same(lethal.cost_layer(slope, known, lethal_mask, p, veg),
+                 compiled.KERNELS.cost_layer(slope, known, lethal_mask, p, veg))
 
 
 @pytest.mark.parametrize("slope_fusion", ["vector", "paper"])

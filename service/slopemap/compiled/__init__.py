@@ -1,4 +1,5 @@
-"""The core's binning, hole fill, fusion steps and the slope of the fused gradient compiled with numba: the same bits as the numpy
+"""The core's binning, hole fill, fusion steps, the slope of the fused gradient, the roughness
+gradient's norm and the cost layer (:mod:`.layers`) compiled with numba: the same bits as the numpy
 reference, in a fraction of its time at high resolution (README, "Measured numbers"); and the
 raw-cloud refinement's elevated cells (:mod:`.components`) and the passes of the heights above the
 ground over the points (:mod:`.heights`), and the overhang test's polar grid (:mod:`.rays`), which the
@@ -13,10 +14,10 @@ ready, and never fails because the cache cannot be written.
 
 from __future__ import annotations
 
-from slopemap.compiled import binning, cache, components, fill, fusion, heights, rays
+from slopemap.compiled import binning, cache, components, fill, fusion, heights, layers, rays
 from slopemap.core.kernels import Kernels
 
-_MODULES = (binning, components, fill, fusion, heights, rays)
+_MODULES = (binning, components, fill, fusion, heights, layers, rays)
 
 
 def _dispatchers() -> list:
@@ -68,7 +69,8 @@ def warm_up() -> str:
 
 
 KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
-                  warm_up, fusion.slope_of_gradient)
+                  warm_up, fusion.slope_of_gradient, gradient_norm=layers.gradient_norm,
+                  cost_layer=layers.cost_layer)
 
 
 __all__ = ["KERNELS", "warm_up"]

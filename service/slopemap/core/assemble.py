@@ -16,6 +16,7 @@ import numpy as np
 from slopemap.core import layers, lethal, traverse
 from slopemap.core.fuse import Roughness, Slope
 from slopemap.core.instant import Instant
+from slopemap.core.kernels import NUMPY, Kernels
 from slopemap.core.params import LethalParams, TraverseParams
 from slopemap.core.snapshot import UpdateStats
 
@@ -35,15 +36,16 @@ class Lethal:
     cost: np.ndarray
 
 
-def lethal_map(slope: Slope, rough: Roughness, lp: LethalParams, resolution_m: float) -> Lethal:
-    """Step 4: threshold, vegetation filter, opening then closing, cost."""
+def lethal_map(slope: Slope, rough: Roughness, lp: LethalParams, resolution_m: float,
+               kernels: Kernels = NUMPY) -> Lethal:
+    """Step 4: threshold, vegetation filter, opening then closing, cost (``kernels.cost_layer``)."""
     with np.errstate(invalid="ignore"):
         candidate = slope.known & (slope.slope_rad > math.radians(lp.lethal_slope_deg))
     vegetation = lethal.vegetation_mask(candidate, slope.grad_x, slope.grad_y, rough.grad_x, rough.grad_y,
                                         rough.grad_ok, lp)
     mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m),
                              ~slope.known if lp.open_unknown_as_lethal else None) & slope.known
-    return Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
+    return Lethal(mask, vegetation, kernels.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
 
 
 def with_obstacles(lethal_map: Lethal, obstacle: np.ndarray) -> Lethal:

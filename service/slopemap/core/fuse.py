@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from slopemap.core import fusion, ops, stages
+from slopemap.core import fusion, stages
 from slopemap.core.instant import Instant
 from slopemap.core.kernels import Kernels
 from slopemap.core.params import FusionParams
@@ -125,7 +125,7 @@ def fuse_roughness(state: FusedState, instant: Instant, distance_m: np.ndarray, 
         state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
     if rough_known.any():
         rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, resolution_m)
-        rgrad = ops.select(rgrad_ok, ops.hypot(rgx, rgy), np.full(rough.shape, np.nan, np.float32))
+        rgrad = kernels.gradient_norm(rgx, rgy, rgrad_ok)
     else:  # no cell has a roughness yet: the layer stays unknown and the filter idle
         rgx = rgy = rgrad = rough
         rgrad_ok = rough_known

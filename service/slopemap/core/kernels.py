@@ -1,5 +1,6 @@
 """The loops that touch every point or every cell, as one swappable set: binning and the hole
-fill (step 1), the fusion steps (steps 2 and 3) and the slope of the fused gradient.
+fill (step 1), the fusion steps (steps 2 and 3), the
+slope of the fused gradient and the roughness gradient's norm, and the cost layer (step 4).
 
 :data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
 :mod:`slopemap.core.fusion`). A faster set may replace it (``slopemap.compiled`` holds one built
@@ -12,13 +13,17 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
-from slopemap.core import fusion, stages
+import numpy as np
+
+from slopemap.core import fusion, lethal, stages
 
 
 @dataclasses.dataclass(frozen=True)
 class Kernels:
-    """``bin_points``, ``fill_holes`` and ``slope_of_gradient`` with :mod:`slopemap.core.stages`'
-    signatures, ``update_vector`` and ``update_scalar`` with :mod:`slopemap.core.fusion`'s."""
+    """``bin_points``, ``fill_holes``, ``slope_of_gradient`` and ``gradient_norm`` with
+    :mod:`slopemap.core.stages`' signatures, ``update_vector`` and
+    ``update_scalar`` with :mod:`slopemap.core.fusion`'s, ``cost_layer`` with
+    :mod:`slopemap.core.lethal`'s."""
 
     name: str
     bin_points: Callable[..., stages.Binned]
@@ -28,6 +33,8 @@ class Kernels:
     #: prepares the set before the first cloud (a compiled set compiles, or loads its cache); says how
     warm_up: Callable[[], str | None] = lambda: None
     slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
+    gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
+    cost_layer: Callable[..., np.ndarray] = lethal.cost_layer
 
 
 NUMPY = Kernels("numpy", stages.bin_points, stages.fill_holes, fusion.update_vector, fusion.update_scalar)

@@ -35,7 +35,7 @@ class SlopeMapper:
 
     Args:
         params: the method's parameters (defaults reproduce the paper).
-        kernels: the binning and hole-fill loops (:mod:`slopemap.core.kernels`); every pair gives
+        kernels: the loops over every point or cell (:mod:`slopemap.core.kernels`); every set gives
             the same map, bit for bit.
     """
 
@@ -119,7 +119,7 @@ class SlopeMapper:
         state, rough = fuse_roughness(state, instant, distance_m, v_new, p.fusion, r, self.kernels)
 
         # Step 4, then the extensions' layers.
-        lethal_map = assemble.lethal_map(slope, rough, p.lethal, r)
+        lethal_map = assemble.lethal_map(slope, rough, p.lethal, r, self.kernels)
         obstacle_layers: dict[str, np.ndarray] = {}
         lethal_known = slope.known  # an obstacle folded into the cost is known where the slope is not
         if p.obstacles.enabled:

@@ -416,6 +416,15 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     return gx, gy, fully_supported(valid)
 
 
+def gradient_norm(gx: np.ndarray, gy: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``|grad| = sqrt(gx^2 + gy^2)`` (:func:`ops.hypot`) on ``valid`` cells, NaN elsewhere.
+
+    ``gx``, ``gy``: contiguous float32 ``(H, W)`` (per metre of ground); ``valid``: bool ``(H, W)``.
+    Returns float32 ``(H, W)``, a new array.
+    """
+    return ops.select(valid, ops.hypot(gx, gy), np.full(np.shape(gx), np.nan, np.float32))
+
+
 def slope_and_direction(gx: np.ndarray, gy: np.ndarray, *, norm2: np.ndarray | None = None):
     """Slope ``atan(|grad h|)`` and ascent azimuth ``atan2(dh/dy, dh/dx)`` in [-pi, pi], rad.
 

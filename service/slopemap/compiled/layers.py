@@ -1,0 +1,80 @@
+"""Passes over the fused grid as compiled loops (numba), bit for bit the numpy and OpenCV path's:
+the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`) and the cost layer
+(:func:`slopemap.core.lethal.cost_layer`).
+
+Each reference makes several full-grid passes (a temporary per operation, on a map larger than the
+caches); each loop here reads its inputs once and writes its output once, with the same float32
+operations in the same order per cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from slopemap.compiled import cache
+from slopemap.core import layers
+from slopemap.core.params import LethalParams
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _norm_where(gx, gy, valid, out):  # pragma: no cover - compiled
+    """|g| (a product, a product, a sum and a square root, each rounded in float32 as OpenCV
+    rounds it) where ``valid``, NaN elsewhere."""
+    for k in range(gx.shape[0]):
+        x, y = gx[k], gy[k]
+        norm = np.sqrt(x * x + y * y)
+        out[k] = norm if valid[k] else np.float32(np.nan)
+
+
+def gradient_norm(gx: np.ndarray, gy: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """:func:`slopemap.core.stages.gradient_norm`, compiled: same arguments, same result to the bit."""
+    shape = np.shape(gx)
+    f_x, f_y = (np.ascontiguousarray(a, np.float32).reshape(-1) for a in (gx, gy))
+    out = np.empty(f_x.shape, np.float32)
+    _norm_where(f_x, f_y, np.ascontiguousarray(valid, bool).reshape(-1), out)
+    return out.reshape(shape)
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _costs(slope, known, lethal, vegetation, graded, threshold, vegetation_cost, out):  # pragma: no cover
+    """The cost per cell: -1 unknown, 100 lethal, else the free cost (0, or 1 + floor(98 q) with
+    q = clip(slope / threshold, 0, 1) in float32), raised to ``vegetation_cost`` on vegetation."""
+    for k in range(slope.shape[0]):
+        free = np.int16(layers.COST_FREE)
+        if graded:
+            q = slope[k] / threshold
+            q = min(max(q, np.float32(0.0)), np.float32(1.0)) if not np.isnan(q) else q
+            g = np.float32(1.0) + np.floor(np.float32(layers.COST_GRADED_MAX - 1) * q)
+            free = np.int16(layers.COST_FREE) if np.isnan(g) else np.int16(g)
+        if vegetation[k] and vegetation_cost > free:
+            free = vegetation_cost
+        value = np.int16(layers.COST_LETHAL) if lethal[k] else free
+        out[k] = np.int8(value) if known[k] else np.int8(layers.UNKNOWN_COST)
+
+
+def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams,
+               vegetation: np.ndarray | None = None) -> np.ndarray:
+    """:func:`slopemap.core.lethal.cost_layer`, compiled: same arguments, same result to the bit."""
+    shape = np.shape(known)
+    flat = [np.ascontiguousarray(a, bool).reshape(-1) for a in (known, lethal)]
+    veg = (np.zeros(flat[0].shape, bool) if vegetation is None or params.vegetation_cost <= 0
+           else np.ascontiguousarray(vegetation, bool).reshape(-1))
+    slope = np.ascontiguousarray(slope_rad, np.float32).reshape(-1)
+    out = np.empty(flat[0].shape, np.int8)
+    # the threshold in float32, as numpy divides a float32 array by a Python float
+    threshold = np.float32(math.radians(params.lethal_slope_deg))
+    _costs(slope, flat[0], flat[1], veg, params.graded_cost, threshold, np.int16(max(params.vegetation_cost, 0)), out)
+    return out.reshape(shape)
+
+
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) before the first real cloud needs it."""
+    h = np.zeros((3, 3), np.float32)
+    ok = np.ones((3, 3), bool)
+    gradient_norm(h, h, ok)
+    for graded in (False, True):
+        cost_layer(h, ok, ok, LethalParams(graded_cost=graded), ok)
+        cost_layer(h, ok, ok, LethalParams(graded_cost=graded))
