@@ -16,8 +16,9 @@ import numpy as np
 
 from slopemap.compiled import cache
 
-#: Distance that stands for "no filled cell in reach": beyond any window side the fill accepts.
-_FAR = 1 << 30
+#: Distance that stands for "no filled cell in reach": beyond any window side the fill accepts
+#: (at most 2**14 - 1), and within int16 for the column distances.
+_FAR = 1 << 14
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
@@ -25,7 +26,11 @@ def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_ro
               last_row):  # pragma: no cover - compiled
     """One pass, in place: holes of ``valid`` with a pair get their value in ``values`` and True in
     ``new_valid``; returns how many. Only cells valid before the pass are read and only holes are
-    written, so the pass sees the previous pass's fills and none of its own, as the numpy path."""
+    written, so the pass sees the previous pass's fills and none of its own, as the numpy path.
+
+    The distances down the columns are int16 (half the memory traffic of the one grid-sized
+    temporary), and the scans along a row select rather than branch: a row's filled cells come in
+    runs of irregular length."""
     channels, rows, cols = values.shape
     for j in range(cols):  # distance to the nearest filled cell at or after each cell, down its column
         after_c[rows - 1, j] = 0 if valid[rows - 1, j] else _FAR
@@ -38,20 +43,17 @@ def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_ro
     for i in range(rows):
         last = -_FAR
         for j in range(cols):
-            if valid[i, j]:
-                last = j
-                last_row[j] = i
+            last = j if valid[i, j] else last
             before_row[j] = j - last
-        nxt = _FAR + cols
+        nxt = cols + _FAR
         for j in range(cols - 1, -1, -1):
-            if valid[i, j]:
-                nxt = j
+            nxt = j if valid[i, j] else nxt
             after_row[j] = nxt - j
         for j in range(cols):
             if valid[i, j]:
                 continue
             br, ar = before_row[j], after_row[j]
-            bc, ac = i - last_row[j], after_c[i, j]
+            bc, ac = i - last_row[j], np.int32(after_c[i, j])
             row_ok = br <= max_cells and ar <= max_cells
             col_ok = bc <= max_cells and ac <= max_cells
             if not (row_ok or col_ok):
@@ -62,21 +64,23 @@ def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_ro
             span_c = np.float32(bc + ac)
             t_r = np.float32(br) / span_r
             t_c = np.float32(bc) / span_c
-            for c in range(channels):
-                v_row = np.float32(0.0)
-                v_col = np.float32(0.0)
-                if row_ok:
+            if row_ok and col_ok:  # weights 1 / span, as (v_r s_c + v_c s_r) / (s_r + s_c)
+                for c in range(channels):
                     vb = values[c, i, j - br]
                     v_row = (values[c, i, j + ar] - vb) * t_r + vb
-                if col_ok:
                     vb = values[c, i - bc, j]
                     v_col = (values[c, i + ac, j] - vb) * t_c + vb
-                if row_ok and col_ok:  # weights 1 / span, as (v_r s_c + v_c s_r) / (s_r + s_c)
                     values[c, i, j] = (v_row * span_c + v_col * span_r) / (span_r + span_c)
-                elif row_ok:
-                    values[c, i, j] = v_row
-                else:
-                    values[c, i, j] = v_col
+            elif row_ok:
+                for c in range(channels):
+                    vb = values[c, i, j - br]
+                    values[c, i, j] = (values[c, i, j + ar] - vb) * t_r + vb
+            else:
+                for c in range(channels):
+                    vb = values[c, i - bc, j]
+                    values[c, i, j] = (values[c, i + ac, j] - vb) * t_c + vb
+        for j in range(cols):
+            last_row[j] = i if valid[i, j] else last_row[j]
     return filled
 
 
@@ -93,7 +97,7 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     out = np.zeros((channels, rows, cols), np.float32)
     for c in range(channels):
         cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), mask.view(np.uint8), out[c])
-    after_c = np.empty((rows, cols), np.int32)
+    after_c = np.empty((rows, cols), np.int16)
     row_bufs = (np.empty(cols, np.int32), np.empty(cols, np.int32), np.empty(cols, np.int32))
     for _ in range(passes if max_cells >= 1 else 0):
         if mask.all() or not mask.any():
