@@ -83,6 +83,9 @@ def test_fusion_steps_agree_to_the_bit(data, floor):
     for x, y in zip(fusion.update_scalar(vx, var, known, mx, v_new, observed, p),
                     compiled.KERNELS.update_scalar(vx, var, known, mx, v_new, observed, p)):
         assert _same(x, y)
+    for x, y in zip(fusion.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p),
+                    compiled.KERNELS.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p)):
+        assert _same(x, y)
 
 
 @settings(max_examples=300, deadline=None)

@@ -70,7 +70,7 @@ def warm_up() -> str:
 
 KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
                   warm_up, fusion.slope_of_gradient, gradient_norm=layers.gradient_norm,
-                  cost_layer=layers.cost_layer)
+                  update_vector_and_slope=fusion.update_vector_and_slope, cost_layer=layers.cost_layer)
 
 
 __all__ = ["KERNELS", "warm_up"]

@@ -83,6 +83,45 @@ def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, me
     return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _update_with_parts(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var, out_known,
+                       root, px, py, dir_var):  # pragma: no cover - compiled
+    """:func:`_update`, then :func:`_gradient_parts` of each cell's result while it is in hand."""
+    for k in range(vx.shape[0]):
+        case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
+        x = _blend(case, gain, vx[k], mx[k])
+        y = _blend(case, gain, vy[k], my[k])
+        out_x[k] = x
+        out_y[k] = y
+        n2 = x * x + y * y
+        root[k] = np.sqrt(n2)
+        px[k] = np.float32(0.0) if np.isnan(x) else x
+        py[k] = np.float32(0.0) if np.isnan(y) else y
+        dir_var[k] = out_var[k] / n2
+
+
+def update_vector_and_slope(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
+                            measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
+                            params: FusionParams):
+    """:func:`slopemap.core.fusion.update_vector_and_slope`, compiled: same arguments, same result to
+    the bit. One pass updates the gradient and takes the elementwise steps of its slope, so the
+    fused arrays are not read back from memory."""
+    (vx, vy), (mx, my) = value, measured
+    shape = np.shape(vx)
+    f_vx, f_vy, f_var, f_mx, f_my, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
+                                           for a in (vx, vy, variance, mx, my, v_new))
+    kn = np.ascontiguousarray(known, bool).reshape(-1)
+    obs = np.ascontiguousarray(observed, bool).reshape(-1)
+    out_x, out_y, out_var, root, px, py, dir_var = (np.empty(kn.shape, np.float32) for _ in range(7))
+    out_known = np.empty(kn.shape, bool)
+    _update_with_parts(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, np.float32(params.variance_floor), out_x,
+                       out_y, out_var, out_known, root, px, py, dir_var)
+    slope = np.arctan(root)
+    direction = np.arctan2(py, px)
+    _nan_with(direction, slope)
+    return tuple(a.reshape(shape) for a in (out_x, out_y, out_var, out_known, slope, direction, dir_var))
+
+
 def update_vector(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
                   measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
                   params: FusionParams):
@@ -144,3 +183,4 @@ def warm_up() -> None:
     update_vector((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
     update_scalar(a, a + 1, m, a, a + 1, m, FusionParams())
     slope_of_gradient(a, a, a + 1)
+    update_vector_and_slope((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())

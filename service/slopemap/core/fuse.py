@@ -74,12 +74,12 @@ def within_range(mask: np.ndarray, distance_m: np.ndarray, max_range_m: float) -
 def _fuse_gradient_vector(state: FusedState, instant: Instant, v_new: np.ndarray, observed: np.ndarray,
                           fp: FusionParams, kernels: Kernels) -> tuple[FusedState, Slope]:
     """Step 2, ``slope_fusion = "vector"``: fuse (dh/dx, dh/dy), then take slope and azimuth."""
-    fx, fy, g_var, g_known = kernels.update_vector(
+    # With the slope of the fused gradient; the direction's variance by the delta method, rad^2,
+    # inf where the fused gradient is exactly zero.
+    fx, fy, g_var, g_known, slope_rad, dir_rad, dir_var = kernels.update_vector_and_slope(
         (state["grad_x"], state["grad_y"]), fusion.predict(state["grad_var"], state["grad_known"], fp),
         state["grad_known"], (instant.grad_x, instant.grad_y), v_new, observed, fp)
     state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
-    # Delta method for the direction's variance, rad^2; inf where the fused gradient is exactly zero.
-    slope_rad, dir_rad, dir_var = kernels.slope_of_gradient(fx, fy, g_var)
     # The direction is known wherever the gradient is, but for an exactly zero gradient; such a cell
     # is flat, and flat cells are never steep enough for a direction to matter, so ``g_known`` is
     # kept as the direction's mask rather than paying a full-grid test for zeros.

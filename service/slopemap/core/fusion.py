@@ -11,7 +11,7 @@ import math
 import cv2
 import numpy as np
 
-from slopemap.core import ops
+from slopemap.core import ops, stages
 from slopemap.core.params import FusionParams
 
 TWO_PI = 2.0 * math.pi
@@ -119,3 +119,17 @@ def update_vector(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, kn
     gain, new_var, update, first = _step(variance, known, v_new, observed, params)
     return (_fused(vx, ops.lerp(vx, mx, gain), mx, update, first),
             _fused(vy, ops.lerp(vy, my, gain), my, update, first), new_var, known | observed)
+
+
+def update_vector_and_slope(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
+                            measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
+                            params: FusionParams):
+    """:func:`update_vector`, then the slope of the fused gradient
+    (:func:`slopemap.core.stages.slope_of_gradient`).
+
+    Returns ``(vx, vy, variance, known, slope_rad, dir_rad, dir_var)``: the fused gradient (float32,
+    m/m), its variance and known mask, its slope and ascent azimuth (rad) and the azimuth's
+    variance (rad^2), new arrays of the inputs' shape.
+    """
+    vx, vy, var, kn = update_vector(value, variance, known, measured, v_new, observed, params)
+    return (vx, vy, var, kn, *stages.slope_of_gradient(vx, vy, var))

@@ -34,6 +34,7 @@ class Kernels:
     warm_up: Callable[[], str | None] = lambda: None
     slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
     gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
+    update_vector_and_slope: Callable[..., tuple] = fusion.update_vector_and_slope
     cost_layer: Callable[..., np.ndarray] = lethal.cost_layer
 
 
