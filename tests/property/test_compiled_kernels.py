@@ -102,6 +102,20 @@ def test_the_slope_of_a_gradient_agrees_to_the_bit(data):
 
 
 @settings(max_examples=300, deadline=None)
+@given(data=st.data(), max_step_m=st.sampled_from([1e-3, 0.1, 0.5, 1.7]), radius_cells=st.integers(1, 3))
+def test_the_spike_candidates_agree_to_the_bit(data, max_step_m, radius_cells):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    # observed heights, infinities and signed zeros among them (a float64 cloud's mean may overflow
+    # float32); NaN where nothing was observed
+    heights = st.floats(-50, 50, width=32) | st.sampled_from([0.0, -0.0, np.inf, -np.inf])
+    height = data.draw(hnp.arrays(np.float32, shape, elements=heights))
+    valid = data.draw(hnp.arrays(bool, shape))
+    height[~valid] = np.nan
+    assert _same(stages.spike_candidates(height, valid, max_step_m, radius_cells),
+                 compiled.KERNELS.spike_candidates(height, valid, max_step_m, radius_cells))
+
+
+@settings(max_examples=300, deadline=None)
 @given(data=st.data())
 def test_the_norm_of_a_gradient_agrees_to_the_bit(data):
     shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))

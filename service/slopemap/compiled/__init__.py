@@ -1,5 +1,5 @@
-"""The core's binning, hole fill, fusion steps, the slope of the fused gradient, the roughness
-gradient's norm and the cost layer (:mod:`.layers`) compiled with numba: the same bits as the numpy
+"""The core's binning, hole fill, fusion steps, the slope of the fused gradient, the spike test's
+candidates, the roughness gradient's norm and the cost layer (:mod:`.layers`) compiled with numba: the same bits as the numpy
 reference, in a fraction of its time at high resolution (README, "Measured numbers"); and the
 raw-cloud refinement's elevated cells (:mod:`.components`) and the passes of the heights above the
 ground over the points (:mod:`.heights`), and the overhang test's polar grid (:mod:`.rays`), which the
@@ -70,7 +70,8 @@ def warm_up() -> str:
 
 KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
                   warm_up, fusion.slope_of_gradient, gradient_norm=layers.gradient_norm,
-                  update_vector_and_slope=fusion.update_vector_and_slope, cost_layer=layers.cost_layer)
+                  update_vector_and_slope=fusion.update_vector_and_slope, cost_layer=layers.cost_layer,
+                  spike_candidates=layers.spike_candidates)
 
 
 __all__ = ["KERNELS", "warm_up"]

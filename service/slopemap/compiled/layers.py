@@ -1,6 +1,7 @@
-"""Passes over the fused grid as compiled loops (numba), bit for bit the numpy and OpenCV path's:
-the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`) and the cost layer
-(:func:`slopemap.core.lethal.cost_layer`).
+"""Passes over the grid as compiled loops (numba), bit for bit the numpy and OpenCV path's: the
+spike test's candidates (:func:`slopemap.core.stages.spike_candidates`, around OpenCV's own
+dilation and erosion), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`)
+and the cost layer (:func:`slopemap.core.lethal.cost_layer`).
 
 Each reference makes several full-grid passes (a temporary per operation, on a map larger than the
 caches); each loop here reads its inputs once and writes its output once, with the same float32
@@ -11,12 +12,48 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numba
 import numpy as np
 
 from slopemap.compiled import cache
 from slopemap.core import layers
 from slopemap.core.params import LethalParams
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _without_nan(h, for_max, for_min):  # pragma: no cover - compiled
+    """``fmax(h, -inf)`` and ``fmin(h, inf)`` in one pass: NaN becomes the value no extreme picks."""
+    for k in range(h.shape[0]):
+        v = h[k]
+        nan = np.isnan(v)
+        for_max[k] = np.float32(-np.inf) if nan else v
+        for_min[k] = np.float32(np.inf) if nan else v
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _steps_out(h, valid, top, bottom, step, out):  # pragma: no cover - compiled
+    """valid & (h - bottom > step | top - h > step), each difference rounded in float32."""
+    for k in range(h.shape[0]):
+        v = h[k]
+        out[k] = valid[k] & ((v - bottom[k] > step) | (top[k] - v > step))
+
+
+def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
+    """:func:`slopemap.core.stages.spike_candidates`, compiled: same arguments, same result to the bit.
+    The extremes are OpenCV's, on the same inputs; the passes before and after them are one each."""
+    h = np.ascontiguousarray(height, np.float32)
+    shape = h.shape
+    side = 2 * radius_cells + 1
+    square = np.ones((side, side), np.uint8)
+    for_max, for_min = np.empty(shape, np.float32), np.empty(shape, np.float32)
+    _without_nan(h.reshape(-1), for_max.reshape(-1), for_min.reshape(-1))
+    top, bottom = cv2.dilate(for_max, square), cv2.erode(for_min, square)
+    out = np.empty(shape, bool)
+    # the step in float32, as numpy compares a float32 array with a Python float
+    _steps_out(h.reshape(-1), np.ascontiguousarray(valid, bool).reshape(-1), top.reshape(-1), bottom.reshape(-1),
+               np.float32(max_step_m), out.reshape(-1))
+    return out
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
@@ -75,6 +112,7 @@ def warm_up() -> None:
     h = np.zeros((3, 3), np.float32)
     ok = np.ones((3, 3), bool)
     gradient_norm(h, h, ok)
+    spike_candidates(h, ok, 0.5)
     for graded in (False, True):
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded), ok)
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded))

@@ -1,5 +1,5 @@
-"""The loops that touch every point or every cell, as one swappable set: binning and the hole
-fill (step 1), the fusion steps (steps 2 and 3), the
+"""The loops that touch every point or every cell, as one swappable set: binning, the spike
+test's candidates and the hole fill (step 1), the fusion steps (steps 2 and 3), the
 slope of the fused gradient and the roughness gradient's norm, and the cost layer (step 4).
 
 :data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
@@ -20,8 +20,8 @@ from slopemap.core import fusion, lethal, stages
 
 @dataclasses.dataclass(frozen=True)
 class Kernels:
-    """``bin_points``, ``fill_holes``, ``slope_of_gradient`` and ``gradient_norm`` with
-    :mod:`slopemap.core.stages`' signatures, ``update_vector`` and
+    """``bin_points``, ``spike_candidates``, ``fill_holes``, ``slope_of_gradient`` and
+    ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures, ``update_vector`` and
     ``update_scalar`` with :mod:`slopemap.core.fusion`'s, ``cost_layer`` with
     :mod:`slopemap.core.lethal`'s."""
 
@@ -34,6 +34,7 @@ class Kernels:
     warm_up: Callable[[], str | None] = lambda: None
     slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
     gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
+    spike_candidates: Callable[..., np.ndarray] = stages.spike_candidates
     update_vector_and_slope: Callable[..., tuple] = fusion.update_vector_and_slope
     cost_layer: Callable[..., np.ndarray] = lethal.cost_layer
 

@@ -7,6 +7,7 @@ under an invalid mask are unspecified and never read. Row = y, row 0 at the smal
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -85,7 +86,38 @@ SPIKE_CLUSTER_CELLS = 3
 SPIKE_CLUSTER_NEIGHBOURS = 8
 
 
-def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
+def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
+    """Observed cells with an observed cell more than ``max_step_m`` below or above them within
+    ``radius_cells``: the only cells :func:`spike_cells` looks at one by one.
+
+    Parameters
+    ----------
+    height : ndarray, shape (H, W), float32
+        Per-cell height, m; NaN where nothing was observed.
+    valid : ndarray, shape (H, W), bool
+        Observed cells.
+    max_step_m : float
+        The step, m, > 0; compared in float32, as the heights are.
+    radius_cells : int
+        Half the side of the square neighbourhood, cells.
+
+    Returns
+    -------
+    ndarray, shape (H, W), bool
+    """
+    side = 2 * radius_cells + 1
+    square = np.ones((side, side), np.uint8)
+    h = height.astype(np.float32, copy=False)
+    # fmax/fmin turn NaN (unobserved) into the value no extreme picks; the square, the cell included,
+    # keeps OpenCV on its fast separable path.
+    top = cv2.dilate(np.fmax(h, np.float32(-np.inf)), square)
+    bottom = cv2.erode(np.fmin(h, np.float32(np.inf)), square)
+    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf
+        return valid & ((h - bottom > max_step_m) | (top - h > max_step_m))
+
+
+def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2, *,
+                candidates_of: Callable[..., np.ndarray] = spike_candidates) -> np.ndarray:
     """Observed cells that stand out of their neighbourhood: wild returns, not ground.
 
     Parameters
@@ -99,6 +131,8 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
         ``radius_cells`` of it. 0 turns the test off.
     radius_cells : int
         Half the side of the square neighbourhood, cells.
+    candidates_of : callable
+        :func:`spike_candidates`, or a twin of it that gives the same bits (a ``Kernels`` set's).
 
     Returns
     -------
@@ -111,16 +145,9 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     """
     if max_step_m <= 0:
         return np.zeros(valid.shape, bool)
-    side = 2 * radius_cells + 1
-    square = np.ones((side, side), np.uint8)
     h = height.astype(np.float32, copy=False)
-    # fmax/fmin turn NaN (unobserved) into the value no extreme picks; the square, the cell included,
-    # keeps OpenCV on its fast separable path, and only a cell with a neighbour more than the step
-    # below or above it is looked at cell by cell.
-    top = cv2.dilate(np.fmax(h, np.float32(-np.inf)), square)
-    bottom = cv2.erode(np.fmin(h, np.float32(np.inf)), square)
-    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf
-        candidates = valid & ((h - bottom > max_step_m) | (top - h > max_step_m))
+    # Only a cell with a neighbour more than the step below or above it is looked at cell by cell.
+    candidates = candidates_of(h, valid, max_step_m, radius_cells)
     spikes = np.zeros(valid.shape, bool)
     if not candidates.any():  # the usual cloud: cheaper than finding no index
         return spikes
