@@ -67,7 +67,8 @@ def mapper_instant(mapper: SlopeMapper, xyz: np.ndarray, rough: np.ndarray, pose
     ix0, iy0 = grid.centred_origin(float(pose.position[0]), float(pose.position[1]), p.grid.resolution_m,
                                    p.grid.cells)
     binned = bin_cloud(xyz, rough, ix0, iy0, p, mapper.kernels)
-    spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m) \
+    spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m,
+                                candidates_of=mapper.kernels.spike_candidates) \
         | stages.mixed_cells(binned, p.instant.spike_max_m)
     return instant_map(stages.without_cells(binned, spikes), None, p, mapper.kernels)
 
@@ -123,9 +124,9 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     cand = slope > math.radians(params.lethal.lethal_slope_deg)
     k = compiled.KERNELS
 
-    def fuse(kernels):
-        return kernels.update_vector((state["grad_x"], state["grad_y"]), state["grad_var"], state["grad_known"],
-                                     (gx, gy), v_new, ok, params.fusion)
+    def fuse(kernels):  # the gradient's update with its slope, as the update runs it
+        return kernels.update_vector_and_slope((state["grad_x"], state["grad_y"]), state["grad_var"],
+                                               state["grad_known"], (gx, gy), v_new, ok, params.fusion)
 
     def fuse_roughness(kernels):
         return kernels.update_scalar(state["roughness"], state["roughness_var"], state["roughness_known"],
@@ -134,30 +135,32 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     # (name, numpy reference, compiled twin or None); the compiled column is what the service runs.
     stage_fns = {
         "bin": (bin_, lambda: bin_(k)),
-        "spike_test": (lambda: stages.spike_cells(binned.height, binned.valid, params.instant.spike_max_m), None),
+        "spike_test": (lambda: stages.spike_cells(binned.height, binned.valid, params.instant.spike_max_m),
+                       lambda: stages.spike_cells(binned.height, binned.valid, params.instant.spike_max_m,
+                                                  candidates_of=k.spike_candidates)),
         "fill_holes": (lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
                        lambda: k.fill_holes(channels, binned.valid, max_cells=max_cells)),
         "smooth": (lambda: stages.smooth_masked(filled[0], valid), None),
         "sobel": (lambda: stages.gradient(height, valid, resolution_m), None),
-        "fuse_vector": (lambda: fuse(NUMPY), lambda: fuse(k)),
+        "fuse_vector_and_slope": (lambda: fuse(NUMPY), lambda: fuse(k)),
         "fuse_roughness": (lambda: fuse_roughness(NUMPY), lambda: fuse_roughness(k)),
         "fuse_angle(paper)": (lambda: fusion.update_angle(state["grad_x"], state["grad_var"], state["grad_known"],
                                                           direction, v_new, ok, params.fusion), None),
         "morphology": (lambda: lethal.open_close(cand, params.lethal.kernel_cells(resolution_m)), None),
         "move_window": (lambda: state.moved_to(state.origin_ix + 3, state.origin_iy - 2), None),
     }
-    in_update = ("bin", "spike_test", "fill_holes", "smooth", "sobel", "fuse_vector", "fuse_roughness", "morphology")
+    in_update = ("bin", "spike_test", "fill_holes", "smooth", "sobel", "fuse_vector_and_slope", "fuse_roughness",
+                 "morphology")
     # The rest of the update, part by part, on the last update's own arrays (as the mapper runs them).
     instant = mapper_instant(mapper, xyz, rough, pose)
     slope, rough_f = _fused_of(mapper, instant)
-    lethal_m = assemble.lethal_map(slope, rough_f, params.lethal, resolution_m)
+    lethal_m = assemble.lethal_map(slope, rough_f, params.lethal, resolution_m, mapper.kernels)
     kernel_cells = params.lethal.kernel_cells(resolution_m)
     rest_fns = {
         "variance": lambda: fusion.measurement_variance(
             grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0), params.fusion),
-        "slope_of_gradient": lambda: mapper.kernels.slope_of_gradient(slope.grad_x, slope.grad_y, slope.slope_var),
         "roughness_gradient": lambda: stages.gradient(rough_f.value, rough_f.known, resolution_m),
-        "lethal_and_cost": lambda: assemble.lethal_map(slope, rough_f, params.lethal, resolution_m),
+        "lethal_and_cost": lambda: assemble.lethal_map(slope, rough_f, params.lethal, resolution_m, mapper.kernels),
         "traverse": lambda: assemble.traverse_layers(slope, rough_f, lethal_m, params.traverse, kernel_cells),
         "snapshot": lambda: assemble.snapshot_layers(instant, slope, rough_f, lethal_m, {}, slope.known),
     }
