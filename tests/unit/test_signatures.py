@@ -24,6 +24,7 @@ ALLOWED: dict[str, str] = {
     # numba nopython kernels: numba compiles plain arrays and scalars, not dataclasses or tuples of
     # arrays, so each kernel takes its inputs, outputs and settings flat (see compiled/fusion.py).
     "slopemap/compiled/binning.py::_accumulate": "numba kernel",
+    "slopemap/compiled/binning.py::_finish": "numba kernel",
     "slopemap/compiled/fill.py::_one_pass": "numba kernel",
     "slopemap/compiled/fusion.py::_variance_step": "numba kernel",
     "slopemap/compiled/fusion.py::_update": "numba kernel",

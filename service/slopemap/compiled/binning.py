@@ -49,8 +49,8 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _finish(acc, has_rough, min_points, count, height, rough, spread):  # pragma: no cover - compiled
-    """Every per-cell output of the sums in one pass: the count, the float32 means and the spread
+def _finish(acc, has_rough, min_points, count, valid, height, rough, spread):  # pragma: no cover - compiled
+    """Every per-cell output of the sums in one pass: the count, the valid mask, the float32 means and the spread
     (:func:`slopemap.core.stages.spread_of`'s float64 operations in its order).
 
     The numpy path's NaNs to the bit: an empty cell's mean and spread are its 0 / 0 (computed, not
@@ -59,6 +59,7 @@ def _finish(acc, has_rough, min_points, count, height, rough, spread):  # pragma
     for cell in range(acc.shape[0]):
         n = acc[cell, _COUNT]
         count[cell] = np.int64(n)
+        valid[cell] = n >= min_points
         mean = acc[cell, _Z] / n
         if n == 0.0 and min_points <= 1:  # most cells of a fine map: one division gives their NaNs
             spread[cell] = np.float32(mean)
@@ -103,11 +104,11 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     channels = np.empty((2 if has_rough else 1, cells), np.float32)
     count = np.empty(cells, np.int64)
     spread = np.empty(cells, np.float32)
-    _finish(acc, has_rough, min_points, count, channels[0], channels[-1], spread)
+    valid = np.empty(cells, bool)
+    _finish(acc, has_rough, min_points, count, valid, channels[0], channels[-1], spread)
     channels = channels.reshape(-1, rows, cols)
-    valid = (count >= min_points).reshape(shape)
     n_outside = xyz.shape[0] - kept - nonfinite
-    return Binned(channels[0], channels[1] if has_rough else None, valid, count.reshape(shape), nonfinite,
+    return Binned(channels[0], channels[1] if has_rough else None, valid.reshape(shape), count.reshape(shape), nonfinite,
                   n_outside, channels, spread.reshape(shape))
 
 
