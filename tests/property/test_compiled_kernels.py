@@ -131,7 +131,8 @@ def test_the_norm_of_a_gradient_agrees_to_the_bit(data):
 def test_the_cost_layer_agrees_to_the_bit(data, graded, vegetation_cost, lethal_slope_deg, with_vegetation):
     shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
     # slopes in [0, pi/2] (atan of a norm), NaN where unknown, and the threshold's neighbours
-    slopes = st.floats(0, float(np.float32(np.pi / 2)), width=32) | st.sampled_from([np.nan, 0.0, float(np.float32(np.radians(16.7)))])
+    threshold = float(np.float32(np.radians(16.7)))
+    slopes = st.floats(0, float(np.float32(np.pi / 2)), width=32) | st.sampled_from([np.nan, 0.0, threshold])
     slope = data.draw(hnp.arrays(np.float32, shape, elements=slopes))
     known, lethal_mask, vegetation = (data.draw(hnp.arrays(bool, shape)) for _ in range(3))
     p = LethalParams(graded_cost=graded, vegetation_cost=vegetation_cost, lethal_slope_deg=lethal_slope_deg)

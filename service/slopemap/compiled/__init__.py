@@ -1,9 +1,9 @@
 """The core's binning, hole fill, fusion steps, the slope of the fused gradient, the spike test's
-candidates, the roughness gradient's norm and the cost layer (:mod:`.layers`) compiled with numba: the same bits as the numpy
-reference, in a fraction of its time at high resolution (README, "Measured numbers"); and the
-raw-cloud refinement's elevated cells (:mod:`.components`) and the passes of the heights above the
-ground over the points (:mod:`.heights`), and the overhang test's polar grid (:mod:`.rays`), which the
-segment package calls.
+candidates, the roughness gradient's norm and the cost layer (:mod:`.layers`) compiled with numba:
+the same bits as the numpy reference, in a fraction of its time at high resolution (README,
+"Measured numbers"); and the raw-cloud refinement's elevated cells (:mod:`.components`) and the
+passes of the heights above the ground over the points (:mod:`.heights`), and the overhang test's
+polar grid (:mod:`.rays`), which the segment package calls.
 
 The core stays numpy and OpenCV only; this package plugs into it as a
 :class:`slopemap.core.kernels.Kernels` pair (``compute.kernels = "compiled"``, the default).

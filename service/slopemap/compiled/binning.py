@@ -108,8 +108,8 @@ def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int,
     _finish(acc, has_rough, min_points, count, valid, channels[0], channels[-1], spread)
     channels = channels.reshape(-1, rows, cols)
     n_outside = xyz.shape[0] - kept - nonfinite
-    return Binned(channels[0], channels[1] if has_rough else None, valid.reshape(shape), count.reshape(shape), nonfinite,
-                  n_outside, channels, spread.reshape(shape))
+    return Binned(channels[0], channels[1] if has_rough else None, valid.reshape(shape), count.reshape(shape),
+                  nonfinite, n_outside, channels, spread.reshape(shape))
 
 
 def warm_up() -> None:
