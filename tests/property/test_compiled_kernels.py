@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from slopemap import compiled
-from slopemap.core import fusion, lethal, stages
+from slopemap.core import fusion, lethal, stages, traverse
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
 from slopemap.core.params import CoreParams, FusionParams, GridParams, LethalParams
@@ -139,6 +139,20 @@ def test_the_cost_layer_agrees_to_the_bit(data, graded, vegetation_cost, lethal_
     veg = vegetation if with_vegetation else None
     assert _same(lethal.cost_layer(slope, known, lethal_mask, p, veg),
                  compiled.KERNELS.cost_layer(slope, known, lethal_mask, p, veg))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), steep_deg=st.sampled_from([0.0, 14.99, 15.0, 30.0]), heading_bins=st.sampled_from([1, 8, 16]))
+def test_the_heading_cells_agree_to_the_bit(data, steep_deg, heading_bins):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    steep_rad = float(np.radians(steep_deg))
+    at_the_limit = float(np.float32(steep_rad))
+    slopes = st.floats(0, float(np.float32(np.pi / 2)), width=32) | st.sampled_from([np.nan, at_the_limit])
+    slope = data.draw(hnp.arrays(np.float32, shape, elements=slopes))
+    known, lethal_mask = (data.draw(hnp.arrays(bool, shape)) for _ in range(2))
+    for a, b in zip(traverse.heading_cells(known, lethal_mask, slope, steep_rad, heading_bins),
+                    compiled.KERNELS.heading_cells(known, lethal_mask, slope, steep_rad, heading_bins)):
+        assert _same(a, b)
 
 
 @pytest.mark.parametrize("slope_fusion", ["vector", "paper"])

@@ -1,12 +1,13 @@
 """The core's binning, hole fill, fusion steps, the slope of the fused gradient, the spike test's
-candidates, the roughness gradient's norm and the cost layer (:mod:`.layers`) compiled with numba:
-the same bits as the numpy reference, in a fraction of its time at high resolution (README,
-"Measured numbers"); and the raw-cloud refinement's elevated cells (:mod:`.components`) and the
-passes of the heights above the ground over the points (:mod:`.heights`), and the overhang test's
-polar grid (:mod:`.rays`), which the segment package calls.
+candidates, the roughness gradient's norm, the cost layer and the traverse test's cells
+(:mod:`.layers`) compiled with numba: the same bits as the numpy reference, in a fraction of its
+time at high resolution (README, "Measured numbers"); and the raw-cloud refinement's elevated
+cells (:mod:`.components`) and the passes of the heights above the ground over the points
+(:mod:`.heights`), and the overhang test's polar grid (:mod:`.rays`), which the segment package
+calls.
 
 The core stays numpy and OpenCV only; this package plugs into it as a
-:class:`slopemap.core.kernels.Kernels` pair (``compute.kernels = "compiled"``, the default).
+:class:`slopemap.core.kernels.Kernels` set (``compute.kernels = "compiled"``, the default).
 numba compiles on first use and caches the machine code on disk where :mod:`.cache` found it can
 write (:data:`.cache.CHOICE`); :func:`warm_up` compiles, or loads, before a service says it is
 ready, and never fails because the cache cannot be written.
@@ -71,7 +72,7 @@ def warm_up() -> str:
 KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
                   warm_up, fusion.slope_of_gradient, gradient_norm=layers.gradient_norm,
                   update_vector_and_slope=fusion.update_vector_and_slope, cost_layer=layers.cost_layer,
-                  spike_candidates=layers.spike_candidates)
+                  spike_candidates=layers.spike_candidates, heading_cells=layers.heading_cells)
 
 
 __all__ = ["KERNELS", "warm_up"]

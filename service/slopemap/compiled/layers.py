@@ -1,7 +1,8 @@
 """Passes over the grid as compiled loops (numba), bit for bit the numpy and OpenCV path's: the
 spike test's candidates (:func:`slopemap.core.stages.spike_candidates`, around OpenCV's own
-dilation and erosion), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`)
-and the cost layer (:func:`slopemap.core.lethal.cost_layer`).
+dilation and erosion), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`),
+the cost layer (:func:`slopemap.core.lethal.cost_layer`) and the cells the traverse layers' test
+starts from (:func:`slopemap.core.traverse.heading_cells`).
 
 Each reference makes several full-grid passes (a temporary per operation, on a map larger than the
 caches); each loop here reads its inputs once and writes its output once, with the same float32
@@ -107,12 +108,37 @@ def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, par
     return out.reshape(shape)
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _heading_cells(known, lethal, slope, steep_rad, all_bits, blocked, steep, candidate):  # pragma: no cover
+    """Per cell: the start of the bitmask (unknown, all bits when lethal, else none), steep, and
+    steep, known and not lethal."""
+    for k in range(known.shape[0]):
+        kn, le = known[k], lethal[k]
+        s = slope[k] > steep_rad
+        blocked[k] = np.uint16(layers.UNKNOWN_U16) if not kn else (all_bits if le else np.uint16(0))
+        steep[k] = s
+        candidate[k] = s & kn & (not le)
+
+
+def heading_cells(known: np.ndarray, lethal_mask: np.ndarray, slope_rad: np.ndarray, steep_rad: float,
+                  heading_bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`slopemap.core.traverse.heading_cells`, compiled: same arguments, same result to the bit."""
+    shape = np.shape(known)
+    kn, le = (np.ascontiguousarray(a, bool).reshape(-1) for a in (known, lethal_mask))
+    blocked = np.empty(kn.shape, np.uint16)
+    steep, candidate = np.empty(kn.shape, bool), np.empty(kn.shape, bool)
+    _heading_cells(kn, le, np.ascontiguousarray(slope_rad, np.float32).reshape(-1), np.float32(steep_rad),
+                   np.uint16((1 << heading_bins) - 1), blocked, steep, candidate)
+    return blocked.reshape(shape), steep.reshape(shape), candidate.reshape(shape)
+
+
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) before the first real cloud needs it."""
     h = np.zeros((3, 3), np.float32)
     ok = np.ones((3, 3), bool)
     gradient_norm(h, h, ok)
     spike_candidates(h, ok, 0.5)
+    heading_cells(ok, ok, h, 0.2, 16)
     for graded in (False, True):
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded), ok)
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded))

@@ -56,11 +56,12 @@ def with_obstacles(lethal_map: Lethal, obstacle: np.ndarray) -> Lethal:
 
 
 def traverse_layers(slope: Slope, rough: Roughness, lethal_map: Lethal, tp: TraverseParams,
-                    kernel_cells: int) -> dict[str, np.ndarray]:
+                    kernel_cells: int, kernels: Kernels = NUMPY) -> dict[str, np.ndarray]:
     """What a vehicle may do on each cell (extension): the headings it may not take, its speed limit."""
     ascent = traverse.Ascent(slope.grad_x, slope.grad_y, slope.slope_rad, slope.known, slope.dir_known)
     return {
-        layers.HEADINGS_BLOCKED: traverse.headings_blocked(ascent, lethal_map.mask, tp, kernel_cells),
+        layers.HEADINGS_BLOCKED: traverse.headings_blocked(ascent, lethal_map.mask, tp, kernel_cells,
+                                                           cells_of=kernels.heading_cells),
         layers.SPEED_LIMIT: traverse.speed_limit(slope.slope_rad, slope.known, lethal_map.mask, rough.value,
                                                  rough.known, tp),
     }

@@ -1,6 +1,7 @@
 """The loops that touch every point or every cell, as one swappable set: binning, the spike
 test's candidates and the hole fill (step 1), the fusion steps (steps 2 and 3), the
-slope of the fused gradient and the roughness gradient's norm, and the cost layer (step 4).
+slope of the fused gradient and the roughness gradient's norm, the cost layer (step 4) and the
+cells the traverse layers' per-heading test starts from.
 
 :data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
 :mod:`slopemap.core.fusion`). A faster set may replace it (``slopemap.compiled`` holds one built
@@ -15,15 +16,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from slopemap.core import fusion, lethal, stages
+from slopemap.core import fusion, lethal, stages, traverse
 
 
 @dataclasses.dataclass(frozen=True)
 class Kernels:
     """``bin_points``, ``spike_candidates``, ``fill_holes``, ``slope_of_gradient`` and
-    ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures, ``update_vector`` and
-    ``update_scalar`` with :mod:`slopemap.core.fusion`'s, ``cost_layer`` with
-    :mod:`slopemap.core.lethal`'s."""
+    ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures, ``update_vector``,
+    ``update_scalar`` and ``update_vector_and_slope`` with :mod:`slopemap.core.fusion`'s,
+    ``cost_layer`` with :mod:`slopemap.core.lethal`'s, ``heading_cells`` with
+    :mod:`slopemap.core.traverse`'s."""
 
     name: str
     bin_points: Callable[..., stages.Binned]
@@ -35,6 +37,7 @@ class Kernels:
     slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
     gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
     spike_candidates: Callable[..., np.ndarray] = stages.spike_candidates
+    heading_cells: Callable[..., tuple] = traverse.heading_cells
     update_vector_and_slope: Callable[..., tuple] = fusion.update_vector_and_slope
     cost_layer: Callable[..., np.ndarray] = lethal.cost_layer
 

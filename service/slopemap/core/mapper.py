@@ -129,8 +129,8 @@ class SlopeMapper:
                 lethal_known = slope.known | obstacle
             obstacle_layers[layers.OBSTACLE] = lethal.mask_layer(obstacle, obstacle_known)
         # What a vehicle may do there: not a step of the paper; no layers when disabled.
-        traverse_layers = (assemble.traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r))
-                           if p.traverse.enabled else {})
+        traverse_layers = (assemble.traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r),
+                                                    self.kernels) if p.traverse.enabled else {})
 
         # Step 5.
         self._state = state

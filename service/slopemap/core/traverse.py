@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -147,8 +148,39 @@ class Ascent:
     dir_known: np.ndarray
 
 
+def heading_cells(known: np.ndarray, lethal_mask: np.ndarray, slope_rad: np.ndarray, steep_rad: float,
+                  heading_bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where :func:`headings_blocked` starts: its bitmask before the per-heading test, and the cells
+    that test reads.
+
+    Args:
+        known: bool ``(H, W)``, cells with a fused slope.
+        lethal_mask: bool ``(H, W)``, lethal cells.
+        slope_rad: float32 ``(H, W)``, the fused slope, rad; NaN where unknown.
+        steep_rad: the slope above which a cell is steep, rad (compared in float32).
+        heading_bins: N, the bins of the bitmask.
+
+    Returns:
+        ``(blocked, steep, candidate)``: uint16 ``(H, W)``, :data:`layers.UNKNOWN_U16` on unknown
+        cells, all N bits on lethal ones, 0 elsewhere; bool ``(H, W)`` cells steeper than
+        ``steep_rad``; bool ``(H, W)`` steep, known and not lethal.
+    """
+    # 0 unknown, 1 known, 2 lethal, then one table look-up instead of masked writes, which branch
+    # per cell on the ring-shaped masks of a LiDAR map.
+    code = _cell_code(known, lethal_mask)
+    lut = np.zeros(256, np.uint16)
+    lut[0], lut[2] = layers.UNKNOWN_U16, (1 << heading_bins) - 1
+    blocked = cv2.LUT(code, lut).reshape(np.shape(known))
+    with np.errstate(invalid="ignore"):  # NaN slope: unknown, never steep
+        steep = np.asarray(slope_rad) > np.float32(steep_rad)
+    # Steep, known and not lethal, on whole-grid bytes (cheaper than filtering the indices).
+    return blocked, steep, steep & (code == 1).reshape(steep.shape)
+
+
 def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraverseParams,
-                     kernel_cells: int) -> np.ndarray:
+                     kernel_cells: int, *,
+                     cells_of: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] = heading_cells
+                     ) -> np.ndarray:
     """The headings a vehicle may not take on each cell, as a bitmask.
 
     Per bin k: raw_k = exceeds_k & known & ~lethal; cleaned_k = open_close(raw_k, kernel_cells) & known
@@ -166,24 +198,16 @@ def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraversePa
         lethal_mask: bool ``(H, W)``, lethal cells (a subset of ``ascent.known``).
         params: the limits and N = ``heading_bins``.
         kernel_cells: side of the opening/closing kernel, cells (:meth:`LethalParams.kernel_cells`).
+        cells_of: :func:`heading_cells`, or a twin of it that gives the same bits (a ``Kernels`` set's).
 
     Returns:
         uint16 ``(H, W)``: bit k set = heading psi_k blocked; bits >= N are 0 on known cells;
         lethal cells have all N bits set; unknown cells are :data:`layers.UNKNOWN_U16`.
     """
     grad_x, grad_y, slope_rad, known = ascent.grad_x, ascent.grad_y, ascent.slope_rad, ascent.known
-    # 0 unknown, 1 known, 2 lethal, then one table look-up instead of masked writes, which branch
-    # per cell on the ring-shaped masks of a LiDAR map.
-    code = _cell_code(known, lethal_mask)
-    lut = np.zeros(256, np.uint16)
-    lut[0], lut[2] = layers.UNKNOWN_U16, (1 << params.heading_bins) - 1
-    out = cv2.LUT(code, lut).reshape(np.shape(known))
-
     t_min = min(tangent_limits(params))
-    with np.errstate(invalid="ignore"):  # NaN slope: unknown, never steep
-        steep = np.asarray(slope_rad) > np.float32(math.atan(t_min) - PREFILTER_MARGIN_RAD)
-    # Steep, known and not lethal, on whole-grid bytes (cheaper than filtering the indices).
-    candidate = steep & (code == 1).reshape(steep.shape)
+    out, steep, candidate = cells_of(known, lethal_mask, slope_rad, math.atan(t_min) - PREFILTER_MARGIN_RAD,
+                                     params.heading_bins)
     cells = np.flatnonzero(candidate)
     if cells.size == 0:
         return out
