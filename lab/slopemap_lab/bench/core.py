@@ -161,7 +161,8 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
             grid.cell_distances(ix0, iy0, shape, resolution_m, 0.0, 0.0), params.fusion),
         "roughness_gradient": lambda: stages.gradient(rough_f.value, rough_f.known, resolution_m),
         "lethal_and_cost": lambda: assemble.lethal_map(slope, rough_f, params.lethal, resolution_m, mapper.kernels),
-        "traverse": lambda: assemble.traverse_layers(slope, rough_f, lethal_m, params.traverse, kernel_cells),
+        "traverse": lambda: assemble.traverse_layers(slope, rough_f, lethal_m, params.traverse, kernel_cells,
+                                                     mapper.kernels),
         "snapshot": lambda: assemble.snapshot_layers(instant, slope, rough_f, lethal_m, {}, slope.known),
     }
     stage_ms = 0.0
