@@ -49,7 +49,7 @@ def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, r
     square = np.ones((side, side), np.uint8)
     for_max, for_min = np.empty(shape, np.float32), np.empty(shape, np.float32)
     _without_nan(h.reshape(-1), for_max.reshape(-1), for_min.reshape(-1))
-    top, bottom = cv2.dilate(for_max, square), cv2.erode(for_min, square)
+    top, bottom = cv2.dilate(for_max, square, dst=for_max), cv2.erode(for_min, square, dst=for_min)
     out = np.empty(shape, bool)
     # the step in float32, as numpy compares a float32 array with a Python float
     _steps_out(h.reshape(-1), np.ascontiguousarray(valid, bool).reshape(-1), top.reshape(-1), bottom.reshape(-1),

@@ -49,5 +49,6 @@ def cell_distances(origin_ix: int, origin_iy: int, shape: tuple[int, int], resol
     rows, cols = shape
     dx = ((origin_ix + np.arange(cols) + 0.5) * resolution_m - x_m).astype(np.float32, copy=False)
     dy = ((origin_iy + np.arange(rows) + 0.5) * resolution_m - y_m).astype(np.float32, copy=False)
-    # sqrt of a broadcast sum: several times cheaper than np.hypot on the full grid
-    return np.sqrt((dy * dy)[:, None] + (dx * dx)[None, :])
+    # sqrt of a broadcast sum, in place: several times cheaper than np.hypot on the full grid
+    squared = (dy * dy)[:, None] + (dx * dx)[None, :]
+    return np.sqrt(squared, out=squared)

@@ -409,8 +409,9 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
     """
     w = valid.astype(np.float32)
     # 1 / (valid neighbours) at valid cells, 0 / 0 = NaN at invalid ones: shared by every channel.
+    # In place here and below: a fresh grid-sized result per step costs more than its arithmetic.
     neighbours = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours))
+    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours), dst=neighbours)
     mask = ops.mask8(valid)
     stack = np.asarray(values, np.float32).reshape(-1, *valid.shape)
     out = np.empty(stack.shape, np.float32)
@@ -418,8 +419,8 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
         src = np.ascontiguousarray(src)
         if not invalid_is_zero:  # valid cells onto zeros, so NaN under the mask never enters a sum
             src = cv2.copyTo(src, mask, np.zeros(valid.shape, np.float32))
-        total = cv2.boxFilter(src, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        cv2.multiply(total, per_cell, dst=dst)
+        cv2.boxFilter(src, -1, (3, 3), dst=dst, normalize=False, borderType=cv2.BORDER_CONSTANT)
+        cv2.multiply(dst, per_cell, dst=dst)
     return out.reshape(np.shape(values))
 
 
