@@ -13,10 +13,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from slopemap import compiled
-from slopemap.core import fusion, stages
+from slopemap.core import fusion, lethal, stages, traverse
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.params import CoreParams, FusionParams, GridParams
+from slopemap.core.params import CoreParams, FusionParams, GridParams, LethalParams
 from slopemap_lab.sim.drive import drive
 from slopemap_lab.sim.lidar import LidarOptions
 from slopemap_lab.sim.scenes import get_scene
@@ -83,6 +83,9 @@ def test_fusion_steps_agree_to_the_bit(data, floor):
     for x, y in zip(fusion.update_scalar(vx, var, known, mx, v_new, observed, p),
                     compiled.KERNELS.update_scalar(vx, var, known, mx, v_new, observed, p)):
         assert _same(x, y)
+    for x, y in zip(fusion.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p),
+                    compiled.KERNELS.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p)):
+        assert _same(x, y)
 
 
 @settings(max_examples=300, deadline=None)
@@ -96,6 +99,60 @@ def test_the_slope_of_a_gradient_agrees_to_the_bit(data):
     var = data.draw(hnp.arrays(np.float32, shape, elements=st.floats(0, 5, width=32) | st.just(np.nan)))
     for x, y in zip(stages.slope_of_gradient(gx, gy, var), compiled.KERNELS.slope_of_gradient(gx, gy, var)):
         assert _same(x, y)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), max_step_m=st.sampled_from([1e-3, 0.1, 0.5, 1.7]), radius_cells=st.integers(1, 3))
+def test_the_spike_candidates_agree_to_the_bit(data, max_step_m, radius_cells):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    # observed heights, infinities and signed zeros among them (a float64 cloud's mean may overflow
+    # float32); NaN where nothing was observed
+    heights = st.floats(-50, 50, width=32) | st.sampled_from([0.0, -0.0, np.inf, -np.inf])
+    height = data.draw(hnp.arrays(np.float32, shape, elements=heights))
+    valid = data.draw(hnp.arrays(bool, shape))
+    height[~valid] = np.nan
+    assert _same(stages.spike_candidates(height, valid, max_step_m, radius_cells),
+                 compiled.KERNELS.spike_candidates(height, valid, max_step_m, radius_cells))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_the_norm_of_a_gradient_agrees_to_the_bit(data):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    parts = st.floats(-10, 10, width=32) | st.sampled_from([0.0, -0.0, np.nan, np.inf, -np.inf, 1e-40, 1e20])
+    gx, gy = (data.draw(hnp.arrays(np.float32, shape, elements=parts)) for _ in range(2))
+    valid = data.draw(hnp.arrays(bool, shape))
+    assert _same(stages.gradient_norm(gx, gy, valid), compiled.KERNELS.gradient_norm(gx, gy, valid))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), graded=st.booleans(), vegetation_cost=st.sampled_from([0, 1, 50, 99]),
+       lethal_slope_deg=st.sampled_from([16.7, 30.0, 45.0, 89.0]), with_vegetation=st.booleans())
+def test_the_cost_layer_agrees_to_the_bit(data, graded, vegetation_cost, lethal_slope_deg, with_vegetation):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    # slopes in [0, pi/2] (atan of a norm), NaN where unknown, and the threshold's neighbours
+    threshold = float(np.float32(np.radians(16.7)))
+    slopes = st.floats(0, float(np.float32(np.pi / 2)), width=32) | st.sampled_from([np.nan, 0.0, threshold])
+    slope = data.draw(hnp.arrays(np.float32, shape, elements=slopes))
+    known, lethal_mask, vegetation = (data.draw(hnp.arrays(bool, shape)) for _ in range(3))
+    p = LethalParams(graded_cost=graded, vegetation_cost=vegetation_cost, lethal_slope_deg=lethal_slope_deg)
+    veg = vegetation if with_vegetation else None
+    assert _same(lethal.cost_layer(slope, known, lethal_mask, p, veg),
+                 compiled.KERNELS.cost_layer(slope, known, lethal_mask, p, veg))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), steep_deg=st.sampled_from([0.0, 14.99, 15.0, 30.0]), heading_bins=st.sampled_from([1, 8, 16]))
+def test_the_heading_cells_agree_to_the_bit(data, steep_deg, heading_bins):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    steep_rad = float(np.radians(steep_deg))
+    at_the_limit = float(np.float32(steep_rad))
+    slopes = st.floats(0, float(np.float32(np.pi / 2)), width=32) | st.sampled_from([np.nan, at_the_limit])
+    slope = data.draw(hnp.arrays(np.float32, shape, elements=slopes))
+    known, lethal_mask = (data.draw(hnp.arrays(bool, shape)) for _ in range(2))
+    for a, b in zip(traverse.heading_cells(known, lethal_mask, slope, steep_rad, heading_bins),
+                    compiled.KERNELS.heading_cells(known, lethal_mask, slope, steep_rad, heading_bins)):
+        assert _same(a, b)
 
 
 @pytest.mark.parametrize("slope_fusion", ["vector", "paper"])

@@ -24,10 +24,14 @@ ALLOWED: dict[str, str] = {
     # numba nopython kernels: numba compiles plain arrays and scalars, not dataclasses or tuples of
     # arrays, so each kernel takes its inputs, outputs and settings flat (see compiled/fusion.py).
     "slopemap/compiled/binning.py::_accumulate": "numba kernel",
+    "slopemap/compiled/binning.py::_finish": "numba kernel",
     "slopemap/compiled/fill.py::_one_pass": "numba kernel",
     "slopemap/compiled/fusion.py::_variance_step": "numba kernel",
     "slopemap/compiled/fusion.py::_update": "numba kernel",
     "slopemap/compiled/fusion.py::_update1": "numba kernel",
+    "slopemap/compiled/fusion.py::_update_with_parts": "numba kernel",
+    "slopemap/compiled/layers.py::_costs": "numba kernel",
+    "slopemap/compiled/layers.py::_heading_cells": "numba kernel",
     "slopemap/compiled/components.py::_elevated": "numba kernel",
     "slopemap/compiled/components.py::lowest_ground": "numba kernel",
     "slopemap/compiled/components.py::take_off_tops": "numba kernel",

@@ -16,6 +16,7 @@ import numpy as np
 from slopemap.core import layers, lethal, traverse
 from slopemap.core.fuse import Roughness, Slope
 from slopemap.core.instant import Instant
+from slopemap.core.kernels import NUMPY, Kernels
 from slopemap.core.params import LethalParams, TraverseParams
 from slopemap.core.snapshot import UpdateStats
 
@@ -35,15 +36,16 @@ class Lethal:
     cost: np.ndarray
 
 
-def lethal_map(slope: Slope, rough: Roughness, lp: LethalParams, resolution_m: float) -> Lethal:
-    """Step 4: threshold, vegetation filter, opening then closing, cost."""
+def lethal_map(slope: Slope, rough: Roughness, lp: LethalParams, resolution_m: float,
+               kernels: Kernels = NUMPY) -> Lethal:
+    """Step 4: threshold, vegetation filter, opening then closing, cost (``kernels.cost_layer``)."""
     with np.errstate(invalid="ignore"):
         candidate = slope.known & (slope.slope_rad > math.radians(lp.lethal_slope_deg))
     vegetation = lethal.vegetation_mask(candidate, slope.grad_x, slope.grad_y, rough.grad_x, rough.grad_y,
                                         rough.grad_ok, lp)
     mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m),
                              ~slope.known if lp.open_unknown_as_lethal else None) & slope.known
-    return Lethal(mask, vegetation, lethal.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
+    return Lethal(mask, vegetation, kernels.cost_layer(slope.slope_rad, slope.known, mask, lp, vegetation))
 
 
 def with_obstacles(lethal_map: Lethal, obstacle: np.ndarray) -> Lethal:
@@ -54,11 +56,12 @@ def with_obstacles(lethal_map: Lethal, obstacle: np.ndarray) -> Lethal:
 
 
 def traverse_layers(slope: Slope, rough: Roughness, lethal_map: Lethal, tp: TraverseParams,
-                    kernel_cells: int) -> dict[str, np.ndarray]:
+                    kernel_cells: int, kernels: Kernels = NUMPY) -> dict[str, np.ndarray]:
     """What a vehicle may do on each cell (extension): the headings it may not take, its speed limit."""
     ascent = traverse.Ascent(slope.grad_x, slope.grad_y, slope.slope_rad, slope.known, slope.dir_known)
     return {
-        layers.HEADINGS_BLOCKED: traverse.headings_blocked(ascent, lethal_map.mask, tp, kernel_cells),
+        layers.HEADINGS_BLOCKED: traverse.headings_blocked(ascent, lethal_map.mask, tp, kernel_cells,
+                                                           cells_of=kernels.heading_cells),
         layers.SPEED_LIMIT: traverse.speed_limit(slope.slope_rad, slope.known, lethal_map.mask, rough.value,
                                                  rough.known, tp),
     }

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from slopemap.core import fusion, ops, stages
+from slopemap.core import fusion, stages
 from slopemap.core.instant import Instant
 from slopemap.core.kernels import Kernels
 from slopemap.core.params import FusionParams
@@ -74,12 +74,12 @@ def within_range(mask: np.ndarray, distance_m: np.ndarray, max_range_m: float) -
 def _fuse_gradient_vector(state: FusedState, instant: Instant, v_new: np.ndarray, observed: np.ndarray,
                           fp: FusionParams, kernels: Kernels) -> tuple[FusedState, Slope]:
     """Step 2, ``slope_fusion = "vector"``: fuse (dh/dx, dh/dy), then take slope and azimuth."""
-    fx, fy, g_var, g_known = kernels.update_vector(
+    # With the slope of the fused gradient; the direction's variance by the delta method, rad^2,
+    # inf where the fused gradient is exactly zero.
+    fx, fy, g_var, g_known, slope_rad, dir_rad, dir_var = kernels.update_vector_and_slope(
         (state["grad_x"], state["grad_y"]), fusion.predict(state["grad_var"], state["grad_known"], fp),
         state["grad_known"], (instant.grad_x, instant.grad_y), v_new, observed, fp)
     state = state.replaced(grad_x=fx, grad_y=fy, grad_var=g_var, grad_known=g_known)
-    # Delta method for the direction's variance, rad^2; inf where the fused gradient is exactly zero.
-    slope_rad, dir_rad, dir_var = kernels.slope_of_gradient(fx, fy, g_var)
     # The direction is known wherever the gradient is, but for an exactly zero gradient; such a cell
     # is flat, and flat cells are never steep enough for a direction to matter, so ``g_known`` is
     # kept as the direction's mask rather than paying a full-grid test for zeros.
@@ -125,7 +125,7 @@ def fuse_roughness(state: FusedState, instant: Instant, distance_m: np.ndarray, 
         state = state.replaced(roughness=rough, roughness_var=rough_var, roughness_known=rough_known)
     if rough_known.any():
         rgx, rgy, rgrad_ok = stages.gradient(rough, rough_known, resolution_m)
-        rgrad = ops.select(rgrad_ok, ops.hypot(rgx, rgy), np.full(rough.shape, np.nan, np.float32))
+        rgrad = kernels.gradient_norm(rgx, rgy, rgrad_ok)
     else:  # no cell has a roughness yet: the layer stays unknown and the filter idle
         rgx = rgy = rgrad = rough
         rgrad_ok = rough_known

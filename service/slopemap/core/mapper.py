@@ -35,7 +35,7 @@ class SlopeMapper:
 
     Args:
         params: the method's parameters (defaults reproduce the paper).
-        kernels: the binning and hole-fill loops (:mod:`slopemap.core.kernels`); every pair gives
+        kernels: the loops over every point or cell (:mod:`slopemap.core.kernels`); every set gives
             the same map, bit for bit.
     """
 
@@ -93,7 +93,8 @@ class SlopeMapper:
         # Step 1, with the obstacles before the fill, which they may bar.
         binned = bin_cloud(xyz_map, roughness, ix0, iy0, p, self.kernels)
         # a wild return's cell is a hole, not ground, before anything reads the cloud's cells
-        spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m) \
+        spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m,
+                                    candidates_of=self.kernels.spike_candidates) \
             | stages.mixed_cells(binned, p.instant.spike_max_m)
         binned = stages.without_cells(binned, spikes)
         barrier = None
@@ -119,7 +120,7 @@ class SlopeMapper:
         state, rough = fuse_roughness(state, instant, distance_m, v_new, p.fusion, r, self.kernels)
 
         # Step 4, then the extensions' layers.
-        lethal_map = assemble.lethal_map(slope, rough, p.lethal, r)
+        lethal_map = assemble.lethal_map(slope, rough, p.lethal, r, self.kernels)
         obstacle_layers: dict[str, np.ndarray] = {}
         lethal_known = slope.known  # an obstacle folded into the cost is known where the slope is not
         if p.obstacles.enabled:
@@ -128,8 +129,8 @@ class SlopeMapper:
                 lethal_known = slope.known | obstacle
             obstacle_layers[layers.OBSTACLE] = lethal.mask_layer(obstacle, obstacle_known)
         # What a vehicle may do there: not a step of the paper; no layers when disabled.
-        traverse_layers = (assemble.traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r))
-                           if p.traverse.enabled else {})
+        traverse_layers = (assemble.traverse_layers(slope, rough, lethal_map, p.traverse, p.lethal.kernel_cells(r),
+                                                    self.kernels) if p.traverse.enabled else {})
 
         # Step 5.
         self._state = state

@@ -7,6 +7,7 @@ under an invalid mask are unspecified and never read. Row = y, row 0 at the smal
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -85,7 +86,38 @@ SPIKE_CLUSTER_CELLS = 3
 SPIKE_CLUSTER_NEIGHBOURS = 8
 
 
-def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
+def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2) -> np.ndarray:
+    """Observed cells with an observed cell more than ``max_step_m`` below or above them within
+    ``radius_cells``: the only cells :func:`spike_cells` looks at one by one.
+
+    Parameters
+    ----------
+    height : ndarray, shape (H, W), float32
+        Per-cell height, m; NaN where nothing was observed.
+    valid : ndarray, shape (H, W), bool
+        Observed cells.
+    max_step_m : float
+        The step, m, > 0; compared in float32, as the heights are.
+    radius_cells : int
+        Half the side of the square neighbourhood, cells.
+
+    Returns
+    -------
+    ndarray, shape (H, W), bool
+    """
+    side = 2 * radius_cells + 1
+    square = np.ones((side, side), np.uint8)
+    h = height.astype(np.float32, copy=False)
+    # fmax/fmin turn NaN (unobserved) into the value no extreme picks; the square, the cell included,
+    # keeps OpenCV on its fast separable path.
+    top = cv2.dilate(np.fmax(h, np.float32(-np.inf)), square)
+    bottom = cv2.erode(np.fmin(h, np.float32(np.inf)), square)
+    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf
+        return valid & ((h - bottom > max_step_m) | (top - h > max_step_m))
+
+
+def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2, *,
+                candidates_of: Callable[..., np.ndarray] = spike_candidates) -> np.ndarray:
     """Observed cells that stand out of their neighbourhood: wild returns, not ground.
 
     Parameters
@@ -99,6 +131,8 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
         ``radius_cells`` of it. 0 turns the test off.
     radius_cells : int
         Half the side of the square neighbourhood, cells.
+    candidates_of : callable
+        :func:`spike_candidates`, or a twin of it that gives the same bits (a ``Kernels`` set's).
 
     Returns
     -------
@@ -111,16 +145,9 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     """
     if max_step_m <= 0:
         return np.zeros(valid.shape, bool)
-    side = 2 * radius_cells + 1
-    square = np.ones((side, side), np.uint8)
     h = height.astype(np.float32, copy=False)
-    # fmax/fmin turn NaN (unobserved) into the value no extreme picks; the square, the cell included,
-    # keeps OpenCV on its fast separable path, and only a cell with a neighbour more than the step
-    # below or above it is looked at cell by cell.
-    top = cv2.dilate(np.fmax(h, np.float32(-np.inf)), square)
-    bottom = cv2.erode(np.fmin(h, np.float32(np.inf)), square)
-    with np.errstate(invalid="ignore", over="ignore"):  # unobserved squares: inf - inf
-        candidates = valid & ((h - bottom > max_step_m) | (top - h > max_step_m))
+    # Only a cell with a neighbour more than the step below or above it is looked at cell by cell.
+    candidates = candidates_of(h, valid, max_step_m, radius_cells)
     spikes = np.zeros(valid.shape, bool)
     if not candidates.any():  # the usual cloud: cheaper than finding no index
         return spikes
@@ -382,8 +409,9 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
     """
     w = valid.astype(np.float32)
     # 1 / (valid neighbours) at valid cells, 0 / 0 = NaN at invalid ones: shared by every channel.
+    # In place here and below: a fresh grid-sized result per step costs more than its arithmetic.
     neighbours = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours))
+    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours), dst=neighbours)
     mask = ops.mask8(valid)
     stack = np.asarray(values, np.float32).reshape(-1, *valid.shape)
     out = np.empty(stack.shape, np.float32)
@@ -391,8 +419,8 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
         src = np.ascontiguousarray(src)
         if not invalid_is_zero:  # valid cells onto zeros, so NaN under the mask never enters a sum
             src = cv2.copyTo(src, mask, np.zeros(valid.shape, np.float32))
-        total = cv2.boxFilter(src, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-        cv2.multiply(total, per_cell, dst=dst)
+        cv2.boxFilter(src, -1, (3, 3), dst=dst, normalize=False, borderType=cv2.BORDER_CONSTANT)
+        cv2.multiply(dst, per_cell, dst=dst)
     return out.reshape(np.shape(values))
 
 
@@ -414,6 +442,15 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     gx = cv2.Sobel(v, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
     gy = cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
     return gx, gy, fully_supported(valid)
+
+
+def gradient_norm(gx: np.ndarray, gy: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``|grad| = sqrt(gx^2 + gy^2)`` (:func:`ops.hypot`) on ``valid`` cells, NaN elsewhere.
+
+    ``gx``, ``gy``: contiguous float32 ``(H, W)`` (per metre of ground); ``valid``: bool ``(H, W)``.
+    Returns float32 ``(H, W)``, a new array.
+    """
+    return ops.select(valid, ops.hypot(gx, gy), np.full(np.shape(gx), np.nan, np.float32))
 
 
 def slope_and_direction(gx: np.ndarray, gy: np.ndarray, *, norm2: np.ndarray | None = None):
