@@ -30,7 +30,8 @@ class FakeWall:
 
 
 def _pipeline(wall_ns=time.time_ns, **flags) -> tuple[Pipeline, Counters]:
-    cfg = load(environ={}, flags=flags).config
+    # The numpy kernels: the waits are timed, and a first compiled update would load numba in them.
+    cfg = load(environ={}, flags={"compute.kernels": "numpy", **flags}).config
     counters = Counters()
     return Pipeline(cfg, counters, UpdateTimes(), logging.getLogger("slopemap.test"), wall_ns=wall_ns), counters
 

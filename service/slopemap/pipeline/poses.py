@@ -104,9 +104,15 @@ class PoseTrack:
         None when it did not wait.
 
         With ``wait``, a cloud newer than every pose first waits :meth:`wait_ns` (wall clock) for
-        a pose at or after its stamp, then takes what the buffer gives.
+        a pose at or after its stamp, then takes what the buffer gives. Before the first pose the
+        stream counts as starting with the first waiting lookup: the first clouds wait for the
+        first pose they may have overtaken, those after ``max(1 s, 2 periods)`` without one do not.
         """
         with self._lock:
+            if wait and not self._arrivals_ns and self._restarted_ns is None:
+                # The first cloud may overtake the first pose, as after a restart: the stream that
+                # has not begun counts as beginning now, so it waits for it for a while.
+                self._restarted_ns = self._wall_ns()
             wait_ns = self._wait_ns(stamp_ns) if wait else 0
             if wait_ns <= 0:
                 return self._buffer.lookup(stamp_ns), None
