@@ -1,5 +1,5 @@
-"""Cloud sources: one latest-only slot each, the oldest stamp taken first, drops counted per
-source; the configured sources resolved (one on keys.cloud by default, a wildcard per key); a
+"""Cloud sources: one latest-only slot each, served in turn (the oldest stamp first among those
+never served), drops counted per source; the configured sources resolved (one on keys.cloud by default, a wildcard per key); a
 cloud's stamp read without decoding it."""
 
 from __future__ import annotations
@@ -19,6 +19,19 @@ def test_the_oldest_stamped_cloud_is_taken_first_whichever_source_sent_it():
     slots.put("side", "s1", 200)
     assert [slots.take(0)[0] for _ in range(3)] == ["rear", "side", "front"]
     assert slots.take(0.01) is None
+
+
+def test_under_overload_two_sensors_firing_together_are_served_in_turn():
+    # The worker takes one cloud per period while both sensors send one: rear, stamped 1 us after
+    # front, would lose every tie for the oldest stamp and never be mapped.
+    slots = SourceSlots()
+    served = []
+    for k in range(6):
+        slots.put("front", f"f{k}", k * 100_000_000)
+        slots.put("rear", f"r{k}", k * 100_000_000 + 1_000)
+        served.append(slots.take(0)[0])
+    assert served.count("front") == served.count("rear") == 3
+    assert slots.counts() == {"front": (6, 2), "rear": (6, 3)}
 
 
 def test_a_newer_cloud_replaces_only_its_own_sources_waiting_one():

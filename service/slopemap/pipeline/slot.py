@@ -62,17 +62,22 @@ class RawSample:
 
 
 class SourceSlots:
-    """One latest-only slot per cloud source; :meth:`take` hands out the oldest-stamped waiting cloud.
+    """One latest-only slot per cloud source; :meth:`take` hands out the waiting cloud of the source
+    served least recently, the oldest-stamped first among sources never served.
 
     With several sensors on one slot, whichever published last would win and the others starve;
     with a slot each, a sensor's newer cloud replaces only its own older one (counted as dropped
-    for that source), and taking the oldest stamp first serves every source in turn. Thread-safe:
-    ``put`` runs in Zenoh callbacks, ``take`` in the worker.
+    for that source). Taking the oldest stamp first is not enough under overload: two sensors
+    firing together, the one stamped a little later loses every tie and every cloud; served in
+    turn, each loses the same share. Thread-safe: ``put`` runs in Zenoh callbacks, ``take`` in the
+    worker.
     """
 
     def __init__(self) -> None:
         self._cond = threading.Condition(threading.Lock())
         self._waiting: dict[str, tuple[int, Any]] = {}  # source -> (stamp_ns, item)
+        self._taken: dict[str, int] = {}  # source -> the number of the take that last served it
+        self._takes = 0
         self._doorbell: int | None = None  # a non-blocking pipe's write end, rung by every put
         self.received: dict[str, int] = {}
         self.dropped: dict[str, int] = {}
@@ -113,16 +118,19 @@ class SourceSlots:
             self.dropped.setdefault(source, 0)
 
     def take(self, timeout: float | None = None, skip: frozenset[str] = frozenset()) -> tuple[str, Any] | None:
-        """``(source, item)`` of the oldest-stamped waiting item, waiting up to ``timeout`` s; None if none.
-        The sources in ``skip`` are passed over (their items stay, and a newer one still drops them)."""
+        """``(source, item)`` of the waiting item of the source served least recently (of the
+        oldest-stamped among those never served), waiting up to ``timeout`` s; None if none. The
+        sources in ``skip`` are passed over (their items stay, and a newer one still drops them)."""
         with self._cond:
             def ready() -> list[str]:
                 return [s for s in self._waiting if s not in skip]
 
             if not ready() and not self._cond.wait_for(lambda: bool(ready()), timeout):
                 return None
-            source = min(ready(), key=lambda s: (self._waiting[s][0], s))
+            source = min(ready(), key=lambda s: (self._taken.get(s, -1), self._waiting[s][0], s))
             _, item = self._waiting.pop(source)
+            self._takes += 1
+            self._taken[source] = self._takes
             return source, item
 
     def totals(self) -> tuple[int, int]:
