@@ -25,9 +25,10 @@ from slopemap_lab.sim.drive import drive
 from test_replay_publish import NS, service_endpoint, warm_up
 
 #: pose rate in bag time, Hz -> (cloud rate, Hz; a pose for every n-th cloud; replay rate). The 50 Hz
-#: stream goes out at half speed: the pose logic runs on stamps, and 50 clouds a second in wall time
-#: would test whether a shared 2-core machine keeps up, which the benchmarks measure instead.
-POSE_STREAMS = {5: (10.0, 2, "1"), 10: (10.0, 1, "1"), 50: (50.0, 1, "0.5")}
+#: stream goes out at a quarter speed: the pose logic runs on stamps, and 50 (or at half speed 25)
+#: clouds a second in wall time test whether a shared 2-core machine keeps up, which the benchmarks
+#: measure instead; at half speed one cloud in 150 was now and then overwritten under load.
+POSE_STREAMS = {5: (10.0, 2, "1"), 10: (10.0, 1, "1"), 50: (50.0, 1, "0.25")}
 LIDAR = LidarOptions(rings=12, azimuth_step_deg=3.0)
 DRIVE_S = 3.0
 

@@ -129,13 +129,17 @@ def test_after_time_goes_back_a_cloud_waits_for_the_restarted_streams_first_pose
     assert track.wait_ns(0) == 0
 
 
-def test_before_any_pose_the_first_cloud_waits_for_the_first_pose_and_later_ones_do_not():
-    # A cloud may reach the service just before the first pose published ahead of it.
+def test_before_any_pose_the_first_clouds_wait_the_margin_for_it_and_later_ones_do_not():
+    # A cloud may reach the service a moment before the first pose published ahead of it; with no
+    # pose period known the wait is the margin alone, so clouds without any pose are still refused
+    # one by one rather than dropped behind a long wait.
     clock = {"now": 5_000 * MS}
     track = PoseTrack(PoseBuffer(400, 100 * MS), ResetRule(backwards_ns=1_000 * MS, pose_jump_m=5.0),
                       wait_margin_ns=20 * MS, wall_ns=lambda: clock["now"])
-    assert track.wait_ns(0) == 0  # nothing asked yet: no stream has begun
+    assert track.wait_ns(0) == 0  # no cloud has asked yet
     pose, arrived = track.lookup(0, wait=True)  # the fake clock stands still: the wait times out
     assert pose is None and arrived is False
-    clock["now"] += 2_000 * MS  # still no pose: the stream that never began is not waited for
+    clock["now"] += 500 * MS
+    assert track.wait_ns(0) == 20 * MS
+    clock["now"] += 1_000 * MS  # still no pose: a stream that never began is not waited for
     assert track.lookup(0, wait=True) == (None, None)

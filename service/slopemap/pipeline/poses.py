@@ -15,7 +15,7 @@ from typing import Any
 
 from slopemap.config import ServiceConfig
 from slopemap.core.pose import PERIOD_GAPS, Pose, PoseBuffer
-from slopemap.pipeline.pose_wait import pose_wait_ns
+from slopemap.pipeline.pose_wait import POSES_FLOWING_NS, pose_wait_ns
 from slopemap.pipeline.resets import ResetRule
 
 
@@ -41,6 +41,7 @@ class PoseTrack:
         self._arrivals_ns: deque[int] = deque(maxlen=PERIOD_GAPS + 1)
         self._reset_pending: str | None = None  # reason, set by add, taken by the worker
         self._restarted_ns: int | None = None  # wall clock of the last clear: a new stream starts
+        self._first_cloud_ns: int | None = None  # wall clock of the first lookup that could wait
 
     @classmethod
     def of(cls, cfg: ServiceConfig, wall_ns: Callable[[], int]) -> PoseTrack:
@@ -93,6 +94,12 @@ class PoseTrack:
 
     def _wait_ns(self, stamp_ns: int) -> int:
         arrivals: Any = self._arrivals_ns
+        if not arrivals and self._restarted_ns is None:
+            # Before the first pose no period is known: the first clouds may have overtaken the
+            # first pose by a moment, so they wait the margin alone, and only in the first second.
+            first = self._first_cloud_ns
+            recent = first is not None and self._wall_ns() - first < POSES_FLOWING_NS
+            return self._wait_margin_ns if recent else 0
         restarted = self._restarted_ns
         if restarted is not None and (not arrivals or arrivals[-1] < restarted):
             arrivals = [restarted]
@@ -104,15 +111,13 @@ class PoseTrack:
         None when it did not wait.
 
         With ``wait``, a cloud newer than every pose first waits :meth:`wait_ns` (wall clock) for
-        a pose at or after its stamp, then takes what the buffer gives. Before the first pose the
-        stream counts as starting with the first waiting lookup: the first clouds wait for the
-        first pose they may have overtaken, those after ``max(1 s, 2 periods)`` without one do not.
+        a pose at or after its stamp, then takes what the buffer gives. Before the first pose ever,
+        the clouds of the first second wait ``input.pose_wait_ms`` alone for the first pose they
+        may have overtaken; later ones do not wait.
         """
         with self._lock:
-            if wait and not self._arrivals_ns and self._restarted_ns is None:
-                # The first cloud may overtake the first pose, as after a restart: the stream that
-                # has not begun counts as beginning now, so it waits for it for a while.
-                self._restarted_ns = self._wall_ns()
+            if wait and self._first_cloud_ns is None:
+                self._first_cloud_ns = self._wall_ns()
             wait_ns = self._wait_ns(stamp_ns) if wait else 0
             if wait_ns <= 0:
                 return self._buffer.lookup(stamp_ns), None
