@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml lab/pyproject.toml
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=15
 
 # Build the image from the Dockerfile with podman and run it as a vehicle would (tests/image).
 image-test: $(STAMP)
