@@ -66,3 +66,26 @@ def test_a_cloud_with_no_finite_point_is_refused_with_its_reason_not_mapped():
     counts = p.counters.snapshot()
     assert counts.get("clouds_rejected_no_finite_points") == 1 and not counts.get("clouds_processed")
     assert "no_finite_points" in p.last_error and p.latest is None
+
+
+_WARMED_IN_A_FRESH_INTERPRETER = """
+import json, sys
+from slopemap import compiled
+compiled.warm_up(raw_clouds=sys.argv[1] == "raw")
+print(json.dumps({m.__name__.rsplit(".", 1)[1]: sum(len(d.signatures) for d in compiled._dispatchers((m,)))
+                  for m in compiled._MODULES}))
+"""
+
+
+@pytest.mark.parametrize("raw", [False, True])
+def test_the_raw_cloud_kernels_are_warmed_only_for_a_service_with_raw_sources(raw):
+    # They take longer to compile than the map's own, and a service of ground clouds never calls them.
+    import json
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", _WARMED_IN_A_FRESH_INTERPRETER, "raw" if raw else "ground"],
+                         capture_output=True, text=True, timeout=300, check=True)
+    specialisations = json.loads(run.stdout)
+    assert all(specialisations[m] > 0 for m in ("binning", "fill", "fusion", "layers"))
+    assert all((specialisations[m] > 0) == raw for m in ("components", "heights", "points", "rays"))

@@ -18,15 +18,20 @@ from __future__ import annotations
 from slopemap.compiled import binning, cache, components, fill, fusion, heights, layers, points, rays
 from slopemap.core.kernels import Kernels
 
-_MODULES = (binning, components, fill, fusion, heights, layers, points, rays)
+#: The map update's kernels, which every service runs.
+_MAP_MODULES = (binning, fill, fusion, layers)
+#: A raw cloud's: its passes before the segmentation, the refinement, the heights and the overhang
+#: test; compiling them takes longer than the map's, and only raw sources need them.
+_RAW_MODULES = (components, heights, points, rays)
+_MODULES = _MAP_MODULES + _RAW_MODULES
 
 
-def _dispatchers() -> list:
-    return [v for m in _MODULES for v in vars(m).values() if hasattr(v, "stats") and hasattr(v, "py_func")]
+def _dispatchers(modules: tuple = _MODULES) -> list:
+    return [v for m in modules for v in vars(m).values() if hasattr(v, "stats") and hasattr(v, "py_func")]
 
 
-def _warm_all() -> None:
-    for module in _MODULES:
+def _warm_all(modules: tuple) -> None:
+    for module in modules:
         module.warm_up()
     _through_the_mapper()
 
@@ -50,18 +55,25 @@ def _through_the_mapper() -> None:
                 mapper.update(xyz, rough, Pose(k * 100_000_000, (0.0, 0.0, 0.0)))
 
 
-def warm_up() -> str:
+def warm_up(*, raw_clouds: bool = True) -> str:
     """Compile, or load from the cache, every specialisation a service uses; one sentence for the
     log: where the machine code came from. A cache whose disk fails (full) is dropped, and the
-    kernels compile in memory."""
+    kernels compile in memory.
+
+    Args:
+        raw_clouds: also the raw-cloud kernels (a service with a source of kind ``raw``); without,
+            they compile on first use, which a service without raw sources never makes.
+    """
+    modules = _MODULES if raw_clouds else _MAP_MODULES
     try:
-        _warm_all()
+        _warm_all(modules)
     except OSError as exc:
         cache.disable_disk_cache(_dispatchers())
-        _warm_all()
+        _warm_all(modules)
         return f"compiled in memory: writing the cache failed ({exc.strerror or exc})"
-    hits = sum(sum(d.stats.cache_hits.values()) for d in _dispatchers())
-    misses = sum(sum(d.stats.cache_misses.values()) for d in _dispatchers())
+    warmed = _dispatchers(modules)
+    hits = sum(sum(d.stats.cache_hits.values()) for d in warmed)
+    misses = sum(sum(d.stats.cache_misses.values()) for d in warmed)
     if not cache.CHOICE.on_disk:
         return f"compiled in memory ({cache.CHOICE.reason})"
     if hits and not misses:

@@ -32,8 +32,9 @@ class Kernels:
     fill_holes: Callable[..., tuple]
     update_vector: Callable[..., tuple]
     update_scalar: Callable[..., tuple]
-    #: prepares the set before the first cloud (a compiled set compiles, or loads its cache); says how
-    warm_up: Callable[[], str | None] = lambda: None
+    #: prepares the set before the first cloud (a compiled set compiles, or loads its cache); says how.
+    #: Called with ``raw_clouds``: whether the raw-cloud kernels a segmenter calls are wanted too.
+    warm_up: Callable[..., str | None] = lambda raw_clouds=True: None
     slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
     gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
     spike_candidates: Callable[..., np.ndarray] = stages.spike_candidates

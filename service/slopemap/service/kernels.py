@@ -12,13 +12,14 @@ from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
 
 
-def warm_up(mapper: SlopeMapper, log: logging.Logger) -> str:
-    """Prepare ``mapper.kernels``; on any failure of a non-numpy set, switch ``mapper`` to
+def warm_up(mapper: SlopeMapper, log: logging.Logger, *, raw_clouds: bool) -> str:
+    """Prepare ``mapper.kernels``, with the raw-cloud kernels where the service has a raw source
+    (``raw_clouds``); on any failure of a non-numpy set, switch ``mapper`` to
     :data:`~slopemap.core.kernels.NUMPY` (and warn). Returns what runs, for the log: the set's
     name, where its machine code came from, and the seconds it took."""
     started = time.monotonic()
     try:
-        note = mapper.kernels.warm_up()
+        note = mapper.kernels.warm_up(raw_clouds=raw_clouds)
     except Exception as exc:  # a compiler or cache failure must not stop the map: numpy gives the same bits
         if mapper.kernels is NUMPY:
             raise

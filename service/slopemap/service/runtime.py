@@ -322,7 +322,9 @@ class Service:
 
     def _start(self) -> None:
         wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
-        kernels_note = kernels.warm_up(self.pipeline.mapper, self.log)  # compiled, loaded, or numpy: before ready
+        # compiled, loaded, or numpy: before ready; a raw cloud's kernels only where a source is raw
+        kernels_note = kernels.warm_up(self.pipeline.mapper, self.log,
+                                       raw_clouds=any(s.kind == "raw" for s in self.sources))
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys
