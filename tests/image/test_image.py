@@ -144,6 +144,59 @@ def _drive_and_check(container: pm.Container, session: zenoh.Session) -> None:
     assert not (arrays[layers.LETHAL] == 1).any()  # 10 deg is under the 16.7 deg threshold
 
 
+RAW_HEIGHT_M = 1.8
+RAW_SOURCE = ('[{key = "{ns}/lidar", name = "lidar", frame = "lidar", kind = "raw", '
+              f'extrinsic = {{translation = [0.0, 0.0, {RAW_HEIGHT_M}]}}}}]')
+
+
+def _processes(container: pm.Container) -> list[tuple[int, int, str]]:
+    """``(pid, ppid, command line)`` of each process in the container, as ``podman top`` sees them."""
+    out = pm.podman("top", container.name, "pid", "ppid", "args").stdout.splitlines()[1:]
+    return [(int(pid), int(ppid), args) for pid, ppid, args in (line.split(None, 2) for line in out)]
+
+
+def test_raw_clouds_are_segmented_by_a_worker_process_in_the_container(image, router):
+    endpoint, session = router
+    container = _start("slopemap-raw-workers", endpoint, "--set", f"input.clouds={RAW_SOURCE}",
+                       "--set", "compute.segmentation_workers=1", "--set", "publish.status_period_s=0.2")
+    try:
+        _ready_s(container, session)
+        procs = _processes(container)
+        (service,) = [p for p in procs if "slopemap serve" in p[2]]
+        workers = [p for p in procs if "spawn_main" in p[2] and p[1] == service[0]]
+        assert len(workers) == 1, (procs, container.logs())
+        status = svc.Collector()
+        status.subscriber = session.declare_subscriber(f"{NS}/slope_map/status", status)
+        xyz = svc.ring_scan(RAW_HEIGHT_M)
+        for k in range(5):  # paced as a replay is: the next scan once the service has mapped this one
+            t = time.time_ns()
+            for dt in (-50_000_000, 50_000_000):
+                svc.put_pose(session, f"{NS}/pose", svc.pose_at(t + dt, x=0.1 * k))
+            time.sleep(0.05)
+            svc.put_cloud(session, f"{NS}/lidar", xyz, t, frame_id="lidar")
+            st = svc.wait_for(lambda: (s := status.latest_status()) and s.counters.get("clouds_processed", 0) > k
+                              and s, timeout=15)
+            assert st, (getattr(status.latest_status(), "counters", None), container.logs())
+        assert st.counters["clouds_received"] == 5 and st.counters["clouds_dropped_overload"] == 0
+        assert not [k for k, v in st.counters.items() if ("rejected" in k or "segmentation_worker" in k) and v], \
+            st.counters
+        print(f"\nraw update in the container, one segmentation worker: p50 {st.update_ms.p50:.1f} ms, "
+              f"max {st.update_ms.max:.1f} ms ({xyz.shape[0]} points)")
+        replies = [r for r in svc.get_latest(session, f"{NS}/slope_map/latest", "layers=slope") if r.ok]
+        assert replies, container.logs()
+        slope = wire.grid_map_arrays(wire.decode_grid_map_msgpack(replies[0].ok.payload.to_bytes()))[layers.SLOPE]
+        known = slope[np.isfinite(slope)]
+        assert known.size > 1000
+        assert float(np.abs(known).max()) < math.radians(1.0)  # flat ground, all of it
+
+        pm.podman("kill", "--signal", "TERM", container.name)
+        assert svc.wait_for(lambda: container.state() == "exited", timeout=10, interval=0.02), container.logs()
+        assert container.exit_code() == 0, container.logs()  # every process of it gone, the worker too
+    finally:
+        container.remove()
+        svc.wait_for(lambda: not _alive(session), timeout=10)
+
+
 def test_the_images_healthcheck_passes_while_the_service_runs(running):
     container, _, _ = running
     run = pm.podman("healthcheck", "run", container.name, check=False)

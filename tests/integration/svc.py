@@ -66,6 +66,16 @@ def ramp_cloud(*, slope_deg: float = 10.0, centre: tuple[float, float] = (0.0, 0
     return np.column_stack([x.ravel(), y.ravel(), z.ravel()]).astype(np.float32)
 
 
+def ring_scan(height_m: float = 1.8, max_range_m: float = 20.0) -> np.ndarray:
+    """A 32-ring scan (1 deg azimuth steps) of flat ground ``height_m`` below the sensor, out to
+    ``max_range_m``, float32 ``(N, 3)`` in the sensor frame: a raw cloud of level ground."""
+    elev = np.radians(np.linspace(-25.0, -2.0, 32))[:, None]
+    az = np.radians(np.arange(0.0, 360.0, 1.0))[None, :]
+    d = np.stack(np.broadcast_arrays(np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)), -1)
+    p = d.reshape(-1, 3) * (height_m / -d.reshape(-1, 3)[:, 2])[:, None]
+    return p[np.hypot(p[:, 0], p[:, 1]) < max_range_m].astype(np.float32)
+
+
 def pose_at(stamp_ns: int, x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Pose:
     return Pose(stamp_ns, (x, y, z), (0.0, 0.0, 0.0, 1.0))
 

@@ -28,15 +28,6 @@ segmentation_workers = 1
 """
 
 
-def _scan() -> np.ndarray:
-    """A 32-ring scan of flat ground 1.8 m below the sensor, out to 20 m, sensor frame."""
-    elev = np.radians(np.linspace(-25.0, -2.0, 32))[:, None]
-    az = np.radians(np.arange(0.0, 360.0, 1.0))[None, :]
-    d = np.stack(np.broadcast_arrays(np.cos(elev) * np.cos(az), np.cos(elev) * np.sin(az), np.sin(elev)), -1)
-    p = d.reshape(-1, 3) * (HEIGHT_M / -d.reshape(-1, 3)[:, 2])[:, None]
-    return p[np.hypot(p[:, 0], p[:, 1]) < 20.0].astype(np.float32)
-
-
 def _put_raw(session, xyz: np.ndarray) -> None:
     t = time.time_ns()
     for dt in (-50_000_000, 50_000_000):
@@ -61,7 +52,7 @@ def test_a_killed_worker_is_restarted_and_the_service_maps_on(service, tmp_path)
     (worker,) = _workers(proc)  # started before the token was seen
     statuses = svc.Collector()
     session.declare_subscriber(f"{NS}/slope_map/status", statuses)
-    xyz = _scan()
+    xyz = svc.ring_scan(HEIGHT_M)
     _put_raw(session, xyz)
     assert svc.wait_for(lambda: _status(statuses).get("clouds_processed", 0) >= 1, timeout=10), proc.log_text()
 
