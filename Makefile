@@ -14,8 +14,12 @@ $(STAMP): pyproject.toml lab/pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]' -e ./lab
 	touch $(STAMP)
 
+# Kernels compiled (or loaded) once before the tests, so that no service under test compiles them
+# against its start-up bound; then the tests that bound no time on both cores, then the serial ones.
 test: $(STAMP)
-	$(PY) -m pytest -q --durations=15
+	$(PY) -c 'from slopemap import compiled; print("kernels:", compiled.warm_up())'
+	$(PY) -m pytest -q -n 2 -m 'not serial' --durations=10
+	$(PY) -m pytest -q -m serial --durations=10
 
 # Build the image from the Dockerfile with podman and run it as a vehicle would (tests/image).
 image-test: $(STAMP)

@@ -85,7 +85,7 @@ class ServiceProcess:
         return (f"{what} (exit code {code}); its log {self.log_path}:\n{text}" if text
                 else f"{what} (exit code {code}); its log {self.log_path} is empty")
 
-    def stop(self, timeout: float = 5.0) -> int | None:
+    def stop(self, timeout: float = 15.0) -> int | None:
         """SIGTERM, then SIGKILL after ``timeout`` s; the exit code (None if it had to be killed)."""
         code = self.proc.poll()
         if code is None:

@@ -7,11 +7,14 @@ import os
 import time
 
 import numpy as np
+import pytest
 
 import viewharness as h
 from viewharness import svc
 from slopemap import render
 from slopemap.client import latest
+
+pytestmark = pytest.mark.serial  # a browser and a live service: run with nothing beside it (Makefile, test)
 
 LETHAL_SLOPE_DEG = 16.7  # the default core.lethal.lethal_slope_deg the view draws with
 DOCS_PNG = svc.REPO / "docs" / "view.png"

@@ -44,7 +44,7 @@ def start_service(args: list[str], log_path: Path) -> ServiceProcess:
     return ServiceProcess(["--set", f"zenoh.overrides={NO_SCOUTING}", *args], log_path, env=service_env(), cwd=REPO)
 
 
-def wait_alive(session: zenoh.Session, key: str, timeout: float = 15.0) -> bool:
+def wait_alive(session: zenoh.Session, key: str, timeout: float = 60.0) -> bool:
     """True once a liveliness token on ``key`` is visible from ``session``."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

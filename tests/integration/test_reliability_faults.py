@@ -22,12 +22,15 @@ import time
 
 import msgpack
 import numpy as np
+import pytest
 import zenoh
 
 import svc
 from slopemap import wire
 from slopemap.core import layers
 from slopemap_lab.process import ServiceProcess
+
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
 
 NS = "robot"
 SLOPE_DEG = 10.0

@@ -33,6 +33,8 @@ from test_reliability_faults import (
     status_matching,
 )
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 SOAK_S = float(os.environ.get("SLOPEMAP_SOAK_S", "5"))
 BAD_PER_S = 1000
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)

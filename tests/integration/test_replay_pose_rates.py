@@ -24,6 +24,8 @@ from slopemap_lab.sim.bag import BagLayout, write_drive_bag
 from slopemap_lab.sim.drive import drive
 from test_replay_publish import NS, service_endpoint, warm_up
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 #: pose rate in bag time, Hz -> (cloud rate, Hz; a pose for every n-th cloud; replay rate). The 50 Hz
 #: stream goes out at a quarter speed: the pose logic runs on stamps, and 50 (or at half speed 25)
 #: clouds a second in wall time test whether a shared 2-core machine keeps up, which the benchmarks

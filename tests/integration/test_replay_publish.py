@@ -19,6 +19,8 @@ from slopemap.recording.opened import open_for_replay
 from slopemap_lab.sim import LidarOptions, get_scene
 from slopemap_lab.sim.drive import drive
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 NS = "robot"
 
 

@@ -22,6 +22,8 @@ from slopemap_lab.sim.drive import Drive
 from slopemap_lab.sim.objects import get_object_scene, raw_frames
 from test_replay_publish import NS, service_endpoint
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 LIDAR = LidarOptions(rings=16, azimuth_step_deg=2.0)
 MOUNT = Pose(0, (0.0, 0.0, LIDAR.mount_height_m))
 RAW_TOML = f"""

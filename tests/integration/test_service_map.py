@@ -111,17 +111,20 @@ def test_tiles_and_costmap(service):
         assert per_layer["slope"] == per_layer["cost"] == per_layer["lethal"]
         assert len(per_layer["slope"]) >= 4  # 167 cells of 128-cell tiles around the origin: 2 or 3 a side
 
-    # the CDR OccupancyGrid decodes with rosbags and matches the msgpack cost layer
-    _, payload, encoding, _ = costmaps.items()[-1]
-    assert encoding.startswith("application/cdr")
-    assert payload[:4] == b"\x00\x01\x00\x00"
+    # the CDR OccupancyGrid decodes with rosbags and matches the msgpack cost layer of the same update
     store = get_typestore(Stores.ROS2_HUMBLE)
-    grid = store.deserialize_cdr(payload, "nav_msgs/msg/OccupancyGrid")
+    gm = wire.decode_grid_map_msgpack(_latest(session, "layers=cost").payload.to_bytes())
+    grids = []
+    for _, payload, encoding, _ in costmaps.items():
+        assert encoding.startswith("application/cdr")
+        assert payload[:4] == b"\x00\x01\x00\x00"
+        grids.append(store.deserialize_cdr(payload, "nav_msgs/msg/OccupancyGrid"))
+    (grid,) = [g for g in grids if (g.header.stamp.sec, g.header.stamp.nanosec) == (gm.header.stamp.sec,
+                                                                                    gm.header.stamp.nanosec)]
     assert grid.header.frame_id == "odom"
-    cost = wire.grid_map_arrays(wire.decode_grid_map_msgpack(_latest(session, "layers=cost").payload.to_bytes()))["cost"]
+    cost = wire.grid_map_arrays(gm)["cost"]
     assert (grid.info.height, grid.info.width) == cost.shape
     np.testing.assert_array_equal(np.asarray(grid.data, dtype=np.int8).reshape(cost.shape), cost)
-    gm = wire.decode_grid_map_msgpack(_latest(session, "layers=cost").payload.to_bytes())
     assert grid.info.resolution == pytest.approx(gm.resolution)
     assert grid.info.origin.position.x == pytest.approx(gm.origin.x)
     assert grid.info.origin.position.y == pytest.approx(gm.origin.y)

@@ -16,6 +16,8 @@ from slopemap.client.query import latest
 from slopemap.core.pose import Pose, compose, transform_points, yaw_quaternion
 from slopemap_lab.sim.lidar import to_frame
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 NS = "robot"
 SLOPE_DEG = 10.0
 MOUNTS = {"front": Pose(0, (2.0, 0.0, 1.5), (0.0, 0.0, 0.0, 1.0)),

@@ -5,7 +5,11 @@ from __future__ import annotations
 import signal
 import time
 
+import pytest
+
 import svc
+
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
 
 NS = "robot"
 

@@ -18,6 +18,8 @@ import svc  # noqa: E402
 import viewharness as h  # noqa: E402
 from slopemap.view import frames  # noqa: E402
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 TRACK_S = 2.0
 
 

@@ -6,9 +6,13 @@ from __future__ import annotations
 import threading
 import time
 
+import pytest
+
 from slopemap.core.pose import Pose, PoseBuffer
 from slopemap.pipeline.poses import PoseTrack
 from slopemap.pipeline.resets import ResetRule
+
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
 
 MS = 1_000_000
 S = 1_000 * MS

@@ -15,6 +15,8 @@ from slopemap import wire
 from slopemap.core.pose import Pose, interpolate, yaw_quaternion
 from slopemap.pipeline import Counters, Pipeline, UpdateTimes
 
+pytestmark = pytest.mark.serial  # bounds time or rate: run with nothing beside it (Makefile, test)
+
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
 
