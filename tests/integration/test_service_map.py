@@ -83,7 +83,8 @@ def test_ramp_slope_and_latest_query(service):
 
 
 def test_tiles_and_costmap(service):
-    proc, session = service("--set", "publish.tile_layers=slope,cost,lethal")
+    # Not stale while the test reads: a stale map's cost is unknown, in the latest and in one more costmap.
+    proc, session = service("--set", "publish.tile_layers=slope,cost,lethal", "--set", "publish.stale_after_s=60")
     tiles = svc.Collector()
     costmaps = svc.Collector()
     subs = [session.declare_subscriber(f"{NS}/slope_map/tile/**", tiles),
