@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml lab/pyproject.toml
 # against its start-up bound; then the tests that bound no time on both cores, then the serial ones.
 test: $(STAMP)
 	$(PY) -c 'from slopemap import compiled; print("kernels:", compiled.warm_up())'
-	$(PY) -m pytest -q -n 2 -m 'not serial' --durations=10
+	$(PY) -m pytest -q -n 2 --dist worksteal -m 'not serial' --durations=10
 	$(PY) -m pytest -q -m serial --durations=10
 
 # Build the image from the Dockerfile with podman and run it as a vehicle would (tests/image).
