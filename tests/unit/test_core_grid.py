@@ -1,5 +1,6 @@
 """The rolling window: whole-cell moves, exact retention, no drift, stable tiles."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -120,3 +121,52 @@ def test_tiles_are_world_anchored_and_unknown_outside_the_window():
         cost = extract_tile(snap, layers.COST, tx, ty, 8)
         assert cost.dtype == np.int8
     assert (covered == 1).all()  # the tiles partition the window
+
+
+def test_the_kept_distances_and_variances_are_read_only_and_fresh_for_each_window_and_sensor():
+    from slopemap.core import fusion
+
+    params = CoreParams(grid=GridParams(resolution_m=0.5, size_m=10.0))
+    mapper = SlopeMapper(params)
+    n, r = params.grid.cells, params.grid.resolution_m
+
+    def fresh(ix0, iy0, sx, sy, p=params):
+        d = grid.cell_distances(ix0, iy0, (n, n), r, sx, sy)
+        return d, fusion.measurement_variance(d, p.fusion)
+
+    places = [(-10, -10, 0.0, 0.0), (-10, -10, 0.0, 0.0), (-9, -10, 0.0, 0.0), (-9, -10, 1.25, -0.5),
+              (-10, -10, 0.0, 0.0), (-9, -11, 1.25, -0.5), (-10, -10, 0.0, 0.0)]
+    for place in places:
+        distance, v_new = mapper._distance_weights(place)
+        assert not distance.flags.writeable
+        assert v_new.flags.writeable  # the update's own, as the kernels had it before
+        for got, want in zip((distance, v_new), fresh(*place)):
+            assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+        mapper._keep_weights(place, distance, v_new)
+        kept = mapper._weights[place]
+        assert not kept[0].flags.writeable and not kept[1].flags.writeable
+        assert len(mapper._weights) <= 2
+    again = mapper._distance_weights(places[-1])
+    assert again[0] is mapper._weights[places[-1]][0]  # kept, not computed again
+    assert again[1] is not mapper._weights[places[-1]][1]  # a copy of the kept variance
+    # new parameters: nothing kept from the old ones
+    far = CoreParams(grid=params.grid, fusion=dataclasses.replace(params.fusion, variance_per_m=0.5))
+    mapper.params = far
+    assert mapper._distance_weights(places[0])[1].tobytes() == fresh(*places[0], p=far)[1].tobytes()
+    assert not mapper._weights
+
+
+def test_an_update_weighs_by_the_sensor_it_is_given_when_the_vehicle_stands_still():
+    params = CoreParams(grid=GridParams(resolution_m=0.5, size_m=10.0))
+    x, y = np.meshgrid(np.arange(-4.0, 4.0, 0.2), np.arange(-4.0, 4.0, 0.2))
+    xyz = np.column_stack([x.ravel(), y.ravel(), 0.2 * x.ravel() + 0.05 * np.sin(3 * y.ravel())]).astype(np.float32)
+    pose = Pose(0, (0.0, 0.0, 0.0))
+    # the sensor changing under a still vehicle: as a mapper that keeps no weights maps it
+    sensors = [None, (3.0, 0.0), (3.0, 0.0), None, (-2.0, 1.0)]
+    one, ref = SlopeMapper(params), SlopeMapper(params)
+    for sensor in sensors:
+        got = one.update(xyz, None, pose, sensor)
+        ref._weights.clear()
+        want = ref.update(xyz, None, pose, sensor)
+        for name in want.layers:
+            assert got.layers[name].tobytes() == want.layers[name].tobytes(), name

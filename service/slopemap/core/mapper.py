@@ -25,6 +25,9 @@ from slopemap.core.state import FusedState
 
 __all__ = ["FusedState", "MapSnapshot", "SlopeMapper", "UpdateStats"]
 
+#: Sensor places whose distances and variances a mapper keeps: a parked vehicle's, and a second sensor's.
+_WEIGHTS_KEPT = 2
+
 
 class SlopeMapper:
     """SwRI's ground-slope mapping: a rolling fused slope map and its lethal cost map, and (extension,
@@ -45,6 +48,9 @@ class SlopeMapper:
         self._state: FusedState | None = None
         self._seq = 0
         self._snapshot: MapSnapshot | None = None
+        # (origin, sensor) -> (distance, variance): read-only grids, computed again whenever either moves
+        self._weights: dict[tuple[int, int, float, float], tuple[np.ndarray, np.ndarray]] = {}
+        self._weights_of: tuple[object, object] = (None, None)
 
     @property
     def snapshot(self) -> MapSnapshot | None:
@@ -113,11 +119,12 @@ class SlopeMapper:
         sx_m, sy_m = (vx_m, vy_m) if sensor_xy_m is None else (float(sensor_xy_m[0]), float(sensor_xy_m[1]))
         if not (math.isfinite(sx_m) and math.isfinite(sy_m)):
             raise ValueError(f"sensor position must be finite, got {sensor_xy_m}")
-        distance_m = grid.cell_distances(ix0, iy0, (n, n), r, sx_m, sy_m)
-        v_new = fusion.measurement_variance(distance_m, p.fusion)
+        place = (ix0, iy0, sx_m, sy_m)
+        distance_m, v_new = self._distance_weights(place)
         observed = within_range(instant.grad_ok, distance_m, p.fusion.max_range_m)
         state, slope = fuse_slope(state, instant, v_new, observed, p.fusion, self.kernels)
         state, rough = fuse_roughness(state, instant, distance_m, v_new, p.fusion, r, self.kernels)
+        self._keep_weights(place, distance_m, v_new)
 
         # Step 4, then the extensions' layers.
         lethal_map = assemble.lethal_map(slope, rough, p.lethal, r, self.kernels)
@@ -144,6 +151,39 @@ class SlopeMapper:
                                         int(np.count_nonzero(spikes))),
         )
         return self._snapshot
+
+    def _distance_weights(self, place: tuple[int, int, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """The distance from the sensor to every cell centre, m, read-only, and the measurement
+        variance v_new(d) of eq. 4, a writable array of this update's own: float32 ``(N, N)`` each,
+        as :func:`grid.cell_distances` and :func:`fusion.measurement_variance` give them.
+
+        ``place`` is ``(origin_ix, origin_iy, sensor x m, sensor y m)``. Both grids are pure functions
+        of it and the parameters, which a stationary vehicle repeats cloud after cloud: the last
+        few are kept (:meth:`_keep_weights`). The variance goes to the kernels as a copy, as they had
+        a fresh array before: a compiled set builds its loops for read-only arrays apart.
+        """
+        p = self.params
+        if self._weights_of[0] is not p.grid or self._weights_of[1] is not p.fusion:
+            self._weights.clear()  # the parameters were replaced
+            self._weights_of = (p.grid, p.fusion)
+        kept = self._weights.get(place)
+        if kept is not None:
+            return kept[0], kept[1].copy()
+        origin_ix, origin_iy, sx_m, sy_m = place
+        n, r = p.grid.cells, p.grid.resolution_m
+        distance_m = grid.cell_distances(origin_ix, origin_iy, (n, n), r, sx_m, sy_m)
+        distance_m.flags.writeable = False
+        return distance_m, fusion.measurement_variance(distance_m, p.fusion)
+
+    def _keep_weights(self, place: tuple[int, int, float, float], distance_m: np.ndarray, v_new: np.ndarray) -> None:
+        """Keeps what :meth:`_distance_weights` computed for ``place``, read-only from now on (the
+        kernels that read it are done), in place of the oldest when full."""
+        if place in self._weights:
+            return
+        v_new.flags.writeable = False
+        if len(self._weights) >= _WEIGHTS_KEPT:
+            del self._weights[next(iter(self._weights))]
+        self._weights[place] = (distance_m, v_new)
 
     def _state_at(self, origin_ix: int, origin_iy: int) -> tuple[FusedState, tuple[int, int]]:
         """The fused state moved to the window origin, and the ``(dx, dy)`` move in cells."""
