@@ -296,3 +296,31 @@ def test_ground_steep_within_a_cell_is_not_mixed():
     xyz = np.column_stack([x, np.full(30, 0.1), x * np.tan(np.radians(60.0))])
     binned = stages.bin_points(xyz, None, origin_ix=0, origin_iy=0, shape=(1, 1), resolution_m=0.3)
     assert not stages.mixed_cells(binned, 0.5).any()
+
+
+def test_full_support_of_radius_two_is_radius_one_twice():
+    rng = np.random.default_rng(3)
+    for shape in [(1, 1), (2, 7), (5, 5), (9, 4), (23, 31)]:
+        valid = rng.random(shape) < 0.8
+        twice = stages.fully_supported(stages.fully_supported(valid))
+        assert stages.fully_supported(valid, 2).tobytes() == twice.tobytes()
+        # every cell of a 5 x 5 square around a kept cell is valid; none within two of the edge is kept
+        ok = stages.fully_supported(np.ones(shape, bool), 2)
+        assert not (ok[:2].any() or ok[-2:].any() or ok[:, :2].any() or ok[:, -2:].any())
+        assert ok[2:-2, 2:-2].all()
+
+
+def test_smoothing_divides_by_the_count_of_valid_neighbours_to_the_bit():
+    rng = np.random.default_rng(4)
+    values = rng.normal(0, 3, (2, 13, 17)).astype(np.float32)
+    valid = rng.random((13, 17)) < 0.6
+    values[:, ~valid] = 0.0
+    out = stages.smooth_masked(values, valid, invalid_is_zero=True)
+    padded = np.pad(values.astype(np.float64), ((0, 0), (1, 1), (1, 1)))
+    count = np.pad(valid, 1).astype(np.float32)
+    sums = sum(padded[:, 1 + dr:14 + dr, 1 + dc:18 + dc] for dr in (-1, 0, 1) for dc in (-1, 0, 1))
+    n = sum(count[1 + dr:14 + dr, 1 + dc:18 + dc] for dr in (-1, 0, 1) for dc in (-1, 0, 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        want = sums.astype(np.float32) * (np.float32(1) / n)
+    assert np.array_equal(out[:, valid], want[:, valid])
+    assert np.isnan(out[:, ~valid]).all()

@@ -80,6 +80,7 @@ def instant_map(binned: stages.Binned, barrier: np.ndarray | None, p: CoreParams
     filled, valid = _fill(binned, barrier, max_cells, p.instant.hole_fill_passes, kernels)
     # The fill leaves its unfilled cells at 0.
     smoothed = stages.smooth_masked(filled, valid, invalid_is_zero=True)
-    support = stages.fully_supported(valid) if p.instant.gradient_full_support else valid
-    gx, gy, grad_ok = stages.gradient(smoothed[0], support, r)
+    # A gradient reads nine smoothed cells; with full support each of them read nine valid ones.
+    grad_ok = stages.fully_supported(valid, 2 if p.instant.gradient_full_support else 1)
+    gx, gy = stages.sobel(smoothed[0], r)
     return Instant(binned, valid, smoothed, gx, gy, grad_ok)

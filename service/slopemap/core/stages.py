@@ -408,11 +408,12 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
     Returns float32 of the shape of ``values``.
     """
     w = valid.astype(np.float32)
-    # 1 / (valid neighbours) at valid cells, 0 / 0 = NaN at invalid ones: shared by every channel.
-    # In place here and below: a fresh grid-sized result per step costs more than its arithmetic.
-    neighbours = cv2.boxFilter(w, -1, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
-    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours), dst=neighbours)
     mask = ops.mask8(valid)
+    # 1 / (valid neighbours) at valid cells, 0 / 0 = NaN at invalid ones: shared by every channel.
+    # The count summed over the bytes (integer sums, the same float32 counts as summing w).
+    # In place here and below: a fresh grid-sized result per step costs more than its arithmetic.
+    neighbours = cv2.boxFilter(mask, cv2.CV_32F, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+    per_cell = cv2.divide(w, cv2.multiply(neighbours, w, dst=neighbours), dst=neighbours)
     stack = np.asarray(values, np.float32).reshape(-1, *valid.shape)
     out = np.empty(stack.shape, np.float32)
     for src, dst in zip(stack, out):
@@ -424,10 +425,26 @@ def smooth_masked(values: np.ndarray, valid: np.ndarray, *, invalid_is_zero: boo
     return out.reshape(np.shape(values))
 
 
-def fully_supported(valid: np.ndarray) -> np.ndarray:
-    """Valid cells whose whole 3 x 3 neighbourhood is valid (bool ``(H, W)``; the border never is)."""
-    ok = cv2.erode(valid.view(np.uint8), _KERNEL_3X3, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+_SQUARES = {1: _KERNEL_3X3, 2: np.ones((5, 5), np.uint8)}
+
+
+def fully_supported(valid: np.ndarray, radius_cells: int = 1) -> np.ndarray:
+    """Valid cells whose whole ``2 r + 1`` square neighbourhood is valid (bool ``(H, W)``; cells
+    within ``r`` of the border never are). Radius 2 is radius 1 applied twice, in one erosion."""
+    square = _SQUARES.get(radius_cells)
+    if square is None:
+        square = np.ones((2 * radius_cells + 1,) * 2, np.uint8)
+    ok = cv2.erode(valid.view(np.uint8), square, borderType=cv2.BORDER_CONSTANT, borderValue=0)
     return ok.view(bool)
+
+
+def sobel(values: np.ndarray, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`gradient`'s ``(d/dx, d/dy)`` alone, float32 ``(H, W)`` each, per metre of ground."""
+    v = np.asarray(values, dtype=np.float32)
+    scale = 1.0 / (SOBEL_DIVISOR * resolution_m)
+    gx = cv2.Sobel(v, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
+    gy = cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
+    return gx, gy
 
 
 def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
@@ -437,11 +454,7 @@ def gradient(values: np.ndarray, valid: np.ndarray, resolution_m: float):
     row); a cell is valid only if all nine inputs are, so the window border never is. Values
     under an invalid mask only reach invalid outputs (NaN may spread there); the mask decides.
     """
-    v = np.asarray(values, dtype=np.float32)
-    scale = 1.0 / (SOBEL_DIVISOR * resolution_m)
-    gx = cv2.Sobel(v, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
-    gy = cv2.Sobel(v, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
-    return gx, gy, fully_supported(valid)
+    return (*sobel(values, resolution_m), fully_supported(valid))
 
 
 def gradient_norm(gx: np.ndarray, gy: np.ndarray, valid: np.ndarray) -> np.ndarray:
