@@ -73,7 +73,8 @@ def open_close(mask: np.ndarray, kernel_cells: int, unknown: np.ndarray | None =
     if kernel_cells <= 1:
         return mask
     kernel = np.ones((kernel_cells, kernel_cells), np.uint8)
-    m = (mask if unknown is None else mask | unknown).astype(np.uint8)
+    # a view, not a copy: the opening writes a new array
+    m = (np.ascontiguousarray(mask, bool) if unknown is None else np.bitwise_or(mask, unknown)).view(np.uint8)
     m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
     if unknown is not None:
         cv2.bitwise_and(m, mask.view(np.uint8), dst=m)
@@ -83,9 +84,11 @@ def open_close(mask: np.ndarray, kernel_cells: int, unknown: np.ndarray | None =
 
 def mask_layer(mask: np.ndarray, known: np.ndarray) -> np.ndarray:
     """A uint8 0/1 layer from ``mask`` with 255 where not ``known``."""
-    k = known.view(np.uint8)
-    # 255 - k * (255 - m): m where known, 255 elsewhere; branch-free.
-    return np.uint8(layers.UNKNOWN_U8) - k * (np.uint8(layers.UNKNOWN_U8) - mask.view(np.uint8))
+    # k - 1 wraps to 255 (layers.UNKNOWN_U8) where not known and is 0 where known, then | m: m where
+    # known, 255 elsewhere; branch-free, two passes.
+    out = np.subtract(known.view(np.uint8), np.uint8(1), dtype=np.uint8)
+    out |= mask.view(np.uint8)
+    return out
 
 
 def cost_layer(slope_rad: np.ndarray, known: np.ndarray, lethal: np.ndarray, params: LethalParams,
