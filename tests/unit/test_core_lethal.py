@@ -161,3 +161,29 @@ def test_graded_cost_rises_with_slope_and_stays_below_lethal():
                              LethalParams(graded_cost=True))
     assert (np.diff(cost[0].astype(int)) >= 0).all()
     assert cost.min() >= 1 and cost.max() <= layers.COST_GRADED_MAX
+
+
+@pytest.mark.parametrize("open_unknown", [True, False])
+@pytest.mark.parametrize("vehicle_size_m", [0.1, 1.5])
+def test_a_map_without_lethal_candidates_gives_what_the_filter_and_morphology_give(open_unknown, vehicle_size_m):
+    from slopemap.core import assemble
+    from slopemap.core.fuse import Roughness, Slope
+
+    rng = np.random.default_rng(5)
+    shape = (21, 17)
+    known = rng.random(shape) < 0.7
+    slope_rad = np.where(known, rng.uniform(0, math.radians(16), shape), np.nan).astype(np.float32)
+    grad = rng.normal(0, 0.1, shape).astype(np.float32)
+    slope = Slope(slope_rad, slope_rad, slope_rad, slope_rad, known, grad, grad, known)
+    rough = Roughness(slope_rad, slope_rad, known, grad, grad, known, slope_rad)
+    for graded in (False, True):
+        lp = LethalParams(open_unknown_as_lethal=open_unknown, vehicle_size_m=vehicle_size_m, graded_cost=graded)
+        got = assemble.lethal_map(slope, rough, lp, 0.3)
+        # the general path, step by step
+        candidate = known & (slope_rad > math.radians(lp.lethal_slope_deg))
+        assert not candidate.any()
+        vegetation = lethal.vegetation_mask(candidate, grad, grad, grad, grad, known, lp)
+        mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(0.3), ~known if open_unknown else None) & known
+        cost = lethal.cost_layer(slope_rad, known, mask, lp, vegetation)
+        for a, b in ((got.mask, mask), (got.vegetation, vegetation), (got.cost, cost)):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()

@@ -41,6 +41,11 @@ def lethal_map(slope: Slope, rough: Roughness, lp: LethalParams, resolution_m: f
     """Step 4: threshold, vegetation filter, opening then closing, cost (``kernels.cost_layer``)."""
     with np.errstate(invalid="ignore"):
         candidate = slope.known & (slope.slope_rad > math.radians(lp.lethal_slope_deg))
+    if not candidate.any():
+        # Ground flatter than lethal everywhere, the usual map: no vegetation to find, and the opening
+        # of no cell is no cell, with the unknown cells too (it keeps only what the mask had).
+        none = np.zeros_like(candidate)
+        return Lethal(none, none.copy(), kernels.cost_layer(slope.slope_rad, slope.known, none, lp, none))
     vegetation = lethal.vegetation_mask(candidate, slope.grad_x, slope.grad_y, rough.grad_x, rough.grad_y,
                                         rough.grad_ok, lp)
     mask = lethal.open_close(candidate & ~vegetation, lp.kernel_cells(resolution_m),
