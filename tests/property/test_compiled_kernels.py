@@ -23,6 +23,12 @@ from slopemap_lab.sim.scenes import get_scene
 
 compiled.warm_up()
 
+#: The compiled set with its loops split over three threads on any grid, however small: each row
+#: count puts the split's boundaries somewhere else among the holes, spans and points.
+SPLIT = compiled.kernels(3, min_cells=0)
+#: Each set whose bits these tests hold to the reference's.
+_SETS = pytest.mark.parametrize("kernels", [compiled.KERNELS, SPLIT], ids=["one thread", "split over threads"])
+
 
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     """Equal to the bit (NaN payloads included) and of one dtype and shape."""
@@ -33,26 +39,28 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
 _values = st.floats(-50, 50, width=32) | st.sampled_from([np.nan, np.inf, -np.inf])
 
 
+@_SETS
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), dtype=st.sampled_from([np.float32, np.float64]), with_rough=st.booleans(),
        min_points=st.integers(1, 3), resolution=st.sampled_from([0.1, 0.25, 0.3, 1.0]))
-def test_binning_agrees_to_the_bit(data, dtype, with_rough, min_points, resolution):
+def test_binning_agrees_to_the_bit(kernels, data, dtype, with_rough, min_points, resolution):
     n = data.draw(st.integers(0, 300))
     xyz = data.draw(hnp.arrays(dtype, (n, 3), elements=_values))
     rough = data.draw(hnp.arrays(dtype, (n,), elements=_values)) if with_rough else None
     shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
     kw = dict(origin_ix=data.draw(st.integers(-60, 10)), origin_iy=data.draw(st.integers(-60, 10)), shape=shape,
               resolution_m=resolution, min_points=min_points)
-    a, b = stages.bin_points(xyz, rough, **kw), compiled.KERNELS.bin_points(xyz, rough, **kw)
+    a, b = stages.bin_points(xyz, rough, **kw), kernels.bin_points(xyz, rough, **kw)
     for name in ("height", "valid", "count", "channels", "spread_m"):
         assert _same(getattr(a, name), getattr(b, name)), name
     assert (a.roughness is None) == (b.roughness is None)
     assert (a.points_nonfinite, a.points_outside) == (b.points_nonfinite, b.points_outside)
 
 
+@_SETS
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), channels=st.integers(1, 2), max_cells=st.integers(0, 12), passes=st.integers(0, 3))
-def test_hole_fill_agrees_to_the_bit(data, channels, max_cells, passes):
+def test_hole_fill_agrees_to_the_bit(kernels, data, channels, max_cells, passes):
     rows, cols = data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40))
     # Finite under valid cells, as binning leaves them (it drops non-finite points); anything, NaN
     # and infinities included, under the holes, which neither path may read.
@@ -63,13 +71,14 @@ def test_hole_fill_agrees_to_the_bit(data, channels, max_cells, passes):
     if channels == 1 and data.draw(st.booleans()):
         values = values[0]  # the 2-D form
     a, av = stages.fill_holes(values, valid, max_cells=max_cells, passes=passes)
-    b, bv = compiled.KERNELS.fill_holes(values, valid, max_cells=max_cells, passes=passes)
+    b, bv = kernels.fill_holes(values, valid, max_cells=max_cells, passes=passes)
     assert _same(av, bv) and _same(a, b)
 
 
+@_SETS
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), floor=st.sampled_from([0.0, 0.01, 0.5]))
-def test_fusion_steps_agree_to_the_bit(data, floor):
+def test_fusion_steps_agree_to_the_bit(kernels, data, floor):
     shape = (data.draw(st.integers(1, 20)), data.draw(st.integers(1, 20)))
     grid = lambda lo, hi: data.draw(hnp.arrays(np.float32, shape, elements=st.floats(float(lo), hi, width=32)))  # noqa: E731
     known, observed = data.draw(hnp.arrays(bool, shape)), data.draw(hnp.arrays(bool, shape))
@@ -78,13 +87,13 @@ def test_fusion_steps_agree_to_the_bit(data, floor):
     var[~known] = np.nan  # as the state holds unknown cells
     p = FusionParams(variance_floor=floor)
     for x, y in zip(fusion.update_vector((vx, vy), var, known, (mx, my), v_new, observed, p),
-                    compiled.KERNELS.update_vector((vx, vy), var, known, (mx, my), v_new, observed, p)):
+                    kernels.update_vector((vx, vy), var, known, (mx, my), v_new, observed, p)):
         assert _same(x, y)
     for x, y in zip(fusion.update_scalar(vx, var, known, mx, v_new, observed, p),
-                    compiled.KERNELS.update_scalar(vx, var, known, mx, v_new, observed, p)):
+                    kernels.update_scalar(vx, var, known, mx, v_new, observed, p)):
         assert _same(x, y)
     for x, y in zip(fusion.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p),
-                    compiled.KERNELS.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p)):
+                    kernels.update_vector_and_slope((vx, vy), var, known, (mx, my), v_new, observed, p)):
         assert _same(x, y)
 
 
@@ -155,11 +164,12 @@ def test_the_heading_cells_agree_to_the_bit(data, steep_deg, heading_bins):
         assert _same(a, b)
 
 
+@_SETS
 @pytest.mark.parametrize("slope_fusion", ["vector", "paper"])
-def test_a_whole_drive_maps_the_same_with_either_kernels(slope_fusion):
+def test_a_whole_drive_maps_the_same_with_either_kernels(kernels, slope_fusion):
     params = CoreParams(grid=GridParams(resolution_m=0.2, size_m=30.0))
     params = dataclasses.replace(params, fusion=dataclasses.replace(params.fusion, slope_fusion=slope_fusion))
-    ref, fast = SlopeMapper(params, NUMPY), SlopeMapper(params, compiled.KERNELS)
+    ref, fast = SlopeMapper(params, NUMPY), SlopeMapper(params, kernels)
     frames = drive(get_scene("cluttered"), seconds=1.0, lidar=LidarOptions(rings=16, azimuth_step_deg=2.0),
                    lidar_rate_hz=5.0)
     for frame in frames:

@@ -15,7 +15,11 @@ ready, and never fails because the cache cannot be written.
 
 from __future__ import annotations
 
-from slopemap.compiled import binning, cache, components, fill, fusion, heights, layers, points, rays
+import dataclasses
+import functools
+import os
+
+from slopemap.compiled import binning, cache, components, fill, fusion, heights, layers, points, rays, split
 from slopemap.core.kernels import Kernels
 
 _MODULES = (binning, components, fill, fusion, heights, layers, points, rays)
@@ -75,4 +79,22 @@ KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update
                   spike_candidates=layers.spike_candidates, heading_cells=layers.heading_cells)
 
 
-__all__ = ["KERNELS", "warm_up"]
+
+def kernels(threads: int, *, min_cells: int = split.MIN_CELLS) -> Kernels:
+    """The compiled set with its binning, hole fill and fusion steps split over ``threads``
+    threads on grids of ``min_cells`` cells or more (:mod:`.split`), the same bits as
+    :data:`KERNELS`; 1 is :data:`KERNELS` itself, 0 one thread per core."""
+    if threads < 0:
+        raise ValueError(f"threads must be 0 (one per core) or more, got {threads}")
+    threads = threads or (os.cpu_count() or 1)
+    if threads == 1:
+        return KERNELS
+    split_as = split.Threads(threads, min_cells)
+    steps = fusion.FusionSteps(split_as)
+    return dataclasses.replace(
+        KERNELS, name=f"compiled on {threads} threads", bin_points=binning.PointBinning(split_as),
+        fill_holes=functools.partial(fill.fill_holes, threads=split_as), update_vector=steps.update_vector,
+        update_scalar=steps.update_scalar, update_vector_and_slope=steps.update_vector_and_slope)
+
+
+__all__ = ["KERNELS", "kernels", "warm_up"]

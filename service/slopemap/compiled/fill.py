@@ -3,9 +3,12 @@ path's (:func:`slopemap.core.stages.fill_holes`).
 
 The numpy path finds each hole's nearest filled cells along its row and column with OpenCV's
 one-sided min and max filters, then gathers and interpolates with fancy indexing; at 1M cells the
-gathers and the temporaries dominate. Here a sweep keeps the last filled index seen along each
-row and each column, and the interpolation runs in the same loop, in float32 and in the numpy
-path's order of operations, so the two agree to the bit (``tests/unit/test_compiled_fill.py``).
+gathers and the temporaries dominate. Here a sweep down the columns takes each cell's distance to
+the next filled cell below it, and a sweep along the rows keeps the last filled index seen along
+each row and each column and interpolates in the same loop, in float32 and in the numpy path's
+order of operations, so the two agree to the bit (``tests/property/test_compiled_kernels.py``).
+Both sweeps split over threads (by range of columns, then of rows) with the same bits
+(:mod:`.split`).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import cv2
 import numba
 import numpy as np
 
-from slopemap.compiled import cache
+from slopemap.compiled import cache, split
 
 #: Distance that stands for "no filled cell in reach": beyond any window side the fill accepts
 #: (at most 2**14 - 1), and within int16 for the column distances.
@@ -22,25 +25,38 @@ _FAR = 1 << 14
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_row,
-              last_row):  # pragma: no cover - compiled
-    """One pass, in place: holes of ``valid`` with a pair get their value in ``values`` and True in
-    ``new_valid``; returns how many. Only cells valid before the pass are read and only holes are
-    written, so the pass sees the previous pass's fills and none of its own, as the numpy path.
-
-    The distances down the columns are int16 (half the memory traffic of the one grid-sized
-    temporary), and the scans along a row select rather than branch: a row's filled cells come in
-    runs of irregular length."""
-    channels, rows, cols = values.shape
-    for j in range(cols):  # distance to the nearest filled cell at or after each cell, down its column
+def _after_in_columns(valid, after_c, col0, col1):  # pragma: no cover - compiled
+    """For the columns ``col0:col1``: each cell's distance down its column to the nearest valid
+    cell at or after it, int16 (half the memory traffic of the one grid-sized temporary), ``_FAR``
+    where none is (or it is farther: no window reaches that far)."""
+    rows = valid.shape[0]
+    for j in range(col0, col1):
         after_c[rows - 1, j] = 0 if valid[rows - 1, j] else _FAR
     for i in range(rows - 2, -1, -1):
-        for j in range(cols):
+        for j in range(col0, col1):
             after_c[i, j] = 0 if valid[i, j] else min(after_c[i + 1, j] + 1, _FAR)
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_row, after_row,
+               last_row):  # pragma: no cover - compiled
+    """One pass over the rows ``row0:row1``, in place: holes of ``valid`` with a pair get their
+    value in ``values`` and True in ``new_valid``; returns how many. Only cells valid before the
+    pass are read (in any row) and only the range's holes are written, so the pass sees the
+    previous pass's fills and none of its own, as the numpy path, and ranges may run at once.
+
+    The distances down the columns are :func:`_after_in_columns`'; those up them are kept row by
+    row in ``last_row``, which starts from the ``max_cells`` rows above the range (a valid cell
+    farther up pairs with nothing). The scans along a row select rather than branch: a row's
+    filled cells come in runs of irregular length."""
+    channels, rows, cols = values.shape
     for j in range(cols):
         last_row[j] = -_FAR
+    for i in range(max(row0 - 1 - max_cells, 0), row0):
+        for j in range(cols):
+            last_row[j] = i if valid[i, j] else last_row[j]
     filled = 0
-    for i in range(rows):
+    for i in range(row0, row1):
         last = -_FAR
         for j in range(cols):
             last = j if valid[i, j] else last
@@ -84,8 +100,12 @@ def _one_pass(values, valid, max_cells, new_valid, after_c, before_row, after_ro
     return filled
 
 
-def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes: int = 2):
-    """:func:`slopemap.core.stages.fill_holes`, compiled: same arguments, same result to the bit."""
+def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes: int = 2,
+               threads: split.Threads = split.ONE):
+    """:func:`slopemap.core.stages.fill_holes`, compiled: same arguments, same result to the bit.
+
+    ``threads`` splits each pass (the column distances by range of columns, then the fill by
+    range of rows); the same bits however split."""
     single = values.ndim == 2
     stack = values[None] if single else values
     channels, rows, cols = stack.shape
@@ -97,13 +117,17 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     out = np.zeros((channels, rows, cols), np.float32)
     for c in range(channels):
         cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), mask.view(np.uint8), out[c])
+    col_parts, row_parts = threads.ranges(cols, rows * cols), threads.ranges(rows, rows * cols)
     after_c = np.empty((rows, cols), np.int16)
-    row_bufs = (np.empty(cols, np.int32), np.empty(cols, np.int32), np.empty(cols, np.int32))
+    row_bufs = [tuple(np.empty(cols, np.int32) for _ in range(3)) for _ in row_parts]
     for _ in range(passes if max_cells >= 1 else 0):
         if mask.all() or not mask.any():
             break
         new_mask = mask.copy()
-        if _one_pass(out, mask, max_cells, new_mask, after_c, *row_bufs) == 0:
+        split.run(_after_in_columns, [(mask, after_c, c0, c1) for c0, c1 in col_parts])
+        filled = split.run(_fill_rows, [(out, mask, max_cells, new_mask, after_c, r0, r1, *bufs)
+                                        for (r0, r1), bufs in zip(row_parts, row_bufs)])
+        if sum(filled) == 0:
             break
         mask = new_mask
     return (out[0] if single else out), mask
@@ -114,5 +138,6 @@ def warm_up() -> None:
     grid = np.zeros((2, 4, 4), np.float32)
     known = np.zeros((4, 4), bool)
     known[0, 0] = known[3, 3] = True
-    fill_holes(grid, known, max_cells=3)
-    fill_holes(grid[0], known, max_cells=3)
+    for threads in (split.ONE, split.Threads(2, min_cells=0)):  # whole and split
+        fill_holes(grid, known, max_cells=3, threads=threads)
+        fill_holes(grid[0], known, max_cells=3, threads=threads)

@@ -8,10 +8,12 @@ per cell, in one pass.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numba
 import numpy as np
 
-from slopemap.compiled import cache
+from slopemap.compiled import cache, split
 from slopemap.core.params import FusionParams
 
 # The nopython kernels of this package (here, in binning.py and fill.py) take every array and scalar
@@ -54,40 +56,27 @@ def _blend(case, gain, value, measured):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var,
-            out_known):  # pragma: no cover - compiled
-    for k in range(vx.shape[0]):
+def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var, out_known, start,
+            stop):  # pragma: no cover - compiled
+    for k in range(start, stop):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
         out_x[k] = _blend(case, gain, vx[k], mx[k])
         out_y[k] = _blend(case, gain, vy[k], my[k])
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known):  # pragma: no cover
-    for k in range(v.shape[0]):
+def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known, start,
+             stop):  # pragma: no cover - compiled
+    for k in range(start, stop):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
         out_v[k] = _blend(case, gain, v[k], m[k])
 
 
-def update_scalar(value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
-                  v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
-    """:func:`slopemap.core.fusion.update_scalar`, compiled: same arguments, same result to the bit."""
-    shape = np.shape(value)
-    f_v, f_var, f_m, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
-                             for a in (value, variance, measured, v_new))
-    kn = np.ascontiguousarray(known, bool).reshape(-1)
-    obs = np.ascontiguousarray(observed, bool).reshape(-1)
-    out_v, out_var = np.empty(kn.shape, np.float32), np.empty(kn.shape, np.float32)
-    out_known = np.empty(kn.shape, bool)
-    _update1(f_v, f_var, kn, f_m, f_vn, obs, np.float32(params.variance_floor), out_v, out_var, out_known)
-    return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
-
-
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _update_with_parts(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var, out_known,
-                       root, px, py, dir_var):  # pragma: no cover - compiled
+                       root, px, py, dir_var, start, stop):  # pragma: no cover - compiled
     """:func:`_update`, then :func:`_gradient_parts` of each cell's result while it is in hand."""
-    for k in range(vx.shape[0]):
+    for k in range(start, stop):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
         x = _blend(case, gain, vx[k], mx[k])
         y = _blend(case, gain, vy[k], my[k])
@@ -100,43 +89,73 @@ def _update_with_parts(vx, vy, variance, known, mx, my, v_new, observed, floor, 
         dir_var[k] = out_var[k] / n2
 
 
-def update_vector_and_slope(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
-                            measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
-                            params: FusionParams):
-    """:func:`slopemap.core.fusion.update_vector_and_slope`, compiled: same arguments, same result to
-    the bit. One pass updates the gradient and takes the elementwise steps of its slope, so the
-    fused arrays are not read back from memory."""
-    (vx, vy), (mx, my) = value, measured
-    shape = np.shape(vx)
-    f_vx, f_vy, f_var, f_mx, f_my, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
-                                           for a in (vx, vy, variance, mx, my, v_new))
-    kn = np.ascontiguousarray(known, bool).reshape(-1)
-    obs = np.ascontiguousarray(observed, bool).reshape(-1)
-    out_x, out_y, out_var, root, px, py, dir_var = (np.empty(kn.shape, np.float32) for _ in range(7))
-    out_known = np.empty(kn.shape, bool)
-    _update_with_parts(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, np.float32(params.variance_floor), out_x,
-                       out_y, out_var, out_known, root, px, py, dir_var)
-    slope = np.arctan(root)
-    direction = np.arctan2(py, px)
-    _nan_with(direction, slope)
-    return tuple(a.reshape(shape) for a in (out_x, out_y, out_var, out_known, slope, direction, dir_var))
+@dataclasses.dataclass(frozen=True)
+class FusionSteps:
+    """The fusion steps with their loops split as ``threads`` says, by range of cells: every cell's
+    step reads and writes only that cell, so the bits are the same however split."""
+
+    threads: split.Threads = split.ONE
+
+    def update_scalar(self, value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
+                      v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
+        """:func:`slopemap.core.fusion.update_scalar`, compiled: same arguments, same result to the bit."""
+        shape = np.shape(value)
+        f_v, f_var, f_m, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
+                                 for a in (value, variance, measured, v_new))
+        kn = np.ascontiguousarray(known, bool).reshape(-1)
+        obs = np.ascontiguousarray(observed, bool).reshape(-1)
+        out_v, out_var = np.empty(kn.shape, np.float32), np.empty(kn.shape, np.float32)
+        out_known = np.empty(kn.shape, bool)
+        floor = np.float32(params.variance_floor)
+        split.run(_update1, [(f_v, f_var, kn, f_m, f_vn, obs, floor, out_v, out_var, out_known, a, b)
+                             for a, b in self.threads.ranges(kn.size, kn.size)])
+        return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
+
+    def update_vector_and_slope(self, value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
+                                measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
+                                params: FusionParams):
+        """:func:`slopemap.core.fusion.update_vector_and_slope`, compiled: same arguments, same result to
+        the bit. One pass updates the gradient and takes the elementwise steps of its slope, so the
+        fused arrays are not read back from memory."""
+        (vx, vy), (mx, my) = value, measured
+        shape = np.shape(vx)
+        f_vx, f_vy, f_var, f_mx, f_my, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
+                                               for a in (vx, vy, variance, mx, my, v_new))
+        kn = np.ascontiguousarray(known, bool).reshape(-1)
+        obs = np.ascontiguousarray(observed, bool).reshape(-1)
+        out_x, out_y, out_var, root, px, py, dir_var = (np.empty(kn.shape, np.float32) for _ in range(7))
+        out_known = np.empty(kn.shape, bool)
+        floor = np.float32(params.variance_floor)
+        split.run(_update_with_parts, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var,
+                                        out_known, root, px, py, dir_var, a, b)
+                                       for a, b in self.threads.ranges(kn.size, kn.size)])
+        slope = np.arctan(root)
+        direction = np.arctan2(py, px)
+        _nan_with(direction, slope)
+        return tuple(a.reshape(shape) for a in (out_x, out_y, out_var, out_known, slope, direction, dir_var))
+
+    def update_vector(self, value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
+                      measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
+                      params: FusionParams):
+        """:func:`slopemap.core.fusion.update_vector`, compiled: same arguments, same result to the bit."""
+        (vx, vy), (mx, my) = value, measured
+        shape = np.shape(vx)
+        flat = [np.ascontiguousarray(a, np.float32).reshape(-1) for a in (vx, vy, variance, mx, my, v_new)]
+        kn = np.ascontiguousarray(known, bool).reshape(-1)
+        obs = np.ascontiguousarray(observed, bool).reshape(-1)
+        out_x, out_y, out_var = (np.empty(kn.shape, np.float32) for _ in range(3))
+        out_known = np.empty(kn.shape, bool)
+        f_vx, f_vy, f_var, f_mx, f_my, f_vn = flat
+        floor = np.float32(params.variance_floor)
+        split.run(_update, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var, out_known,
+                             a, b) for a, b in self.threads.ranges(kn.size, kn.size)])
+        return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
 
-def update_vector(value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
-                  measured: tuple[np.ndarray, np.ndarray], v_new: np.ndarray, observed: np.ndarray,
-                  params: FusionParams):
-    """:func:`slopemap.core.fusion.update_vector`, compiled: same arguments, same result to the bit."""
-    (vx, vy), (mx, my) = value, measured
-    shape = np.shape(vx)
-    flat = [np.ascontiguousarray(a, np.float32).reshape(-1) for a in (vx, vy, variance, mx, my, v_new)]
-    kn = np.ascontiguousarray(known, bool).reshape(-1)
-    obs = np.ascontiguousarray(observed, bool).reshape(-1)
-    out_x, out_y, out_var = (np.empty(kn.shape, np.float32) for _ in range(3))
-    out_known = np.empty(kn.shape, bool)
-    f_vx, f_vy, f_var, f_mx, f_my, f_vn = flat
-    _update(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, np.float32(params.variance_floor), out_x, out_y,
-            out_var, out_known)
-    return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
+#: The fusion steps on the calling thread alone.
+_ONE = FusionSteps()
+update_scalar, update_vector, update_vector_and_slope = _ONE.update_scalar, _ONE.update_vector, \
+    _ONE.update_vector_and_slope
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
@@ -180,7 +199,8 @@ def warm_up() -> None:
     """Compile (or load from the on-disk cache) before the first real cloud needs it."""
     a = np.zeros((2, 2), np.float32)
     m = np.ones((2, 2), bool)
-    update_vector((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
-    update_scalar(a, a + 1, m, a, a + 1, m, FusionParams())
+    for steps in (_ONE, FusionSteps(split.Threads(2, min_cells=0))):  # whole and split
+        steps.update_vector((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
+        steps.update_scalar(a, a + 1, m, a, a + 1, m, FusionParams())
+        steps.update_vector_and_slope((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
     slope_of_gradient(a, a, a + 1)
-    update_vector_and_slope((a, a), a + 1, m, (a, a), a + 1, m, FusionParams())
