@@ -66,3 +66,8 @@ def test_a_cloud_with_no_finite_point_is_refused_with_its_reason_not_mapped():
     counts = p.counters.snapshot()
     assert counts.get("clouds_rejected_no_finite_points") == 1 and not counts.get("clouds_processed")
     assert "no_finite_points" in p.last_error and p.latest is None
+
+
+def test_the_pipeline_splits_the_compiled_loops_over_compute_threads():
+    assert _pipeline(**{"compute.threads": 2}).mapper.kernels.name == "compiled on 2 threads"
+    assert _pipeline(**{"compute.threads": 2, "compute.kernels": "numpy"}).mapper.kernels is NUMPY

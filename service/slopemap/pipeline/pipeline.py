@@ -47,15 +47,16 @@ def _any_finite_z(xyz: np.ndarray) -> bool:
     return bool(np.isfinite(xyz[:1024, 2]).any() or np.isfinite(xyz[1024:, 2]).any())
 
 
-def kernels_named(name: str) -> Kernels:
+def kernels_named(name: str, threads: int = 1) -> Kernels:
     """The core's loops by their ``compute.kernels`` name; ``"compiled"`` imports numba (and builds
-    nothing yet: :func:`slopemap.compiled.warm_up` compiles)."""
+    nothing yet: :func:`slopemap.compiled.warm_up` compiles), and splits its largest loops over
+    ``threads`` threads (``compute.threads``: 0 one per core) on a large grid, the same bits."""
     if name == "numpy":
         return NUMPY
     if name == "compiled":
         from slopemap import compiled
 
-        return compiled.KERNELS
+        return compiled.kernels(threads)
     raise ValueError(f"compute.kernels must be 'compiled' or 'numpy', got {name!r}")
 
 
@@ -128,7 +129,8 @@ class Pipeline:
         self.counters = counters
         self.times = times
         self.log = logger
-        self.mapper = mapper if mapper is not None else SlopeMapper(cfg.core, kernels_named(cfg.compute.kernels))
+        self.mapper = mapper if mapper is not None else SlopeMapper(cfg.core, kernels_named(cfg.compute.kernels,
+                                                                                        cfg.compute.threads))
         self.poses = PoseTrack.of(cfg, wall_ns)
         self.refusals = Refusals(counters, logger, cfg.log.rate_limit_s)
         self.latest: Latest | None = None
