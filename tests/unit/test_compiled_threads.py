@@ -73,24 +73,35 @@ def test_a_negative_thread_count_is_refused():
         compiled.kernels(-1)
 
 
-def test_the_first_part_runs_on_the_calling_thread_and_the_others_on_the_pool():
-    where = split.run(lambda k: (k, threading.get_ident()), [(0,), (1,), (2,)])
-    assert [k for k, _ in where] == [0, 1, 2]
-    assert where[0][1] == threading.get_ident() and threading.get_ident() not in {t for _, t in where[1:]}
+def test_every_part_runs_once_and_its_result_comes_in_order():
+    ran = []
+
+    def part(k):
+        ran.append(k)
+        return k * k
+
+    assert split.run(part, [(k,) for k in range(9)], 2) == [k * k for k in range(9)]
+    assert sorted(ran) == list(range(9))
 
 
-def test_an_error_of_a_part_is_raised_after_every_part_has_ended():
-    ended = []
+def test_the_parts_run_on_the_calling_thread_and_no_more_threads_than_asked():
+    idents = split.run(lambda _: (threading.Event().wait(0.01), threading.get_ident())[1], [(k,) for k in range(8)], 2)
+    assert threading.get_ident() in idents and len(set(idents)) <= 2
+
+
+def test_an_error_of_a_part_is_raised_after_every_running_part_has_ended():
+    running = []
 
     def part(k):
         if k == 1:
             raise RuntimeError("part 1")
+        running.append(k)
         threading.Event().wait(0.05)
-        ended.append(k)
+        running.remove(k)
 
     with pytest.raises(RuntimeError, match="part 1"):
-        split.run(part, [(0,), (1,), (2,)])
-    assert sorted(ended) == [0, 2]
+        split.run(part, [(0,), (1,), (2,)], 3)
+    assert running == []
 
 
 @pytest.mark.parametrize("threads", [2, 3])

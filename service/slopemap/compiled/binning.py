@@ -154,7 +154,7 @@ class PointBinning:
         has_rough = roughness is not None
         # contiguous, as the points are: a strided field of a cloud's record would be compiled for apart
         rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
-        row_parts = self.threads.ranges(rows, cells)
+        row_parts = self.threads.ranges(rows, cells)  # one per thread: each range reads every point
         acc = np.empty((cells + len(row_parts), 4 if has_rough else 3), np.float64)  # and each range's sink
         xyz = np.ascontiguousarray(xyz)
         channels = np.empty((2 if has_rough else 1, cells), np.float32)
@@ -163,7 +163,7 @@ class PointBinning:
         valid = np.empty(cells, bool)
         binned = _Part(xyz, rough, has_rough, scale, ox, oy, rows, cols, acc, min_points, count, valid, channels,
                        spread)
-        counts = split.run(binned.run, [(r0, r1, cells + k) for k, (r0, r1) in enumerate(row_parts)])
+        counts = self.threads.run(binned.run, [(r0, r1, cells + k) for k, (r0, r1) in enumerate(row_parts)])
         kept, nonfinite = sum(k for k, _ in counts), counts[0][1]
         channels = channels.reshape(-1, rows, cols)
         n_outside = xyz.shape[0] - kept - nonfinite

@@ -117,15 +117,15 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
     out = np.zeros((channels, rows, cols), np.float32)
     for c in range(channels):
         cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), mask.view(np.uint8), out[c])
-    col_parts, row_parts = threads.ranges(cols, rows * cols), threads.ranges(rows, rows * cols)
+    col_parts, row_parts = threads.ranges(cols, rows * cols, 4), threads.ranges(rows, rows * cols, 4)
     after_c = np.empty((rows, cols), np.int16)
     row_bufs = [tuple(np.empty(cols, np.int32) for _ in range(3)) for _ in row_parts]
     for _ in range(passes if max_cells >= 1 else 0):
         if mask.all() or not mask.any():
             break
         new_mask = mask.copy()
-        split.run(_after_in_columns, [(mask, after_c, c0, c1) for c0, c1 in col_parts])
-        filled = split.run(_fill_rows, [(out, mask, max_cells, new_mask, after_c, r0, r1, *bufs)
+        threads.run(_after_in_columns, [(mask, after_c, c0, c1) for c0, c1 in col_parts])
+        filled = threads.run(_fill_rows, [(out, mask, max_cells, new_mask, after_c, r0, r1, *bufs)
                                         for (r0, r1), bufs in zip(row_parts, row_bufs)])
         if sum(filled) == 0:
             break

@@ -96,6 +96,9 @@ class FusionSteps:
 
     threads: split.Threads = split.ONE
 
+    def _cells(self, cells: int) -> list[tuple[int, int]]:
+        return self.threads.ranges(cells, cells, 4)  # small parts: a thread that starts late takes fewer
+
     def update_scalar(self, value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
                       v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
         """:func:`slopemap.core.fusion.update_scalar`, compiled: same arguments, same result to the bit."""
@@ -107,8 +110,8 @@ class FusionSteps:
         out_v, out_var = np.empty(kn.shape, np.float32), np.empty(kn.shape, np.float32)
         out_known = np.empty(kn.shape, bool)
         floor = np.float32(params.variance_floor)
-        split.run(_update1, [(f_v, f_var, kn, f_m, f_vn, obs, floor, out_v, out_var, out_known, a, b)
-                             for a, b in self.threads.ranges(kn.size, kn.size)])
+        self.threads.run(_update1, [(f_v, f_var, kn, f_m, f_vn, obs, floor, out_v, out_var, out_known, a, b)
+                                    for a, b in self._cells(kn.size)])
         return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
     def update_vector_and_slope(self, value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
@@ -126,9 +129,9 @@ class FusionSteps:
         out_x, out_y, out_var, root, px, py, dir_var = (np.empty(kn.shape, np.float32) for _ in range(7))
         out_known = np.empty(kn.shape, bool)
         floor = np.float32(params.variance_floor)
-        split.run(_update_with_parts, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var,
-                                        out_known, root, px, py, dir_var, a, b)
-                                       for a, b in self.threads.ranges(kn.size, kn.size)])
+        self.threads.run(_update_with_parts, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y,
+                                               out_var, out_known, root, px, py, dir_var, a, b)
+                                              for a, b in self._cells(kn.size)])
         slope = np.arctan(root)
         direction = np.arctan2(py, px)
         _nan_with(direction, slope)
@@ -147,8 +150,8 @@ class FusionSteps:
         out_known = np.empty(kn.shape, bool)
         f_vx, f_vy, f_var, f_mx, f_my, f_vn = flat
         floor = np.float32(params.variance_floor)
-        split.run(_update, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var, out_known,
-                             a, b) for a, b in self.threads.ranges(kn.size, kn.size)])
+        self.threads.run(_update, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var,
+                                    out_known, a, b) for a, b in self._cells(kn.size)])
         return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
 

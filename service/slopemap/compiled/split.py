@@ -2,8 +2,8 @@
 
 The kernels are numba ``nogil`` functions that take their part's bounds as arguments; each part
 writes only its own cells and reads only what no part writes, so the result is the one-part
-result to the bit, however many parts run and in whatever order. The calling thread runs the
-first part itself and a small pool (one per thread count, made on first use) the others.
+result to the bit, however many parts run, on which thread and in whatever order. The calling
+thread and a small pool (one per thread count, made on first use) take the parts in turn.
 
 Small grids stay on one thread: below :data:`MIN_CELLS` the hand-off costs more than the half
 of the loop it saves (README, "Measured numbers").
@@ -12,6 +12,7 @@ of the loop it saves (README, "Measured numbers").
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -48,10 +49,15 @@ class Threads:
     count: int = 1
     min_cells: int = MIN_CELLS
 
-    def ranges(self, total: int, cells: int) -> list[tuple[int, int]]:
-        """:func:`bounds` of ``total`` (rows, columns or cells) for a grid of ``cells`` cells: one
-        range per thread on a large grid, else the whole."""
-        return bounds(total, self.count if self.count > 1 and cells >= self.min_cells else 1)
+    def ranges(self, total: int, cells: int, per_thread: int = 1) -> list[tuple[int, int]]:
+        """:func:`bounds` of ``total`` (rows, columns or cells) for a grid of ``cells`` cells:
+        ``per_thread`` ranges per thread on a large grid (more, smaller parts even out threads
+        that start late or run slow), else the whole."""
+        return bounds(total, self.count * per_thread if self.count > 1 and cells >= self.min_cells else 1)
+
+    def run(self, kernel: Callable, args: Sequence[tuple]) -> list:
+        """:func:`run` on this many threads at most."""
+        return run(kernel, args, self.count)
 
 
 #: The loops whole, on the calling thread.
@@ -66,16 +72,33 @@ def _pool(workers: int) -> ThreadPoolExecutor:
         return pool
 
 
-def run(kernel: Callable, args: Sequence[tuple]) -> list:
-    """``kernel(*a)`` for each ``a`` of ``args``, the first on this thread and the rest on the
-    pool at once; their results in ``args``' order. An error of any part is raised after all
-    parts have ended, so no part still writes into arrays the caller reuses."""
+def run(kernel: Callable, args: Sequence[tuple], threads: int) -> list:
+    """``kernel(*a)`` for each ``a`` of ``args`` on this thread and ``threads - 1`` threads of
+    the pool at most, each taking the next part not yet taken: on a shared machine a pool thread
+    that starts late leaves its parts to the others rather than holding them up. Returns the
+    results in ``args``' order. An error of any part is raised after all running parts have
+    ended, so no part still writes into arrays the caller reuses."""
     if len(args) == 1:
         return [kernel(*args[0])]
-    futures = [_pool(len(args) - 1).submit(kernel, *a) for a in args[1:]]
-    try:
-        first = kernel(*args[0])
-    finally:
-        for f in futures:
-            f.exception()  # waits
-    return [first] + [f.result() for f in futures]
+    results: list = [None] * len(args)
+    errors: list[BaseException] = []
+    taken = itertools.count()  # next() on it is atomic under the GIL
+
+    def take() -> None:
+        for k in iter(taken.__next__, None):
+            if k >= len(args) or errors:
+                return
+            try:
+                results[k] = kernel(*args[k])
+            except BaseException as exc:  # raised on the calling thread, once every part has ended
+                errors.append(exc)
+                return
+
+    helpers = min(threads, len(args)) - 1
+    helpers = [_pool(threads - 1).submit(take) for _ in range(helpers)]
+    take()
+    for h in helpers:
+        h.result()
+    if errors:
+        raise errors[0]
+    return results
