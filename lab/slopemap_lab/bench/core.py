@@ -208,7 +208,47 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
     floor_wide = summarise(f"core.floor_bincount[{tag}, same run as all cores]", wide["floor"])
     out += [floor_wide, summarise(f"core.update[{tag}, OpenCV on all cores]", wide["update"], baseline=floor_wide,
                                   opencv_threads=all_cores)]
+    out += two_threads(tag, params, xyz, rough, repeats, update,
+                       {"bin": lambda kernels: bin_(kernels),
+                        "fill_holes": lambda kernels: kernels.fill_holes(channels, binned.valid, max_cells=max_cells),
+                        "fuse_vector_and_slope": fuse, "fuse_roughness": fuse_roughness})
     return out + traverse_cost(tag, xyz, rough, params, repeats)
+
+
+def two_threads(tag: str, params: CoreParams, xyz: np.ndarray, rough: np.ndarray, repeats: int,
+                one: Result, stages_of: dict) -> list[Result]:
+    """The update as ``compute.threads = 2`` runs it (the compiled loops split over two threads,
+    OpenCV on two), timed in turn with a floor of its own; ``x_one_thread`` is its ratio to that
+    floor over ``one``'s (the one-thread update's) to its own. Then the split stages, each with its
+    time over the one-thread stage's, timed in turn with it (``x_one_thread``).
+
+    ``stages_of`` maps a stage's name to a function of the kernel set that runs it."""
+    pose = Pose(0, (0.0, 0.0, 2.0))
+    kernels = compiled.kernels(2)
+    mapper = SlopeMapper(params, kernels)
+    for _ in range(5):  # a map with history, as in steady state
+        mapper.update(xyz, rough, pose)
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        paired = time_interleaved({"floor": lambda: floor_binning(xyz, params.grid.resolution_m, params.grid.cells),
+                                   "update": lambda: mapper.update(xyz, rough, pose)}, repeats=repeats)
+        staged = {name: time_interleaved({"one": lambda f=f: f(compiled.KERNELS), "two": lambda f=f: f(kernels)},
+                                         repeats=repeats) for name, f in stages_of.items()}
+    finally:
+        cv2.setNumThreads(previous)
+    floor = summarise(f"core.floor_bincount[{tag}, same run as compute.threads=2]", paired["floor"])
+    two = summarise(f"core.update[{tag}, compute.threads=2]", paired["update"], baseline=floor,
+                    target="<= 2.0 x floor", kernels=kernels.name, opencv_threads=2)
+    two.extra["x_one_thread"] = round(two.ratio / one.ratio, 2)
+    out = [floor, two]
+    for name, times in staged.items():
+        split = summarise(f"core.{name}[{tag}, compiled on 2 threads]", times["two"], baseline=floor,
+                          one_thread_ms=round(statistics.median(times["one"]), 2),
+                          x_one_thread=round(statistics.median(times["two"]) / statistics.median(times["one"]), 2))
+        split.extra["share"] = round(split.median_ms / two.median_ms, 3)
+        out.append(split)
+    return out
 
 
 def traverse_cost(tag: str, xyz: np.ndarray, rough: np.ndarray, params: CoreParams, repeats: int, *,
