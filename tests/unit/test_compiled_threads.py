@@ -229,3 +229,17 @@ def test_a_large_map_updated_on_two_threads_is_the_serial_map_to_the_bit():
         assert a.layers.keys() == b.layers.keys()
         for name in a.layers:
             assert _same(a.layers[name], b.layers[name]), name
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("with_roughness", [False, True])
+def test_after_the_warm_up_the_split_set_compiles_nothing(dtype, with_roughness):
+    # The split runs the same kernels on parts (and on the pool's threads); the warm-up covers them.
+    signatures = {d.__name__: len(d.signatures) for d in compiled._dispatchers()}
+    x, y = np.meshgrid(np.arange(-5.0, 5.0, 0.2), np.arange(-5.0, 5.0, 0.2))
+    xyz = np.column_stack([x.ravel(), y.ravel(), 0.1 * x.ravel()]).astype(dtype)
+    rough = np.zeros(len(xyz), dtype) if with_roughness else None
+    mapper = SlopeMapper(CoreParams(grid=GridParams(resolution_m=0.5, size_m=10.0)), _split(2))
+    for k in range(2):
+        mapper.update(xyz, rough, Pose(k * 100_000_000, (0.0, 0.0, 0.0)))
+    assert {d.__name__: len(d.signatures) for d in compiled._dispatchers()} == signatures
