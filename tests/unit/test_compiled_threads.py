@@ -243,3 +243,25 @@ def test_after_the_warm_up_the_split_set_compiles_nothing(dtype, with_roughness)
     for k in range(2):
         mapper.update(xyz, rough, Pose(k * 100_000_000, (0.0, 0.0, 0.0)))
     assert {d.__name__: len(d.signatures) for d in compiled._dispatchers()} == signatures
+
+
+def test_a_pool_busy_with_another_caller_leaves_the_parts_to_the_calling_thread():
+    # The pool's one thread is held by another split; this one's parts all run here, and it
+    # does not wait for the pool to come free.
+    release = threading.Event()
+    both_held = threading.Barrier(3)
+
+    def hold(_):
+        both_held.wait(10)
+        release.wait(10)
+
+    other = threading.Thread(target=split.run, args=(hold, [(0,), (1,)], 2))
+    other.start()
+    try:
+        both_held.wait(10)  # the other caller's thread and the pool's
+        idents = split.run(lambda _: threading.get_ident(), [(k,) for k in range(4)], 2)
+        assert set(idents) == {threading.get_ident()}
+        assert other.is_alive()  # returned while the pool was still held
+    finally:
+        release.set()
+        other.join()

@@ -79,7 +79,6 @@ KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update
                   spike_candidates=layers.spike_candidates, heading_cells=layers.heading_cells)
 
 
-
 def kernels(threads: int, *, min_cells: int = split.MIN_CELLS) -> Kernels:
     """The compiled set with its binning, hole fill and fusion steps split over ``threads``
     threads on grids of ``min_cells`` cells or more (:mod:`.split`), the same bits as

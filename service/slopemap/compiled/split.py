@@ -94,11 +94,11 @@ def run(kernel: Callable, args: Sequence[tuple], threads: int) -> list:
                 errors.append(exc)
                 return
 
-    helpers = min(threads, len(args)) - 1
-    helpers = [_pool(threads - 1).submit(take) for _ in range(helpers)]
+    helpers = [_pool(threads - 1).submit(take) for _ in range(min(threads, len(args)) - 1)]
     take()
-    for h in helpers:
-        h.result()
+    for h in helpers:  # every part is taken: one still queued (the pool busy elsewhere) has none left
+        if not h.cancel():
+            h.result()
     if errors:
         raise errors[0]
     return results
