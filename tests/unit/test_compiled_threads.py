@@ -1,5 +1,5 @@
 """The compiled set split over threads (``compiled.kernels(n)``, ``compute.threads``): the same
-bits as the one-thread set and the numpy reference where the split's boundaries fall inside holes,
+bits as the one-thread set and the numpy reference where the split's boundaries fall inside holes
 fill spans and a cloud's rows, on odd row counts and on one row; the counts of a cloud's
 non-finite and outside points unchanged; small grids kept on the calling thread."""
 

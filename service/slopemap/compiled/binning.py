@@ -24,22 +24,10 @@ _COUNT, _Z, _Z2, _R = 0, 1, 2, 3
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, acc, row0, row1,
-                sink):  # pragma: no cover - compiled
+def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, acc):  # pragma: no cover - compiled
     """Per-point cell, count and float64 sums (of z, z squared and roughness) into ``acc`` (one row
-    of ``(count, z, z^2[, r])`` per cell: a point touches one cache line, not four arrays' lines),
-    for the points whose cell is in the grid rows ``row0:row1``; returns ``(kept, nonfinite)``: the
-    points added, and every non-finite point of the cloud, whatever the range. The count is a
-    float64, exact far beyond any cloud's size.
-
-    Every range reads every point and adds its own in point order, so each cell's sums are the
-    one-range sums to the bit and ranges may run at once. Each range zeroes its own cells first
-    (the zeroing runs on the range's thread too). A point of another range is added to the
-    range's own ``sink`` row of ``acc`` (past the cells) rather than skipped: the points of a
-    scan cross between ranges at random, and a branch on it costs more than the add."""
-    acc[row0 * cols:row1 * cols] = 0.0
-    acc[sink] = 0.0
-    span = np.uint64(row1 - row0)
+    of ``(count, z, z^2[, r])`` per cell: a point touches one cache line, not four arrays' lines);
+    returns ``(kept, nonfinite)``. The count is a float64, exact far beyond any cloud's size."""
     kept = 0
     nonfinite = 0
     for k in range(xyz.shape[0]):
@@ -49,17 +37,14 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
         r = rough[k] if has_rough else z
         finite_values = np.isfinite(z) and np.isfinite(r)
         if fx >= 0 and fx < cols and fy >= 0 and fy < rows and finite_values:
-            row = int(fy)
-            mine = np.uint64(row - row0) < span  # row0 <= row < row1 in one comparison
-            cell = row * cols + int(fx)
-            cell = cell if mine else sink
+            cell = int(fy) * cols + int(fx)
             acc[cell, _COUNT] += 1.0
             acc[cell, _Z] += z
             z64 = np.float64(z)
             acc[cell, _Z2] += z64 * z64
             if has_rough:
                 acc[cell, _R] += r
-            kept += mine
+            kept += 1
         elif not (finite_values and np.isfinite(x) and np.isfinite(y)):
             nonfinite += 1
     return kept, nonfinite
@@ -101,38 +86,11 @@ def _finish(acc, has_rough, min_points, count, valid, height, rough, spread, cel
 
 
 @dataclasses.dataclass(frozen=True)
-class _Part:
-    """The arrays one binning shares among its ranges of grid rows (:meth:`run` one range)."""
-
-    xyz: np.ndarray
-    rough: np.ndarray
-    has_rough: bool
-    scale: np.floating
-    origin_ix: np.floating
-    origin_iy: np.floating
-    rows: int
-    cols: int
-    acc: np.ndarray
-    min_points: int
-    count: np.ndarray
-    valid: np.ndarray
-    channels: np.ndarray
-    spread: np.ndarray
-
-    def run(self, row0: int, row1: int, sink: int) -> tuple[int, int]:
-        """The sums of the rows ``row0:row1`` (:func:`_accumulate`), then their cells' outputs
-        (:func:`_finish`), on the calling thread; returns ``(kept, nonfinite)``."""
-        counts = _accumulate(self.xyz, self.rough, self.has_rough, self.scale, self.origin_ix, self.origin_iy,
-                             self.rows, self.cols, self.acc, row0, row1, sink)
-        _finish(self.acc, self.has_rough, self.min_points, self.count, self.valid, self.channels[0],
-                self.channels[-1], self.spread, row0 * self.cols, row1 * self.cols)
-        return counts
-
-
-@dataclasses.dataclass(frozen=True)
 class PointBinning:
-    """:func:`bin_points` with its loops split as ``threads`` says: the sums by range of grid rows,
-    each range's outputs on the same thread; the same bits however split."""
+    """:func:`bin_points` with its outputs split as ``threads`` says, by range of cells; the same
+    bits however split. The sums run whole, on the calling thread: split by range of grid rows
+    (each range reading every point and adding its own, the same bits) they were slower on two
+    threads than on one (README, "Measured numbers")."""
 
     threads: split.Threads = split.ONE
 
@@ -154,17 +112,14 @@ class PointBinning:
         has_rough = roughness is not None
         # contiguous, as the points are: a strided field of a cloud's record would be compiled for apart
         rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
-        row_parts = self.threads.ranges(rows, cells)  # one per thread: each range reads every point
-        acc = np.empty((cells + len(row_parts), 4 if has_rough else 3), np.float64)  # and each range's sink
-        xyz = np.ascontiguousarray(xyz)
+        acc = np.zeros((cells, 4 if has_rough else 3), np.float64)
+        kept, nonfinite = _accumulate(np.ascontiguousarray(xyz), rough, has_rough, scale, ox, oy, rows, cols, acc)
         channels = np.empty((2 if has_rough else 1, cells), np.float32)
         count = np.empty(cells, np.int64)
         spread = np.empty(cells, np.float32)
         valid = np.empty(cells, bool)
-        binned = _Part(xyz, rough, has_rough, scale, ox, oy, rows, cols, acc, min_points, count, valid, channels,
-                       spread)
-        counts = self.threads.run(binned.run, [(r0, r1, cells + k) for k, (r0, r1) in enumerate(row_parts)])
-        kept, nonfinite = sum(k for k, _ in counts), counts[0][1]
+        self.threads.run(_finish, [(acc, has_rough, min_points, count, valid, channels[0], channels[-1], spread, c0, c1)
+                                   for c0, c1 in self.threads.ranges(cells, cells, 4)])
         channels = channels.reshape(-1, rows, cols)
         n_outside = xyz.shape[0] - kept - nonfinite
         return Binned(channels[0], channels[1] if has_rough else None, valid.reshape(shape), count.reshape(shape),
