@@ -1,7 +1,7 @@
 """The compiled set split over threads (``compiled.kernels(n)``, ``compute.threads``): the same
 bits as the one-thread set and the numpy reference where the split's boundaries fall inside holes
-fill spans and a cloud's rows, on odd row counts and on one row; the counts of a cloud's
-non-finite and outside points unchanged; small grids kept on the calling thread."""
+and fill spans, on odd row counts and on one row; a cloud's non-finite and outside points counted
+alike; small grids kept on the calling thread; a busy pool or a failing part handled."""
 
 from __future__ import annotations
 
