@@ -7,7 +7,9 @@ cells (:mod:`.components`), the passes of the heights above the ground over the 
 calls, and a raw cloud's passes before its segmentation (:mod:`.points`).
 
 The core stays numpy and OpenCV only; this package plugs into it as a
-:class:`slopemap.core.kernels.Kernels` set (``compute.kernels = "compiled"``, the default).
+:class:`slopemap.core.kernels.Kernels` set (``compute.kernels = "compiled"``, the default):
+:data:`KERNELS` on the calling thread, :func:`kernels` with the hole fill, fusion and binning's
+outputs split over threads (``compute.threads``; :mod:`.split`), the same bits.
 numba compiles on first use and caches the machine code on disk where :mod:`.cache` found it can
 write (:data:`.cache.CHOICE`); :func:`warm_up` compiles, or loads, before a service says it is
 ready, and never fails because the cache cannot be written.
