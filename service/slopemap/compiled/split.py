@@ -5,7 +5,7 @@ writes only its own cells and reads only what no part writes, so the result is t
 result to the bit, however many parts run, on which thread and in whatever order. The calling
 thread and a small pool (one per thread count, made on first use) take the parts in turn.
 
-Small grids stay on one thread: below :data:`MIN_CELLS` the hand-off costs more than the half
+Small grids stay on one thread: below :data:`MIN_CELLS` the hand-off costs more than the part
 of the loop it saves (README, "Measured numbers").
 """
 

@@ -436,12 +436,12 @@ class ComputeSection(Section):
     """How much of the computer the core may use."""
 
     # 1 by default: the service shares its cores with Zenoh's threads, segmentation workers and the
-    # rest of the vehicle, and a split loop waits for its slowest part (README, Measured numbers).
+    # rest of the vehicle, and a second core gains only while it is free (README, Measured numbers).
     threads: int = Field(1, ge=0, le=256, description="threads an update may use: OpenCV's for the core's image "
-                         "and elementwise kernels, the compiled kernels' for binning, the hole fill and fusion "
-                         "(split on a map of 250k cells or more, the same map to the bit), and numpy's BLAS "
-                         "threads (the points' rotations): 1 keeps an update on the worker thread alone, 0 "
-                         "takes one per core")
+                         "and elementwise kernels, the compiled kernels' for the hole fill, fusion and binning's "
+                         "per-cell outputs (split on a map of 250k cells or more, the same map to the bit), and "
+                         "numpy's BLAS threads (the points' rotations): 1 keeps an update on the worker thread "
+                         "alone, 0 takes one per core")
     kernels: Literal["compiled", "numpy"] = Field("compiled", description="the core's binning, hole fill and "
                                                   "fusion loops: compiled (numba, compiled or loaded from its disk "
                                                   "cache before the service is ready) or numpy (the reference); "
