@@ -10,10 +10,12 @@ caches), and one pass over the cells makes every output.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numba
 import numpy as np
 
-from slopemap.compiled import cache
+from slopemap.compiled import cache, split
 from slopemap.core.stages import Binned
 
 
@@ -49,14 +51,16 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _finish(acc, has_rough, min_points, count, valid, height, rough, spread):  # pragma: no cover - compiled
-    """Every per-cell output of the sums in one pass: the count, the valid mask, the float32 means and the spread
+def _finish(acc, has_rough, min_points, count, valid, height, rough, spread, cell0,
+            cell1):  # pragma: no cover - compiled
+    """Every per-cell output of the sums of the cells ``cell0:cell1`` in one pass: the count, the
+    valid mask, the float32 means and the spread
     (:func:`slopemap.core.stages.spread_of`'s float64 operations in its order).
 
     The numpy path's NaNs to the bit: an empty cell's mean and spread are its 0 / 0 (computed, not
     a constant, which would carry another NaN's sign), and with ``min_points`` above 1 a cell
     with too few points takes the NaN that path assigns."""
-    for cell in range(acc.shape[0]):
+    for cell in range(cell0, cell1):
         n = acc[cell, _COUNT]
         count[cell] = np.int64(n)
         valid[cell] = n >= min_points
@@ -81,35 +85,49 @@ def _finish(acc, has_rough, min_points, count, valid, height, rough, spread):  #
                 rough[cell] = np.float32(np.nan)
 
 
-def bin_points(xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int, origin_iy: int,
-               shape: tuple[int, int], resolution_m: float, min_points: int = 1) -> Binned:
-    """:func:`slopemap.core.stages.bin_points`, compiled: same arguments, same result to the bit."""
-    xyz = np.asarray(xyz)
-    if xyz.ndim != 2 or xyz.shape[1] != 3:
-        raise ValueError(f"xyz must be shaped (N, 3), got {xyz.shape}")
-    if roughness is not None and np.shape(roughness) != (xyz.shape[0],):
-        raise ValueError(f"roughness must be shaped ({xyz.shape[0]},), got {np.shape(roughness)}")
-    if xyz.dtype not in (np.float32, np.float64):
-        xyz = xyz.astype(np.float64)
-    rows, cols = shape
-    cells = rows * cols
-    dtype = xyz.dtype.type
-    # The numpy path's arithmetic in the points' own precision: x * (1 / r), minus the origin.
-    scale, ox, oy = dtype(1.0 / resolution_m), dtype(origin_ix), dtype(origin_iy)
-    has_rough = roughness is not None
-    # contiguous, as the points are: a strided field of a cloud's record would be compiled for apart
-    rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
-    acc = np.zeros((cells, 4 if has_rough else 3), np.float64)
-    kept, nonfinite = _accumulate(np.ascontiguousarray(xyz), rough, has_rough, scale, ox, oy, rows, cols, acc)
-    channels = np.empty((2 if has_rough else 1, cells), np.float32)
-    count = np.empty(cells, np.int64)
-    spread = np.empty(cells, np.float32)
-    valid = np.empty(cells, bool)
-    _finish(acc, has_rough, min_points, count, valid, channels[0], channels[-1], spread)
-    channels = channels.reshape(-1, rows, cols)
-    n_outside = xyz.shape[0] - kept - nonfinite
-    return Binned(channels[0], channels[1] if has_rough else None, valid.reshape(shape), count.reshape(shape),
-                  nonfinite, n_outside, channels, spread.reshape(shape))
+@dataclasses.dataclass(frozen=True)
+class PointBinning:
+    """:func:`bin_points` with its outputs split as ``threads`` says, by range of cells; the same
+    bits however split. The sums run whole, on the calling thread: split by range of grid rows
+    (each range reading every point and adding its own, the same bits) they were slower on two
+    threads than on one (README, "Measured numbers")."""
+
+    threads: split.Threads = split.ONE
+
+    def __call__(self, xyz: np.ndarray, roughness: np.ndarray | None, *, origin_ix: int, origin_iy: int,
+                 shape: tuple[int, int], resolution_m: float, min_points: int = 1) -> Binned:
+        """:func:`slopemap.core.stages.bin_points`, compiled: same arguments, same result to the bit."""
+        xyz = np.asarray(xyz)
+        if xyz.ndim != 2 or xyz.shape[1] != 3:
+            raise ValueError(f"xyz must be shaped (N, 3), got {xyz.shape}")
+        if roughness is not None and np.shape(roughness) != (xyz.shape[0],):
+            raise ValueError(f"roughness must be shaped ({xyz.shape[0]},), got {np.shape(roughness)}")
+        if xyz.dtype not in (np.float32, np.float64):
+            xyz = xyz.astype(np.float64)
+        rows, cols = shape
+        cells = rows * cols
+        dtype = xyz.dtype.type
+        # The numpy path's arithmetic in the points' own precision: x * (1 / r), minus the origin.
+        scale, ox, oy = dtype(1.0 / resolution_m), dtype(origin_ix), dtype(origin_iy)
+        has_rough = roughness is not None
+        # contiguous, as the points are: a strided field of a cloud's record would be compiled for apart
+        rough = np.ascontiguousarray(roughness, dtype) if has_rough else np.empty(0, dtype)
+        acc = np.zeros((cells, 4 if has_rough else 3), np.float64)
+        kept, nonfinite = _accumulate(np.ascontiguousarray(xyz), rough, has_rough, scale, ox, oy, rows, cols, acc)
+        channels = np.empty((2 if has_rough else 1, cells), np.float32)
+        count = np.empty(cells, np.int64)
+        spread = np.empty(cells, np.float32)
+        valid = np.empty(cells, bool)
+        self.threads.run(_finish, [(acc, has_rough, min_points, count, valid, channels[0], channels[-1], spread, c0, c1)
+                                   for c0, c1 in self.threads.ranges(cells, cells, 4)])
+        channels = channels.reshape(-1, rows, cols)
+        n_outside = xyz.shape[0] - kept - nonfinite
+        return Binned(channels[0], channels[1] if has_rough else None, valid.reshape(shape), count.reshape(shape),
+                      nonfinite, n_outside, channels, spread.reshape(shape))
+
+
+#: The binning on the calling thread alone.
+bin_points = PointBinning()
 
 
 def warm_up() -> None:
@@ -124,4 +142,5 @@ def warm_up() -> None:
                 rough = None if rough_writable is None else np.zeros(2, dtype)
                 if rough is not None:
                     rough.setflags(write=rough_writable)
-                bin_points(xyz, rough, origin_ix=0, origin_iy=0, shape=(2, 2), resolution_m=1.0)
+                for binning in (bin_points, PointBinning(split.Threads(2, min_cells=0))):  # whole and split
+                    binning(xyz, rough, origin_ix=0, origin_iy=0, shape=(2, 2), resolution_m=1.0)
