@@ -56,27 +56,26 @@ def _blend(case, gain, value, measured):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var, out_known, start,
-            stop):  # pragma: no cover - compiled
-    for k in range(start, stop):
+def _update(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var,
+            out_known):  # pragma: no cover - compiled
+    for k in range(vx.shape[0]):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
         out_x[k] = _blend(case, gain, vx[k], mx[k])
         out_y[k] = _blend(case, gain, vy[k], my[k])
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known, start,
-             stop):  # pragma: no cover - compiled
-    for k in range(start, stop):
+def _update1(v, variance, known, m, v_new, observed, floor, out_v, out_var, out_known):  # pragma: no cover
+    for k in range(v.shape[0]):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
         out_v[k] = _blend(case, gain, v[k], m[k])
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _update_with_parts(vx, vy, variance, known, mx, my, v_new, observed, floor, out_x, out_y, out_var, out_known,
-                       root, px, py, dir_var, start, stop):  # pragma: no cover - compiled
+                       root, px, py, dir_var):  # pragma: no cover - compiled
     """:func:`_update`, then :func:`_gradient_parts` of each cell's result while it is in hand."""
-    for k in range(start, stop):
+    for k in range(vx.shape[0]):
         case, gain = _variance_step(k, variance, known, v_new, observed, floor, out_var, out_known)
         x = _blend(case, gain, vx[k], mx[k])
         y = _blend(case, gain, vy[k], my[k])
@@ -96,8 +95,13 @@ class FusionSteps:
 
     threads: split.Threads = split.ONE
 
-    def _cells(self, cells: int) -> list[tuple[int, int]]:
-        return self.threads.ranges(cells, cells, 4)  # small parts: a thread that starts late takes fewer
+    def _run(self, kernel, args: tuple) -> None:
+        """``kernel`` over ranges of cells: each part gets the slices of the flat arrays (a loop over
+        a whole array compiles to faster code than one between bounds), the scalars as they are."""
+        cells = args[0].shape[0]
+        # small parts: a thread that starts late takes fewer
+        self.threads.run(kernel, [tuple(x[a:b] if isinstance(x, np.ndarray) else x for x in args)
+                                  for a, b in self.threads.ranges(cells, cells, 4)])
 
     def update_scalar(self, value: np.ndarray, variance: np.ndarray, known: np.ndarray, measured: np.ndarray,
                       v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
@@ -110,8 +114,7 @@ class FusionSteps:
         out_v, out_var = np.empty(kn.shape, np.float32), np.empty(kn.shape, np.float32)
         out_known = np.empty(kn.shape, bool)
         floor = np.float32(params.variance_floor)
-        self.threads.run(_update1, [(f_v, f_var, kn, f_m, f_vn, obs, floor, out_v, out_var, out_known, a, b)
-                                    for a, b in self._cells(kn.size)])
+        self._run(_update1, (f_v, f_var, kn, f_m, f_vn, obs, floor, out_v, out_var, out_known))
         return out_v.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
     def update_vector_and_slope(self, value: tuple[np.ndarray, np.ndarray], variance: np.ndarray, known: np.ndarray,
@@ -129,9 +132,8 @@ class FusionSteps:
         out_x, out_y, out_var, root, px, py, dir_var = (np.empty(kn.shape, np.float32) for _ in range(7))
         out_known = np.empty(kn.shape, bool)
         floor = np.float32(params.variance_floor)
-        self.threads.run(_update_with_parts, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y,
-                                               out_var, out_known, root, px, py, dir_var, a, b)
-                                              for a, b in self._cells(kn.size)])
+        self._run(_update_with_parts, (f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var,
+                                       out_known, root, px, py, dir_var))
         slope = np.arctan(root)
         direction = np.arctan2(py, px)
         _nan_with(direction, slope)
@@ -150,8 +152,7 @@ class FusionSteps:
         out_known = np.empty(kn.shape, bool)
         f_vx, f_vy, f_var, f_mx, f_my, f_vn = flat
         floor = np.float32(params.variance_floor)
-        self.threads.run(_update, [(f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var,
-                                    out_known, a, b) for a, b in self._cells(kn.size)])
+        self._run(_update, (f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var, out_known))
         return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
 
 
