@@ -51,16 +51,15 @@ def _accumulate(xyz, rough, has_rough, scale, origin_ix, origin_iy, rows, cols, 
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _finish(acc, has_rough, min_points, count, valid, height, rough, spread, cell0,
-            cell1):  # pragma: no cover - compiled
-    """Every per-cell output of the sums of the cells ``cell0:cell1`` in one pass: the count, the
-    valid mask, the float32 means and the spread
+def _finish(acc, has_rough, min_points, count, valid, height, rough, spread):  # pragma: no cover - compiled
+    """Every per-cell output of the sums (of the cells of one part: each argument its slice) in one
+    pass: the count, the valid mask, the float32 means and the spread
     (:func:`slopemap.core.stages.spread_of`'s float64 operations in its order).
 
     The numpy path's NaNs to the bit: an empty cell's mean and spread are its 0 / 0 (computed, not
     a constant, which would carry another NaN's sign), and with ``min_points`` above 1 a cell
     with too few points takes the NaN that path assigns."""
-    for cell in range(cell0, cell1):
+    for cell in range(acc.shape[0]):
         n = acc[cell, _COUNT]
         count[cell] = np.int64(n)
         valid[cell] = n >= min_points
@@ -118,7 +117,9 @@ class PointBinning:
         count = np.empty(cells, np.int64)
         spread = np.empty(cells, np.float32)
         valid = np.empty(cells, bool)
-        self.threads.run(_finish, [(acc, has_rough, min_points, count, valid, channels[0], channels[-1], spread, c0, c1)
+        # each part its slices: a loop over whole arrays compiles to faster code than one between bounds
+        self.threads.run(_finish, [(acc[c0:c1], has_rough, min_points, count[c0:c1], valid[c0:c1],
+                                    channels[0, c0:c1], channels[-1, c0:c1], spread[c0:c1])
                                    for c0, c1 in self.threads.ranges(cells, cells, 4)])
         channels = channels.reshape(-1, rows, cols)
         n_outside = xyz.shape[0] - kept - nonfinite
