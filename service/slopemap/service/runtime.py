@@ -66,6 +66,7 @@ class Service:
         self.times = UpdateTimes()
         self.pipeline = Pipeline(cfg, self.counters, self.times, logger)
         self.sources = sources_of(cfg)  # as configured; a wildcard source stands for each key it matches
+        self._raw_sources = any(s.kind == "raw" for s in self.sources)  # raw clouds' kernels and workers
         self._concrete: dict[str, CloudInput] = {}  # concrete source by name, as their clouds arrive
         self.clouds = SourceSlots()
         self.source_stats = SourceStats()
@@ -306,7 +307,7 @@ class Service:
             cv2.setNumThreads(self.cfg.compute.threads)
         # OpenBLAS would spin a thread per core behind every rotation of the points
         self._blas_threads = cap_blas_threads(self.cfg.compute.threads)
-        if self.cfg.compute.segmentation_workers and any(s.kind == "raw" for s in self.sources):
+        if self.cfg.compute.segmentation_workers and self._raw_sources:
             # started first: their interpreters load while this one warms its own kernels up
             self.segmentation = SegmentationWorkers(self.cfg.input.ground_segmentation,
                                                     self.cfg.compute.segmentation_workers,
@@ -324,7 +325,7 @@ class Service:
         wire.warm_up_cdr()  # before ready: otherwise the first map pays ~30 ms of serialiser generation
         # compiled, loaded, or numpy: before ready; a raw cloud's kernels only where a source is raw
         kernels_note = kernels.warm_up(self.pipeline.mapper, self.log,
-                                       raw_clouds=any(s.kind == "raw" for s in self.sources))
+                                       raw_clouds=self._raw_sources)
         conf = build_zenoh_config(self.cfg.zenoh)
         self.session = session = zenoh.open(conf)
         keys = self.keys
