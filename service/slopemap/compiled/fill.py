@@ -39,7 +39,7 @@ def _after_in_columns(valid, after_c, col0, col1):  # pragma: no cover - compile
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_row, after_row,
-               last_row):  # pragma: no cover - compiled
+               last_row, todo):  # pragma: no cover - compiled
     """One pass over the rows ``row0:row1``, in place: holes of ``valid`` with a pair get their
     value in ``values`` and True in ``new_valid``; returns how many. Only cells valid before the
     pass are read (in any row) and only the range's holes are written, so the pass sees the
@@ -47,8 +47,9 @@ def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_
 
     The distances down the columns are :func:`_after_in_columns`'; those up them are kept row by
     row in ``last_row``, which starts from the ``max_cells`` rows above the range (a valid cell
-    farther up pairs with nothing). The scans along a row select rather than branch: a row's
-    filled cells come in runs of irregular length."""
+    farther up pairs with nothing). Which of a row's holes have a pair is one loop of selects
+    into ``todo`` (uint8), and only those holes are visited: on a sparse map most have none, and
+    a branch per cell on its pairs costs more than the selects."""
     channels, rows, cols = values.shape
     for j in range(cols):
         last_row[j] = -_FAR
@@ -65,15 +66,26 @@ def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_
         for j in range(cols - 1, -1, -1):
             nxt = j if valid[i, j] else nxt
             after_row[j] = nxt - j
+        # Which holes have a pair, and the rows' last valid cells: selects over the row, no branch.
+        some = 0
         for j in range(cols):
-            if valid[i, j]:
+            v = valid[i, j]
+            bc = i - last_row[j]
+            ac = np.int32(after_c[i, j])
+            pair = (before_row[j] <= max_cells) & (after_row[j] <= max_cells) | (bc <= max_cells) & (ac <= max_cells)
+            t = np.uint8(pair & (not v))
+            todo[j] = t
+            some += t
+            last_row[j] = i if v else last_row[j]
+        if some == 0:
+            continue
+        for j in range(cols):
+            if todo[j] == 0:
                 continue
             br, ar = before_row[j], after_row[j]
             bc, ac = i - last_row[j], np.int32(after_c[i, j])
             row_ok = br <= max_cells and ar <= max_cells
             col_ok = bc <= max_cells and ac <= max_cells
-            if not (row_ok or col_ok):
-                continue
             filled += 1
             new_valid[i, j] = True
             span_r = np.float32(br + ar)
@@ -95,8 +107,6 @@ def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_
                 for c in range(channels):
                     vb = values[c, i - bc, j]
                     values[c, i, j] = (values[c, i + ac, j] - vb) * t_c + vb
-        for j in range(cols):
-            last_row[j] = i if valid[i, j] else last_row[j]
     return filled
 
 
@@ -119,7 +129,7 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
         cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), mask.view(np.uint8), out[c])
     col_parts, row_parts = threads.ranges(cols, rows * cols, 4), threads.ranges(rows, rows * cols, 4)
     after_c = np.empty((rows, cols), np.int16)
-    row_bufs = [tuple(np.empty(cols, np.int32) for _ in range(3)) for _ in row_parts]
+    row_bufs = [(*(np.empty(cols, np.int32) for _ in range(3)), np.empty(cols, np.uint8)) for _ in row_parts]
     for _ in range(passes if max_cells >= 1 else 0):
         if mask.all() or not mask.any():
             break
