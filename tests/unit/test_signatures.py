@@ -25,7 +25,6 @@ ALLOWED: dict[str, str] = {
     # arrays, so each kernel takes its inputs, outputs and settings flat (see compiled/fusion.py).
     "slopemap/compiled/binning.py::_accumulate": "numba kernel",
     "slopemap/compiled/binning.py::_finish": "numba kernel",
-    "slopemap/compiled/fill.py::_fill_rows": "numba kernel",
     "slopemap/compiled/fusion.py::_variance_step": "numba kernel",
     "slopemap/compiled/fusion.py::_update": "numba kernel",
     "slopemap/compiled/fusion.py::_update1": "numba kernel",

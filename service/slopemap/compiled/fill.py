@@ -25,21 +25,27 @@ _FAR = 1 << 14
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _after_in_columns(valid, after_c, col0, col1):  # pragma: no cover - compiled
+def _after_in_columns(valid8, after_c, col0, col1):  # pragma: no cover - compiled
     """For the columns ``col0:col1``: each cell's distance down its column to the nearest valid
     cell at or after it, int16 (half the memory traffic of the one grid-sized temporary), ``_FAR``
-    where none is (or it is farther: no window reaches that far)."""
-    rows = valid.shape[0]
-    for j in range(col0, col1):
-        after_c[rows - 1, j] = 0 if valid[rows - 1, j] else _FAR
-    for i in range(rows - 2, -1, -1):
-        for j in range(col0, col1):
-            after_c[i, j] = 0 if valid[i, j] else min(after_c[i + 1, j] + 1, _FAR)
+    where none is (or it is farther: no window reaches that far). ``valid8`` is the mask as
+    uint8. The distances are carried from row to row in an array of the loop's own, over whole
+    1-D rows, with arithmetic in place of a select: the compiler knows no other array is that
+    one, and the loop compiles to vector code (over the grid's 2-D cells it did not)."""
+    rows = valid8.shape[0]
+    run = np.full(col1 - col0, np.int16(_FAR - 1))
+    for i in range(rows - 1, -1, -1):
+        v = valid8[i, col0:col1]
+        out = after_c[i, col0:col1]
+        for j in range(run.shape[0]):
+            d = run[j] + np.int16(1)
+            d = (d if d < np.int16(_FAR) else np.int16(_FAR)) * np.int16(1 - v[j])
+            run[j] = d
+            out[j] = d
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_row, after_row,
-               last_row, todo):  # pragma: no cover - compiled
+def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1):  # pragma: no cover - compiled
     """One pass over the rows ``row0:row1``, in place: holes of ``valid`` with a pair get their
     value in ``values`` and True in ``new_valid``; returns how many. Only cells valid before the
     pass are read (in any row) and only the range's holes are written, so the pass sees the
@@ -51,32 +57,38 @@ def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1, before_
     into ``todo`` (uint8), and only those holes are visited: on a sparse map most have none, and
     a branch per cell on its pairs costs more than the selects."""
     channels, rows, cols = values.shape
-    for j in range(cols):
-        last_row[j] = -_FAR
+    valid8 = valid.view(np.uint8)
+    # Made here, not passed in: the compiler then knows no other array is one of them, and
+    # compiles the loops over them to vector code.
+    before_row, after_row, last_row = np.empty(cols, np.int32), np.empty(cols, np.int32), np.full(cols, -_FAR, np.int32)
+    todo = np.empty(cols, np.uint8)
     for i in range(max(row0 - 1 - max_cells, 0), row0):
+        v = valid8[i]
         for j in range(cols):
-            last_row[j] = i if valid[i, j] else last_row[j]
+            last_row[j] = i if v[j] else last_row[j]
     filled = 0
     for i in range(row0, row1):
+        v = valid8[i]
+        ac_row = after_c[i]
         last = -_FAR
         for j in range(cols):
-            last = j if valid[i, j] else last
+            last = j if v[j] else last
             before_row[j] = j - last
         nxt = cols + _FAR
         for j in range(cols - 1, -1, -1):
-            nxt = j if valid[i, j] else nxt
+            nxt = j if v[j] else nxt
             after_row[j] = nxt - j
-        # Which holes have a pair, and the rows' last valid cells: selects over the row, no branch.
+        # Which holes have a pair, and the rows' last valid cells: selects over whole 1-D rows,
+        # no branch, so that the loop compiles to vector code.
         some = 0
         for j in range(cols):
-            v = valid[i, j]
             bc = i - last_row[j]
-            ac = np.int32(after_c[i, j])
+            ac = np.int32(ac_row[j])
             pair = (before_row[j] <= max_cells) & (after_row[j] <= max_cells) | (bc <= max_cells) & (ac <= max_cells)
-            t = np.uint8(pair & (not v))
+            t = np.uint8(pair) & (np.uint8(1) - v[j])
             todo[j] = t
             some += t
-            last_row[j] = i if v else last_row[j]
+            last_row[j] = i if v[j] else last_row[j]
         if some == 0:
             continue
         for j in range(cols):
@@ -129,14 +141,12 @@ def fill_holes(values: np.ndarray, valid: np.ndarray, *, max_cells: int, passes:
         cv2.copyTo(np.ascontiguousarray(stack[c], np.float32), mask.view(np.uint8), out[c])
     col_parts, row_parts = threads.ranges(cols, rows * cols, 4), threads.ranges(rows, rows * cols, 4)
     after_c = np.empty((rows, cols), np.int16)
-    row_bufs = [(*(np.empty(cols, np.int32) for _ in range(3)), np.empty(cols, np.uint8)) for _ in row_parts]
     for _ in range(passes if max_cells >= 1 else 0):
         if mask.all() or not mask.any():
             break
         new_mask = mask.copy()
-        threads.run(_after_in_columns, [(mask, after_c, c0, c1) for c0, c1 in col_parts])
-        filled = threads.run(_fill_rows, [(out, mask, max_cells, new_mask, after_c, r0, r1, *bufs)
-                                        for (r0, r1), bufs in zip(row_parts, row_bufs)])
+        threads.run(_after_in_columns, [(mask.view(np.uint8), after_c, c0, c1) for c0, c1 in col_parts])
+        filled = threads.run(_fill_rows, [(out, mask, max_cells, new_mask, after_c, r0, r1) for r0, r1 in row_parts])
         if sum(filled) == 0:
             break
         mask = new_mask
