@@ -16,7 +16,7 @@ from slopemap import compiled
 from slopemap.core import fusion, lethal, stages, traverse
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
-from slopemap.core.params import CoreParams, FusionParams, GridParams, LethalParams
+from slopemap.core.params import CoreParams, FusionParams, GridParams, LethalParams, TraverseParams
 from slopemap_lab.sim.drive import drive
 from slopemap_lab.sim.lidar import LidarOptions
 from slopemap_lab.sim.scenes import get_scene
@@ -162,6 +162,45 @@ def test_the_heading_cells_agree_to_the_bit(data, steep_deg, heading_bins):
     for a, b in zip(traverse.heading_cells(known, lethal_mask, slope, steep_rad, heading_bins),
                     compiled.KERNELS.heading_cells(known, lethal_mask, slope, steep_rad, heading_bins)):
         assert _same(a, b)
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), heading_bins=st.sampled_from([1, 2, 8, 16]), up=st.sampled_from([5.0, 25.0]),
+       down=st.sampled_from([10.0, 25.0]), roll=st.sampled_from([15.0, 30.0]))
+def test_the_exceeding_headings_agree_to_the_bit(data, heading_bins, up, down, roll):
+    n = data.draw(st.integers(0, 200))
+    # gradients about the limits' tangents, and NaN
+    grads = st.floats(-2, 2, width=32) | st.sampled_from([np.nan, float(np.float32(np.tan(np.radians(up))))])
+    gx, gy = (data.draw(hnp.arrays(np.float32, (n,), elements=grads)) for _ in range(2))
+    params = TraverseParams(heading_bins=heading_bins, max_pitch_up_deg=up, max_pitch_down_deg=down,
+                            max_roll_deg=roll)
+    assert _same(traverse.exceeding(gx, gy, params), compiled.KERNELS.exceeding(gx, gy, params))
+
+
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), kernel_cells=st.sampled_from([1, 3, 5, 7]), heading_bins=st.sampled_from([1, 2, 8, 16]))
+def test_the_blocked_headings_agree_to_the_bit(data, kernel_cells, heading_bins):
+    shape = (data.draw(st.integers(1, 40)), data.draw(st.integers(1, 40)))
+    # a bitmask as the traverse test leaves it before the blocks: some cells unknown or lethal
+    out = data.draw(hnp.arrays(np.uint16, shape, elements=st.sampled_from([0, 0, 0, 0xFFFF, (1 << heading_bins) - 1])))
+    mask = data.draw(hnp.arrays(bool, shape))
+    r0, c0 = data.draw(st.integers(0, shape[0] - 1)), data.draw(st.integers(0, shape[1] - 1))
+    mask[r0:r0 + data.draw(st.integers(0, 12)), c0:c0 + data.draw(st.integers(0, 12))] = True  # a patch to survive
+    cells = np.flatnonzero(mask)
+    # bins mostly set (whose patch survives the opening), scattered ones, and bins that match another
+    exceeds = data.draw(hnp.arrays(bool, (heading_bins, cells.size), elements=st.sampled_from([True, True, True, False])))
+    if cells.size and heading_bins > 1 and data.draw(st.booleans()):
+        exceeds[heading_bins // 2] = exceeds[0]
+    if cells.size:
+        rows, cols = np.divmod(cells, shape[1])
+        window = traverse._padded((slice(int(rows.min()), int(rows.max()) + 1),
+                                   slice(int(cols.min()), int(cols.max()) + 1)), shape, kernel_cells)
+    else:
+        window = (slice(0, shape[0]), slice(0, shape[1]))
+    a, b = out.copy(), out.copy()
+    traverse.block_headings(a, cells, exceeds, kernel_cells, window)
+    compiled.KERNELS.block_headings(b, cells, exceeds, kernel_cells, window)
+    assert _same(a, b)
 
 
 @_SETS

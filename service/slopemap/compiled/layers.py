@@ -1,8 +1,9 @@
 """Passes over the grid as compiled loops (numba), bit for bit the numpy and OpenCV path's: the
 spike test's candidates (:func:`slopemap.core.stages.spike_candidates`, around OpenCV's own
 dilation and erosion), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`),
-the cost layer (:func:`slopemap.core.lethal.cost_layer`) and the cells the traverse layers' test
-starts from (:func:`slopemap.core.traverse.heading_cells`).
+the cost layer (:func:`slopemap.core.lethal.cost_layer`), the cells the traverse layers' test
+starts from (:func:`slopemap.core.traverse.heading_cells`) and the headings it blocks, every
+bin's opening and closing at once (:func:`slopemap.core.traverse.block_headings`).
 
 Each reference makes several full-grid passes (a temporary per operation, on a map larger than the
 caches); each loop here reads its inputs once and writes its output once, with the same float32
@@ -18,8 +19,8 @@ import numba
 import numpy as np
 
 from slopemap.compiled import cache
-from slopemap.core import layers
-from slopemap.core.params import LethalParams
+from slopemap.core import layers, traverse
+from slopemap.core.params import LethalParams, TraverseParams
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
@@ -132,6 +133,108 @@ def heading_cells(known: np.ndarray, lethal_mask: np.ndarray, slope_rad: np.ndar
     return blocked.reshape(shape), steep.reshape(shape), candidate.reshape(shape)
 
 
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _exceeding(gx, gy, cos, sin, limits, out):  # pragma: no cover - compiled
+    """Row k of ``out`` (bool ``(N, M)``): p_k > t_up | p_k < -t_down | |r_k| > t_roll, the
+    tangents in ``limits`` (float32 ``(3,)``) and p_k, r_k as :func:`slopemap.core.traverse.exceeding`
+    computes them, each product, sum and difference rounded in float32; bin by bin over whole
+    rows, so the loop compiles to vector code."""
+    t_up, down, t_roll = limits[0], -limits[1], limits[2]
+    for k in range(cos.shape[0]):
+        c, s = cos[k], sin[k]
+        row = out[k]
+        for m in range(gx.shape[0]):
+            x, y = gx[m], gy[m]
+            p = x * c + y * s
+            r = y * c - x * s
+            row[m] = (p > t_up) | (p < down) | (abs(r) > t_roll)
+
+
+def exceeding(grad_x: np.ndarray, grad_y: np.ndarray, params: TraverseParams) -> np.ndarray:
+    """:func:`slopemap.core.traverse.exceeding`, compiled: same arguments, same result to the bit."""
+    gx = np.ascontiguousarray(grad_x, np.float32)
+    gy = np.ascontiguousarray(grad_y, np.float32)
+    cos, sin = traverse.heading_vectors(params.heading_bins)
+    limits = np.array(traverse.tangent_limits(params), np.float32)  # each as np.float32(t) rounds it
+    out = np.empty((params.heading_bins, gx.size), bool)
+    _exceeding(gx, gy, cos, sin, limits, out)
+    return out
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _packed_bins(cells, exceeds, width, row0, col0, packed):  # pragma: no cover - compiled
+    """``packed`` (uint16 crop, 0 on entry): bit k on the cell of each ``cells[m]`` (flat index into
+    a grid ``width`` wide; the crop starts at ``(row0, col0)``) with ``exceeds[k, m]``. The bits
+    are gathered bin by bin, along the rows of ``exceeds``, then set cell by cell."""
+    m = cells.shape[0]
+    bits = np.zeros(m, np.uint16)
+    for k in range(exceeds.shape[0]):
+        row = exceeds[k].view(np.uint8)
+        for j in range(m):
+            bits[j] |= np.uint16(row[j] << k)
+    for j in range(m):
+        packed[cells[j] // width - row0, cells[j] % width - col0] = bits[j]
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _square(src, half, grow):  # pragma: no cover - compiled
+    """Each bit plane of ``src`` (uint16 2-D) eroded (AND over the window) or, with ``grow``,
+    dilated (OR) by the square of side ``2 half + 1``, clipped to the array: OpenCV's border,
+    where the cells beyond the edge neither erode nor dilate. Rows, then columns (a square is
+    the product of its two intervals), over whole 1-D rows of arrays made here."""
+    rows, cols = src.shape
+    ident = np.uint16(0) if grow else np.uint16(0xFFFF)
+    across = np.empty((rows, cols), np.uint16)
+    for r in range(rows):
+        s, t = src[r], across[r]
+        t[:] = ident
+        for d in range(-half, half + 1):
+            lo, hi = max(0, -d), min(cols, cols - d)
+            # slices, not s[c + d]: an index that may be negative is wrapped, cell by cell
+            here, there = t[lo:hi], s[lo + d:hi + d]
+            if grow:
+                for c in range(here.shape[0]):
+                    here[c] |= there[c]
+            else:
+                for c in range(here.shape[0]):
+                    here[c] &= there[c]
+    out = np.empty((rows, cols), np.uint16)
+    for r in range(rows):
+        o = out[r]
+        o[:] = ident
+        for rr in range(max(0, r - half), min(rows, r + half + 1)):
+            t = across[rr]
+            if grow:
+                for c in range(cols):
+                    o[c] |= t[c]
+            else:
+                for c in range(cols):
+                    o[c] &= t[c]
+    return out
+
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _opened_closed(packed, half):  # pragma: no cover - compiled
+    """:func:`slopemap.core.lethal.open_close` of every bit plane of ``packed`` at once."""
+    opened = _square(_square(packed, half, False), half, True)
+    return _square(_square(opened, half, True), half, False)
+
+
+def block_headings(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kernel_cells: int,
+                   window: tuple[slice, slice]) -> None:
+    """:func:`slopemap.core.traverse.block_headings`, compiled: same arguments, the same ``out`` to
+    the bit. Every bin's cells are packed into one uint16 crop of ``window`` and cleaned together:
+    on bit planes, an erosion is an AND over the kernel's window and a dilation an OR, so one
+    opening and closing of the crop gives every bin's."""
+    rows, cols = window
+    packed = np.zeros((rows.stop - rows.start, cols.stop - cols.start), np.uint16)
+    _packed_bins(np.ascontiguousarray(cells, np.int64), np.ascontiguousarray(exceeds, bool), out.shape[1],
+                 rows.start, cols.start, packed)
+    cleaned = _opened_closed(packed, kernel_cells // 2) if kernel_cells > 1 else packed
+    view = out[rows, cols]
+    np.bitwise_or(view, cleaned, out=view)
+
+
 def warm_up() -> None:
     """Compile (or load from the on-disk cache) before the first real cloud needs it."""
     h = np.zeros((3, 3), np.float32)
@@ -139,6 +242,10 @@ def warm_up() -> None:
     gradient_norm(h, h, ok)
     spike_candidates(h, ok, 0.5)
     heading_cells(ok, ok, h, 0.2, 16)
+    exceeding(np.zeros(2, np.float32), np.ones(2, np.float32), TraverseParams())
+    for kernel_cells in (1, 3):
+        block_headings(np.zeros((3, 3), np.uint16), np.array([4]), np.ones((2, 1), bool), kernel_cells,
+                       (slice(0, 3), slice(0, 3)))
     for graded in (False, True):
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded), ok)
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded))

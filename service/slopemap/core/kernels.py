@@ -1,7 +1,7 @@
 """The loops that touch every point or every cell, as one swappable set: binning, the spike
 test's candidates and the hole fill (step 1), the fusion steps (steps 2 and 3), the
-slope of the fused gradient and the roughness gradient's norm, the cost layer (step 4) and the
-cells the traverse layers' per-heading test starts from.
+slope of the fused gradient and the roughness gradient's norm, the cost layer (step 4), the
+cells the traverse layers' per-heading test starts from and the headings it blocks.
 
 :data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
 :mod:`slopemap.core.fusion`). A faster set may replace it (``slopemap.compiled`` holds one built
@@ -24,8 +24,8 @@ class Kernels:
     """``bin_points``, ``spike_candidates``, ``fill_holes``, ``slope_of_gradient`` and
     ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures, ``update_vector``,
     ``update_scalar`` and ``update_vector_and_slope`` with :mod:`slopemap.core.fusion`'s,
-    ``cost_layer`` with :mod:`slopemap.core.lethal`'s, ``heading_cells`` with
-    :mod:`slopemap.core.traverse`'s."""
+    ``cost_layer`` with :mod:`slopemap.core.lethal`'s, ``heading_cells``, ``exceeding`` and
+    ``block_headings`` with :mod:`slopemap.core.traverse`'s."""
 
     name: str
     bin_points: Callable[..., stages.Binned]
@@ -39,6 +39,8 @@ class Kernels:
     gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
     spike_candidates: Callable[..., np.ndarray] = stages.spike_candidates
     heading_cells: Callable[..., tuple] = traverse.heading_cells
+    exceeding: Callable[..., np.ndarray] = traverse.exceeding
+    block_headings: Callable[..., None] = traverse.block_headings
     update_vector_and_slope: Callable[..., tuple] = fusion.update_vector_and_slope
     cost_layer: Callable[..., np.ndarray] = lethal.cost_layer
 

@@ -179,8 +179,9 @@ def heading_cells(known: np.ndarray, lethal_mask: np.ndarray, slope_rad: np.ndar
 
 def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraverseParams,
                      kernel_cells: int, *,
-                     cells_of: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] = heading_cells
-                     ) -> np.ndarray:
+                     cells_of: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] = heading_cells,
+                     exceeding_of: Callable[..., np.ndarray] | None = None,
+                     block: Callable[..., None] | None = None) -> np.ndarray:
     """The headings a vehicle may not take on each cell, as a bitmask.
 
     Per bin k: raw_k = exceeds_k & known & ~lethal; cleaned_k = open_close(raw_k, kernel_cells) & known
@@ -199,6 +200,8 @@ def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraversePa
         params: the limits and N = ``heading_bins``.
         kernel_cells: side of the opening/closing kernel, cells (:meth:`LethalParams.kernel_cells`).
         cells_of: :func:`heading_cells`, or a twin of it that gives the same bits (a ``Kernels`` set's).
+        exceeding_of, block: :func:`exceeding` and :func:`block_headings` (None), or twins of
+            them that give the same bits.
 
     Returns:
         uint16 ``(H, W)``: bit k set = heading psi_k blocked; bits >= N are 0 on known cells;
@@ -211,14 +214,15 @@ def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraversePa
     cells = np.flatnonzero(candidate)
     if cells.size == 0:
         return out
-    exceeds = exceeding(np.take(grad_x, cells), np.take(grad_y, cells), params)
+    exceeds = (exceeding_of or exceeding)(np.take(grad_x, cells), np.take(grad_y, cells), params)
     unsure = ~np.asarray(ascent.dir_known, bool) & steep
     if unsure.any():  # paper fusion only: steep cells without a direction exceed in every bin
         slope_c = np.take(slope_rad, cells).astype(np.float32, copy=False)
         exceeds |= np.take(unsure, cells) & (np.tan(slope_c) > np.float32(t_min))
     # Every bin's raw cells lie in the candidates' bounding box.
     x, y, w, h = cv2.boundingRect(ops.mask8(candidate))
-    _block(out, cells, exceeds, kernel_cells, _padded((slice(y, y + h), slice(x, x + w)), out.shape, kernel_cells))
+    (block or block_headings)(out, cells, exceeds, kernel_cells,
+                              _padded((slice(y, y + h), slice(x, x + w)), out.shape, kernel_cells))
     return out
 
 
@@ -228,9 +232,10 @@ def _cell_code(known: np.ndarray, lethal_mask: np.ndarray) -> np.ndarray:
     return cv2.add(known8, cv2.bitwise_and(known8, ops.mask8(lethal_mask)))
 
 
-def _block(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kernel_cells: int,
-           window: tuple[slice, slice]) -> None:
-    """Sets bit k of ``out`` on open_close(raw_k), raw_k = ``cells[exceeds[k]]``; in place.
+def block_headings(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kernel_cells: int,
+                   window: tuple[slice, slice]) -> None:
+    """Sets bit k of ``out`` (uint16 ``(H, W)``) on open_close(raw_k), raw_k = ``cells[exceeds[k]]``
+    (``cells``: ``(M,)`` sorted flat indices; ``exceeds``: bool ``(N, M)``); in place.
 
     ``window`` holds every cell of ``cells``, padded as :func:`open_close_cells` pads. The
     ``& known`` of cleaned_k is left out: an unknown cell already has every bit, so OR-ing into it
