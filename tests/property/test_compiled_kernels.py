@@ -177,6 +177,20 @@ def test_the_exceeding_headings_agree_to_the_bit(data, heading_bins, up, down, r
     assert _same(traverse.exceeding(gx, gy, params), compiled.KERNELS.exceeding(gx, gy, params))
 
 
+def test_blocked_headings_on_grids_narrower_than_the_kernel_agree_to_the_bit():
+    rng = np.random.default_rng(7)
+    for rows in range(1, 5):
+        for cols in range(1, 5):
+            for _ in range(20):
+                cells = np.flatnonzero(rng.random((rows, cols)) < 0.8)
+                exceeds = rng.random((16, cells.size)) < 0.9
+                a, b = np.zeros((rows, cols), np.uint16), np.zeros((rows, cols), np.uint16)
+                window = (slice(0, rows), slice(0, cols))
+                traverse.block_headings(a, cells, exceeds, 7, window)
+                compiled.KERNELS.block_headings(b, cells, exceeds, 7, window)
+                assert _same(a, b), (rows, cols)
+
+
 @settings(max_examples=300, deadline=None)
 @given(data=st.data(), kernel_cells=st.sampled_from([1, 3, 5, 7]), heading_bins=st.sampled_from([1, 2, 8, 16]))
 def test_the_blocked_headings_agree_to_the_bit(data, kernel_cells, heading_bins):

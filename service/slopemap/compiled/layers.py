@@ -190,6 +190,8 @@ def _square(src, half, grow):  # pragma: no cover - compiled
         t[:] = ident
         for d in range(-half, half + 1):
             lo, hi = max(0, -d), min(cols, cols - d)
+            if lo >= hi:  # the window reaches past a crop narrower than it (a negative bound would wrap)
+                continue
             # slices, not s[c + d]: an index that may be negative is wrapped, cell by cell
             here, there = t[lo:hi], s[lo + d:hi + d]
             if grow:
