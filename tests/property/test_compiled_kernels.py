@@ -165,6 +165,21 @@ def test_the_heading_cells_agree_to_the_bit(data, steep_deg, heading_bins):
 
 
 @settings(max_examples=300, deadline=None)
+@given(data=st.data(), max_step_m=st.sampled_from([0.1, 0.3, 1.0]), radius_cells=st.integers(1, 3))
+def test_the_spike_verdicts_agree_to_the_bit(data, max_step_m, radius_cells):
+    shape = (data.draw(st.integers(1, 30)), data.draw(st.integers(1, 30)))
+    # heights on a few levels a step apart, so that cells stand out of their neighbours
+    levels = st.sampled_from([0.0, 0.0, 0.0, 0.05, float(np.float32(max_step_m)), 2 * max_step_m, -max_step_m, 5.0])
+    height = data.draw(hnp.arrays(np.float32, shape, elements=levels))
+    valid = data.draw(hnp.arrays(bool, shape, elements=st.sampled_from([True, True, True, False])))
+    height[~valid] = np.nan
+    candidates = data.draw(hnp.arrays(bool, shape)) & valid
+    a = stages.spike_verdicts(height, valid, candidates, max_step_m, radius_cells)
+    b = compiled.KERNELS.spike_verdicts(height, valid, candidates, max_step_m, radius_cells)
+    assert _same(a, b)
+
+
+@settings(max_examples=300, deadline=None)
 @given(data=st.data(), heading_bins=st.sampled_from([1, 2, 8, 16]), up=st.sampled_from([5.0, 25.0]),
        down=st.sampled_from([10.0, 25.0]), roll=st.sampled_from([15.0, 30.0]))
 def test_the_exceeding_headings_agree_to_the_bit(data, heading_bins, up, down, roll):

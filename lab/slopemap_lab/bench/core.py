@@ -68,7 +68,8 @@ def mapper_instant(mapper: SlopeMapper, xyz: np.ndarray, rough: np.ndarray, pose
                                    p.grid.cells)
     binned = bin_cloud(xyz, rough, ix0, iy0, p, mapper.kernels)
     spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m,
-                                candidates_of=mapper.kernels.spike_candidates) \
+                                candidates_of=mapper.kernels.spike_candidates,
+                                verdicts_of=mapper.kernels.spike_verdicts) \
         | stages.mixed_cells(binned, p.instant.spike_max_m)
     return instant_map(stages.without_cells(binned, spikes), None, p, mapper.kernels)
 
@@ -137,7 +138,8 @@ def _case(n_points: int, rings: int, resolution_m: float, size_m: float, repeats
         "bin": (bin_, lambda: bin_(k)),
         "spike_test": (lambda: stages.spike_cells(binned.height, binned.valid, params.instant.spike_max_m),
                        lambda: stages.spike_cells(binned.height, binned.valid, params.instant.spike_max_m,
-                                                  candidates_of=k.spike_candidates)),
+                                                  candidates_of=k.spike_candidates,
+                                                  verdicts_of=k.spike_verdicts)),
         "fill_holes": (lambda: stages.fill_holes(channels, binned.valid, max_cells=max_cells),
                        lambda: k.fill_holes(channels, binned.valid, max_cells=max_cells)),
         "smooth": (lambda: stages.smooth_masked(filled[0], valid), None),

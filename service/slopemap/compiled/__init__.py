@@ -90,7 +90,8 @@ def warm_up(*, raw_clouds: bool = True) -> str:
 KERNELS = Kernels("compiled", binning.bin_points, fill.fill_holes, fusion.update_vector, fusion.update_scalar,
                   warm_up, fusion.slope_of_gradient, gradient_norm=layers.gradient_norm,
                   update_vector_and_slope=fusion.update_vector_and_slope, cost_layer=layers.cost_layer,
-                  spike_candidates=layers.spike_candidates, heading_cells=layers.heading_cells,
+                  spike_candidates=layers.spike_candidates, spike_verdicts=layers.spike_verdicts,
+                  heading_cells=layers.heading_cells,
                   exceeding=layers.exceeding, block_headings=layers.block_headings)
 
 

@@ -1,6 +1,6 @@
 """Passes over the grid as compiled loops (numba), bit for bit the numpy and OpenCV path's: the
 spike test's candidates (:func:`slopemap.core.stages.spike_candidates`, around OpenCV's own
-dilation and erosion), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`),
+dilation and erosion) and its verdicts on them (:func:`slopemap.core.stages.spike_verdicts`), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`),
 the cost layer (:func:`slopemap.core.lethal.cost_layer`), the cells the traverse layers' test
 starts from (:func:`slopemap.core.traverse.heading_cells`) and the headings it blocks, every
 bin's opening and closing at once (:func:`slopemap.core.traverse.block_headings`).
@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from slopemap.compiled import cache
-from slopemap.core import layers, traverse
+from slopemap.core import layers, stages, traverse
 from slopemap.core.params import LethalParams, TraverseParams
 
 
@@ -56,6 +56,43 @@ def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, r
     _steps_out(h.reshape(-1), np.ascontiguousarray(valid, bool).reshape(-1), top.reshape(-1), bottom.reshape(-1),
                np.float32(max_step_m), out.reshape(-1))
     return out
+
+@numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
+def _verdicts(h, valid, candidates, step, counts, spikes):  # pragma: no cover - compiled
+    """``spikes`` (bool ``(H, W)``, False on entry): the ``candidates`` whose observed neighbours
+    lie more than ``step`` (float32) below or above them as :func:`slopemap.core.stages.spike_verdicts`
+    counts them, the differences in float32; ``counts`` is ``(radius, cells a cluster's others
+    may hold, neighbours that make a cluster a spike)``."""
+    rows, cols = h.shape
+    radius, allowed, many = counts[0], counts[1], counts[2]
+    for r in range(rows):
+        for c in range(cols):
+            if not candidates[r, c]:
+                continue
+            mine = h[r, c]
+            low, high = mine - step, mine + step
+            seen = below = above = 0
+            for rr in range(max(r - radius, 0), min(r + radius + 1, rows)):
+                for cc in range(max(c - radius, 0), min(c + radius + 1, cols)):
+                    if (rr != r or cc != c) and valid[rr, cc]:
+                        v = h[rr, cc]
+                        seen += 1
+                        below += v < low
+                        above += v > high
+            spikes[r, c] = seen > 0 and (below == seen or above == seen
+                                         or (below >= many and seen - below <= allowed)
+                                         or (above >= many and seen - above <= allowed))
+
+
+def spike_verdicts(height: np.ndarray, valid: np.ndarray, candidates: np.ndarray, max_step_m: float,
+                   radius_cells: int) -> np.ndarray:
+    """:func:`slopemap.core.stages.spike_verdicts`, compiled: same arguments, same result to the bit."""
+    spikes = np.zeros(np.shape(valid), bool)
+    counts = np.array([radius_cells, stages.SPIKE_CLUSTER_CELLS - 1, stages.SPIKE_CLUSTER_NEIGHBOURS], np.int64)
+    _verdicts(np.ascontiguousarray(height, np.float32), np.ascontiguousarray(valid, bool),
+              np.ascontiguousarray(candidates, bool), np.float32(max_step_m), counts, spikes)
+    return spikes
+
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
@@ -243,6 +280,7 @@ def warm_up() -> None:
     ok = np.ones((3, 3), bool)
     gradient_norm(h, h, ok)
     spike_candidates(h, ok, 0.5)
+    spike_verdicts(h, ok, ok, 0.5, 2)
     heading_cells(ok, ok, h, 0.2, 16)
     exceeding(np.zeros(2, np.float32), np.ones(2, np.float32), TraverseParams())
     for kernel_cells in (1, 3):

@@ -1,5 +1,5 @@
 """The loops that touch every point or every cell, as one swappable set: binning, the spike
-test's candidates and the hole fill (step 1), the fusion steps (steps 2 and 3), the
+test (its candidates and its verdicts) and the hole fill (step 1), the fusion steps (steps 2 and 3), the
 slope of the fused gradient and the roughness gradient's norm, the cost layer (step 4), the
 cells the traverse layers' per-heading test starts from and the headings it blocks.
 
@@ -21,7 +21,7 @@ from slopemap.core import fusion, lethal, stages, traverse
 
 @dataclasses.dataclass(frozen=True)
 class Kernels:
-    """``bin_points``, ``spike_candidates``, ``fill_holes``, ``slope_of_gradient`` and
+    """``bin_points``, ``spike_candidates``, ``spike_verdicts``, ``fill_holes``, ``slope_of_gradient`` and
     ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures, ``update_vector``,
     ``update_scalar`` and ``update_vector_and_slope`` with :mod:`slopemap.core.fusion`'s,
     ``cost_layer`` with :mod:`slopemap.core.lethal`'s, ``heading_cells``, ``exceeding`` and
@@ -38,6 +38,7 @@ class Kernels:
     slope_of_gradient: Callable[..., tuple] = stages.slope_of_gradient
     gradient_norm: Callable[..., np.ndarray] = stages.gradient_norm
     spike_candidates: Callable[..., np.ndarray] = stages.spike_candidates
+    spike_verdicts: Callable[..., np.ndarray] = stages.spike_verdicts
     heading_cells: Callable[..., tuple] = traverse.heading_cells
     exceeding: Callable[..., np.ndarray] = traverse.exceeding
     block_headings: Callable[..., None] = traverse.block_headings

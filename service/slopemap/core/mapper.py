@@ -100,7 +100,8 @@ class SlopeMapper:
         binned = bin_cloud(xyz_map, roughness, ix0, iy0, p, self.kernels)
         # a wild return's cell is a hole, not ground, before anything reads the cloud's cells
         spikes = stages.spike_cells(binned.height, binned.valid, p.instant.spike_max_m,
-                                    candidates_of=self.kernels.spike_candidates) \
+                                    candidates_of=self.kernels.spike_candidates,
+                                    verdicts_of=self.kernels.spike_verdicts) \
             | stages.mixed_cells(binned, p.instant.spike_max_m)
         binned = stages.without_cells(binned, spikes)
         barrier = None

@@ -117,7 +117,8 @@ def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, r
 
 
 def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2, *,
-                candidates_of: Callable[..., np.ndarray] = spike_candidates) -> np.ndarray:
+                candidates_of: Callable[..., np.ndarray] = spike_candidates,
+                verdicts_of: Callable[..., np.ndarray] | None = None) -> np.ndarray:
     """Observed cells that stand out of their neighbourhood: wild returns, not ground.
 
     Parameters
@@ -133,6 +134,8 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
         Half the side of the square neighbourhood, cells.
     candidates_of : callable
         :func:`spike_candidates`, or a twin of it that gives the same bits (a ``Kernels`` set's).
+    verdicts_of : callable, optional
+        :func:`spike_verdicts` (None), or a twin of it that gives the same bits.
 
     Returns
     -------
@@ -148,9 +151,18 @@ def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius
     h = height.astype(np.float32, copy=False)
     # Only a cell with a neighbour more than the step below or above it is looked at cell by cell.
     candidates = candidates_of(h, valid, max_step_m, radius_cells)
-    spikes = np.zeros(valid.shape, bool)
     if not candidates.any():  # the usual cloud: cheaper than finding no index
-        return spikes
+        return np.zeros(valid.shape, bool)
+    return (verdicts_of or spike_verdicts)(h, valid, candidates, max_step_m, radius_cells)
+
+
+def spike_verdicts(height: np.ndarray, valid: np.ndarray, candidates: np.ndarray, max_step_m: float,
+                   radius_cells: int) -> np.ndarray:
+    """Which ``candidates`` (bool ``(H, W)``) :func:`spike_cells` calls spikes, each tested on its
+    own against the observed cells round it; ``height`` float32 ``(H, W)``, m, the others as
+    :func:`spike_cells` takes them. Returns bool ``(H, W)``."""
+    h = height.astype(np.float32, copy=False)
+    spikes = np.zeros(valid.shape, bool)
     rows, cols = np.nonzero(candidates)
     d = np.arange(-radius_cells, radius_cells + 1)
     dr, dc = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
