@@ -68,7 +68,7 @@ def traverse_layers(slope: Slope, rough: Roughness, lethal_map: Lethal, tp: Trav
         layers.HEADINGS_BLOCKED: traverse.headings_blocked(ascent, lethal_map.mask, tp, kernel_cells,
                                                            cells_of=kernels.heading_cells,
                                                            exceeding_of=kernels.exceeding,
-                                                           block=kernels.block_headings),
+                                                           blocks_of=kernels.block_headings),
         layers.SPEED_LIMIT: traverse.speed_limit(slope.slope_rad, slope.known, lethal_map.mask, rough.value,
                                                  rough.known, tp),
     }

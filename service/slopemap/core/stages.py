@@ -116,46 +116,6 @@ def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, r
         return valid & ((h - bottom > max_step_m) | (top - h > max_step_m))
 
 
-def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2, *,
-                candidates_of: Callable[..., np.ndarray] = spike_candidates,
-                verdicts_of: Callable[..., np.ndarray] | None = None) -> np.ndarray:
-    """Observed cells that stand out of their neighbourhood: wild returns, not ground.
-
-    Parameters
-    ----------
-    height : ndarray, shape (H, W), float32
-        Per-cell height, m; NaN where nothing was observed, as :class:`Binned` has it.
-    valid : ndarray, shape (H, W), bool
-        Observed cells (those with a finite height).
-    max_step_m : float
-        How far, m, a cell may rise above (or sink below) the observed cells within
-        ``radius_cells`` of it. 0 turns the test off.
-    radius_cells : int
-        Half the side of the square neighbourhood, cells.
-    candidates_of : callable
-        :func:`spike_candidates`, or a twin of it that gives the same bits (a ``Kernels`` set's).
-    verdicts_of : callable, optional
-        :func:`spike_verdicts` (None), or a twin of it that gives the same bits.
-
-    Returns
-    -------
-    ndarray, shape (H, W), bool
-        The cells more than ``max_step_m`` above (below) every observed neighbour, or every one
-        but the ``SPIKE_CLUSTER_CELLS - 1`` others of a wild cluster when at least
-        ``SPIKE_CLUSTER_NEIGHBOURS`` lie that far below (above). A cell with no observed neighbour
-        is never one: nothing says it is wrong. On a slope every cell has neighbours uphill and
-        downhill, and at a step edge its own side, so only a peak or pit of a few cells is a spike.
-    """
-    if max_step_m <= 0:
-        return np.zeros(valid.shape, bool)
-    h = height.astype(np.float32, copy=False)
-    # Only a cell with a neighbour more than the step below or above it is looked at cell by cell.
-    candidates = candidates_of(h, valid, max_step_m, radius_cells)
-    if not candidates.any():  # the usual cloud: cheaper than finding no index
-        return np.zeros(valid.shape, bool)
-    return (verdicts_of or spike_verdicts)(h, valid, candidates, max_step_m, radius_cells)
-
-
 def spike_verdicts(height: np.ndarray, valid: np.ndarray, candidates: np.ndarray, max_step_m: float,
                    radius_cells: int) -> np.ndarray:
     """Which ``candidates`` (bool ``(H, W)``) :func:`spike_cells` calls spikes, each tested on its
@@ -184,6 +144,46 @@ def spike_verdicts(height: np.ndarray, valid: np.ndarray, candidates: np.ndarray
                           | ((above >= many) & (seen_n - above <= allowed)))
     spikes[rows[hit], cols[hit]] = True
     return spikes
+
+
+def spike_cells(height: np.ndarray, valid: np.ndarray, max_step_m: float, radius_cells: int = 2, *,
+                candidates_of: Callable[..., np.ndarray] = spike_candidates,
+                verdicts_of: Callable[..., np.ndarray] = spike_verdicts) -> np.ndarray:
+    """Observed cells that stand out of their neighbourhood: wild returns, not ground.
+
+    Parameters
+    ----------
+    height : ndarray, shape (H, W), float32
+        Per-cell height, m; NaN where nothing was observed, as :class:`Binned` has it.
+    valid : ndarray, shape (H, W), bool
+        Observed cells (those with a finite height).
+    max_step_m : float
+        How far, m, a cell may rise above (or sink below) the observed cells within
+        ``radius_cells`` of it. 0 turns the test off.
+    radius_cells : int
+        Half the side of the square neighbourhood, cells.
+    candidates_of : callable
+        :func:`spike_candidates`, or a twin of it that gives the same bits (a ``Kernels`` set's).
+    verdicts_of : callable
+        :func:`spike_verdicts`, or a twin of it that gives the same bits.
+
+    Returns
+    -------
+    ndarray, shape (H, W), bool
+        The cells more than ``max_step_m`` above (below) every observed neighbour, or every one
+        but the ``SPIKE_CLUSTER_CELLS - 1`` others of a wild cluster when at least
+        ``SPIKE_CLUSTER_NEIGHBOURS`` lie that far below (above). A cell with no observed neighbour
+        is never one: nothing says it is wrong. On a slope every cell has neighbours uphill and
+        downhill, and at a step edge its own side, so only a peak or pit of a few cells is a spike.
+    """
+    if max_step_m <= 0:
+        return np.zeros(valid.shape, bool)
+    h = height.astype(np.float32, copy=False)
+    # Only a cell with a neighbour more than the step below or above it is looked at cell by cell.
+    candidates = candidates_of(h, valid, max_step_m, radius_cells)
+    if not candidates.any():  # the usual cloud: cheaper than finding no index
+        return np.zeros(valid.shape, bool)
+    return verdicts_of(h, valid, candidates, max_step_m, radius_cells)
 
 
 def without_cells(binned: Binned, cells: np.ndarray) -> Binned:

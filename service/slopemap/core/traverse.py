@@ -177,61 +177,6 @@ def heading_cells(known: np.ndarray, lethal_mask: np.ndarray, slope_rad: np.ndar
     return blocked, steep, steep & (code == 1).reshape(steep.shape)
 
 
-def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraverseParams,
-                     kernel_cells: int, *,
-                     cells_of: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] = heading_cells,
-                     exceeding_of: Callable[..., np.ndarray] | None = None,
-                     block: Callable[..., None] | None = None) -> np.ndarray:
-    """The headings a vehicle may not take on each cell, as a bitmask.
-
-    Per bin k: raw_k = exceeds_k & known & ~lethal; cleaned_k = open_close(raw_k, kernel_cells) & known
-    (the lethal map's opening then closing, so the bins are as free of specks and gaps as the
-    lethal map); blocked_k = cleaned_k | lethal. A known cell whose direction is not known (paper
-    fusion) and whose tan(slope) exceeds the smallest of the three tangent limits exceeds in every
-    bin: which headings are safe there cannot be told.
-
-    Only a cell steeper than the smallest limit can exceed in any bin (|p_k|, |r_k| <= |g|), so
-    the test runs on those cells alone, and the morphology only for bins with such cells, on a
-    crop around them (:func:`open_close_cells`); the result is the full-image one.
-
-    Args:
-        ascent: the fused slope: the ascent vector, its slope, and where they are known.
-        lethal_mask: bool ``(H, W)``, lethal cells (a subset of ``ascent.known``).
-        params: the limits and N = ``heading_bins``.
-        kernel_cells: side of the opening/closing kernel, cells (:meth:`LethalParams.kernel_cells`).
-        cells_of: :func:`heading_cells`, or a twin of it that gives the same bits (a ``Kernels`` set's).
-        exceeding_of, block: :func:`exceeding` and :func:`block_headings` (None), or twins of
-            them that give the same bits.
-
-    Returns:
-        uint16 ``(H, W)``: bit k set = heading psi_k blocked; bits >= N are 0 on known cells;
-        lethal cells have all N bits set; unknown cells are :data:`layers.UNKNOWN_U16`.
-    """
-    grad_x, grad_y, slope_rad, known = ascent.grad_x, ascent.grad_y, ascent.slope_rad, ascent.known
-    t_min = min(tangent_limits(params))
-    out, steep, candidate = cells_of(known, lethal_mask, slope_rad, math.atan(t_min) - PREFILTER_MARGIN_RAD,
-                                     params.heading_bins)
-    cells = np.flatnonzero(candidate)
-    if cells.size == 0:
-        return out
-    exceeds = (exceeding_of or exceeding)(np.take(grad_x, cells), np.take(grad_y, cells), params)
-    unsure = ~np.asarray(ascent.dir_known, bool) & steep
-    if unsure.any():  # paper fusion only: steep cells without a direction exceed in every bin
-        slope_c = np.take(slope_rad, cells).astype(np.float32, copy=False)
-        exceeds |= np.take(unsure, cells) & (np.tan(slope_c) > np.float32(t_min))
-    # Every bin's raw cells lie in the candidates' bounding box.
-    x, y, w, h = cv2.boundingRect(ops.mask8(candidate))
-    (block or block_headings)(out, cells, exceeds, kernel_cells,
-                              _padded((slice(y, y + h), slice(x, x + w)), out.shape, kernel_cells))
-    return out
-
-
-def _cell_code(known: np.ndarray, lethal_mask: np.ndarray) -> np.ndarray:
-    """uint8 2-D: 0 unknown, 1 known and not lethal, 2 lethal (and known)."""
-    known8 = ops.mask8(known)
-    return cv2.add(known8, cv2.bitwise_and(known8, ops.mask8(lethal_mask)))
-
-
 def block_headings(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kernel_cells: int,
                    window: tuple[slice, slice]) -> None:
     """Sets bit k of ``out`` (uint16 ``(H, W)``) on open_close(raw_k), raw_k = ``cells[exceeds[k]]``
@@ -271,6 +216,60 @@ def block_headings(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kern
             rows, cols, cleaned = hit
             view = out[rows, cols]
             np.bitwise_or(view, np.uint16(1 << k), out=view, where=cleaned)
+
+
+def headings_blocked(ascent: Ascent, lethal_mask: np.ndarray, params: TraverseParams,
+                     kernel_cells: int, *,
+                     cells_of: Callable[..., tuple[np.ndarray, np.ndarray, np.ndarray]] = heading_cells,
+                     exceeding_of: Callable[..., np.ndarray] = exceeding,
+                     blocks_of: Callable[..., None] = block_headings) -> np.ndarray:
+    """The headings a vehicle may not take on each cell, as a bitmask.
+
+    Per bin k: raw_k = exceeds_k & known & ~lethal; cleaned_k = open_close(raw_k, kernel_cells) & known
+    (the lethal map's opening then closing, so the bins are as free of specks and gaps as the
+    lethal map); blocked_k = cleaned_k | lethal. A known cell whose direction is not known (paper
+    fusion) and whose tan(slope) exceeds the smallest of the three tangent limits exceeds in every
+    bin: which headings are safe there cannot be told.
+
+    Only a cell steeper than the smallest limit can exceed in any bin (|p_k|, |r_k| <= |g|), so
+    the test runs on those cells alone, and the morphology only for bins with such cells, on a
+    crop around them (:func:`open_close_cells`); the result is the full-image one.
+
+    Args:
+        ascent: the fused slope: the ascent vector, its slope, and where they are known.
+        lethal_mask: bool ``(H, W)``, lethal cells (a subset of ``ascent.known``).
+        params: the limits and N = ``heading_bins``.
+        kernel_cells: side of the opening/closing kernel, cells (:meth:`LethalParams.kernel_cells`).
+        cells_of: :func:`heading_cells`, or a twin of it that gives the same bits (a ``Kernels`` set's).
+        exceeding_of, blocks_of: :func:`exceeding` and :func:`block_headings`, or twins of them
+            that give the same bits.
+
+    Returns:
+        uint16 ``(H, W)``: bit k set = heading psi_k blocked; bits >= N are 0 on known cells;
+        lethal cells have all N bits set; unknown cells are :data:`layers.UNKNOWN_U16`.
+    """
+    grad_x, grad_y, slope_rad, known = ascent.grad_x, ascent.grad_y, ascent.slope_rad, ascent.known
+    t_min = min(tangent_limits(params))
+    out, steep, candidate = cells_of(known, lethal_mask, slope_rad, math.atan(t_min) - PREFILTER_MARGIN_RAD,
+                                     params.heading_bins)
+    cells = np.flatnonzero(candidate)
+    if cells.size == 0:
+        return out
+    exceeds = exceeding_of(np.take(grad_x, cells), np.take(grad_y, cells), params)
+    unsure = ~np.asarray(ascent.dir_known, bool) & steep
+    if unsure.any():  # paper fusion only: steep cells without a direction exceed in every bin
+        slope_c = np.take(slope_rad, cells).astype(np.float32, copy=False)
+        exceeds |= np.take(unsure, cells) & (np.tan(slope_c) > np.float32(t_min))
+    # Every bin's raw cells lie in the candidates' bounding box.
+    x, y, w, h = cv2.boundingRect(ops.mask8(candidate))
+    blocks_of(out, cells, exceeds, kernel_cells, _padded((slice(y, y + h), slice(x, x + w)), out.shape, kernel_cells))
+    return out
+
+
+def _cell_code(known: np.ndarray, lethal_mask: np.ndarray) -> np.ndarray:
+    """uint8 2-D: 0 unknown, 1 known and not lethal, 2 lethal (and known)."""
+    known8 = ops.mask8(known)
+    return cv2.add(known8, cv2.bitwise_and(known8, ops.mask8(lethal_mask)))
 
 
 def _padded(window: tuple[slice, slice], shape: tuple[int, int], kernel_cells: int) -> tuple[slice, slice]:
