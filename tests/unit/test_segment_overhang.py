@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+import concurrent.futures
 
-from slopemap.segment.overhang import passed_under
+import numpy as np
+import pytest
+
+from slopemap.segment.overhang import PassedUnder, passed_under
 
 
 def _rays(elevation_deg: np.ndarray, reach_m: np.ndarray, azimuth_deg: float = 30.0) -> np.ndarray:
@@ -49,3 +52,34 @@ def test_only_candidates_are_marked_and_other_azimuths_do_not_count():
     assert not passed_under(xyz, np.ones(2, bool), 0.5).any()
     xyz = np.vstack([crown, under, np.full((1, 3), np.nan, np.float32)])
     assert not passed_under(xyz, np.array([False, True, True]), 0.5).any()
+
+
+def _crown_over_floor() -> np.ndarray:
+    floor = _rays(np.full(5, -5.0), np.array([14.0, 16.0, 18.0, 20.0, 22.0]))
+    return np.vstack([floor, _rays(np.array([14.0]), np.array([10.0]))])
+
+
+def test_the_test_run_on_a_worker_holds_it_and_gives_the_labels_of_the_caller():
+    xyz = _crown_over_floor()
+    with concurrent.futures.ThreadPoolExecutor(1) as worker:
+        test = PassedUnder(xyz, 0.5, executor=worker)
+        test.hold()
+        assert test.of(np.ones(len(xyz), bool)).tolist() == passed_under(xyz, np.ones(len(xyz), bool), 0.5).tolist()
+
+
+def test_without_a_worker_the_test_holds_at_once():
+    test = PassedUnder(_crown_over_floor(), 0.5)
+    test.hold()
+    assert test.of(np.ones(6, bool))[-1]
+
+
+def test_an_error_of_the_azimuths_on_the_worker_releases_hold_and_is_raised_by_the_labels(monkeypatch):
+    def broken(y, x):
+        raise FloatingPointError("azimuths")
+
+    monkeypatch.setattr(np, "arctan2", broken)
+    with concurrent.futures.ThreadPoolExecutor(1) as worker:
+        test = PassedUnder(_crown_over_floor(), 0.5, executor=worker)
+        test.hold()
+        with pytest.raises(FloatingPointError, match="azimuths"):
+            test.of(np.ones(6, bool))

@@ -10,7 +10,7 @@ On a polar grid of azimuth and range bins, each bin holds the lowest elevation (
 returns; a suffix minimum along the range gives, for every bin, the lowest elevation of all
 returns farther out, and a point ``(r, z)`` is passed under when that is below ``(z - margin) /
 r``. The azimuths are numpy's; the ranges and the bins' loops are compiled
-(:mod:`slopemap.compiled.rays`) and do not need the candidates, so :class:`PassedUnder` can run
+(:mod:`slopemap.compiled.rays`); neither needs the candidates, so :class:`PassedUnder` can run
 them while the segmentation that makes the candidates runs. No sort.
 """
 
@@ -48,21 +48,21 @@ def passed_under(xyz: np.ndarray, candidates: np.ndarray, margin_m: float, min_r
 class PassedUnder:
     """The overhang test of one cloud, its polar grid built before the candidates are known.
 
-    With an ``executor`` the grid's compiled loops (which let go of the GIL) run on its thread,
-    beside whatever the caller runs next (Patchwork++ on the same cloud); :meth:`of` waits for
-    them. The labels are :func:`passed_under`'s.
+    With an ``executor`` the azimuths (numpy's, which lets go of the GIL in its loop) and the
+    grid's compiled loops (which let go of it) run on its thread, beside whatever the caller runs
+    next; :meth:`hold` waits until the loops hold the thread, which a call that keeps the GIL
+    (Patchwork++'s binding) must wait for, and :meth:`of` for the result. The labels are
+    :func:`passed_under`'s.
 
     Args:
         xyz: float ``(N, 3)``, m, as :func:`passed_under` takes it.
         margin_m, min_range_m: as :func:`passed_under`'s.
-        executor: where the loops run (None: here, now).
+        executor: where the azimuths and the loops run (None: here, now).
     """
 
     def __init__(self, xyz: np.ndarray, margin_m: float, min_range_m: float = 0.5, *,
                  executor: concurrent.futures.Executor | None = None) -> None:
         pts = np.asarray(xyz, np.float32)
-        # numpy's arctan2, over contiguous columns: its vector code is the one that gave the bins.
-        angle = np.arctan2(np.ascontiguousarray(pts[:, 1]), np.ascontiguousarray(pts[:, 0]))
         self._under = np.empty(len(pts), bool)
         # Per range-major bin (azimuth within range), the lowest elevation of its returns; its suffix
         # minimum along the range gives the lowest elevation of every return at least that far, and a
@@ -74,22 +74,28 @@ class PassedUnder:
         bins = int(np.ceil(MAX_RANGE_M / RANGE_BIN_M)) + 1
         # The range compared as numpy compares a float32 array with the scalar.
         min_range = np.result_type(np.float32, min_range_m).type(min_range_m)
-        args = (pts, angle, min_range, np.float32(MAX_RANGE_M), np.float32(1.0 / RANGE_BIN_M), np.float32(margin_m),
-                bins, AZIMUTH_BINS, np.float32(np.pi), np.float32(AZIMUTH_BINS / (2 * np.pi)), self._under)
+        settings = (min_range, np.float32(MAX_RANGE_M), np.float32(1.0 / RANGE_BIN_M), np.float32(margin_m), bins,
+                    AZIMUTH_BINS, np.float32(np.pi), np.float32(AZIMUTH_BINS / (2 * np.pi)), self._under)
         self._done: concurrent.futures.Future | None = None
-        if executor is None:
-            rays.passed_under_all(*args)
-            return
-        started = threading.Event()
+        self._holding = threading.Event()
 
         def run() -> None:
-            started.set()
-            rays.passed_under_all(*args)
+            try:
+                # numpy's arctan2, over contiguous columns: its vector code is the one that gave the bins.
+                angle = np.arctan2(np.ascontiguousarray(pts[:, 1]), np.ascontiguousarray(pts[:, 0]))
+            finally:  # an error is the result's: no caller waits for loops that never start
+                self._holding.set()
+            rays.passed_under_all(pts, angle, *settings)
 
-        self._done = executor.submit(run)
-        # The loops must hold the thread before the caller goes on: a binding that keeps the GIL
-        # while it runs would otherwise keep them from starting until it returns.
-        started.wait()
+        if executor is None:
+            run()
+        else:
+            self._done = executor.submit(run)
+
+    def hold(self) -> None:
+        """Returns once the grid's loops hold their thread (at once without an executor): a binding
+        that keeps the GIL while it runs would otherwise keep them from starting until it returns."""
+        self._holding.wait()
 
     def of(self, candidates: np.ndarray) -> np.ndarray:
         """bool ``(N,)``: which of ``candidates`` (bool ``(N,)``) a farther return's ray passed under."""

@@ -87,18 +87,21 @@ class PatchworkSegmenter:
         # numba loads with the first raw cloud, not with the configuration that names this package.
         from slopemap.compiled import points
 
+        # The overhang test needs the points only: its azimuths and its grid on another thread while
+        # the finite rows are gathered and Patchwork++ runs (the binding holds the GIL, the grid's
+        # loops let go of it). A cloud of fewer than 3 finite points does not wait for it.
+        overhang = None
+        if self.params.refine:
+            overhang = PassedUnder(xyz, self.params.elevated_step_m, self.params.min_range_m,
+                                   executor=self._worker())
         # The finite rows and their indices in one pass, not a mask, its indices and a row gather.
         rows = np.empty(n, np.int64)
         cloud = np.empty((n, 3), np.float32)
         m = points.finite_compact(xyz, rows, cloud)
         rows, cloud = rows[:m], cloud[:m]
-        overhang = None
         if m >= 3:
-            if self.params.refine:
-                # The overhang test's grid needs the points only: built on another thread while
-                # Patchwork++ runs (the binding holds the GIL, the grid's loops let go of it).
-                overhang = PassedUnder(xyz, self.params.elevated_step_m, self.params.min_range_m,
-                                       executor=self._worker())
+            if overhang is not None:
+                overhang.hold()
             with self._lock:
                 est = self._estimator(float(height))
                 est.estimateGround(cloud)
