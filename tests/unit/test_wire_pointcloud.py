@@ -223,3 +223,11 @@ def test_memoryview_payloads_decode(encode):
     cloud = decode_cloud(memoryview(payload))
     np.testing.assert_array_equal(cloud.xyz, xyz)
     np.testing.assert_array_equal(cloud.roughness, rough)
+
+
+def test_a_cdr_payload_of_bytes_decodes_to_read_only_views_of_those_bytes_not_of_a_copy():
+    xyz, rough = points()
+    payload = as_cdr(layout(xyz, rough))
+    cloud = decode_cloud(payload)
+    assert np.shares_memory(cloud.xyz, np.frombuffer(payload, np.uint8)) and not cloud.xyz.flags.writeable
+    np.testing.assert_array_equal(cloud.xyz, xyz)

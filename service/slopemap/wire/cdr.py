@@ -95,7 +95,12 @@ _T = TYPESTORE.types
 
 
 def deserialize(payload: bytes | memoryview, typename: str) -> Any:
-    """rosbags' deserialiser, with every failure raised as :class:`WireError`."""
+    """rosbags' deserialiser, with every failure raised as :class:`WireError`. A ``bytes`` payload
+    goes in as a memoryview: rosbags slices off the encapsulation header, which copies bytes (a
+    cloud's whole data) and not a view; the arrays it returns are read-only views either way, of
+    an object nothing can change."""
+    if isinstance(payload, bytes):
+        payload = memoryview(payload)
     try:
         return TYPESTORE.deserialize_cdr(payload, typename)
     except Exception as exc:  # rosbags raises SerdeError, but also IndexError/struct.error on junk
