@@ -496,6 +496,14 @@ def test_ground_indices_are_marked_as_numpy_marked_them(seed, n, dtype, off):
         _same(mask, ref)
 
 
+def test_ground_indices_marked_in_a_mask_with_rows_set_already_keep_those_rows():
+    rows = np.array([0, 2, 3, 5, 8], np.int64)
+    mask = np.zeros(9, bool)
+    mask[[1, 3]] = True
+    assert points.mark_rows(rows, np.array([4, 0, 4], np.int32), mask)
+    assert np.flatnonzero(mask).tolist() == [0, 1, 3, 8]
+
+
 @settings(max_examples=150, deadline=None)
 @given(cloud=_clouds, seed=st.integers(0, 2**32 - 1), strided=st.booleans(), as64=st.booleans())
 def test_rows_are_gathered_as_numpy_compress_gathered_them(cloud, seed, strided, as64):

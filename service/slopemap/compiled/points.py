@@ -60,8 +60,15 @@ def mark_rows(rows, idx, mask):  # pragma: no cover - compiled
     for j in range(idx.shape[0]):
         if idx[j] < 0 or idx[j] >= m:
             return False
+    # Marked in the indices' own order on a mask of the M rows, then carried to ``mask`` in row
+    # order: the indices come in the segmentation's order, and ``rows[idx]`` read in it misses the
+    # cache at nearly every index.
+    marked = np.zeros(m, np.bool_)
     for j in range(idx.shape[0]):
-        mask[rows[idx[j]]] = True
+        marked[idx[j]] = True
+    for i in range(m):
+        if marked[i]:
+            mask[rows[i]] = True
     return True
 
 
