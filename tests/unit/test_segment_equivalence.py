@@ -496,6 +496,18 @@ def test_ground_indices_are_marked_as_numpy_marked_them(seed, n, dtype, off):
         _same(mask, ref)
 
 
+def test_the_ground_rows_come_with_their_cells_as_numpy_floors_them_a_point_below_an_edge_included():
+    from slopemap.compiled import components
+
+    edge = np.float32(0.3) * np.float32(7)
+    xyz = np.array([[np.nextafter(edge, np.float32(0)), -edge, 1.0], [5.0, 5.0, 0.0], [edge, 0.1, -1.0]], np.float32)
+    ground = np.array([True, False, True])
+    rows, ix, iy = (np.empty(3, np.int64) for _ in range(3))
+    n = components.ground_rows(xyz, ground, np.float32(0.3), np.float32(1.0), rows, ix, iy, np.empty(8, np.int64))
+    cells = np.floor(xyz[ground, :2] / np.float32(0.3)).astype(np.int64)
+    assert n == 2 and rows[:n].tolist() == [0, 2]
+    assert ix[:n].tolist() == cells[:, 0].tolist() and iy[:n].tolist() == cells[:, 1].tolist()
+
 def test_ground_indices_marked_in_a_mask_with_rows_set_already_keep_those_rows():
     rows = np.array([0, 2, 3, 5, 8], np.int64)
     mask = np.zeros(9, bool)

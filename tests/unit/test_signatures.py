@@ -33,6 +33,7 @@ ALLOWED: dict[str, str] = {
     "slopemap/compiled/layers.py::_heading_cells": "numba kernel",
     "slopemap/compiled/components.py::_elevated": "numba kernel",
     "slopemap/compiled/components.py::lowest_ground": "numba kernel",
+    "slopemap/compiled/components.py::ground_rows": "numba kernel",
     "slopemap/compiled/components.py::take_off_tops": "numba kernel",
     "slopemap/compiled/components.py::take_off_bases": "numba kernel",
     "slopemap/compiled/heights.py::ground_sums": "numba kernel",

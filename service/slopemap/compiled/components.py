@@ -97,13 +97,14 @@ def _elevated(z_min, rows, cols, offsets, step_m, cell_area_m2, max_area_m2, sma
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def lowest_ground(xyz, rows, cell, ix0, iy0, cols, cell_of, z, z_min):  # pragma: no cover - compiled
-    """For the points ``rows`` of ``xyz`` in turn: its cell (``floor(x / cell)``, ``cell`` of the
-    points' dtype) into ``cell_of``, its float64 height into ``z``, and the lowest into ``z_min``
-    (+inf on entry), as ``np.minimum.at`` keeps it: of two equal heights (0 and -0), the later."""
+def lowest_ground(xyz, rows, ix, iy, ix0, iy0, cols, cell_of, z, z_min):  # pragma: no cover - compiled
+    """For the points ``rows`` of ``xyz`` in turn, with their cells' columns ``ix`` and rows ``iy``
+    (int64, as :func:`ground_rows` lists them): its flat cell into ``cell_of``, its float64 height
+    into ``z``, and the lowest into ``z_min`` (+inf on entry), as ``np.minimum.at`` keeps it: of two
+    equal heights (0 and -0), the later."""
     for j in range(rows.shape[0]):
+        key = (iy[j] - iy0) * cols + (ix[j] - ix0)
         k = rows[j]
-        key = (np.int64(np.floor(xyz[k, 1] / cell)) - iy0) * cols + (np.int64(np.floor(xyz[k, 0] / cell)) - ix0)
         cell_of[j] = key
         zk = np.float64(xyz[k, 2])
         z[j] = zk
@@ -113,29 +114,32 @@ def lowest_ground(xyz, rows, cell, ix0, iy0, cols, cell_of, z, z_min):  # pragma
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
-def ground_rows(xyz, ground, cell, height_cell, rows, bounds):  # pragma: no cover - compiled
-    """How many ``ground`` rows of ``xyz`` there are; their indices to the front of ``rows``
-    (int64 ``(N,)``), and into ``bounds`` (int64 ``(8,)``) the range of their cells' columns and
-    rows (``floor(x / cell)``, min, max, then y's), then the same of ``height_cell`` cells; both
-    sides of the points' dtype."""
+def ground_rows(xyz, ground, cell, height_cell, rows, ix, iy, bounds):  # pragma: no cover - compiled
+    """How many ``ground`` rows of ``xyz`` there are; their indices to the front of ``rows``, their
+    cells' columns and rows (``floor(x / cell)``) to the front of ``ix`` and ``iy`` (int64
+    ``(N,)`` each: the grid's pass reads them, not the points again), and into ``bounds`` (int64
+    ``(8,)``) the range of those columns and rows (min, max, then y's), then the same of
+    ``height_cell`` cells; both sides of the points' dtype."""
     n = 0
     for k in range(xyz.shape[0]):
         if not ground[k]:
             continue
         x, y = xyz[k, 0], xyz[k, 1]
-        ix, iy = np.int64(np.floor(x / cell)), np.int64(np.floor(y / cell))
+        cx, cy = np.int64(np.floor(x / cell)), np.int64(np.floor(y / cell))
         hx, hy = np.int64(np.floor(x / height_cell)), np.int64(np.floor(y / height_cell))
         if n == 0:
-            bounds[0] = bounds[1] = ix
-            bounds[2] = bounds[3] = iy
+            bounds[0] = bounds[1] = cx
+            bounds[2] = bounds[3] = cy
             bounds[4] = bounds[5] = hx
             bounds[6] = bounds[7] = hy
         else:
-            bounds[0], bounds[1] = min(bounds[0], ix), max(bounds[1], ix)
-            bounds[2], bounds[3] = min(bounds[2], iy), max(bounds[3], iy)
+            bounds[0], bounds[1] = min(bounds[0], cx), max(bounds[1], cx)
+            bounds[2], bounds[3] = min(bounds[2], cy), max(bounds[3], cy)
             bounds[4], bounds[5] = min(bounds[4], hx), max(bounds[5], hx)
             bounds[6], bounds[7] = min(bounds[6], hy), max(bounds[7], hy)
         rows[n] = k
+        ix[n] = cx
+        iy[n] = cy
         n += 1
     return n
 
@@ -212,10 +216,10 @@ def warm_up() -> None:
         for writable in (True, False):
             xyz = np.array([[0.5, 0.5, 0.0], [3.0, 0.5, 1.0]], dtype)
             xyz.setflags(write=writable)
-            lowest_ground(xyz, np.arange(2), dtype(1.0), 0, 0, 4, np.zeros(2, np.int64), np.zeros(2),
-                          np.full(4, np.inf))
+            lowest_ground(xyz, np.arange(2), np.arange(2), np.zeros(2, np.int64), 0, 0, 4, np.zeros(2, np.int64),
+                          np.zeros(2), np.full(4, np.inf))
             ground_rows(xyz, np.array([True, False]), dtype(0.3), dtype(1.0), np.zeros(2, np.int64),
-                        np.zeros(8, np.int64))
+                        np.zeros(2, np.int64), np.zeros(2, np.int64), np.zeros(8, np.int64))
             take_off_bases(xyz, np.zeros(2, np.float32), np.zeros(2, np.bool_), dtype(1.0), 0, 0, 2, 2,
                            np.arange(2), np.zeros(2, np.int64), np.zeros(2), np.zeros(4), np.float32(0.5),
                            np.float32(0.3), np.float32(np.inf), 0.1, np.ones(2, np.bool_), np.zeros(4, np.bool_))

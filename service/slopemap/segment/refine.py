@@ -74,9 +74,10 @@ class _LowestGround:
         self.cell = cell = dtype.type(cell_m)
         # The heights' span comes with the rows when the heights divide in the same dtype.
         same = height_cell_m is not None and np.result_type(xyz.dtype, height_cell_m) == dtype
-        rows = np.empty(len(pts), np.int64)
+        rows, ix, iy = (np.empty(len(pts), np.int64) for _ in range(3))
         bounds = np.empty(8, np.int64)
-        n = components.ground_rows(pts, ground, cell, dtype.type(height_cell_m if same else cell_m), rows, bounds)
+        n = components.ground_rows(pts, ground, cell, dtype.type(height_cell_m if same else cell_m), rows, ix, iy,
+                                   bounds)
         ix_min, ix_max, iy_min, iy_max, *height_span = (int(b) for b in bounds)
         self._size(ix_min, ix_max, iy_min, iy_max)
         self.g = rows = rows[:n]
@@ -85,7 +86,8 @@ class _LowestGround:
         self.cell_of = np.empty(len(rows), np.int64)
         self.z = np.empty(len(rows), np.float64)
         self.z_min = np.full(self.rows * self.cols, np.inf)
-        components.lowest_ground(pts, rows, cell, self.ix0, self.iy0, self.cols, self.cell_of, self.z, self.z_min)
+        components.lowest_ground(pts, rows, ix[:n], iy[:n], self.ix0, self.iy0, self.cols, self.cell_of, self.z,
+                                 self.z_min)
 
     def _size(self, ix_min: int, ix_max: int, iy_min: int, iy_max: int) -> None:
         self.ix0, self.iy0 = ix_min, iy_min
