@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from slopemap import compiled
+from slopemap.compiled import layers as compiled_layers
 from slopemap.core import fusion, lethal, stages, traverse
 from slopemap.core.kernels import NUMPY
 from slopemap.core.mapper import SlopeMapper
@@ -202,7 +203,7 @@ def test_blocked_headings_on_grids_narrower_than_the_kernel_agree_to_the_bit():
                 a, b = np.zeros((rows, cols), np.uint16), np.zeros((rows, cols), np.uint16)
                 window = (slice(0, rows), slice(0, cols))
                 traverse.block_headings(a, cells, exceeds, 7, window)
-                compiled.KERNELS.block_headings(b, cells, exceeds, 7, window)
+                compiled_layers.bit_plane_blocks(b, cells, exceeds, 7, window)
                 assert _same(a, b), (rows, cols)
 
 
@@ -226,10 +227,11 @@ def test_the_blocked_headings_agree_to_the_bit(data, kernel_cells, heading_bins)
                                    slice(int(cols.min()), int(cols.max()) + 1)), shape, kernel_cells)
     else:
         window = (slice(0, shape[0]), slice(0, shape[1]))
-    a, b = out.copy(), out.copy()
+    a, b, c = out.copy(), out.copy(), out.copy()
     traverse.block_headings(a, cells, exceeds, kernel_cells, window)
     compiled.KERNELS.block_headings(b, cells, exceeds, kernel_cells, window)
-    assert _same(a, b)
+    compiled_layers.bit_plane_blocks(c, cells, exceeds, kernel_cells, window)  # however sparse
+    assert _same(a, b) and _same(a, c)
 
 
 @_SETS

@@ -262,9 +262,22 @@ def _opened_closed(packed, half):  # pragma: no cover - compiled
 def block_headings(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kernel_cells: int,
                    window: tuple[slice, slice]) -> None:
     """:func:`slopemap.core.traverse.block_headings`, compiled: same arguments, the same ``out`` to
-    the bit. Every bin's cells are packed into one uint16 crop of ``window`` and cleaned together:
-    on bit planes, an erosion is an AND over the kernel's window and a dilation an OR, so one
-    opening and closing of the crop gives every bin's."""
+    the bit. Candidates dense in ``window`` are cleaned on bit planes (:func:`bit_plane_blocks`);
+    sparse ones (a few steep cells scattered over a gentle map) go to the reference, whose crops
+    around each bin's cells cost less than passes over the whole window."""
+    rows, cols = window
+    if cells.size < traverse.SPARSE_FRACTION * (rows.stop - rows.start) * (cols.stop - cols.start):
+        traverse.block_headings(out, cells, exceeds, kernel_cells, window)
+    else:
+        bit_plane_blocks(out, cells, exceeds, kernel_cells, window)
+
+
+def bit_plane_blocks(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kernel_cells: int,
+                     window: tuple[slice, slice]) -> None:
+    """:func:`slopemap.core.traverse.block_headings` on bit planes, however dense the cells: every
+    bin's cells are packed into one uint16 crop of ``window`` and cleaned together. On bit planes
+    an erosion is an AND over the kernel's window and a dilation an OR, so one opening and
+    closing of the crop gives every bin's."""
     rows, cols = window
     packed = np.zeros((rows.stop - rows.start, cols.stop - cols.start), np.uint16)
     _packed_bins(np.ascontiguousarray(cells, np.int64), np.ascontiguousarray(exceeds, bool), out.shape[1],
@@ -284,8 +297,8 @@ def warm_up() -> None:
     heading_cells(ok, ok, h, 0.2, 16)
     exceeding(np.zeros(2, np.float32), np.ones(2, np.float32), TraverseParams())
     for kernel_cells in (1, 3):
-        block_headings(np.zeros((3, 3), np.uint16), np.array([4]), np.ones((2, 1), bool), kernel_cells,
-                       (slice(0, 3), slice(0, 3)))
+        bit_plane_blocks(np.zeros((3, 3), np.uint16), np.array([4]), np.ones((2, 1), bool), kernel_cells,
+                         (slice(0, 3), slice(0, 3)))
     for graded in (False, True):
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded), ok)
         cost_layer(h, ok, ok, LethalParams(graded_cost=graded))

@@ -29,8 +29,9 @@ PREFILTER_MARGIN_RAD = 1e-4
 
 #: A bin whose exceeding cells are fewer than this fraction of the candidates' padded bounding box
 #: takes the sparse path (flat indices, pruning, a crop around what survives); denser bins are cut
-#: out of one packed bit grid over that box, which is cheaper per cell than indexing.
-_SPARSE_FRACTION = 1 / 32
+#: out of one packed bit grid over that box, which is cheaper per cell than indexing. A twin of
+#: :func:`block_headings` that works on the whole box may hand sparse candidates back to it.
+SPARSE_FRACTION = 1 / 32
 
 #: Cells per chunk of :func:`exceeding`: 128 KiB per float32 temporary.
 _CHUNK_CELLS = 32768
@@ -204,7 +205,7 @@ def block_headings(out: np.ndarray, cells: np.ndarray, exceeds: np.ndarray, kern
         same = [hit for j, hit in done.get(count, []) if np.array_equal(exceeds[j], exceeds[k])]
         if same:
             hit = same[0]
-        elif count < _SPARSE_FRACTION * area:
+        elif count < SPARSE_FRACTION * area:
             hit = open_close_cells(cells[exceeds[k]], out.shape, kernel_cells)
         else:
             if packed is None:
