@@ -218,7 +218,8 @@ def test_the_blocked_headings_agree_to_the_bit(data, kernel_cells, heading_bins)
     mask[r0:r0 + data.draw(st.integers(0, 12)), c0:c0 + data.draw(st.integers(0, 12))] = True  # a patch to survive
     cells = np.flatnonzero(mask)
     # bins mostly set (whose patch survives the opening), scattered ones, and bins that match another
-    exceeds = data.draw(hnp.arrays(bool, (heading_bins, cells.size), elements=st.sampled_from([True, True, True, False])))
+    mostly = st.sampled_from([True, True, True, False])
+    exceeds = data.draw(hnp.arrays(bool, (heading_bins, cells.size), elements=mostly))
     if cells.size and heading_bins > 1 and data.draw(st.booleans()):
         exceeds[heading_bins // 2] = exceeds[0]
     if cells.size:

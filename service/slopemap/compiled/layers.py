@@ -1,9 +1,11 @@
 """Passes over the grid as compiled loops (numba), bit for bit the numpy and OpenCV path's: the
 spike test's candidates (:func:`slopemap.core.stages.spike_candidates`, around OpenCV's own
-dilation and erosion) and its verdicts on them (:func:`slopemap.core.stages.spike_verdicts`), the roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`),
-the cost layer (:func:`slopemap.core.lethal.cost_layer`), the cells the traverse layers' test
-starts from (:func:`slopemap.core.traverse.heading_cells`) and the headings it blocks, every
-bin's opening and closing at once (:func:`slopemap.core.traverse.block_headings`).
+dilation and erosion) and its verdicts on them (:func:`slopemap.core.stages.spike_verdicts`), the
+roughness gradient's norm (:func:`slopemap.core.stages.gradient_norm`), the cost layer
+(:func:`slopemap.core.lethal.cost_layer`), and the traverse layers' test: the cells it starts
+from (:func:`slopemap.core.traverse.heading_cells`), the headings each exceeds
+(:func:`slopemap.core.traverse.exceeding`) and the blocks they leave after every bin's opening
+and closing (:func:`slopemap.core.traverse.block_headings`).
 
 Each reference makes several full-grid passes (a temporary per operation, on a map larger than the
 caches); each loop here reads its inputs once and writes its output once, with the same float32
@@ -57,6 +59,7 @@ def spike_candidates(height: np.ndarray, valid: np.ndarray, max_step_m: float, r
                np.float32(max_step_m), out.reshape(-1))
     return out
 
+
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
 def _verdicts(h, valid, candidates, step, counts, spikes):  # pragma: no cover - compiled
     """``spikes`` (bool ``(H, W)``, False on entry): the ``candidates`` whose observed neighbours
@@ -92,7 +95,6 @@ def spike_verdicts(height: np.ndarray, valid: np.ndarray, candidates: np.ndarray
     _verdicts(np.ascontiguousarray(height, np.float32), np.ascontiguousarray(valid, bool),
               np.ascontiguousarray(candidates, bool), np.float32(max_step_m), counts, spikes)
     return spikes
-
 
 
 @numba.njit(cache=cache.ON_DISK, nogil=True, error_model="numpy")
