@@ -8,7 +8,9 @@ the next filled cell below it, and a sweep along the rows keeps the last filled 
 each row and each column and interpolates in the same loop, in float32 and in the numpy path's
 order of operations, so the two agree to the bit (``tests/property/test_compiled_kernels.py``).
 Both sweeps split over threads (by range of columns, then of rows) with the same bits
-(:mod:`.split`).
+(:mod:`.split`). Their row buffers are the kernels' own and they read whole 1-D rows: numba then
+compiles their selects to vector code, which it did not for buffers passed in (any argument may
+be another) or for loops over the 2-D grid.
 """
 
 from __future__ import annotations
@@ -60,7 +62,8 @@ def _fill_rows(values, valid, max_cells, new_valid, after_c, row0, row1):  # pra
     valid8 = valid.view(np.uint8)
     # Made here, not passed in: the compiler then knows no other array is one of them, and
     # compiles the loops over them to vector code.
-    before_row, after_row, last_row = np.empty(cols, np.int32), np.empty(cols, np.int32), np.full(cols, -_FAR, np.int32)
+    before_row, after_row = np.empty(cols, np.int32), np.empty(cols, np.int32)
+    last_row = np.full(cols, -_FAR, np.int32)
     todo = np.empty(cols, np.uint8)
     for i in range(max(row0 - 1 - max_cells, 0), row0):
         v = valid8[i]
