@@ -1,7 +1,8 @@
 """The loops that touch every point or every cell, as one swappable set: binning, the spike
-test (its candidates and its verdicts) and the hole fill (step 1), the fusion steps (steps 2 and 3), the
-slope of the fused gradient and the roughness gradient's norm, the cost layer (step 4), the
-cells the traverse layers' per-heading test starts from and the headings it blocks.
+test (its candidates and its verdicts) and the hole fill (step 1), the fusion steps (steps 2
+and 3), the slope of the fused gradient and the roughness gradient's norm, the cost layer
+(step 4), and the traverse layers' per-heading test: the cells it starts from, the headings each
+exceeds and the blocks they leave.
 
 :data:`NUMPY` is the reference, numpy and OpenCV (:mod:`slopemap.core.stages`,
 :mod:`slopemap.core.fusion`). A faster set may replace it (``slopemap.compiled`` holds one built
@@ -21,11 +22,11 @@ from slopemap.core import fusion, lethal, stages, traverse
 
 @dataclasses.dataclass(frozen=True)
 class Kernels:
-    """``bin_points``, ``spike_candidates``, ``spike_verdicts``, ``fill_holes``, ``slope_of_gradient`` and
-    ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures, ``update_vector``,
-    ``update_scalar`` and ``update_vector_and_slope`` with :mod:`slopemap.core.fusion`'s,
-    ``cost_layer`` with :mod:`slopemap.core.lethal`'s, ``heading_cells``, ``exceeding`` and
-    ``block_headings`` with :mod:`slopemap.core.traverse`'s."""
+    """``bin_points``, ``spike_candidates``, ``spike_verdicts``, ``fill_holes``,
+    ``slope_of_gradient`` and ``gradient_norm`` with :mod:`slopemap.core.stages`' signatures,
+    ``update_vector``, ``update_scalar`` and ``update_vector_and_slope`` with
+    :mod:`slopemap.core.fusion`'s, ``cost_layer`` with :mod:`slopemap.core.lethal`'s,
+    ``heading_cells``, ``exceeding`` and ``block_headings`` with :mod:`slopemap.core.traverse`'s."""
 
     name: str
     bin_points: Callable[..., stages.Binned]
