@@ -88,6 +88,13 @@ def _update_with_parts(vx, vy, variance, known, mx, my, v_new, observed, floor, 
         dir_var[k] = out_var[k] / n2
 
 
+def _flat(values: tuple, masks: tuple) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The grids as the kernels take them, flat and C-contiguous: ``values`` in float32 and
+    ``masks`` as bool (views where they are so already)."""
+    return ([np.ascontiguousarray(a, np.float32).reshape(-1) for a in values],
+            [np.ascontiguousarray(a, bool).reshape(-1) for a in masks])
+
+
 @dataclasses.dataclass(frozen=True)
 class FusionSteps:
     """The fusion steps with their loops split as ``threads`` says, by range of cells: every cell's
@@ -107,10 +114,7 @@ class FusionSteps:
                       v_new: np.ndarray, observed: np.ndarray, params: FusionParams):
         """:func:`slopemap.core.fusion.update_scalar`, compiled: same arguments, same result to the bit."""
         shape = np.shape(value)
-        f_v, f_var, f_m, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
-                                 for a in (value, variance, measured, v_new))
-        kn = np.ascontiguousarray(known, bool).reshape(-1)
-        obs = np.ascontiguousarray(observed, bool).reshape(-1)
+        (f_v, f_var, f_m, f_vn), (kn, obs) = _flat((value, variance, measured, v_new), (known, observed))
         out_v, out_var = np.empty(kn.shape, np.float32), np.empty(kn.shape, np.float32)
         out_known = np.empty(kn.shape, bool)
         floor = np.float32(params.variance_floor)
@@ -125,10 +129,7 @@ class FusionSteps:
         fused arrays are not read back from memory."""
         (vx, vy), (mx, my) = value, measured
         shape = np.shape(vx)
-        f_vx, f_vy, f_var, f_mx, f_my, f_vn = (np.ascontiguousarray(a, np.float32).reshape(-1)
-                                               for a in (vx, vy, variance, mx, my, v_new))
-        kn = np.ascontiguousarray(known, bool).reshape(-1)
-        obs = np.ascontiguousarray(observed, bool).reshape(-1)
+        (f_vx, f_vy, f_var, f_mx, f_my, f_vn), (kn, obs) = _flat((vx, vy, variance, mx, my, v_new), (known, observed))
         out_x, out_y, out_var, root, px, py, dir_var = (np.empty(kn.shape, np.float32) for _ in range(7))
         out_known = np.empty(kn.shape, bool)
         floor = np.float32(params.variance_floor)
@@ -145,12 +146,9 @@ class FusionSteps:
         """:func:`slopemap.core.fusion.update_vector`, compiled: same arguments, same result to the bit."""
         (vx, vy), (mx, my) = value, measured
         shape = np.shape(vx)
-        flat = [np.ascontiguousarray(a, np.float32).reshape(-1) for a in (vx, vy, variance, mx, my, v_new)]
-        kn = np.ascontiguousarray(known, bool).reshape(-1)
-        obs = np.ascontiguousarray(observed, bool).reshape(-1)
+        (f_vx, f_vy, f_var, f_mx, f_my, f_vn), (kn, obs) = _flat((vx, vy, variance, mx, my, v_new), (known, observed))
         out_x, out_y, out_var = (np.empty(kn.shape, np.float32) for _ in range(3))
         out_known = np.empty(kn.shape, bool)
-        f_vx, f_vy, f_var, f_mx, f_my, f_vn = flat
         floor = np.float32(params.variance_floor)
         self._run(_update, (f_vx, f_vy, f_var, kn, f_mx, f_my, f_vn, obs, floor, out_x, out_y, out_var, out_known))
         return out_x.reshape(shape), out_y.reshape(shape), out_var.reshape(shape), out_known.reshape(shape)
